@@ -1,0 +1,51 @@
+"""ivspec: a property language and a sound interval-bisection verifier for NN policies.
+
+The public API. Names are imported on first use, so ``import ivspec`` stays cheap.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+_API = {
+    # errors
+    "IvspecError": "ivspec.errors",
+    "SpecError": "ivspec.errors",
+    "ModelError": "ivspec.errors",
+    "Diagnostic": "ivspec.errors",
+    # the contract between spec/ and engine/
+    "Problem": "ivspec.problem",
+    # the language
+    "parse_spec": "ivspec.spec",
+    "lower": "ivspec.spec",
+    "load_problems": "ivspec.spec",
+    # networks
+    "load_network": "ivspec.network",
+    "Network": "ivspec.network",
+    # the engine
+    "check": "ivspec.api",
+    "CheckOptions": "ivspec.engine.options",
+    "Verdict": "ivspec.engine.result",
+    "Reason": "ivspec.engine.result",
+    "Report": "ivspec.engine.result",
+    "PropertyResult": "ivspec.engine.result",
+    "Counterexample": "ivspec.engine.result",
+}
+
+__all__ = sorted([*_API, "__version__"])
+
+
+def __getattr__(name: str) -> Any:
+    module = _API.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ivspec' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -1,0 +1,82 @@
+"""The ``ivspec`` command line. The only part of ivspec that prints.
+
+Each sub-command is a module of this package with ``register(subparsers)``,
+which adds its parser and sets ``run=`` to a function ``run(args) -> ExitCode``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import enum
+import importlib
+import sys
+import traceback
+from collections.abc import Sequence
+
+from ivspec.errors import IvspecError
+
+
+class ExitCode(enum.IntEnum):
+    OK = 0
+    """Every property VERIFIED (or within its tolerated violation rate); lint clean."""
+    VIOLATED = 1
+    """Some property VIOLATED (fmt --check: the file is not canonical)."""
+    UNKNOWN = 2
+    """None VIOLATED, some UNKNOWN."""
+    BAD_INPUT = 3
+    """Unreadable or invalid spec or model, bad flags, a spec that does not fit the model."""
+    INTERNAL = 4
+    """A bug in ivspec."""
+
+
+COMMANDS = ("lint", "fmt", "info", "export", "check", "plot")
+"""Sub-command modules of this package, in the order ``--help`` lists them."""
+
+
+class UsageError(Exception):
+    """Bad flags: argparse would exit 2, ivspec exits 3."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(f"{message}\n{self.format_usage().rstrip()}")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from ivspec import __version__
+
+    parser = _Parser(prog="ivspec", description="Verify properties of neural-network policies.")
+    parser.add_argument("--version", action="version", version=f"ivspec {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    subparsers.required = True
+    for name in COMMANDS:
+        importlib.import_module(f"ivspec.cli.{name}").register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> ExitCode:
+    """Run ``ivspec`` with ``argv`` (default: ``sys.argv[1:]``) and return its exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except UsageError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    except SystemExit as exc:  # --help and --version
+        return ExitCode.OK if not exc.code else ExitCode.BAD_INPUT
+    try:
+        return ExitCode(args.run(args))
+    except IvspecError as exc:
+        print(exc.render(), file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return ExitCode.INTERNAL
+    except Exception:  # noqa: BLE001 - a bug: say so, with the traceback to report
+        print("internal error in ivspec (please report it):", file=sys.stderr)
+        traceback.print_exc()
+        return ExitCode.INTERNAL
+
+
+def console_main() -> None:
+    sys.exit(int(main()))

@@ -1,0 +1,105 @@
+"""What the engine returns: a small, closed set of outcomes per property.
+
+A VIOLATED verdict always carries at least one counterexample that onnxruntime
+confirmed on the original ONNX file; sub-areas proven unsafe by bounds alone,
+without a confirmed point, leave a property UNKNOWN (reason ``UNCONFIRMED``).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ivspec.problem import Problem
+
+
+class Verdict(enum.Enum):
+    VERIFIED = "verified"
+    """The property holds for every input of its region (bounds sound for float32 onnxruntime)."""
+    VIOLATED = "violated"
+    """A counterexample was found and confirmed by onnxruntime."""
+    UNKNOWN = "unknown"
+    """Neither, within the budget; ``reason`` says why."""
+
+
+class Reason(enum.Enum):
+    """Why a property is UNKNOWN (or why a measure run stopped exploring)."""
+
+    TIMEOUT = "timeout"
+    DEPTH = "depth"
+    """Sub-areas at the maximum depth are still undecided."""
+    BUDGET = "budget"
+    """The maximum number of sub-areas was reached."""
+    INTERRUPTED = "interrupted"
+    """Stopped by the user (Ctrl-C) or a progress callback."""
+    UNCONFIRMED = "unconfirmed"
+    """Some sub-area is unsafe by its bounds, but no point was confirmed by onnxruntime."""
+
+
+@dataclass(frozen=True, eq=False)
+class Counterexample:
+    """An input that violates the property, replayed on the original model."""
+
+    input: np.ndarray
+    """(n_in,) network units; every value is exactly representable in the model's precision."""
+    raw_input: np.ndarray
+    """(n_in,) the same point in the spec's raw units."""
+    output: np.ndarray
+    """(n_out,) what onnxruntime returned for ``input``."""
+    case: int = 0
+    """Index of the problem case whose box holds the point and whose formula it breaks."""
+
+
+@dataclass(frozen=True)
+class Volume:
+    """Fractions of the property's region; they add up to 1."""
+
+    safe: float
+    unsafe: float
+    undecided: float
+
+
+@dataclass(frozen=True, eq=False)
+class PropertyResult:
+    name: str
+    verdict: Verdict
+    reason: Reason | None
+    """None when decided (VERIFIED or VIOLATED); set when UNKNOWN, or when a measure run
+    stopped early."""
+    counterexamples: tuple[Counterexample, ...]
+    volume: Volume
+    failure_rate: float
+    """The paper's figure: the fraction of the region not proven safe (= unsafe + undecided
+    volume; under uniform subdivision, the fraction of sub-areas not proven safe)."""
+    subareas: int
+    """Sub-areas whose bounds were computed."""
+    time_s: float
+    """Engine time for this property: bounding, splitting and falsification, no start-up."""
+    unsafe_lo: np.ndarray
+    """(k, n_in) lower corners of the sub-areas not proven safe, network units."""
+    unsafe_hi: np.ndarray
+    unsafe_proven: np.ndarray
+    """(k,) bool: True where the sub-area is proven unsafe throughout, False where undecided."""
+    unsafe_case: np.ndarray
+    """(k,) int: the case each of those sub-areas belongs to."""
+    problem: Problem
+    tolerated: bool = False
+    """Failure rate within the tolerated violation rate: passes the exit code."""
+
+    @property
+    def passed(self) -> bool:
+        return self.verdict is Verdict.VERIFIED or self.tolerated
+
+
+@dataclass(frozen=True, eq=False)
+class Report:
+    """One result per property, in the spec's order."""
+
+    properties: tuple[PropertyResult, ...]
+    model_sha256: str
+    model_path: str | None = None
+    spec_path: str | None = None
+    options: dict = field(default_factory=dict)
+    """The options the run used, as plain values (for reports)."""

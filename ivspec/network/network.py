@@ -1,0 +1,180 @@
+"""The network the engine bounds: dense affine layers, each optionally followed by ReLU.
+
+A :class:`Network` is what an ONNX file becomes (``load_network``). It keeps the
+file's bytes, so a counterexample can always be replayed by onnxruntime on the
+original model, and a bound on how far onnxruntime's floating-point evaluation
+of every layer may stray from the exact affine map (``AffineLayer.err_*``), so
+the engine can bound the network that really runs, not an idealised one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+FLOAT32_UNIT = 2.0**-24
+"""Unit roundoff of float32 (round to nearest)."""
+FLOAT64_UNIT = 2.0**-53
+FLOAT32_TINY = 2.0**-126
+"""Smallest normal float32: the most a flush-to-zero of one product or sum can lose."""
+FLOAT64_TINY = 2.0**-1022
+
+
+def gamma(n: int, unit: float) -> float:
+    """Higham's gamma_n = n u / (1 - n u): the relative error bound of n chained roundings."""
+    nu = n * unit
+    if nu >= 1.0:
+        raise ValueError("too many roundings for a meaningful error bound")
+    return nu / (1.0 - nu)
+
+
+@dataclass(frozen=True, eq=False)
+class AffineLayer:
+    """``z = weight @ a + bias``, then ``relu(z)`` when ``relu`` is set.
+
+    Rounding contract, for every input vector ``a`` that onnxruntime feeds this
+    layer (the rounded output of the layer before)::
+
+        |onnx(a) - (weight @ a + bias)| <= err_rel * (err_weight @ |a| + err_bias) + err_abs
+
+    elementwise, where ``onnx(a)`` is the value onnxruntime computes for the
+    ops this layer was built from (before the ReLU, which is exact). For one
+    Gemm or MatMul+Add of inner size n, ``err_weight = |weight|``,
+    ``err_bias = |bias|`` and ``err_rel = gamma(n + 2, u)``; a layer fused from
+    several ops carries the product of their absolute matrices instead.
+    """
+
+    weight: np.ndarray
+    """(n_out, n_in) float64, exactly the model's values (composed where ops were fused)."""
+    bias: np.ndarray
+    """(n_out,) float64."""
+    relu: bool
+    """Whether a ReLU follows this affine map."""
+    err_weight: np.ndarray
+    """(n_out, n_in) float64, >= 0: magnitude of every rounding path from input to output."""
+    err_bias: np.ndarray
+    """(n_out,) float64, >= 0: magnitude of the constant paths."""
+    err_rel: float
+    """Relative error factor of onnxruntime's evaluation (a gamma_n)."""
+    err_abs: float
+    """Absolute slack per output for underflow (flush-to-zero)."""
+
+    @property
+    def n_in(self) -> int:
+        return self.weight.shape[1]
+
+    @property
+    def n_out(self) -> int:
+        return self.weight.shape[0]
+
+    @classmethod
+    def dense(cls, weight: np.ndarray, bias: np.ndarray, relu: bool, dtype: np.dtype) -> AffineLayer:
+        """One Gemm (or MatMul + Add) evaluated by onnxruntime in ``dtype``."""
+        weight = np.asarray(weight, dtype=np.float64)
+        bias = np.asarray(bias, dtype=np.float64)
+        unit, tiny = _unit(dtype)
+        n = weight.shape[1]
+        return cls(
+            weight=weight,
+            bias=bias,
+            relu=relu,
+            err_weight=np.abs(weight),
+            err_bias=np.abs(bias),
+            err_rel=gamma(n + 2, unit),
+            err_abs=(n + 2) * tiny,
+        )
+
+
+def _unit(dtype: np.dtype) -> tuple[float, float]:
+    dtype = np.dtype(dtype)
+    if dtype == np.float32:
+        return FLOAT32_UNIT, FLOAT32_TINY
+    if dtype == np.float64:
+        return FLOAT64_UNIT, FLOAT64_TINY
+    raise ValueError(f"unsupported model precision {dtype}")
+
+
+@dataclass(frozen=True, eq=False)
+class Network:
+    """A feed-forward ReLU network read from an ONNX file, with the file kept."""
+
+    layers: tuple[AffineLayer, ...]
+    onnx_bytes: bytes
+    """The original file: counterexamples are confirmed by onnxruntime on these bytes."""
+    input_name: str
+    output_name: str
+    input_shape: tuple[int | None, ...]
+    """The ONNX input shape; None marks a symbolic dimension (usually the batch)."""
+    output_shape: tuple[int | None, ...]
+    dtype: np.dtype = field(default_factory=lambda: np.dtype(np.float32))
+    """The precision onnxruntime computes in (float32 or float64)."""
+    source: str | None = None
+    """Path the network was read from, if any."""
+    opset: int | None = None
+    ops: tuple[str, ...] = ()
+    """The ONNX op types found in the graph, sorted."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "layers", tuple(self.layers))
+        object.__setattr__(self, "dtype", np.dtype(self.dtype))
+        if not self.layers:
+            raise ValueError("a network needs at least one layer")
+        for before, after in zip(self.layers, self.layers[1:]):
+            if before.n_out != after.n_in:
+                raise ValueError("consecutive layers do not fit together")
+
+    @property
+    def n_inputs(self) -> int:
+        return self.layers[0].n_in
+
+    @property
+    def n_outputs(self) -> int:
+        return self.layers[-1].n_out
+
+    @property
+    def sha256(self) -> str:
+        return hashlib.sha256(self.onnx_bytes).hexdigest()
+
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """Exact-weight float64 evaluation of a batch (B, n_inputs) -> (B, n_outputs)."""
+        a = np.atleast_2d(np.asarray(x, dtype=np.float64))
+        for layer in self.layers:
+            a = a @ layer.weight.T + layer.bias
+            if layer.relu:
+                a = np.maximum(a, 0.0)
+        return a
+
+    def run_onnx(self, x: np.ndarray) -> np.ndarray:
+        """onnxruntime on the original file: (B, n_inputs) -> (B, n_outputs) as float64.
+
+        Inputs are cast to the model's precision first; callers that confirm
+        counterexamples must pass values already representable in it.
+        """
+        x = np.atleast_2d(np.asarray(x)).astype(self.dtype)
+        session = _session(self.onnx_bytes)
+        batch = self.input_shape[0] if self.input_shape else 1
+        if not self.input_shape:
+            raise ValueError("a scalar input cannot be batched")
+        if batch is None or batch <= 0:
+            feed = x.reshape((x.shape[0], *[d or 1 for d in self.input_shape[1:]]))
+            out = session.run([self.output_name], {self.input_name: feed})[0]
+            return np.asarray(out, dtype=np.float64).reshape(x.shape[0], -1)
+        rows = []
+        shape = tuple(d or 1 for d in self.input_shape)
+        for row in x:
+            out = session.run([self.output_name], {self.input_name: row.reshape(shape)})[0]
+            rows.append(np.asarray(out, dtype=np.float64).reshape(-1))
+        return np.stack(rows)
+
+
+@lru_cache(maxsize=16)
+def _session(onnx_bytes: bytes):
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    options.log_severity_level = 3
+    return ort.InferenceSession(onnx_bytes, options, providers=["CPUExecutionProvider"])
