@@ -103,3 +103,26 @@ class Report:
     spec_path: str | None = None
     options: dict = field(default_factory=dict)
     """The options the run used, as plain values (for reports)."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    """A snapshot handed to the progress callback while a property is checked.
+
+    The callback may return False to stop: the property then ends UNKNOWN
+    (reason INTERRUPTED) with what was decided so far, and no further property runs.
+    """
+
+    property: str
+    index: int
+    """0-based position of the property in the run."""
+    total: int
+    """Number of properties in the run."""
+    subareas: int
+    """Sub-areas bounded so far."""
+    decided: float
+    """Volume fraction decided so far (proven safe + proven unsafe)."""
+    counterexamples: int
+    elapsed_s: float
+    budget_s: float
+    """The per-property timeout."""
