@@ -128,13 +128,15 @@ class Case:
 
     def key(self) -> tuple:
         """A canonical, hashable form: equal keys mean equal cases up to the order of parts."""
-        boxes = tuple(sorted(zip(map(tuple, self.lo.tolist()), map(tuple, self.hi.tolist()))))
+        # "+ 0.0" turns -0.0 into 0.0: equal numbers must give equal keys (children sort by repr)
+        lo, hi = (self.lo + 0.0).tolist(), (self.hi + 0.0).tolist()
+        boxes = tuple(sorted(zip(map(tuple, lo), map(tuple, hi), strict=True)))
 
         def canon(f: Formula) -> tuple:
             if isinstance(f, AtomRef):
                 i = f.index
-                return ("atom", tuple(self.coeffs[i].tolist()), float(self.consts[i]),
-                        bool(self.strict[i]))
+                return ("atom", tuple((self.coeffs[i] + 0.0).tolist()),
+                        float(self.consts[i]) + 0.0, bool(self.strict[i]))
             kids = tuple(sorted((canon(c) for c in f.children), key=repr))
             return ("and" if isinstance(f, And) else "or", kids)
 

@@ -2,5 +2,20 @@
 
 from ivspec.network.mlp import mlp_network, random_mlp
 from ivspec.network.network import AffineLayer, Network
+from ivspec.network.onnx_loader import (
+    SUPPORTED_OPS,
+    ModelMismatchError,
+    UnsupportedModelError,
+    load_network,
+)
 
-__all__ = ["AffineLayer", "Network", "mlp_network", "random_mlp"]
+__all__ = [
+    "SUPPORTED_OPS",
+    "AffineLayer",
+    "ModelMismatchError",
+    "Network",
+    "UnsupportedModelError",
+    "load_network",
+    "mlp_network",
+    "random_mlp",
+]

@@ -84,7 +84,7 @@ class AffineLayer:
             err_weight=np.abs(weight),
             err_bias=np.abs(bias),
             err_rel=gamma(n + 2, unit),
-            err_abs=(n + 2) * tiny,
+            err_abs=(2 * n + 2) * tiny,  # each product and each partial sum may flush to zero
         )
 
 

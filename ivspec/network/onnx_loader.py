@@ -1,0 +1,388 @@
+"""ONNX file -> :class:`~ivspec.network.network.Network`.
+
+The graph is traced op by op (``ivspec.network.ops``): every tensor is an
+affine function of the current layer input, so consecutive affine ops
+(Sub, Div, MatMul, Add, Gemm, BatchNormalization, ...) fuse into one
+:class:`AffineLayer`, and each ``Relu`` closes a layer. Whatever cannot be
+represented exactly is refused with :class:`UnsupportedModelError`; the
+network built is then checked against onnxruntime (``ivspec.network.check``).
+The rounding argument behind ``AffineLayer.err_*`` is in docs/network.md.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ivspec.errors import Diagnostic, ModelError
+from ivspec.network import ops
+from ivspec.network.network import (
+    FLOAT32_TINY,
+    FLOAT32_UNIT,
+    FLOAT64_TINY,
+    FLOAT64_UNIT,
+    AffineLayer,
+    Network,
+    gamma,
+)
+
+SUPPORTED_OPS = (
+    "Add", "BatchNormalization", "Constant", "Div", "Dropout", "Flatten", "Gemm", "Identity",
+    "MatMul", "Mul", "Relu", "Reshape", "Squeeze", "Sub", "Unsqueeze",
+)
+"""ONNX op types (default domain) the loader understands."""
+MIN_OPSET, MAX_OPSET = 8, 21
+"""Default-domain opsets supported (inclusive)."""
+
+_ELEM_TYPES = {1: np.dtype(np.float32), 11: np.dtype(np.float64)}  # TensorProto FLOAT, DOUBLE
+_F64_SUBNORMAL = 2.0**-1074
+_SLACK = 1.0 + 2.0**-40
+"""Covers the float64 rounding of the error terms' own evaluation."""
+
+
+class UnsupportedModelError(ModelError):
+    """The model uses an op, an attribute or a structure the loader cannot represent exactly."""
+
+    def __init__(self, message: str, op: str | None = None, node: str | None = None,
+                 help: str | None = None) -> None:
+        self.op = op
+        self.node = node
+        self.supported = SUPPORTED_OPS
+        super().__init__(Diagnostic("M002", message, help=help or _SUPPORTED_HELP))
+
+
+class ModelMismatchError(ModelError):
+    """The network built disagrees with onnxruntime beyond the rounding bound."""
+
+    def __init__(self, message: str, difference: float, bound: float) -> None:
+        self.difference = difference
+        self.bound = bound
+        super().__init__(Diagnostic(
+            "M005", message,
+            help="this is a bug in ivspec's ONNX loader; please report it with the model"))
+
+
+_SUPPORTED_HELP = (f"supported ops: {', '.join(SUPPORTED_OPS)}; opsets {MIN_OPSET}-{MAX_OPSET}; "
+                   "one float32 or float64 input and output")
+
+
+def _unreadable(label: str, reason: str) -> ModelError:
+    return ModelError(Diagnostic("M001", f"cannot read model {label}: {reason}",
+                                 help="give the path of an .onnx file"))
+
+
+def load_network(source: str | os.PathLike | bytes) -> Network:
+    """Read an ONNX model (a path or the file's bytes) as a :class:`Network`.
+
+    Raises :class:`~ivspec.errors.ModelError` when the file is missing or not
+    ONNX, :class:`UnsupportedModelError` for anything outside what is supported
+    (naming the op, the node and what is supported), and
+    :class:`ModelMismatchError` when the result disagrees with onnxruntime.
+    """
+    if isinstance(source, (bytes, bytearray, memoryview)):
+        data, path, label = bytes(source), None, "<bytes>"
+    else:
+        path = os.fspath(source)
+        label = path
+        try:
+            data = Path(path).read_bytes()
+        except FileNotFoundError:
+            raise _unreadable(label, "no such file") from None
+        except OSError as exc:
+            raise _unreadable(label, exc.strerror or str(exc)) from None
+    model = _parse(data, label)
+    builder = _Builder(model, data, label, path)
+    network = builder.build()
+    from ivspec.network.check import check_against_onnxruntime
+
+    check_against_onnxruntime(network, label, tuple(builder.boundaries))
+    return network
+
+
+def _parse(data: bytes, label: str):
+    import onnx
+    from google.protobuf.message import DecodeError
+
+    model = onnx.ModelProto()
+    try:
+        model.ParseFromString(data)
+    except (DecodeError, ValueError, RuntimeError):
+        raise _unreadable(label, "not an ONNX model") from None
+    if model.ir_version <= 0 or not model.HasField("graph") or not model.graph.output:
+        raise _unreadable(label, "not an ONNX model")
+    return model
+
+
+def opset_of(model) -> int | None:
+    """The default-domain opset a model imports, or None."""
+    for imp in model.opset_import:
+        if imp.domain in ("", "ai.onnx"):
+            return int(imp.version)
+    return None
+
+
+class _Builder:
+    def __init__(self, model, data: bytes, label: str, path: str | None) -> None:
+        self.model = model
+        self.graph = model.graph
+        self.data = data
+        self.label = label
+        self.path = path
+        self.layers: list[AffineLayer] = []
+        self.boundaries: list[str] = []
+        """ONNX tensor names between layers: the input, then each layer's output."""
+        self.base = 0
+
+    def fail(self, message: str, op: str | None = None, node: str | None = None,
+             help: str | None = None) -> UnsupportedModelError:
+        return UnsupportedModelError(f"{self.label}: {message}", op=op, node=node, help=help)
+
+    def build(self) -> Network:
+        from onnx import numpy_helper
+
+        graph = self.graph
+        opset = opset_of(self.model)
+        if opset is None:
+            raise self.fail("the model imports no default-domain (ai.onnx) opset")
+        if not MIN_OPSET <= opset <= MAX_OPSET:
+            raise self.fail(f"opset {opset} is not supported (supported: {MIN_OPSET} to "
+                            f"{MAX_OPSET})")
+        self.opset = opset
+        for tensor in graph.initializer:
+            if tensor.data_location == 1:  # EXTERNAL
+                raise self.fail(f"initializer '{tensor.name}' keeps its data in an external "
+                                "file; save the model with its weights inside")
+        if graph.sparse_initializer:
+            raise self.fail("sparse initializers are not supported")
+        init_names = {t.name for t in graph.initializer}
+        inputs = [i for i in graph.input if i.name not in init_names]
+        if len(inputs) != 1:
+            names = ", ".join(repr(i.name) for i in inputs) or "none"
+            raise self.fail(f"the model has {len(inputs)} inputs ({names}); exactly one is "
+                            "supported")
+        if len(graph.output) != 1:
+            names = ", ".join(repr(o.name) for o in graph.output)
+            raise self.fail(f"the model has {len(graph.output)} outputs ({names}); exactly one "
+                            "is supported")
+        inp, out = inputs[0], graph.output[0]
+        self.dtype = self._elem_type(inp, "input")
+        if self._elem_type(out, "output") != self.dtype:
+            raise self.fail("the output's element type differs from the input's")
+        input_shape = self._shape(inp, "input")
+        if not input_shape:
+            raise self.fail(f"the input '{inp.name}' is a scalar; a vector or tensor is needed")
+        self.unit, self.tiny = ((FLOAT32_UNIT, FLOAT32_TINY) if self.dtype == np.float32
+                                else (FLOAT64_UNIT, FLOAT64_TINY))
+
+        values: dict[str, ops.Traced] = {}
+        for tensor in graph.initializer:
+            values[tensor.name] = ops.constant(numpy_helper.to_array(tensor))
+        concrete = tuple(d or 1 for d in input_shape)
+        values[inp.name] = ops.layer_input(concrete, 0)
+        self.boundaries.append(inp.name)
+        for index, node in enumerate(graph.node):
+            self._node(node, index, values)
+
+        if out.name not in values:
+            raise self.fail(f"no node computes the output '{out.name}'")
+        result = values[out.name]
+        if result.is_const:
+            raise self.fail("the output does not depend on the input")
+        self._current(result, None, None)
+        if result.touched or not self.layers:
+            self.layers.append(self._layer(result, relu=False))
+            self.boundaries.append(out.name)
+        output_shape = self._shape(out, "output")
+        size = int(np.prod(result.shape, dtype=np.int64))
+        declared = [d for d in output_shape if d is not None]
+        if output_shape and None not in output_shape and int(np.prod(declared)) != size:
+            raise self.fail(f"the output is declared with shape {output_shape} but the graph "
+                            f"computes {size} values")
+        return Network(
+            layers=tuple(self.layers),
+            onnx_bytes=self.data,
+            input_name=inp.name,
+            output_name=out.name,
+            input_shape=input_shape,
+            output_shape=output_shape or result.shape,
+            dtype=self.dtype,
+            source=self.path,
+            opset=opset,
+            ops=tuple(sorted({n.op_type for n in graph.node})),
+        )
+
+    # -- graph signature --------------------------------------------------------------------
+
+    def _elem_type(self, info, what: str) -> np.dtype:
+        from onnx import TensorProto
+
+        if not info.type.HasField("tensor_type"):
+            raise self.fail(f"the {what} '{info.name}' is not a tensor")
+        elem = info.type.tensor_type.elem_type
+        if elem not in _ELEM_TYPES:
+            name = TensorProto.DataType.Name(elem) if elem in TensorProto.DataType.values() \
+                else str(elem)
+            raise self.fail(f"the {what} '{info.name}' has element type {name}; float32 and "
+                            "float64 models are supported")
+        return _ELEM_TYPES[elem]
+
+    def _shape(self, info, what: str) -> tuple[int | None, ...]:
+        tensor_type = info.type.tensor_type
+        if not tensor_type.HasField("shape"):
+            if what == "output":
+                return ()
+            raise self.fail(f"the {what} '{info.name}' has no shape")
+        dims = []
+        for dim in tensor_type.shape.dim:
+            dims.append(int(dim.dim_value) if dim.HasField("dim_value") and dim.dim_value > 0
+                        else None)
+        return tuple(dims)
+
+    # -- nodes ------------------------------------------------------------------------------
+
+    def _node(self, node, index: int, values: dict[str, ops.Traced]) -> None:
+        from onnx import helper, numpy_helper
+
+        op = node.op_type
+        name = node.name or f"#{index}"
+        if node.domain not in ("", "ai.onnx"):
+            raise self.fail(f"unsupported op '{node.domain}.{op}' in node '{name}'", op, name)
+        if op not in SUPPORTED_OPS:
+            raise self.fail(f"unsupported op '{op}' in node '{name}'", op, name)
+
+        def refuse(reason: str) -> UnsupportedModelError:
+            return self.fail(f"node '{name}' ({op}) is not supported: {reason}", op, name)
+
+        attrs = {a.name: helper.get_attribute_value(a) for a in node.attribute}
+        ctx = ops.Context(refuse, self.dtype, self.opset, attrs, self.tiny)
+        args: list[ops.Traced | None] = []
+        for tensor_name in node.input:
+            if not tensor_name:
+                args.append(None)
+                continue
+            if tensor_name not in values:
+                raise self.fail(f"node '{name}' ({op}) reads '{tensor_name}', which no earlier "
+                                "node computes", op, name)
+            value = values[tensor_name]
+            if not value.is_const:
+                self._current(value, op, name)
+            args.append(value)
+
+        def arg(i: int) -> ops.Traced | None:
+            return args[i] if i < len(args) else None
+
+        def need(i: int, what: str) -> ops.Traced:
+            value = arg(i)
+            if value is None:
+                raise refuse(f"its {what} is missing")
+            if value.integer and op not in ("Reshape", "Squeeze", "Unsqueeze", "Identity"):
+                raise refuse(f"its {what} is an integer tensor")
+            return value
+
+        outputs = [o for o in node.output]
+        if op == "Constant":
+            result = self._constant(attrs, refuse, numpy_helper)
+        elif op in ("Add", "Sub", "Mul", "Div"):
+            result = ops.elementwise(ctx, op, need(0, "first operand"), need(1, "second operand"))
+        elif op == "MatMul":
+            result = ops.matmul(ctx, need(0, "first operand"), need(1, "second operand"))
+        elif op == "Gemm":
+            result = ops.gemm(ctx, need(0, "A input"), need(1, "B input"), arg(2))
+        elif op == "BatchNormalization":
+            if len([o for o in outputs if o]) > 1:
+                raise refuse("it computes training statistics (more than one output)")
+            params = [need(i, what) for i, what in enumerate(("scale", "B", "mean", "var"), 1)]
+            result = ops.batchnorm(ctx, need(0, "input"), params)
+        elif op == "Relu":
+            before = len(self.layers)
+            result = self._relu(need(0, "input"), refuse)
+            if len(self.layers) > before:
+                self.boundaries.append(outputs[0] if outputs else "")
+        elif op == "Flatten":
+            result = ops.flatten(ctx, need(0, "input"))
+        elif op == "Reshape":
+            result = ops.reshape_op(ctx, need(0, "input"), arg(1))
+        elif op == "Squeeze":
+            result = ops.squeeze(ctx, need(0, "input"), arg(1))
+        elif op == "Unsqueeze":
+            result = ops.unsqueeze(ctx, need(0, "input"), arg(1))
+        elif op == "Identity":
+            result = need(0, "input")
+        else:  # Dropout
+            result = self._dropout(ctx, need(0, "input"), arg(2), outputs, refuse)
+            outputs = outputs[:1]
+        if len([o for o in outputs if o]) != 1 or not outputs[0]:
+            raise refuse("only its first output may be used")
+        values[outputs[0]] = result
+
+    def _constant(self, attrs: dict, refuse, numpy_helper) -> ops.Traced:
+        if "value" in attrs:
+            return ops.constant(numpy_helper.to_array(attrs["value"]))
+        if "value_float" in attrs:
+            return ops.constant(np.asarray(attrs["value_float"], dtype=np.float32))
+        if "value_floats" in attrs:
+            return ops.constant(np.asarray(attrs["value_floats"], dtype=np.float32))
+        if "value_int" in attrs:
+            return ops.constant(np.asarray(attrs["value_int"], dtype=np.int64))
+        if "value_ints" in attrs:
+            return ops.constant(np.asarray(attrs["value_ints"], dtype=np.int64))
+        raise refuse(f"its value ({', '.join(attrs) or 'none'}) is not a dense numeric tensor")
+
+    def _dropout(self, ctx, x, training, outputs, refuse) -> ops.Traced:
+        if len(outputs) > 1 and outputs[1]:
+            used = any(outputs[1] in n.input for n in self.graph.node) or any(
+                o.name == outputs[1] for o in self.graph.output)
+            if used:
+                raise refuse("its mask output is used")
+        if training is not None:
+            flags = np.asarray(training.const).reshape(-1)
+            if not training.is_const or np.any(flags != 0):
+                raise refuse("training_mode is not a constant false")
+        if int(ctx.attrs.get("is_test", 1)) == 0 and self.opset < 7:
+            raise refuse("is_test=0 is training mode")
+        return x
+
+    def _current(self, value: ops.Traced, op: str | None, node: str | None) -> None:
+        if value.base != self.base:
+            where = f" in node '{node}' ({op})" if node else ""
+            raise self.fail(f"the graph branches{where}: a tensor from before a Relu is used "
+                            "after it; only a chain of layers is supported", op, node)
+
+    def _relu(self, x: ops.Traced, refuse) -> ops.Traced:
+        if x.is_const:
+            raise refuse("its input is a constant")
+        if not x.touched and self.layers:
+            return x  # relu(relu(z)) == relu(z)
+        self.layers.append(self._layer(x, relu=True))
+        self.base += 1
+        return ops.layer_input(x.shape, self.base)
+
+    # -- layers -----------------------------------------------------------------------------
+
+    def _layer(self, x: ops.Traced, relu: bool) -> AffineLayer:
+        n_a = x.n_a
+        weight = np.ascontiguousarray(x.lin.reshape(n_a, -1).T, dtype=np.float64)
+        bias = np.array(x.const, dtype=np.float64).reshape(-1)
+        err_weight = np.array(x.abs_lin.reshape(n_a, -1).T, dtype=np.float64)
+        err_bias = np.array(x.abs_const, dtype=np.float64).reshape(-1)
+        if not (np.all(np.isfinite(weight)) and np.all(np.isfinite(bias))
+                and np.all(np.isfinite(err_weight)) and np.all(np.isfinite(err_bias))):
+            raise self.fail("a fused layer has non-finite weights")
+        err_rel, err_abs = 0.0, 0.0
+        if x.touched:
+            g = gamma(x.rounds, self.unit)
+            g64 = gamma(x.rounds64, FLOAT64_UNIT)
+            # onnxruntime vs the exact composition (g) plus our float64 composition (g64);
+            # err_* computed in float64 underestimate the exact magnitudes by at most 1 - g64.
+            err_rel = (g + g64) / (1.0 - g64) * _SLACK
+            if err_rel > 0 and x.rounds64:
+                # gradual underflow of the float64 composition: absolute, per weight
+                floor = x.rounds64 * _F64_SUBNORMAL / err_rel
+                err_weight = err_weight + floor
+                err_bias = err_bias + floor
+            ftz = float(np.max(x.ftz)) if x.ftz.size else 0.0
+            err_abs = ftz * (1.0 + g) * _SLACK
+        return AffineLayer(weight=weight, bias=bias, relu=relu, err_weight=err_weight,
+                           err_bias=err_bias, err_rel=err_rel, err_abs=err_abs)

@@ -1,0 +1,463 @@
+"""The ONNX ops the loader understands, traced symbolically.
+
+Every tensor of the graph becomes a :class:`Traced` value: an affine function
+``lin . a + const`` of the current layer input ``a`` (the network input, or
+the output of the last ReLU), or a constant when ``lin`` is None. Beside the
+exact value it carries what the rounding contract of
+:class:`~ivspec.network.network.AffineLayer` needs (docs/network.md):
+
+- ``abs_lin``, ``abs_const``: the sums of the magnitudes of every path from
+  the layer input (resp. from the model's constants) to each element;
+- ``ftz``: an absolute slack for underflow, per element;
+- ``rounds``: roundings in the model's precision along the worst path;
+- ``rounds64``: roundings of the float64 arithmetic that composes the weights.
+
+Each handler below implements one op on these values; a handler refuses
+(``ctx.refuse``) anything it cannot represent exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+ELEMENTWISE_ROUNDS = 2
+"""Roundings counted for one elementwise op (Div may become Mul by a rounded reciprocal)."""
+BATCHNORM_ROUNDS = 10
+"""Roundings counted for a BatchNormalization (eps, sqrt, divisions, scale, shift, folding)."""
+BATCHNORM_ROUNDS64 = 8
+"""float64 roundings of folding one BatchNormalization."""
+
+
+@dataclass(frozen=True, eq=False)
+class Traced:
+    """One tensor of the graph: ``lin . a + const`` (or a constant) with its error bookkeeping."""
+
+    shape: tuple[int, ...]
+    """Concrete shape (symbolic dimensions traced as 1)."""
+    const: np.ndarray
+    """``shape``: the constant part, float64 (int64 for integer tensors)."""
+    lin: np.ndarray | None = None
+    """``(n_a, *shape)`` float64: the linear part in the layer input; None for a constant."""
+    abs_lin: np.ndarray | None = None
+    """``(n_a, *shape)`` >= 0: path magnitudes from the layer input."""
+    abs_const: np.ndarray | None = None
+    """``shape`` >= 0: path magnitudes of the constants (>= ``|const|``)."""
+    ftz: np.ndarray | None = None
+    """``shape`` >= 0: absolute underflow slack accumulated so far."""
+    rounds: int = 0
+    rounds64: int = 0
+    base: int = -1
+    """Index of the layer input ``lin`` refers to; -1 for constants."""
+    integer: bool = False
+    """An integer tensor (shapes, axes): usable only as an op's static argument."""
+    dtype: np.dtype | None = None
+    """The ONNX element type of a constant as numpy sees it (float32, float64, int64...)."""
+    touched: bool = False
+    """Whether an arithmetic op was applied since the layer input (reshapes do not count)."""
+
+    @property
+    def is_const(self) -> bool:
+        return self.lin is None
+
+    @property
+    def n_a(self) -> int:
+        return 0 if self.lin is None else self.lin.shape[0]
+
+    def mag(self) -> np.ndarray:
+        return self.abs_const if self.abs_const is not None else np.abs(self.const)
+
+
+def is_identity(t: Traced) -> bool:
+    """Whether ``t`` is exactly the layer input (so composing with it is exact in float64)."""
+    if t.lin is None or t.rounds64 or np.any(t.const):
+        return False
+    n = t.n_a
+    flat = t.lin.reshape(n, -1)
+    return flat.shape[1] == n and np.array_equal(flat, np.eye(n))
+
+
+def constant(value: np.ndarray) -> Traced:
+    """A model constant (initializer or Constant node): exact, no rounding yet."""
+    value = np.asarray(value)
+    if value.dtype.kind == "f":
+        as64 = value.astype(np.float64)
+        return Traced(value.shape, as64, abs_const=np.abs(as64), ftz=np.zeros(value.shape),
+                      dtype=value.dtype)
+    if value.dtype.kind in "iub":
+        return Traced(value.shape, value.astype(np.int64), integer=True, dtype=value.dtype)
+    return Traced(value.shape, np.zeros(value.shape), integer=True, dtype=value.dtype)
+
+
+def layer_input(shape: tuple[int, ...], base: int) -> Traced:
+    """The identity function of a fresh layer input of ``shape``."""
+    n = int(np.prod(shape, dtype=np.int64))
+    eye = np.eye(n).reshape((n, *shape))
+    return Traced(shape, np.zeros(shape), lin=eye, abs_lin=eye.copy(), abs_const=np.zeros(shape),
+                  ftz=np.zeros(shape), base=base)
+
+
+class Context:
+    """What a handler knows about the node and the model; ``refuse`` raises."""
+
+    def __init__(self, refuse: Callable[[str], Exception], dtype: np.dtype, opset: int,
+                 attrs: dict, tiny: float) -> None:
+        self._refuse = refuse
+        self.dtype = dtype
+        self.opset = opset
+        self.attrs = attrs
+        self.tiny = tiny
+
+    def refuse(self, reason: str) -> Exception:
+        return self._refuse(reason)
+
+    def weight(self, t: Traced, what: str) -> Traced:
+        """``t`` as a constant float operand in the model's precision, or refuse."""
+        if not t.is_const:
+            raise self.refuse(f"its {what} depends on the network input; only constant "
+                              "weights are supported")
+        if t.integer or t.dtype is None or np.dtype(t.dtype) != self.dtype:
+            raise self.refuse(f"its {what} has element type {t.dtype}, the model computes "
+                              f"in {self.dtype}")
+        if not np.all(np.isfinite(t.const)):
+            raise self.refuse(f"its {what} holds a non-finite value")
+        return t
+
+    def ints(self, t: Traced, what: str) -> list[int]:
+        if not t.is_const or not t.integer:
+            raise self.refuse(f"its {what} must be a constant integer tensor")
+        return [int(v) for v in np.asarray(t.const).reshape(-1)]
+
+
+# --- relabelling ops: exact, they only change the shape -------------------------------------
+
+
+def reshape(t: Traced, shape: Sequence[int]) -> Traced:
+    shape = tuple(int(d) for d in shape)
+    if t.lin is None:
+        return replace(t, shape=shape, const=t.const.reshape(shape),
+                       abs_const=None if t.abs_const is None else t.abs_const.reshape(shape),
+                       ftz=None if t.ftz is None else t.ftz.reshape(shape))
+    n = t.n_a
+    return replace(t, shape=shape, const=t.const.reshape(shape), lin=t.lin.reshape((n, *shape)),
+                   abs_lin=t.abs_lin.reshape((n, *shape)), abs_const=t.abs_const.reshape(shape),
+                   ftz=t.ftz.reshape(shape))
+
+
+def _pad_rank(t: Traced, rank: int) -> Traced:
+    if len(t.shape) >= rank:
+        return t
+    return reshape(t, (1,) * (rank - len(t.shape)) + t.shape)
+
+
+def _broadcast(t: Traced, shape: tuple[int, ...]) -> Traced:
+    """``t`` (rank already padded) broadcast to ``shape``; exact copies of elements."""
+    if t.shape == shape:
+        return t
+    n = t.n_a
+    return replace(
+        t, shape=shape, const=np.broadcast_to(t.const, shape),
+        lin=None if t.lin is None else np.broadcast_to(t.lin, (n, *shape)),
+        abs_lin=None if t.abs_lin is None else np.broadcast_to(t.abs_lin, (n, *shape)),
+        abs_const=np.broadcast_to(t.mag(), shape),
+        ftz=np.broadcast_to(t.ftz if t.ftz is not None else np.zeros(t.shape), shape),
+    )
+
+
+# --- arithmetic ----------------------------------------------------------------------------
+
+
+def _check_const_result(ctx: Context, value: np.ndarray) -> None:
+    if not np.all(np.isfinite(value)):
+        raise ctx.refuse("folding its constant operands overflows")
+    small = (value != 0) & (np.abs(value) < 2 * ctx.tiny)
+    if np.any(small):
+        raise ctx.refuse("folding its constant operands underflows")
+
+
+def elementwise(ctx: Context, kind: str, x: Traced, y: Traced) -> Traced:
+    """``x kind y`` for kind in Add, Sub, Mul, Div, with numpy (= ONNX) broadcasting."""
+    for t, what in ((x, "first operand"), (y, "second operand")):
+        if t.is_const:
+            ctx.weight(t, what)
+    if not x.is_const and not y.is_const:
+        raise ctx.refuse("both operands depend on the network input; only an affine op "
+                         "with a constant operand is supported")
+    rank = max(len(x.shape), len(y.shape))
+    x, y = _pad_rank(x, rank), _pad_rank(y, rank)
+    try:
+        shape = tuple(np.broadcast_shapes(x.shape, y.shape))
+    except ValueError:
+        raise ctx.refuse(f"operand shapes {x.shape} and {y.shape} do not broadcast") from None
+    x, y = _broadcast(x, shape), _broadcast(y, shape)
+    tiny2 = ELEMENTWISE_ROUNDS * ctx.tiny
+
+    if x.is_const and y.is_const:
+        if kind == "Add":
+            value, mag = x.const + y.const, x.mag() + y.mag()
+        elif kind == "Sub":
+            value, mag = x.const - y.const, x.mag() + y.mag()
+        elif kind == "Mul":
+            value, mag = x.const * y.const, x.mag() * y.mag()
+        else:
+            _check_divisor(ctx, y)
+            value, mag = x.const / y.const, x.mag() / np.abs(y.const)
+        _check_const_result(ctx, value)
+        return Traced(shape, value, abs_const=mag, ftz=np.zeros(shape), dtype=x.dtype,
+                      rounds=x.rounds + y.rounds + ELEMENTWISE_ROUNDS,
+                      rounds64=x.rounds64 + y.rounds64 + 1)
+
+    var, c = (x, y) if y.is_const else (y, x)
+    rounds = var.rounds + c.rounds + ELEMENTWISE_ROUNDS
+    # float64: adding to a zero constant, or scaling the identity, is exact
+    exact = (not np.any(var.const) or not np.any(c.const)) if kind in ("Add", "Sub") \
+        else kind == "Mul" and is_identity(var)
+    rounds64 = var.rounds64 + c.rounds64 + (0 if exact else 1)
+    if kind in ("Add", "Sub"):
+        negate = kind == "Sub" and var is y  # c - var
+        sign = -1.0 if negate else 1.0
+        if kind == "Add":
+            const = var.const + c.const
+        elif negate:
+            const = c.const - var.const
+        else:
+            const = var.const - c.const
+        return replace(var, const=const, lin=sign * var.lin, abs_lin=var.abs_lin,
+                       abs_const=var.abs_const + c.mag(), ftz=var.ftz + tiny2,
+                       rounds=rounds, rounds64=rounds64, touched=True)
+    if kind == "Mul":
+        m = c.mag()
+        return replace(var, const=var.const * c.const, lin=var.lin * c.const,
+                       abs_lin=var.abs_lin * m, abs_const=var.abs_const * m,
+                       ftz=var.ftz * m + tiny2, rounds=rounds, rounds64=rounds64, touched=True)
+    if var is y:
+        raise ctx.refuse("it divides by a tensor that depends on the network input")
+    _check_divisor(ctx, c)
+    a = np.abs(c.const)
+    return replace(var, const=var.const / c.const, lin=var.lin / c.const,
+                   abs_lin=var.abs_lin / a, abs_const=var.abs_const / a,
+                   ftz=var.ftz / a + tiny2, rounds=rounds, rounds64=rounds64, touched=True)
+
+
+def _check_divisor(ctx: Context, c: Traced) -> None:
+    a = np.abs(c.const)
+    if np.any(a < 4 * ctx.tiny) or np.any(a > 1 / (4 * ctx.tiny)):
+        raise ctx.refuse("its divisor is zero, subnormal or so large its reciprocal underflows")
+    if not np.array_equal(c.mag(), a):
+        raise ctx.refuse("its divisor was computed with cancellation; fold it before export")
+
+
+def matmul(ctx: Context, x: Traced, y: Traced) -> Traced:
+    """``x @ y`` (numpy matmul semantics) where exactly one side depends on the input."""
+    if x.is_const and y.is_const:
+        raise ctx.refuse("both operands are constants; fold them before export")
+    if not x.is_const and not y.is_const:
+        raise ctx.refuse("both operands depend on the network input; only constant "
+                         "weights are supported")
+    if not x.is_const:
+        w = ctx.weight(y, "second operand (the weight)")
+        k = w.shape[0] if len(w.shape) == 1 else w.shape[-2]
+        if len(x.shape) == 0 or x.shape[-1] != k:
+            raise ctx.refuse(f"shapes {x.shape} and {w.shape} do not multiply")
+        return _matmul(ctx, x, w, right=True, k=k)
+    w = ctx.weight(x, "first operand (the weight)")
+    k = w.shape[-1]
+    kv = y.shape[0] if len(y.shape) == 1 else (y.shape[-2] if y.shape else None)
+    if kv != k:
+        raise ctx.refuse(f"shapes {w.shape} and {y.shape} do not multiply")
+    return _matmul(ctx, y, w, right=False, k=k)
+
+
+def _matmul(ctx: Context, var: Traced, w: Traced, right: bool, k: int) -> Traced:
+    try:
+        dummy_v, dummy_w = np.zeros(var.shape), np.zeros(w.shape)
+        pair = (dummy_v, dummy_w) if right else (dummy_w, dummy_v)
+        out_shape = np.matmul(*pair).shape
+    except ValueError:
+        raise ctx.refuse(f"shapes {var.shape} and {w.shape} do not multiply") from None
+    wv, wm = w.const, w.mag()
+    vshape = var.shape
+    if len(vshape) == 1:  # a vector: as a row (right) or a column (left)
+        var = reshape(var, (1, k) if right else (k, 1))
+    if wv.ndim == 1:
+        wv, wm = (wv[:, None], wm[:, None]) if right else (wv[None, :], wm[None, :])
+    exact = is_identity(var)  # identity @ W is W, exactly
+    var = _pad_rank(var, wv.ndim)
+    n = var.n_a
+
+    def apply(a: np.ndarray, m: np.ndarray, stacked: bool) -> np.ndarray:
+        out = np.matmul(a, m) if right else np.matmul(m, a)
+        return out.reshape(((n,) if stacked else ()) + tuple(out_shape))
+
+    lin = apply(var.lin, wv, True)
+    abs_lin = apply(var.abs_lin, wm, True)
+    const = apply(var.const, wv, False)
+    abs_const = apply(var.abs_const, wm, False)
+    ftz = apply(var.ftz, wm, False) + (2 * k + 2) * ctx.tiny
+    return replace(var, shape=tuple(out_shape), const=const, lin=lin, abs_lin=abs_lin,
+                   abs_const=abs_const, ftz=ftz, rounds=var.rounds + w.rounds + k + 1,
+                   rounds64=var.rounds64 + w.rounds64 + (0 if exact else k + 1), touched=True)
+
+
+def gemm(ctx: Context, a: Traced, b: Traced, c: Traced | None) -> Traced:
+    """``alpha * A' @ B' + beta * C``: ``A`` depends on the input, ``B`` and ``C`` are constant."""
+    alpha = float(ctx.attrs.get("alpha", 1.0))
+    beta = float(ctx.attrs.get("beta", 1.0))
+    trans_a, trans_b = int(ctx.attrs.get("transA", 0)), int(ctx.attrs.get("transB", 0))
+    if a.is_const:
+        if not b.is_const:
+            raise ctx.refuse("its B input depends on the network input; only constant "
+                             "weights are supported")
+        raise ctx.refuse("all its inputs are constants; fold them before export")
+    w = ctx.weight(b, "B input (the weight)")
+    if len(a.shape) != 2 or len(w.shape) != 2:
+        raise ctx.refuse(f"Gemm needs 2-D inputs, got {a.shape} and {w.shape}")
+    if trans_a:
+        a = _transpose2(a)
+    if trans_b:
+        w = replace(w, shape=w.shape[::-1], const=w.const.T, abs_const=w.mag().T)
+    k = a.shape[1]
+    if w.shape[0] != k:
+        raise ctx.refuse(f"shapes {a.shape} and {w.shape} do not multiply")
+    out = _matmul(ctx, a, w, right=True, k=k)
+    # k products and the bias: k + 1 terms, each rounded at most k + 2 times; alpha, beta once.
+    rounds = out.rounds + 1 + (alpha != 1.0)
+    rounds64 = out.rounds64 + (alpha != 1.0)
+    if alpha != 1.0:
+        out = replace(out, const=out.const * alpha, lin=out.lin * alpha,
+                      abs_lin=out.abs_lin * abs(alpha), abs_const=out.abs_const * abs(alpha),
+                      ftz=out.ftz * abs(alpha) + ctx.tiny)
+    if c is not None:
+        cc = ctx.weight(c, "C input (the bias)")
+        try:
+            cval = np.broadcast_to(cc.const, out.shape) * beta
+            cmag = np.broadcast_to(cc.mag(), out.shape) * abs(beta)
+        except ValueError:
+            raise ctx.refuse(f"its bias of shape {cc.shape} does not broadcast to "
+                             f"{out.shape}") from None
+        rounds += cc.rounds + (beta != 1.0)
+        rounds64 += cc.rounds64 + (beta != 1.0) + (1 if np.any(out.const) else 0)
+        out = replace(out, const=out.const + cval, abs_const=out.abs_const + cmag,
+                      ftz=out.ftz + 2 * ctx.tiny)
+    return replace(out, rounds=rounds, rounds64=rounds64)
+
+
+def _transpose2(t: Traced) -> Traced:
+    shape = t.shape[::-1]
+    return replace(t, shape=shape, const=t.const.T, lin=np.swapaxes(t.lin, 1, 2),
+                   abs_lin=np.swapaxes(t.abs_lin, 1, 2), abs_const=t.abs_const.T, ftz=t.ftz.T)
+
+
+def batchnorm(ctx: Context, x: Traced, params: Sequence[Traced]) -> Traced:
+    """Inference BatchNormalization folded: ``s x + (B - mean s)``, ``s = scale/sqrt(var+eps)``."""
+    if x.is_const:
+        raise ctx.refuse("its input is a constant; fold it before export")
+    if len(x.shape) < 2:
+        raise ctx.refuse(f"its input needs a channel dimension, got shape {x.shape}")
+    if int(ctx.attrs.get("training_mode", 0)):
+        raise ctx.refuse("training_mode=1 is not inference")
+    if int(ctx.attrs.get("spatial", 1)) == 0 and len(x.shape) != 2:
+        raise ctx.refuse("spatial=0 is supported on 2-D inputs only")
+    eps = float(ctx.attrs.get("epsilon", 1e-5))
+    names = ("scale", "B", "mean", "var")
+    ps = [ctx.weight(p, name) for p, name in zip(params, names, strict=False)]
+    channels = x.shape[1]
+    for p, name in zip(ps, names, strict=False):
+        if p.const.size != channels:
+            raise ctx.refuse(f"its {name} has {p.const.size} values for {channels} channels")
+        if not np.array_equal(p.mag(), np.abs(p.const)):
+            raise ctx.refuse(f"its {name} was computed with cancellation; fold it before export")
+    scale, bias, mean, var = (p.const.reshape(-1) for p in ps)
+    if np.any(var + eps <= 0):
+        raise ctx.refuse("var + epsilon is not positive")
+    s = scale / np.sqrt(var + eps)
+    ms = mean * s
+    for v in (s, ms):
+        if np.any((v != 0) & (np.abs(v) < 2.0**20 * ctx.tiny)):
+            raise ctx.refuse("its folded scale underflows")
+    t = bias - ms
+    view = (channels,) + (1,) * (len(x.shape) - 2)
+    s_, t_ = s.reshape(view), t.reshape(view)
+    sa = np.abs(s_)
+    shift_mag = (np.abs(bias) + np.abs(ms)).reshape(view)
+    rounds = x.rounds + sum(p.rounds for p in ps) + BATCHNORM_ROUNDS
+    rounds64 = x.rounds64 + sum(p.rounds64 for p in ps) + BATCHNORM_ROUNDS64
+    return replace(x, const=x.const * s_ + t_, lin=x.lin * s_, abs_lin=x.abs_lin * sa,
+                   abs_const=x.abs_const * sa + shift_mag, ftz=x.ftz * sa + 4 * ctx.tiny,
+                   rounds=rounds, rounds64=rounds64, touched=True)
+
+
+# --- shape ops -----------------------------------------------------------------------------
+
+
+def flatten(ctx: Context, x: Traced) -> Traced:
+    rank = len(x.shape)
+    axis = int(ctx.attrs.get("axis", 1))
+    if axis < 0:
+        axis += rank
+    if not 0 <= axis <= rank:
+        raise ctx.refuse(f"axis {ctx.attrs.get('axis')} is out of range for rank {rank}")
+    outer = int(np.prod(x.shape[:axis], dtype=np.int64))
+    return reshape(x, (outer, int(np.prod(x.shape[axis:], dtype=np.int64))))
+
+
+def reshape_op(ctx: Context, x: Traced, shape_t: Traced | None) -> Traced:
+    if shape_t is None:
+        if "shape" not in ctx.attrs:
+            raise ctx.refuse("it has no target shape")
+        target = [int(v) for v in ctx.attrs["shape"]]
+    else:
+        target = ctx.ints(shape_t, "target shape")
+    allowzero = int(ctx.attrs.get("allowzero", 0))
+    out = []
+    for i, d in enumerate(target):
+        if d == 0 and not allowzero:
+            if i >= len(x.shape):
+                raise ctx.refuse(f"target shape {target} copies a dimension that does not exist")
+            out.append(x.shape[i])
+        else:
+            out.append(d)
+    size = int(np.prod(x.shape, dtype=np.int64))
+    if out.count(-1) > 1:
+        raise ctx.refuse(f"target shape {target} has more than one -1")
+    if -1 in out:
+        known = int(np.prod([d for d in out if d != -1], dtype=np.int64))
+        if known == 0 or size % known:
+            raise ctx.refuse(f"cannot reshape {x.shape} to {target}")
+        out[out.index(-1)] = size // known
+    if any(d < 0 for d in out) or int(np.prod(out, dtype=np.int64)) != size:
+        raise ctx.refuse(f"cannot reshape {x.shape} to {target}")
+    return reshape(x, out)
+
+
+def _axes(ctx: Context, axes_t: Traced | None) -> list[int] | None:
+    if ctx.opset >= 13:
+        return None if axes_t is None else ctx.ints(axes_t, "axes")
+    axes = ctx.attrs.get("axes")
+    return None if axes is None else [int(a) for a in axes]
+
+
+def squeeze(ctx: Context, x: Traced, axes_t: Traced | None) -> Traced:
+    axes = _axes(ctx, axes_t)
+    rank = len(x.shape)
+    if axes is None:
+        keep = [d for d in x.shape if d != 1]
+        return reshape(x, keep)
+    norm = sorted({a + rank if a < 0 else a for a in axes})
+    if any(not 0 <= a < rank or x.shape[a] != 1 for a in norm):
+        raise ctx.refuse(f"cannot squeeze axes {axes} of shape {x.shape}")
+    return reshape(x, [d for i, d in enumerate(x.shape) if i not in norm])
+
+
+def unsqueeze(ctx: Context, x: Traced, axes_t: Traced | None) -> Traced:
+    axes = _axes(ctx, axes_t)
+    if axes is None:
+        raise ctx.refuse("it has no axes")
+    rank = len(x.shape) + len(axes)
+    norm = sorted({a + rank if a < 0 else a for a in axes})
+    if len(norm) != len(axes) or any(not 0 <= a < rank for a in norm):
+        raise ctx.refuse(f"cannot unsqueeze axes {axes} of shape {x.shape}")
+    dims = iter(x.shape)
+    return reshape(x, [1 if i in norm else next(dims) for i in range(rank)])
