@@ -22,6 +22,7 @@ $(VENV)/.installed-dev: $(BIN)/python pyproject.toml $(CONSTRAINTS)
 demo: $(VENV)/.installed-core
 	$(BIN)/ivspec lint specs/panda_workspace.ivs
 	$(BIN)/ivspec fmt specs/panda_workspace.ivs
+	$(BIN)/ivspec check examples/quickstart/model.onnx examples/quickstart/props.ivs || test $$? -le 2
 
 test: $(VENV)/.installed-dev
 	$(BIN)/ruff check .

@@ -1,0 +1,363 @@
+"""``ivspec check MODEL SPEC...``: verify a model's properties, locally or in CI.
+
+Progress goes to stderr, the table and the summary to stdout, machine-readable reports
+to the files named by ``--json``, ``--junit``, ``--counterexamples``, ``--unsafe-areas`` and
+``--vnncomp``. The exit code is the worst property's (see :func:`exit_code`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from ivspec.cli import ExitCode
+from ivspec.engine.options import CheckOptions
+from ivspec.engine.result import Progress, PropertyResult, Reason, Report, Verdict, Volume
+from ivspec.errors import Diagnostic, IvspecError, SpecError
+from ivspec.problem import Problem
+from ivspec.report.sources import SourceFile
+
+SPEC_SUFFIXES = (".ivs", ".vnnlib")
+
+
+# --- flags shared with ``ivspec plot`` ---------------------------------------------------
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
+    return value
+
+
+def _natural(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
+    return value
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a positive time in seconds, got {text}")
+    return value
+
+
+def _rate(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text!r}") from None
+    if not 0 <= value <= 1:
+        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text}")
+    return value
+
+
+_OPTION_FLAGS = ("method", "mode", "timeout", "max_depth", "max_subareas", "jobs", "seed",
+                 "uniform", "split", "max_violation_rate")
+"""CheckOptions fields that have a flag of the same name."""
+
+
+def add_engine_flags(parser: argparse.ArgumentParser, *, mode: bool = True) -> None:
+    """The flags that become :class:`CheckOptions` (unset flags keep the defaults)."""
+    group = parser.add_argument_group("engine")
+    group.add_argument("--method", choices=("symbolic", "interval"),
+                       help="bounds per sub-area: linear symbolic (default) or plain intervals")
+    if mode:
+        group.add_argument("--mode", choices=("decide", "measure"),
+                           help="decide (default): stop at the proof or the first confirmed "
+                                "counterexample; measure: explore the whole region")
+    group.add_argument("--timeout", type=_seconds, metavar="S",
+                       help="seconds of engine time per property (default 60)")
+    group.add_argument("--max-depth", type=_natural, metavar="D",
+                       help="most bisections from the region to a sub-area (default 60)")
+    group.add_argument("--max-subareas", type=_positive_int, metavar="N",
+                       help="most sub-areas bounded per property")
+    group.add_argument("--jobs", "-j", type=_positive_int, metavar="N",
+                       help="threads for bounding (results do not depend on it)")
+    group.add_argument("--seed", type=int, help="seed of the counterexample search (default 0)")
+    group.add_argument("--uniform", type=_positive_int, metavar="N",
+                       help="the paper's mode: N equal sub-areas, each bounded once (measure)")
+    group.add_argument("--split", choices=("influence", "width"),
+                       help="which input to bisect (default influence)")
+
+
+def options_from_args(args: argparse.Namespace, **fixed) -> CheckOptions:
+    """CheckOptions from the flags that were given; ``fixed`` overrides them."""
+    given = {name: getattr(args, name) for name in _OPTION_FLAGS
+             if getattr(args, name, None) is not None}
+    given.update(fixed)
+    known = {f.name for f in fields(CheckOptions)}
+    try:
+        return CheckOptions(**{k: v for k, v in given.items() if k in known})
+    except ValueError as exc:
+        raise IvspecError(Diagnostic("E905", f"bad option: {exc}")) from None
+
+
+# --- inputs ------------------------------------------------------------------------------
+
+
+def _missing(path: str, what: str) -> IvspecError:
+    return IvspecError(Diagnostic("E901", f"{what} not found: {path}"))
+
+
+def spec_files(args: Sequence[str]) -> list[Path]:
+    """Each SPEC argument: a .ivs / .vnnlib file, or a folder searched for them (sorted)."""
+    out: list[Path] = []
+    for arg in args:
+        path = Path(arg)
+        if path.is_dir():
+            found = sorted(p for p in path.rglob("*") if p.suffix in SPEC_SUFFIXES and p.is_file())
+            if not found:
+                raise IvspecError(Diagnostic(
+                    "E902", f"no .ivs or .vnnlib file in folder {arg}",
+                    help="pass property files, or a folder that holds some"))
+            out.extend(found)
+        elif path.is_file():
+            if path.suffix not in SPEC_SUFFIXES:
+                raise IvspecError(Diagnostic(
+                    "E902", f"not a property file: {arg}", help="expected a .ivs or .vnnlib file"))
+            out.append(path)
+        else:
+            raise _missing(arg, "spec file")
+    return out
+
+
+def load_model(path: str):
+    """The model as a Network; a missing or unreadable file is bad input (exit 3)."""
+    if not Path(path).is_file():
+        raise _missing(path, "model file")
+    from ivspec.network import load_network
+
+    return load_network(path)
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The problems a run checks, and the spec file each came from."""
+
+    problems: tuple[Problem, ...]
+    specs: tuple[SourceFile, ...]
+
+
+def load_file(path: Path, network, warn: Callable[[str], None] | None = None) -> list[Problem]:
+    """The problems of one spec file for ``network``'s sizes; ``warn`` gets each rendered
+    warning of a .ivs file (clipped constraints, dropped boxes)."""
+    from ivspec.spec import load_problems, parse_spec
+
+    source = path
+    if path.suffix == ".ivs":
+        source = parse_spec(path)
+        for warning in source.warnings if warn is not None else ():
+            warn(warning.render(source.source))
+    return list(load_problems(source, network.n_inputs, network.n_outputs))
+
+
+def select(network, files: Sequence[Path], patterns: Sequence[str] | None,
+           warn: Callable[[str], None] | None = None) -> Selection:
+    """Load every spec file for ``network``'s sizes and keep the properties ``patterns`` match."""
+    problems: list[Problem] = []
+    specs: list[SourceFile] = []
+    names: list[str] = []
+    used = {pattern: False for pattern in patterns or ()}
+    for path in files:
+        loaded = load_file(path, network, warn)
+        for problem in loaded:
+            check_fits(problem, network, path)
+        kept = []
+        for problem in loaded:
+            names.append(problem.name)
+            hits = [p for p in used if fnmatch.fnmatchcase(problem.name, p)]
+            for p in hits:
+                used[p] = True
+            if patterns is None or hits:
+                kept.append(problem)
+        problems.extend(kept)
+        specs.append(SourceFile.read(path, tuple(p.name for p in kept)))
+    unmatched = [p for p, hit in used.items() if not hit]
+    if unmatched:
+        shown = ", ".join(names[:20]) + (", ..." if len(names) > 20 else "")
+        raise IvspecError(Diagnostic(
+            "E903", f"no property matches {', '.join(repr(p) for p in unmatched)}",
+            help=f"properties in the given specs: {shown or 'none'}"))
+    return Selection(tuple(problems), tuple(specs))
+
+
+def check_fits(problem: Problem, network, path: Path) -> None:
+    """A spec whose sizes differ from the model's is bad input (exit 3), named clearly."""
+    for what, spec_n, model_n in (("inputs", problem.n_inputs, network.n_inputs),
+                                  ("outputs", problem.n_outputs, network.n_outputs)):
+        if spec_n != model_n:
+            raise SpecError(Diagnostic(
+                "E904",
+                f"{path}: property {problem.name!r} has {spec_n} {what}, "
+                f"the model has {model_n}",
+                span=problem.source,
+                help=f"declare {model_n} {what} in the spec, or check another model"))
+
+
+# --- the run -----------------------------------------------------------------------------
+
+
+def run_engine(network, problems: Sequence[Problem], options: CheckOptions, progress) -> Report:
+    """The engine's entry point (a seam for tests)."""
+    from ivspec import api
+
+    return api.check(network, list(problems), options=options, progress=progress)
+
+
+def not_run_result(problem: Problem) -> PropertyResult:
+    """A property an interrupted run never reached: UNKNOWN (interrupted), nothing decided."""
+    n = problem.n_inputs
+    return PropertyResult(
+        name=problem.name, verdict=Verdict.UNKNOWN, reason=Reason.INTERRUPTED,
+        counterexamples=(), volume=Volume(0.0, 0.0, 1.0), failure_rate=1.0, subareas=0,
+        time_s=0.0, unsafe_lo=np.zeros((0, n)), unsafe_hi=np.zeros((0, n)),
+        unsafe_proven=np.zeros(0, bool), unsafe_case=np.zeros(0, np.int64), problem=problem)
+
+
+def check_each(network, problems: Sequence[Problem], options: CheckOptions, renderer,
+               interrupt) -> tuple[Report, list[str]]:
+    """One engine call per property, so each result is shown as it ends; after Ctrl-C the
+    rest are not run. Returns the report and the names of the properties not run."""
+    results: list[PropertyResult] = []
+    not_run: list[str] = []
+    first: Report | None = None
+    total = len(problems)
+    for i, problem in enumerate(problems):
+        if interrupt.is_set:
+            results.append(not_run_result(problem))
+            not_run.append(problem.name)
+            continue
+
+        def progress(p: Progress, i: int = i) -> bool:
+            return renderer(replace(p, index=i, total=total))
+
+        report = run_engine(network, [problem], options, progress)
+        first = first or report
+        results.extend(report.properties)
+        for result in report.properties:
+            renderer.done(result, i, total)
+    renderer.finish()
+    base = first or Report((), network.sha256)
+    return replace(base, properties=tuple(results)), not_run
+
+
+def exit_code(report: Report, not_run: Sequence[str] = ()) -> ExitCode:
+    """The worst property decides: 1 if any is VIOLATED (and not tolerated), else 2 if any is
+    UNKNOWN (not tolerated) or never ran, else 0."""
+    if any(r.verdict is Verdict.VIOLATED and not r.tolerated for r in report.properties):
+        return ExitCode.VIOLATED
+    if not_run or any(not r.passed for r in report.properties):
+        return ExitCode.UNKNOWN
+    return ExitCode.OK
+
+
+def _colour(stream) -> bool:
+    isatty = getattr(stream, "isatty", None)
+    return bool(isatty and isatty() and not os.environ.get("CI")
+                and not os.environ.get("NO_COLOR"))
+
+
+def _write(path: str, make: Callable[[], str | None]) -> None:
+    try:
+        content = make()
+        if content is not None:
+            Path(path).write_text(content, encoding="utf-8")
+    except OSError as exc:
+        message = f"cannot write {path}: {exc.strerror or exc}"
+        raise IvspecError(Diagnostic("E906", message)) from None
+
+
+def write_outputs(args: argparse.Namespace, report: Report, model: SourceFile,
+                  specs: Sequence[SourceFile], not_run: Sequence[str]) -> None:
+    from ivspec import report as out
+
+    if args.json:
+        _write(args.json, lambda: out.report_json(report, model=model, specs=specs,
+                                                  not_run=not_run))
+    if args.junit:
+        classnames = {name: Path(s.path).stem for s in specs for name in s.properties}
+        _write(args.junit, lambda: out.junit_xml(report, classnames=classnames))
+    if args.counterexamples:
+        _write(args.counterexamples, lambda: out.counterexamples_csv(report))
+    if args.unsafe_areas:
+        _write(args.unsafe_areas, lambda: out.write_unsafe_areas(report, args.unsafe_areas))
+    if args.vnncomp:
+        _write(args.vnncomp, lambda: out.vnncomp_result(report))
+
+
+def run(args: argparse.Namespace) -> ExitCode:
+    from ivspec.cli.progress import Interrupt, ProgressRenderer, choose_style
+    from ivspec.report import summary_line, table
+
+    options = options_from_args(args)
+    network = load_model(args.model)
+    model = SourceFile.read(args.model)
+    warn = None if args.quiet else (lambda text: print(text, file=sys.stderr))
+    selection = select(network, spec_files(args.specs), args.properties, warn)
+    if not selection.problems:
+        raise IvspecError(Diagnostic("E903", "the given specs define no property"))
+    stderr = sys.stderr
+    style = choose_style(stderr, args.quiet)
+    with Interrupt(stderr) as interrupt:
+        renderer = ProgressRenderer(stderr, style, interrupt)
+        try:
+            report, not_run = check_each(network, selection.problems, options, renderer,
+                                         interrupt)
+        finally:
+            renderer.finish()
+    report = replace(report, model_path=args.model, options=report.options or options.as_dict())
+    if not args.quiet:
+        print(table(report, colour=_colour(sys.stdout)))
+        print()
+    print(summary_line(report, not_run=len(not_run)))
+    if interrupt.is_set:
+        print("interrupted: the verdicts above are what was decided before Ctrl-C",
+              file=stderr)
+    write_outputs(args, report, model, selection.specs, not_run)
+    return exit_code(report, not_run)
+
+
+def register(subparsers) -> None:
+    parser = subparsers.add_parser(
+        "check", help="verify a model's properties (exit 0 verified, 1 violated, 2 unknown)",
+        description="Verify the properties of SPEC files (or folders of them) on an ONNX model.",
+    )
+    parser.add_argument("model", metavar="MODEL", help="the ONNX model")
+    parser.add_argument("specs", metavar="SPEC", nargs="+",
+                        help=".ivs or .vnnlib files, or folders of them")
+    parser.add_argument("--property", "-p", dest="properties", action="append", metavar="NAME",
+                        help="check only properties matching this glob (repeatable)")
+    add_engine_flags(parser)
+    parser.add_argument("--max-violation-rate", type=_rate, metavar="R",
+                        help="implies measure: a property failing on at most this fraction of "
+                             "its region is tolerated (passes the exit code)")
+    parser.add_argument("--quiet", "-q", action="store_true",
+                        help="print only the summary and errors")
+    outputs = parser.add_argument_group("reports")
+    outputs.add_argument("--json", metavar="PATH", help="the versioned JSON report")
+    outputs.add_argument("--junit", metavar="PATH", help="JUnit XML, one test case per property")
+    outputs.add_argument("--counterexamples", metavar="PATH",
+                         help="CSV of every confirmed counterexample")
+    outputs.add_argument("--unsafe-areas", metavar="PATH",
+                         help=".npz of the sub-areas not proven safe")
+    outputs.add_argument("--vnncomp", metavar="PATH", help="the VNN-COMP result file")
+    parser.set_defaults(run=run)

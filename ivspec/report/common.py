@@ -1,0 +1,56 @@
+"""Small formatting helpers shared by the renderings."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ivspec.engine.result import Counterexample, PropertyResult, Verdict
+from ivspec.problem import Problem
+
+
+def number(value: float) -> str:
+    """A short human form of a value: up to 6 significant digits, no trailing zeros."""
+    value = float(value)
+    if value == 0:
+        return "0"
+    return f"{value:.6g}"
+
+
+def percent(fraction: float) -> str:
+    """A volume fraction as a percentage; never rounds a non-zero fraction to 0 or 1."""
+    fraction = float(fraction)
+    if fraction <= 0:
+        return "0%"
+    if fraction >= 1:
+        return "100%"
+    value = 100.0 * fraction
+    text = f"{value:.1f}"
+    if text == "0.0":
+        return "<0.1%"
+    if text == "100.0":
+        return ">99.9%"
+    return f"{text}%"
+
+
+def verdict_word(result: PropertyResult) -> str:
+    """VERIFIED / VIOLATED / UNKNOWN, with the reason of an UNKNOWN."""
+    word = result.verdict.name
+    if result.verdict is Verdict.UNKNOWN and result.reason is not None:
+        word = f"{word} ({result.reason.value})"
+    return word
+
+
+def raw_point(problem: Problem, cex: Counterexample) -> str:
+    """A counterexample in the spec's own element names and raw units: ``pos=-1.5 m, vel=0``."""
+    units = problem.input_units if len(problem.input_units) == problem.n_inputs else ()
+    raw = np.asarray(cex.raw_input, dtype=np.float64).reshape(-1)
+    parts = []
+    for i, name in enumerate(problem.input_names):
+        unit = f" {units[i]}" if units and units[i] else ""
+        parts.append(f"{name}={number(raw[i])}{unit}")
+    return ", ".join(parts)
+
+
+def floats(values: np.ndarray) -> list[float]:
+    """Plain Python floats; ``repr`` of each round-trips the float64 (and float32) value exactly."""
+    return [float(v) for v in np.asarray(values, dtype=np.float64).reshape(-1)]
