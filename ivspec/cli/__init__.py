@@ -29,7 +29,7 @@ class ExitCode(enum.IntEnum):
     """A bug in ivspec."""
 
 
-COMMANDS = ("lint", "fmt", "info", "export", "check", "plot")
+COMMANDS = ("lint", "fmt", "info", "export", "check", "plot", "train", "evaluate")
 """Sub-command modules of this package, in the order ``--help`` lists them."""
 
 
@@ -69,9 +69,9 @@ def main(argv: Sequence[str] | None = None) -> ExitCode:
     except IvspecError as exc:
         print(exc.render(), file=sys.stderr)
         return ExitCode.BAD_INPUT
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return ExitCode.INTERNAL
+    except KeyboardInterrupt:  # Ctrl-C outside the engine's clean stop (or pressed twice)
+        print("\ninterrupted: nothing decided is reported", file=sys.stderr)
+        return ExitCode.UNKNOWN
     except Exception:  # noqa: BLE001 - a bug: say so, with the traceback to report
         print("internal error in ivspec (please report it):", file=sys.stderr)
         traceback.print_exc()
