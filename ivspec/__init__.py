@@ -22,6 +22,15 @@ _API = {
     "parse_spec": "ivspec.spec",
     "lower": "ivspec.spec",
     "load_problems": "ivspec.spec",
+    "Spec": "ivspec.spec",
+    "inputs": "ivspec.spec.build",
+    "outputs": "ivspec.spec.build",
+    "Property": "ivspec.spec.build",
+    "argmax": "ivspec.spec.build",
+    "argmin": "ivspec.spec.build",
+    "any_of": "ivspec.spec.build",
+    "all_of": "ivspec.spec.build",
+    "build_spec": "ivspec.spec.build",
     # networks
     "load_network": "ivspec.network",
     "Network": "ivspec.network",
@@ -33,6 +42,9 @@ _API = {
     "Report": "ivspec.engine.result",
     "PropertyResult": "ivspec.engine.result",
     "Counterexample": "ivspec.engine.result",
+    # the runtime shield
+    "Shield": "ivspec.shield",
+    "ShieldedPolicy": "ivspec.shield",
 }
 
 __all__ = sorted([*_API, "__version__"])
