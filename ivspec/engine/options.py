@@ -34,6 +34,9 @@ class CheckOptions:
     each once (a measure run, no refinement)."""
     split: Split = "influence"
     """Which input to bisect: the largest share of the bound gap, or the widest (the paper)."""
+    batch: int | None = None
+    """Sub-areas per bounding call; None picks per method (symbolic 2048, interval 16384).
+    The order of work, hence the result for a given seed, depends on it, not on ``jobs``."""
     max_violation_rate: float | None = None
     """If set, implies ``measure``: a property whose failure rate is at most this is
     tolerated (passes the exit code, keeps its verdict)."""
@@ -47,6 +50,8 @@ class CheckOptions:
             raise ValueError(f"unknown split rule {self.split!r}")
         if self.timeout <= 0 or self.max_depth < 0 or self.max_subareas < 1 or self.jobs < 1:
             raise ValueError("timeout, max_depth, max_subareas and jobs must be positive")
+        if self.batch is not None and self.batch < 1:
+            raise ValueError("batch needs at least one sub-area")
         if self.uniform is not None and self.uniform < 1:
             raise ValueError("uniform needs at least one sub-area")
         if self.max_violation_rate is not None and not 0 <= self.max_violation_rate <= 1:

@@ -2,22 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
-
-import pytest
-
-import ivspec.cli as cli
 from ivspec.cli import ExitCode, main
 
 CLEAN = "inputs x[2] in [0, 1]\noutputs y[2]\n\nproperty p:\n    x0 in [0, 1] => y0 > y1\n"
-
-
-@pytest.fixture(autouse=True)
-def _only_present_commands(monkeypatch):
-    """Other sub-commands may not exist yet in a partial checkout; lint and fmt must."""
-    present = tuple(c for c in cli.COMMANDS if importlib.util.find_spec(f"ivspec.cli.{c}"))
-    assert {"lint", "fmt"} <= set(present)
-    monkeypatch.setattr(cli, "COMMANDS", present)
 
 
 def write(tmp_path, name, text):
