@@ -1,0 +1,627 @@
+"""Sound bounds of linear output atoms ``coeffs @ y + consts`` over many input boxes at once.
+
+``Bounder(network, coeffs, consts, method).bound(lo, hi)`` returns, for every box row, a
+lower and an upper bound of every atom that hold for the network onnxruntime runs
+(its rounding included, ``AffineLayer.err_*``) and despite this module's own float
+arithmetic (every product and sum widened outward by a stated gamma_n). The argument
+is written out in ``docs/soundness.md``.
+
+The atoms are folded into the last layer (``C W_L``, ``C b_L + d``) so each atom is
+bounded directly, keeping the correlation between the outputs it compares.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from ivspec.engine import kernels
+from ivspec.engine import reference as ref
+from ivspec.network.network import FLOAT32_UNIT, Network, gamma
+
+U64 = 2.0**-53
+TINY64 = 2.0**-1022
+METHODS = ("symbolic", "interval")
+CHUNK = 4096
+"""Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
+
+
+@dataclass(frozen=True, eq=False)
+class AtomBounds:
+    """Bounds of every atom on every box, and where the gap comes from."""
+
+    lower: np.ndarray
+    """(B, m) sound lower bound of atom ``coeffs[i] @ y + consts[i]`` on each box."""
+    upper: np.ndarray
+    """(B, m) sound upper bound."""
+    influence: np.ndarray
+    """(B, n_in) >= 0: each input's share of the bound gap (for choosing the split);
+    zero for zero-width inputs."""
+
+
+@dataclass(frozen=True, eq=False)
+class EngineLayer:
+    """One affine layer as the engine bounds it: the perturbed map ``W a + b + delta``.
+
+    onnxruntime's value of this layer's pre-activation, for the input ``a`` it really
+    receives, is ``W a + b + delta`` with ``|delta| <= err_w @ |a| + err_b`` (exact real
+    arithmetic, every entry of ``err_w``/``err_b`` already rounded upward).
+    """
+
+    weight: np.ndarray
+    """(n_out, n_in) float64 (exactly the model's, or the computed fold ``C W_L``)."""
+    bias: np.ndarray
+    """(n_out,) float64."""
+    relu: bool
+    """Whether a ReLU follows."""
+    abs_weight: np.ndarray
+    """``|weight|`` (exact)."""
+    err_w: np.ndarray
+    """(n_out, n_in) >= 0: network (and folding) error per unit of ``|a|``."""
+    err_b: np.ndarray
+    """(n_out,) >= 0: constant network (and folding) error."""
+    scale: float | None
+    """If set, ``err_w <= scale * abs_weight`` holds exactly, so one GEMM serves both."""
+
+    @property
+    def n_in(self) -> int:
+        return self.weight.shape[1]
+
+    @property
+    def n_out(self) -> int:
+        return self.weight.shape[0]
+
+
+def bump(x: np.ndarray | float, ops: int) -> np.ndarray:
+    """An upper bound of the exact value of a nonnegative quantity computed with ``ops``
+    chained roundings in float64: ``x * (1 + 2 gamma)`` then one ulp up."""
+    factor = np.nextafter(1.0 + 2.0 * gamma(ops + 2, U64), np.inf)
+    return np.nextafter(np.asarray(x, dtype=np.float64) * factor, np.inf)
+
+
+def engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray) -> list[EngineLayer]:
+    """The network's layers with the atoms folded into the last one (docs/soundness.md §3)."""
+    layers = list(network.layers)
+    if layers[-1].relu:  # fold into an exact identity layer after the output ReLU
+        n = layers[-1].n_out
+        eye = np.eye(n)
+        out = [_hidden(layer) for layer in layers]
+        last_w, last_b = eye, np.zeros(n)
+        last_ew, last_eb = np.zeros((n, n)), np.zeros(n)
+    else:
+        out = [_hidden(layer) for layer in layers[:-1]]
+        last = layers[-1]
+        last_w, last_b = last.weight, last.bias
+        last_ew = bump(last.err_rel * last.err_weight, 1)
+        last_eb = bump(last.err_rel * last.err_bias + last.err_abs, 2)
+    c = np.asarray(coeffs, dtype=np.float64)
+    d = np.asarray(consts, dtype=np.float64)
+    abs_c = np.abs(c)
+    k = last_w.shape[0]
+    g = gamma(k + 1, U64)  # rounding of the fold C @ W_L and C @ b_L + d
+    weight = c @ last_w
+    bias = c @ last_b + d
+    err_w = bump(abs_c @ bump(last_ew + g * np.abs(last_w), 3), k)
+    err_b = bump(abs_c @ bump(last_eb + g * np.abs(last_b), 3) + g * np.abs(d), k + 3)
+    out.append(EngineLayer(weight, bias, False, np.abs(weight), err_w, err_b, scale=None))
+    return out
+
+
+def _hidden(layer) -> EngineLayer:
+    abs_w = np.abs(layer.weight)
+    exact = np.array_equal(layer.err_weight, abs_w)
+    return EngineLayer(
+        weight=layer.weight,
+        bias=layer.bias,
+        relu=layer.relu,
+        abs_weight=abs_w,
+        err_w=bump(layer.err_rel * layer.err_weight, 1),
+        err_b=bump(layer.err_rel * layer.err_bias + layer.err_abs, 2),
+        scale=float(layer.err_rel) if exact else None,
+    )
+
+
+@lru_cache(maxsize=1)
+def _openblas():
+    """numpy's OpenBLAS, if it offers a per-thread thread count (OpenBLAS >= 0.3.27)."""
+    import glob
+    import os
+
+    libs = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs")
+    for path in sorted(glob.glob(os.path.join(libs, "libscipy_openblas*"))):
+        try:
+            lib = ctypes.CDLL(path)
+            fn = lib.openblas_set_num_threads_local
+        except (OSError, AttributeError):
+            continue
+        fn.restype = ctypes.c_int
+        fn.argtypes = [ctypes.c_int]
+        return fn
+    return None
+
+
+def _blas_threads(n: int) -> int | None:
+    """Set this thread's BLAS thread count; returns the previous one (None if unknown)."""
+    fn = _openblas()
+    return None if fn is None else int(fn(n))
+
+
+@contextmanager
+def _single_threaded_blas():
+    previous = _blas_threads(1)
+    try:
+        yield
+    finally:
+        if previous is not None and previous > 0:
+            _blas_threads(previous)
+
+
+def fed_box(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
+    """The smallest box of ``dtype`` values holding ``[lo, hi]``: what the model may be fed
+    when a point of the box is rounded to the model's precision (docs/soundness.md §1)."""
+    if np.dtype(dtype) == np.float64:
+        return lo, hi
+    lo32 = lo.astype(np.float32)
+    hi32 = hi.astype(np.float32)
+    lo32 = np.where(lo32.astype(np.float64) > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
+    hi32 = np.where(hi32.astype(np.float64) < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
+    return lo32.astype(np.float64), hi32.astype(np.float64)
+
+
+class Bounder:
+    """Bounds the atoms ``coeffs @ y + consts`` of ``network`` on batches of boxes."""
+
+    def __init__(
+        self,
+        network: Network,
+        coeffs: np.ndarray,
+        consts: np.ndarray,
+        method: str = "symbolic",
+        jobs: int = 1,
+    ) -> None:
+        if method not in METHODS:
+            raise ValueError(f"unknown bounding method {method!r} (expected one of {METHODS})")
+        coeffs = np.atleast_2d(np.asarray(coeffs, dtype=np.float64))
+        consts = np.asarray(consts, dtype=np.float64).reshape(-1)
+        if coeffs.shape != (consts.shape[0], network.n_outputs):
+            raise ValueError(
+                f"coeffs must be (m, {network.n_outputs}) and consts (m,), "
+                f"got {coeffs.shape} and {consts.shape}"
+            )
+        if jobs < 1:
+            raise ValueError("jobs must be at least 1")
+        self.network = network
+        self.coeffs = coeffs
+        self.consts = consts
+        self.method = method
+        self.jobs = jobs
+        self.layers = engine_layers(network, coeffs, consts)
+        self._pool: ThreadPoolExecutor | None = None
+        prod = self.layers[0].abs_weight
+        for layer in self.layers[1:]:
+            prod = layer.abs_weight @ prod
+        sens = prod.sum(axis=0)
+        self._sensitivity = sens  # (n_in,): |W_L'| ... |W_1| summed over the atoms
+        self._layers32 = prepare32(self.layers) if network.dtype == np.float32 else None
+        if method == "interval":
+            self._chunk = CHUNK
+        else:  # the backward pass holds (chunk, 2 width, width) coefficient arrays
+            width = max(layer.n_out for layer in self.layers)
+            self._chunk = max(8, 2**20 // (2 * width * width))
+
+    @property
+    def n_atoms(self) -> int:
+        return self.coeffs.shape[0]
+
+    def bound(self, lo: np.ndarray, hi: np.ndarray) -> AtomBounds:
+        """Bounds on each box ``[lo[i], hi[i]]`` (float64, network units, ``lo <= hi``)."""
+        lo = np.atleast_2d(np.asarray(lo, dtype=np.float64))
+        hi = np.atleast_2d(np.asarray(hi, dtype=np.float64))
+        n_in = self.network.n_inputs
+        if lo.shape != hi.shape or lo.ndim != 2 or lo.shape[1] != n_in:
+            raise ValueError(f"lo and hi must both be (B, {n_in}), got {lo.shape}, {hi.shape}")
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
+            raise ValueError("boxes must be finite with lo <= hi")
+        n = lo.shape[0]
+        lower = np.empty((n, self.n_atoms))
+        upper = np.empty((n, self.n_atoms))
+        influence = np.empty((n, n_in))
+        chunk = self._chunk
+        starts = range(0, n, chunk)
+
+        def work(start: int) -> None:
+            stop = min(start + chunk, n)
+            lw, up, inf = self._bound_chunk(lo[start:stop], hi[start:stop])
+            lower[start:stop], upper[start:stop], influence[start:stop] = lw, up, inf
+
+        if self.jobs == 1 or n <= chunk:
+            with _single_threaded_blas():
+                for start in starts:
+                    work(start)
+        else:
+            list(self._executor().map(work, starts))
+        return AtomBounds(lower, upper, influence)
+
+    def _executor(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(self.jobs, initializer=_blas_threads, initargs=(1,))
+        return self._pool
+
+    def close(self) -> None:
+        """Stop the worker threads (also done when the bounder is collected)."""
+        pool = getattr(self, "_pool", None)
+        if pool is not None:
+            pool.shutdown(wait=False)
+            self._pool = None
+
+    def __del__(self) -> None:
+        self.close()
+
+    def _bound_chunk(self, lo: np.ndarray, hi: np.ndarray):
+        width = hi - lo
+        if self._layers32 is not None:  # float32 models: float32 GEMMs, u = 2^-24 widening
+            lower, upper = interval32(self._layers32, lo, hi, fed32=True)
+            if self.method == "interval":
+                return lower, upper, width * self._sensitivity
+        flo, fhi = fed_box(lo, hi, self.network.dtype)
+        if self._layers32 is None:
+            lower, upper = interval_reference(self.layers, flo, fhi)
+            if self.method == "interval":
+                return lower, upper, width * self._sensitivity
+        sym_lo, sym_hi, lam = symbolic_bounds(self.layers, flo, fhi)
+        return np.maximum(lower, sym_lo), np.minimum(upper, sym_hi), lam * width
+
+
+def interval_reference(
+    layers: list[EngineLayer], lo: np.ndarray, hi: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Sound interval bounds of the last engine layer (float64 numpy, docs/soundness.md §4)."""
+    c, r = ref.enclose_box(lo, hi)
+    for layer in layers:
+        cz, rz = _interval_affine(layer, c, r)
+        chain = layer.n_in + 6 if layer.scale is not None else 2 * layer.n_in + 6
+        widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, U64), np.inf))
+        if layer is layers[-1]:
+            return ref.outward(cz, rz * widen)
+        c, r = ref.relu_centre_radius(cz, rz, widen, layer.relu)
+    raise AssertionError("unreachable")
+
+
+def _interval_affine(layer: EngineLayer, c: np.ndarray, r: np.ndarray):
+    """Centre and computed radius of one perturbed affine map (before the final widening)."""
+    n = layer.n_in
+    gc = gamma(n + 1, U64)  # engine rounding of the centre c' = W c + b
+    cz = c @ layer.weight.T + layer.bias
+    const = bump(layer.err_b + gc * np.abs(layer.bias) + (2 * n + 4) * TINY64, 4)
+    if layer.scale is not None:
+        s1 = float(np.nextafter(1.0 + layer.scale, np.inf))
+        s2 = float(np.nextafter(layer.scale + gc, np.inf))
+        t = ref.interval_radius_input(c, r, s1, s2)
+        rz = t @ layer.abs_weight.T + const
+    else:
+        s2 = float(np.nextafter(gc, np.inf))
+        rz = (r + s2 * np.abs(c)) @ layer.abs_weight.T + (np.abs(c) + r) @ layer.err_w.T + const
+    return cz, rz
+
+
+def _interval_step(layer: EngineLayer, alo: np.ndarray, ahi: np.ndarray):
+    """Sound outward bounds of one perturbed affine map on the input box ``[alo, ahi]``."""
+    c, r = ref.enclose_box(alo, ahi)
+    cz, rz = _interval_affine(layer, c, r)
+    chain = layer.n_in + 6 if layer.scale is not None else 2 * layer.n_in + 6
+    widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, U64), np.inf))
+    return ref.outward(cz, rz * widen)
+
+
+@dataclass
+class _Relaxed:
+    """One hidden layer's bounds and ReLU relaxation on every box of a chunk."""
+
+    lo: np.ndarray  # (B, n) sound bounds of the pre-activation onnxruntime computes
+    hi: np.ndarray
+    a_max: np.ndarray  # (B, n) bound of |a| after the activation
+    lower_slope: np.ndarray  # a >= lower_slope * z
+    upper_slope: np.ndarray  # a <= upper_slope * z + offset
+    offset: np.ndarray  # >= 0
+    eta: np.ndarray  # (B, n) error per unit |Lambda| when a backward step crosses this layer
+    tiny: np.ndarray | None = None  # (B,) absolute underflow allowance of one such step
+    live: np.ndarray | None = None  # neurons not inactive on every box of the batch
+    weight: np.ndarray | None = None  # this layer's weight, rows live, columns live before
+    compact_arrays: tuple = ()
+
+    def compact(self) -> tuple[np.ndarray, ...]:
+        """Slopes, offset and eta on the live neurons (an inactive neuron contributes 0)."""
+        lv = self.live
+        return (
+            np.ascontiguousarray(self.lower_slope[:, lv]),
+            np.ascontiguousarray(self.upper_slope[:, lv]),
+            np.ascontiguousarray(self.offset[:, lv]),
+            np.ascontiguousarray(self.eta[:, lv]),
+        )
+
+
+def _relax(layer: EngineLayer, lo: np.ndarray, hi: np.ndarray) -> _Relaxed:
+    """ReLU relaxation (docs/soundness.md §5): triangle upper, alpha in {0, 1} lower."""
+    if not layer.relu:
+        one = np.ones_like(lo)
+        zero = np.zeros_like(lo)
+        return _Relaxed(lo, hi, np.maximum(np.abs(lo), np.abs(hi)), one, one, zero, zero)
+    active = lo >= 0.0
+    unstable = (lo < 0.0) & (hi > 0.0)
+    safe_gap = np.where(unstable, hi - lo, 1.0)
+    s = np.where(unstable, hi / safe_gap, 0.0)
+    s = np.nextafter(np.nextafter(s * (1.0 + 4.0 * U64), np.inf), np.inf)  # s >= hi / (hi - lo)
+    upper_slope = np.where(active, 1.0, np.where(unstable, s, 0.0))
+    offset = np.where(unstable, s * -lo, 0.0)
+    lower_slope = np.where(active | (unstable & (hi > -lo)), 1.0, 0.0)
+    a_max = np.maximum(hi, 0.0)
+    return _Relaxed(lo, hi, a_max, lower_slope, upper_slope, offset, np.zeros_like(lo))
+
+
+def _errors(layer: EngineLayer, a_max: np.ndarray, z_max: np.ndarray):
+    """(eps, eta) for one layer given the bound ``a_max`` of ``|a|`` it receives.
+
+    eps: bound of onnxruntime's error delta (identity start of a backward pass);
+    eta: eps plus this engine's rounding per unit ``|Lambda|`` in a general step.
+    """
+    n_in, n_out = layer.n_in, layer.n_out
+    wa = bump(a_max @ layer.abs_weight.T, n_in)
+    if layer.scale is not None:
+        eps = bump(layer.scale * wa + layer.err_b, 3)
+    else:
+        eps = bump(bump(a_max @ layer.err_w.T, n_in) + layer.err_b, 1)
+    eta = bump(
+        eps
+        + gamma(n_in + n_out + 2, U64) * wa  # Lambda @ W sums n_out terms; |W| @ a n_in
+        + gamma(n_out + 2, U64) * np.abs(layer.bias)
+        + 2.0 * U64 * z_max
+        + (2 * n_in + 4) * TINY64,
+        8,
+    )
+    return eps, eta
+
+
+def _backward(
+    layers: list[EngineLayer],
+    relaxed: list[_Relaxed],
+    k: int,
+    eps_k: np.ndarray,
+    c0: np.ndarray,
+    r0: np.ndarray,
+    fused: bool = True,
+    select: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """CROWN backward pass from the pre-activation of layer ``k`` to the input.
+
+    Returns sound (lower, upper) of layer k's pre-activation on each box, and the sum
+    over rows of ``|Lambda|`` at the input (B, n_in) for the split heuristic.
+    ``relaxed[j]`` is hidden layer j's relaxation, j < k; ``eps_k`` is layer k's
+    network error bound. ``select`` (B, R): bound only these neurons of layer k on each
+    box (all if None).
+    """
+    layer = layers[k]
+    b = c0.shape[0]
+    weight = layer.weight[:, relaxed[k - 1].live]  # columns of inactive neurons are 0
+    if select is None:
+        n = layer.n_out
+        w = np.concatenate([weight, -weight])  # rows: +z, then -z (exact)
+        m = np.broadcast_to(w, (b, 2 * n, w.shape[1]))
+        kappa = np.broadcast_to(np.concatenate([layer.bias, -layer.bias]), (b, 2 * n)).copy()
+    else:
+        n = select.shape[1]
+        w = weight[select]
+        m = np.concatenate([w, -w], axis=1)
+        bias = layer.bias[select]
+        kappa = np.concatenate([bias, -bias], axis=1)
+        eps_k = np.take_along_axis(eps_k, select, axis=1)
+    k_abs = np.abs(kappa)
+    err = np.concatenate([eps_k, eps_k], axis=1)
+    steps = 1
+    relax = kernels.relax_rows if fused else ref.relax_rows
+    for j in range(k - 1, -1, -1):
+        rel = relaxed[j]
+        g_off = 2.0 * gamma(rel.offset.shape[1] + 3, U64)
+        lam, d_kappa, d_abs, d_err = relax(m, *rel.compact_arrays, layers[j].bias[rel.live], g_off)
+        kappa = kappa + d_kappa
+        k_abs = k_abs + d_abs
+        err = err + d_err + rel.tiny[:, None]
+        rows = lam.shape[1]
+        m = (lam.reshape(b * rows, -1) @ rel.weight).reshape(b, rows, -1)
+        steps += 2
+    abs_m = np.abs(m)
+    n0 = c0.shape[1]
+    lin = np.einsum("brn,bn->br", m, c0) - np.einsum("brn,bn->br", abs_m, r0)
+    mag = np.einsum("brn,bn->br", abs_m, np.abs(c0) + r0)
+    total = bump(
+        bump(err, 4 * steps + max(lay.n_in for lay in layers))
+        + gamma(n0 + 3, U64) * mag
+        + ((2 * n0 + 4) * TINY64 * (1.0 + (np.abs(c0) + r0).sum(axis=1)))[:, None]
+        + gamma(2 * steps + 4, U64) * (k_abs + np.abs(lin) + np.abs(kappa)),
+        4,
+    )
+    low = np.nextafter(kappa + lin - total, -np.inf)
+    return low[:, :n], -low[:, n:], abs_m.sum(axis=1)
+
+
+def _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused):
+    """Intersect layer k's interval bounds with backward-pass bounds.
+
+    Rows go to every neuron unstable under the interval bounds on *some* box of the
+    batch, for all its boxes. Tightening a neuron that is stable on a box does not
+    change its (exact) relaxation, but it tightens the next layer's interval step,
+    which the intersection uses: measured on ACAS Xu 3_3 property 2 this union
+    needs ~6x fewer boxes than rows for each box's own unstable neurons only, and
+    costs ~1.5x less than rows for every neuron.
+    """
+    union = np.flatnonzero(np.any((ilo < 0.0) & (ihi > 0.0), axis=0))
+    if not union.size:
+        return ilo, ihi
+    select = np.broadcast_to(union, (ilo.shape[0], union.size))
+    clo, chi, _ = _backward(layers, relaxed, k, eps, c0, r0, fused, select)
+    zlo, zhi = ilo.copy(), ihi.copy()
+    zlo[:, union] = np.maximum(ilo[:, union], clo)
+    zhi[:, union] = np.minimum(ihi[:, union], chi)
+    return zlo, zhi
+
+
+def symbolic_bounds(
+    layers: list[EngineLayer], lo: np.ndarray, hi: np.ndarray, fused: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Full-CROWN bounds of the last engine layer on each box (docs/soundness.md §5).
+
+    Intermediate bounds come layer by layer from a backward pass of their own
+    (intersected with an interval step from the layer before), then the atoms'
+    rows are walked back once more. Returns (lower, upper, |Lambda| summed over rows).
+    """
+    c0, r0 = ref.enclose_box(lo, hi)
+    x_max = np.maximum(np.abs(lo), np.abs(hi))
+    relaxed: list[_Relaxed] = []
+    a_lo, a_hi, a_max = lo, hi, x_max
+    lam_in = None
+    for k, layer in enumerate(layers):
+        n_out = layer.n_out
+        ilo, ihi = _interval_step(layer, a_lo, a_hi)
+        z_max = np.maximum(np.abs(ilo), np.abs(ihi))
+        eps, eta = _errors(layer, a_max, z_max)
+        if k == 0:
+            zlo, zhi = ilo, ihi
+            lam_in = np.abs(layer.weight).sum(axis=0) * np.ones_like(lo) * 2.0
+        elif k == len(layers) - 1:
+            clo, chi, lam_in = _backward(layers, relaxed, k, eps, c0, r0, fused)
+            zlo, zhi = np.maximum(ilo, clo), np.minimum(ihi, chi)
+        else:
+            zlo, zhi = _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused)
+        if k == len(layers) - 1:
+            return zlo, zhi, lam_in
+        rel = _relax(layer, zlo, zhi)
+        z_max = np.maximum(np.abs(zlo), np.abs(zhi))
+        rel.eta = _errors(layer, a_max, z_max)[1]
+        # products that underflow (or flush to zero) lose up to TINY64 each, whatever
+        # |Lambda| is: an absolute allowance per row, scaled by what they multiply
+        spread = 1.0 + a_max.sum(axis=1) + z_max.sum(axis=1)
+        rel.tiny = bump((layer.n_in + layer.n_out + 4) * TINY64 * spread, 4)
+        rel.live = np.flatnonzero(np.any(zhi > 0.0, axis=0)) if layer.relu else np.arange(n_out)
+        before = relaxed[-1].live if relaxed else np.arange(layer.n_in)
+        rel.weight = np.ascontiguousarray(layer.weight[np.ix_(rel.live, before)])
+        rel.compact_arrays = rel.compact()
+        relaxed.append(rel)
+        a_max = rel.a_max
+        a_lo = np.maximum(zlo, 0.0) if layer.relu else zlo
+        a_hi = np.maximum(zhi, 0.0) if layer.relu else zhi
+    raise AssertionError("unreachable")
+
+
+def _up32(x) -> np.ndarray:
+    """The smallest float32 values >= ``x`` (float64)."""
+    x = np.asarray(x, dtype=np.float64)
+    x32 = x.astype(np.float32)
+    return np.where(x32.astype(np.float64) < x, np.nextafter(x32, np.float32(np.inf)), x32)
+
+
+@dataclass(frozen=True, eq=False)
+class _Layer32:
+    """One engine layer prepared for the float32 interval path (docs/soundness.md §4)."""
+
+    weight_t: np.ndarray  # (n_in, n_out) float32, W32.T
+    gemm_t: np.ndarray  # |W32|.T, or [|W32|; E32].T stacked for the general form
+    bias: np.ndarray  # (n_out,) float32
+    const: np.ndarray  # (n_out,) float32 constant radius term, rounded up
+    widen: float  # float32 factor covering the radius computation's rounding
+    s1: float  # t = s1 r + s2 |c| feeds gemm_t (scale form); None-like 0 for general
+    s2: float
+    scale_form: bool
+    g_centre: float  # general form: (r + g |c|, |c| + r) feed gemm_t
+    relu: bool
+
+
+def prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
+    """float32 weights and the constants that make float32 interval steps sound."""
+    u, tiny = FLOAT32_UNIT, 2.0**-126
+    out = []
+    for layer in layers:
+        n = layer.n_in
+        w32 = layer.weight.astype(np.float32)
+        b32 = layer.bias.astype(np.float32)
+        dw = np.abs(layer.weight - w32.astype(np.float64))  # exact (Sterbenz)
+        db = np.abs(layer.bias - b32.astype(np.float64))
+        aw32 = np.abs(w32).astype(np.float64)
+        gc = gamma(n + 1, u)
+        const = _up32(
+            bump(layer.err_b + db + gc * np.abs(b32.astype(np.float64)) + (2 * n + 4) * tiny, 4)
+        ).astype(np.float32)
+        scale_form = layer.scale is not None and bool(np.all(dw <= u * aw32))
+        if scale_form:
+            sc = float(bump(layer.scale * (1.0 + u) + u, 3))
+            s1 = float(_up32(bump(1.0 + sc, 1)))
+            s2 = float(_up32(bump(sc + gc, 1)))
+            gemm_t = np.ascontiguousarray(np.abs(w32).T)
+            chain = n + 6
+        else:
+            s1, s2 = 1.0, 0.0
+            e32 = _up32(bump(layer.err_w + dw, 1)).astype(np.float32)
+            gemm_t = np.ascontiguousarray(np.concatenate([np.abs(w32), e32], axis=1).T)
+            chain = 2 * n + 6
+        widen = float(_up32(np.nextafter(1.0 + 2.0 * gamma(chain, u), np.inf)))
+        out.append(
+            _Layer32(
+                weight_t=np.ascontiguousarray(w32.T),
+                gemm_t=gemm_t,
+                bias=b32,
+                const=const,
+                widen=widen,
+                s1=s1,
+                s2=s2,
+                scale_form=scale_form,
+                g_centre=float(_up32(gc)),
+                relu=layer.relu,
+            )
+        )
+    return out
+
+
+def interval32(
+    layers: list[_Layer32], lo: np.ndarray, hi: np.ndarray, fed32: bool, fused: bool = True
+):
+    """Sound interval bounds of the last layer with float32 GEMMs (lo, hi float64 boxes).
+
+    ``fed32``: the model is fed float32 inputs, so the box is first enlarged to hold
+    every float32 rounding of its points (docs/soundness.md §1).
+    """
+    k = kernels if fused else ref
+    first = layers[0]
+    c, t = k.enclose32(lo, hi, first.s1, first.s2, fed32)
+    if not first.scale_form:  # then t is the radius
+        g = np.float32(first.g_centre)
+        t = np.concatenate([t + g * np.abs(c), np.abs(c) + t], axis=1)
+    last = len(layers) - 1
+    for i, layer in enumerate(layers):
+        cz = c @ layer.weight_t
+        rz = t @ layer.gemm_t
+        if i == last:
+            return k.interval_final32(cz, rz, layer.bias, layer.const, layer.widen)
+        nxt = layers[i + 1]
+        args = (cz, rz, layer.bias, layer.const, layer.widen)
+        if nxt.scale_form:
+            c, t = k.interval_hidden32(*args, nxt.s1, nxt.s2, layer.relu)
+        else:
+            c, t = k.interval_hidden32_pair(*args, nxt.g_centre, layer.relu)
+    raise AssertionError("unreachable")
+
+
+def make_bounder(
+    network: Network,
+    coeffs: np.ndarray,
+    consts: np.ndarray,
+    method: str = "symbolic",
+    jobs: int = 1,
+) -> Bounder:
+    """The bounder for ``method`` (``symbolic``, the default, or ``interval``)."""
+    return Bounder(network, coeffs, consts, method=method, jobs=jobs)
+
+
+__all__ = ["AtomBounds", "Bounder", "EngineLayer", "FLOAT32_UNIT", "make_bounder"]

@@ -1,0 +1,218 @@
+"""The engine's numba kernels: fused element-wise steps between the BLAS GEMMs of a bound.
+
+The only engine module that imports numba. Kernels are private (``_name``), take arrays
+and scalars only, and never use ``fastmath`` (it would reorder the float arithmetic the
+soundness argument counts). Each has a numpy twin in ``reference.py`` with the same
+name without the underscore; the tests compare them. Kernels are serial and release
+the GIL: ``bounds.Bounder`` runs ``jobs`` threads over disjoint chunks of boxes, each
+with single-threaded BLAS, so results do not depend on the number of threads. The
+widening constants are computed by the callers in ``bounds.py`` (docs/soundness.md).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+_OPTS = {"cache": True, "nogil": True, "fastmath": False}
+
+
+@numba.njit(**_OPTS)
+def _enclose32(lo, hi, fed32, s1, s2, c_out, t_out):  # pragma: no cover - compiled
+    """float32 centre ``c`` and ``t = s1 r + s2 |c|`` with the fed box inside ``c -+ r``.
+
+    With ``fed32`` a corner that is not a float32 value is first moved outward by more
+    than the float32 spacing there (docs/soundness.md §1); the radius is the float64
+    half-width after the centre's rounding, enlarged by a relative ``2^-23`` (more than
+    one float32 ulp, so its rounding to float32 stays above it) plus ``2^-149``.
+    """
+    for b in range(lo.shape[0]):
+        for i in range(lo.shape[1]):
+            lo_i = lo[b, i]
+            hi_i = hi[b, i]
+            if fed32:
+                if np.float64(np.float32(lo_i)) != lo_i:
+                    lo_i = lo_i - abs(lo_i) * 2.0**-22 - 2.0**-148
+                if np.float64(np.float32(hi_i)) != hi_i:
+                    hi_i = hi_i + abs(hi_i) * 2.0**-22 + 2.0**-148
+            c32 = np.float32((lo_i + hi_i) * 0.5)
+            c64 = np.float64(c32)
+            d = max(hi_i - c64, c64 - lo_i)
+            if d > 0.0:
+                r32 = np.float32(d * (1.0 + 2.0**-23) + 2.0**-149)
+            else:
+                r32 = np.float32(0.0)
+            c_out[b, i] = c32
+            t_out[b, i] = s1 * r32 + s2 * abs(c32)
+
+
+@numba.njit(**_OPTS)
+def _interval_hidden32(cz, rz, bias, const, widen, s1, s2, relu):  # pragma: no cover
+    """One hidden interval step after its two GEMMs, in place.
+
+    On entry ``cz = c @ W.T`` and ``rz = t @ |W|.T``; adds the bias and the constant
+    error, widens the radius, passes the interval through the ReLU (if ``relu``) and
+    leaves the next layer's centre in ``cz`` and its ``t = s1 r + s2 |c|`` in ``rz``.
+    """
+    step = np.float32(1.0 + 4.0 * 2.0**-24)
+    tiny = np.float32(2.0**-126)
+    half = np.float32(0.5)
+    for b in range(cz.shape[0]):
+        for i in range(cz.shape[1]):
+            c = cz[b, i] + bias[i]
+            r = (rz[b, i] + const[i]) * widen
+            if not relu or c >= r:
+                pass
+            elif c <= -r:
+                c = np.float32(0.0)
+                r = np.float32(0.0)
+            else:
+                h = ((c + r) * step + tiny) * half
+                c = h
+                r = h
+            cz[b, i] = c
+            rz[b, i] = s1 * r + s2 * abs(c)
+
+
+@numba.njit(**_OPTS)
+def _interval_hidden32_pair(cz, rz, bias, const, widen, g, relu, out):  # pragma: no cover
+    """As ``_interval_hidden32``, for a next layer in the general form: writes
+    ``[r + g |c|, |c| + r]`` into ``out`` (B, 2n) and the centre into ``cz``."""
+    step = np.float32(1.0 + 4.0 * 2.0**-24)
+    tiny = np.float32(2.0**-126)
+    half = np.float32(0.5)
+    n = cz.shape[1]
+    for b in range(cz.shape[0]):
+        for i in range(n):
+            c = cz[b, i] + bias[i]
+            r = (rz[b, i] + const[i]) * widen
+            if not relu or c >= r:
+                pass
+            elif c <= -r:
+                c = np.float32(0.0)
+                r = np.float32(0.0)
+            else:
+                h = ((c + r) * step + tiny) * half
+                c = h
+                r = h
+            cz[b, i] = c
+            out[b, i] = r + g * abs(c)
+            out[b, n + i] = abs(c) + r
+
+
+@numba.njit(**_OPTS)
+def _interval_final32(cz, rz, bias, const, widen, lower, upper):  # pragma: no cover
+    """The last interval step after its GEMMs: float64 bounds rounded outward."""
+    for b in range(cz.shape[0]):
+        for i in range(cz.shape[1]):
+            c = cz[b, i] + bias[i]
+            r = np.float64((rz[b, i] + const[i]) * widen)
+            c64 = np.float64(c)
+            lower[b, i] = np.nextafter(c64 - r, -np.inf)
+            upper[b, i] = np.nextafter(c64 + r, np.inf)
+
+
+@numba.njit(**_OPTS)
+def _relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off, lam, kappa, k_abs, err):
+    """One backward step of the symbolic bound across a ReLU, fused (compiled).
+
+    For every box b and row r: ``lam = m * slope`` (lower slope where m >= 0, else the
+    upper one; one of the two products is an exact zero), and it adds to ``kappa`` the
+    relaxation offsets ``min(m, 0) @ offset`` and ``lam @ bias``, to ``k_abs`` their
+    magnitudes, and to ``err`` the error ``|lam| @ eta + g_off * |offsets|``. The sums
+    are split in two halves for speed: any summation order is covered by the bound.
+    """
+    n_box, n_row, n = m.shape
+    h = n // 2
+    for b in range(n_box):
+        ls = lower_slope[b]
+        us = upper_slope[b]
+        of = offset[b]
+        et = eta[b]
+        for r in range(n_row):
+            mr = m[b, r]
+            lr = lam[b, r]
+            for i in range(n):
+                neg = min(mr[i], 0.0)
+                lr[i] = (mr[i] - neg) * ls[i] + neg * us[i]
+            o0 = 0.0
+            o1 = 0.0
+            l0 = 0.0
+            l1 = 0.0
+            e0 = 0.0
+            e1 = 0.0
+            for i in range(h):
+                j = i + h
+                o0 += min(mr[i], 0.0) * of[i]
+                o1 += min(mr[j], 0.0) * of[j]
+                l0 += lr[i] * bias[i]
+                l1 += lr[j] * bias[j]
+                e0 += abs(lr[i]) * et[i]
+                e1 += abs(lr[j]) * et[j]
+            if n % 2:
+                j = n - 1
+                o0 += min(mr[j], 0.0) * of[j]
+                l0 += lr[j] * bias[j]
+                e0 += abs(lr[j]) * et[j]
+            off = o0 + o1
+            lb = l0 + l1
+            kappa[b, r] += off + lb
+            k_abs[b, r] += abs(off) + abs(lb)
+            err[b, r] += (e0 + e1) + g_off * abs(off)
+
+
+def enclose32(lo: np.ndarray, hi: np.ndarray, s1: float, s2: float, fed32: bool = False):
+    """(c, t) float32 (B, n) for float64 boxes: see ``_enclose32``."""
+    lo = np.ascontiguousarray(lo, dtype=np.float64)
+    hi = np.ascontiguousarray(hi, dtype=np.float64)
+    c = np.empty(lo.shape, np.float32)
+    t = np.empty(lo.shape, np.float32)
+    _enclose32(lo, hi, bool(fed32), np.float32(s1), np.float32(s2), c, t)
+    return c, t
+
+
+def interval_hidden32(cz, rz, bias, const, widen, s1, s2, relu):
+    """In place on float32 (B, n) ``cz``, ``rz``; returns them: see ``_interval_hidden32``."""
+    _interval_hidden32(
+        cz, rz, bias, const, np.float32(widen), np.float32(s1), np.float32(s2), bool(relu)
+    )
+    return cz, rz
+
+
+def interval_hidden32_pair(cz, rz, bias, const, widen, g, relu):
+    """(c, [r + g|c|, |c| + r]) float32: see ``_interval_hidden32_pair``."""
+    out = np.empty((cz.shape[0], 2 * cz.shape[1]), np.float32)
+    _interval_hidden32_pair(cz, rz, bias, const, np.float32(widen), np.float32(g), bool(relu), out)
+    return cz, out
+
+
+def interval_final32(cz, rz, bias, const, widen):
+    """(lower, upper) float64: see ``_interval_final32``."""
+    lower = np.empty(cz.shape, np.float64)
+    upper = np.empty(cz.shape, np.float64)
+    _interval_final32(cz, rz, bias, const, np.float32(widen), lower, upper)
+    return lower, upper
+
+
+def relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off):
+    """(lam, d_kappa, d_k_abs, d_err): see ``_relax_rows``."""
+    n_box, n_row, n = m.shape
+    m = np.ascontiguousarray(m, dtype=np.float64)
+    lam = np.empty_like(m)
+    kappa = np.zeros((n_box, n_row))
+    k_abs = np.zeros((n_box, n_row))
+    err = np.zeros((n_box, n_row))
+    _relax_rows(
+        m,
+        np.ascontiguousarray(lower_slope),
+        np.ascontiguousarray(upper_slope),
+        np.ascontiguousarray(offset),
+        np.ascontiguousarray(eta),
+        np.ascontiguousarray(bias, dtype=np.float64),
+        float(g_off),
+        lam,
+        kappa,
+        k_abs,
+        err,
+    )
+    return lam, kappa, k_abs, err

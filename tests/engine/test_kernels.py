@@ -1,0 +1,114 @@
+"""The numba kernels agree with their numpy twins (reference.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ivspec.engine import bounds, kernels
+from ivspec.engine import reference as ref
+from ivspec.network import random_mlp
+
+
+def _rng(seed=0):
+    return np.random.default_rng(seed)
+
+
+def test_enclose32():
+    rng = _rng()
+    lo = rng.normal(0, 3, (257, 7))
+    hi = lo + rng.uniform(0, 1, lo.shape) * (rng.random(lo.shape) < 0.8)
+    for fed32 in (False, True):
+        c, t = kernels.enclose32(lo, hi, 1.25, 0.5, fed32)
+        c_ref, t_ref = ref.enclose32(lo, hi, 1.25, 0.5, fed32)
+        assert np.array_equal(c, c_ref)
+        np.testing.assert_allclose(t, t_ref, rtol=2**-22, atol=0)
+        # the enclosure holds exactly (s1 = 1, s2 = 0 gives the radius itself) ...
+        c, r = kernels.enclose32(lo, hi, 1.0, 0.0, fed32)
+        c, r = c.astype(np.float64), r.astype(np.float64)
+        assert np.all(c - r <= lo) and np.all(c + r >= hi)
+    pinned = rng.normal(0, 3, (5, 7)).astype(np.float32).astype(np.float64)
+    for fed32 in (False, True):  # a zero-width box at a float32 point stays exact
+        c, r = kernels.enclose32(pinned, pinned, 1.0, 0.0, fed32)
+        assert np.all(r == 0) and np.array_equal(c.astype(np.float64), pinned)
+    # ... and with fed32 it holds every float32 rounding of the box's points
+    flo = np.nextafter(lo.astype(np.float32), np.float32(-np.inf)).astype(np.float64)
+    fhi = np.nextafter(hi.astype(np.float32), np.float32(np.inf)).astype(np.float64)
+    c, r = (a.astype(np.float64) for a in kernels.enclose32(lo, hi, 1.0, 0.0, True))
+    assert np.all(c - r <= np.maximum(flo, lo.astype(np.float32)))
+    assert np.all(c + r >= np.minimum(fhi, hi.astype(np.float32)))
+
+
+@pytest.mark.parametrize("relu", [True, False])
+def test_interval_hidden32(relu):
+    rng = _rng(1)
+    cz = rng.normal(0, 1, (300, 33)).astype(np.float32)
+    rz = rng.uniform(0, 1, (300, 33)).astype(np.float32)
+    bias = rng.normal(0, 1, 33).astype(np.float32)
+    const = rng.uniform(0, 1e-5, 33).astype(np.float32)
+    want = ref.interval_hidden32(cz, rz, bias, const, 1.0001, 1.5, 0.25, relu)
+    got = kernels.interval_hidden32(cz.copy(), rz.copy(), bias, const, 1.0001, 1.5, 0.25, relu)
+    for g, w in zip(got, want, strict=False):
+        assert g.dtype == np.float32
+        np.testing.assert_allclose(g, w, rtol=2**-21, atol=1e-30)
+
+
+@pytest.mark.parametrize("relu", [True, False])
+def test_interval_hidden32_pair(relu):
+    rng = _rng(7)
+    cz = rng.normal(0, 1, (50, 20)).astype(np.float32)
+    rz = rng.uniform(0, 1, (50, 20)).astype(np.float32)
+    bias = rng.normal(0, 1, 20).astype(np.float32)
+    const = rng.uniform(0, 1e-5, 20).astype(np.float32)
+    want = ref.interval_hidden32_pair(cz, rz, bias, const, 1.0001, 1e-6, relu)
+    got = kernels.interval_hidden32_pair(cz.copy(), rz.copy(), bias, const, 1.0001, 1e-6, relu)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=2**-21, atol=1e-30)
+
+
+def test_interval_final32():
+    rng = _rng(2)
+    cz = rng.normal(0, 1, (100, 12)).astype(np.float32)
+    rz = rng.uniform(0, 1, (100, 12)).astype(np.float32)
+    bias = rng.normal(0, 1, 12).astype(np.float32)
+    const = rng.uniform(0, 1e-5, 12).astype(np.float32)
+    got = kernels.interval_final32(cz, rz, bias, const, 1.001)
+    want = ref.interval_final32(cz, rz, bias, const, 1.001)
+    for g, w in zip(got, want, strict=False):
+        np.testing.assert_allclose(g, w, rtol=2**-21)
+
+
+@pytest.mark.parametrize("n", [1, 6, 51])
+def test_relax_rows(n):
+    rng = _rng(3)
+    m = rng.normal(0, 1, (17, 9, n))
+    ls = (rng.random((17, n)) < 0.5).astype(np.float64)
+    us = rng.uniform(0, 1, (17, n))
+    off = rng.uniform(0, 1, (17, n))
+    eta = rng.uniform(0, 1e-6, (17, n))
+    bias = rng.normal(0, 1, n)
+    got = kernels.relax_rows(m, ls, us, off, eta, bias, 1e-14)
+    want = ref.relax_rows(m, ls, us, off, eta, bias, 1e-14)
+    assert np.array_equal(got[0], want[0])  # one product each: bitwise equal
+    for g, w in zip(got[1:], want[1:], strict=False):
+        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("sizes", [[3, 8, 8, 4], [9, 64, 64, 12], [2, 5, 1]])
+def test_whole_bounds_agree_with_the_reference_path(sizes):
+    net = random_mlp(sizes, seed=4)
+    m = sizes[-1]
+    coeffs = _rng(5).integers(-1, 2, (3, m)).astype(np.float64)
+    layers = bounds.engine_layers(net, coeffs, np.zeros(3))
+    rng = _rng(6)
+    lo = rng.uniform(-1, 1, (40, sizes[0]))
+    hi = lo + rng.uniform(0, 0.2, lo.shape)
+    l32 = bounds.prepare32(layers)
+    fast = bounds.interval32(l32, lo, hi, True, fused=True)
+    slow = bounds.interval32(l32, lo, hi, True, fused=False)
+    for f, s in zip(fast, slow, strict=False):
+        np.testing.assert_allclose(f, s, rtol=1e-5, atol=1e-6)
+    fast = bounds.symbolic_bounds(layers, lo, hi, fused=True)
+    slow = bounds.symbolic_bounds(layers, lo, hi, fused=False)
+    for f, s in zip(fast, slow, strict=False):
+        np.testing.assert_allclose(f, s, rtol=1e-10, atol=1e-10)
