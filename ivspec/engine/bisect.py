@@ -1,0 +1,487 @@
+"""Bisection: a worklist of sub-areas, bounded in batches and split until decided.
+
+Each sub-area (a box, in network units) is classified by three-valued (Kleene)
+evaluation of its case's formula on the atom bounds: TRUE (proven safe), FALSE
+(proven unsafe throughout) or UNKNOWN (split again). The worklist is a stack
+(depth-first): a batch is popped from the top, bounded in one call, and the
+children of its undecided boxes are pushed back on top, so the stack never holds
+more than about ``batch * max_depth`` boxes however many are made.
+
+Volume weights: every root box of the problem (all cases together) gets the
+weight ``vol_b / sum(vol)``, where ``vol_b`` is the product of its widths over
+its non-pinned (non-zero-width) inputs; overlapping boxes count with
+multiplicity. A split halves a box's weight (splits are at the midpoint of a
+non-pinned input), so a sub-area at depth d of root b weighs ``w_b * 2**-d``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ivspec.engine.result import Reason
+from ivspec.problem import And, AtomRef, Formula
+
+TRUE, UNKNOWN, FALSE = np.int8(1), np.int8(0), np.int8(-1)
+
+LEAF_CAP = 2_000_000
+"""Most not-proven-safe sub-areas one property records; past it the run stops (BUDGET)."""
+
+DEFAULT_BATCH = {"symbolic": 4096, "interval": 16384}
+"""Sub-areas per bounding call when ``CheckOptions.batch`` is None."""
+
+
+# --- three-valued logic ------------------------------------------------------------------
+
+
+def atom_status(lower: np.ndarray, upper: np.ndarray, strict: np.ndarray) -> np.ndarray:
+    """(B, m) int8 Kleene value of every atom: TRUE, FALSE or UNKNOWN on each box.
+
+    Strict ``v > 0``: TRUE when lower > 0, FALSE when upper <= 0.
+    Non-strict ``v >= 0``: TRUE when lower >= 0, FALSE when upper < 0.
+    """
+    strict = np.asarray(strict, dtype=bool)[None, :]
+    true = np.where(strict, lower > 0, lower >= 0)
+    false = np.where(strict, upper <= 0, upper < 0)
+    out = np.zeros(lower.shape, dtype=np.int8)
+    out[true] = TRUE
+    out[false & ~true] = FALSE
+    return out
+
+
+def kleene(formula: Formula, status: np.ndarray) -> np.ndarray:
+    """(B,) int8 value of an NNF formula from (B, m) atom values: And is min, Or is max."""
+    if isinstance(formula, AtomRef):
+        return status[:, formula.index]
+    parts = np.stack([kleene(child, status) for child in formula.children])
+    return parts.min(axis=0) if isinstance(formula, And) else parts.max(axis=0)
+
+
+def margin(formula: Formula, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Robustness of a formula: (B,) min/max of atom values (B, m), and the deciding atom.
+
+    The formula is false where the margin is negative (and may be where it is 0);
+    the deciding atom is the one whose value the margin is, for gradients.
+    """
+    if isinstance(formula, AtomRef):
+        return values[:, formula.index], np.full(values.shape[0], formula.index)
+    parts = [margin(child, values) for child in formula.children]
+    vals = np.stack([p[0] for p in parts])
+    atoms = np.stack([p[1] for p in parts])
+    pick = vals.argmin(axis=0) if isinstance(formula, And) else vals.argmax(axis=0)
+    cols = np.arange(values.shape[0])
+    return vals[pick, cols], atoms[pick, cols]
+
+
+def upper_margin(formula: Formula, upper: np.ndarray) -> np.ndarray:
+    """(B,) an upper bound of the margin on each box: ranks boxes by how likely they fail."""
+    return margin(formula, upper)[0]
+
+
+# --- splitting ---------------------------------------------------------------------------
+
+
+def choose_split(
+    lo: np.ndarray, hi: np.ndarray, influence: np.ndarray | None, rule: str
+) -> np.ndarray:
+    """(B,) input to bisect in each box; -1 where no input can be split.
+
+    ``width``: the widest input (the paper). ``influence``: the largest share of the
+    bound gap; where every share is 0 it falls back to the widest. Zero-width inputs,
+    and inputs whose midpoint would not differ from an end, are never chosen.
+    """
+    width = hi - lo
+    mid = lo + 0.5 * width
+    splittable = (width > 0) & (mid > lo) & (mid < hi)
+    width_score = np.where(splittable, width, -1.0)
+    if rule == "influence" and influence is not None:
+        score = np.where(splittable, influence, -1.0)
+        flat = score.max(axis=1) <= 0
+        score[flat] = width_score[flat]
+    else:
+        score = width_score
+    dims = score.argmax(axis=1)
+    dims[~splittable.any(axis=1)] = -1
+    return dims
+
+
+def split_influence(bounds, atoms: np.ndarray, rows: np.ndarray) -> np.ndarray | None:
+    """Influence of each input on the boxes ``rows`` (mask), for the split choice.
+
+    A bounder may report per-atom shares (``atom_influence``, (B, m, n_in)); then only
+    the atoms still undecided on a box count. Otherwise its per-box ``influence``.
+    """
+    per_atom = getattr(bounds, "atom_influence", None)
+    if per_atom is not None:
+        open_atoms = (atoms[rows] == UNKNOWN)[:, :, None]
+        return (per_atom[rows] * open_atoms).sum(axis=1)
+    influence = getattr(bounds, "influence", None)
+    return None if influence is None else influence[rows]
+
+
+def split(lo: np.ndarray, hi: np.ndarray, dims: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Children of boxes bisected at the midpoint of ``dims``: (2B, n) corners, pairs adjacent."""
+    rows = np.arange(lo.shape[0])
+    mid = lo[rows, dims] + 0.5 * (hi[rows, dims] - lo[rows, dims])
+    clo = np.repeat(lo, 2, axis=0)
+    chi = np.repeat(hi, 2, axis=0)
+    chi[0::2][rows, dims] = mid
+    clo[1::2][rows, dims] = mid
+    return clo, chi
+
+
+# --- uniform subdivision -------------------------------------------------------------------
+
+
+def uniform_grid(widths: np.ndarray, n: int) -> np.ndarray:
+    """Cells per input for an N-cell grid over the non-pinned inputs (pinned ones get 1).
+
+    The paper splits every dimension alike. With d free inputs this takes
+    k = floor(N ** (1/d)) cells in each, then gives k+1 to the widest inputs, one at
+    a time, while the product stays <= N. If N factors exactly into d parts that
+    are no more uneven than that (max/min <= (k+1)/k), the exact factorisation is
+    used instead, so the product is N whenever a balanced grid with N cells exists.
+    """
+    widths = np.asarray(widths, dtype=np.float64)
+    free = np.flatnonzero(widths > 0)
+    grid = np.ones(widths.shape[0], dtype=np.int64)
+    d = free.size
+    if d == 0 or n <= 1:
+        return grid
+    k = max(1, int(math.floor(n ** (1.0 / d))))
+    while (k + 1) ** d <= n:
+        k += 1
+    while k > 1 and k**d > n:
+        k -= 1
+    order = free[np.argsort(-widths[free], kind="stable")]
+    near = dict.fromkeys(order.tolist(), k)
+    product = k**d
+    for i in order:
+        if product // k * (k + 1) <= n:
+            near[i] = k + 1
+            product = product // k * (k + 1)
+    exact = _balanced_factors(n, d)
+    if exact is not None and max(exact) <= 2 * min(exact) and math.prod(exact) > product:
+        for i, f in zip(order, sorted(exact, reverse=True), strict=False):
+            grid[i] = f
+    else:
+        for i, f in near.items():
+            grid[i] = f
+    return grid
+
+
+def _balanced_factors(n: int, d: int) -> list[int] | None:
+    """N as a product of d factors, largest primes first onto the smallest factor."""
+    primes, m, p = [], n, 2
+    while p * p <= m:
+        while m % p == 0:
+            primes.append(p)
+            m //= p
+        p += 1
+    if m > 1:
+        primes.append(m)
+    factors = [1] * d
+    for q in sorted(primes, reverse=True):
+        factors[int(np.argmin(factors))] *= q
+    return factors
+
+
+def grid_cells(
+    lo: np.ndarray, hi: np.ndarray, grid: np.ndarray, start: int, stop: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cells ``start..stop-1`` (mixed-radix order, last input fastest) of a grid on one box."""
+    idx = np.arange(start, stop, dtype=np.int64)
+    n = lo.shape[0]
+    coords = np.empty((idx.size, n), dtype=np.int64)
+    for j in range(n - 1, -1, -1):
+        coords[:, j] = idx % grid[j]
+        idx = idx // grid[j]
+    step = (hi - lo) / grid
+    clo = lo + coords * step
+    chi = np.where(coords + 1 == grid, hi, lo + (coords + 1) * step)
+    return clo, chi
+
+
+# --- the worklist --------------------------------------------------------------------------
+
+
+class Worklist:
+    """A stack of boxes with their weight and depth, in growable arrays."""
+
+    def __init__(self, n_inputs: int, capacity: int = 1024) -> None:
+        self.lo = np.empty((capacity, n_inputs))
+        self.hi = np.empty((capacity, n_inputs))
+        self.weight = np.empty(capacity)
+        self.depth = np.empty(capacity, dtype=np.int64)
+        self.size = 0
+
+    def __len__(self) -> int:
+        return self.size
+
+    def push(self, lo: np.ndarray, hi: np.ndarray, weight: np.ndarray, depth: np.ndarray) -> None:
+        k = lo.shape[0]
+        if self.size + k > self.lo.shape[0]:
+            cap = max(2 * self.lo.shape[0], self.size + k)
+            for name in ("lo", "hi", "weight", "depth"):
+                old = getattr(self, name)
+                new = np.empty((cap, *old.shape[1:]), dtype=old.dtype)
+                new[: self.size] = old[: self.size]
+                setattr(self, name, new)
+        s = slice(self.size, self.size + k)
+        self.lo[s], self.hi[s], self.weight[s], self.depth[s] = lo, hi, weight, depth
+        self.size += k
+
+    def pop(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The top ``k`` boxes (copies), removed from the stack."""
+        k = min(k, self.size)
+        s = slice(self.size - k, self.size)
+        out = (self.lo[s].copy(), self.hi[s].copy(), self.weight[s].copy(), self.depth[s].copy())
+        self.size -= k
+        return out
+
+    def drain(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        lo, hi, weight, _ = self.pop(self.size)
+        return lo, hi, weight
+
+
+# --- the run -------------------------------------------------------------------------------
+
+
+@dataclass
+class CaseTask:
+    """One case of a problem as the bisection sees it."""
+
+    index: int
+    bounder: object
+    """Has ``bound(lo, hi) -> AtomBounds`` for this case's atoms."""
+    formula: Formula
+    strict: np.ndarray
+    lo: np.ndarray
+    """(k, n) root boxes."""
+    hi: np.ndarray
+    weight: np.ndarray
+    """(k,) volume weight of each root box (all cases' weights add up to 1)."""
+
+
+@dataclass
+class Leaves:
+    """Sub-areas not proven safe, collected in chunks."""
+
+    lo: list = field(default_factory=list)
+    hi: list = field(default_factory=list)
+    proven: list = field(default_factory=list)
+    case: list = field(default_factory=list)
+    count: int = 0
+
+    def add(self, lo: np.ndarray, hi: np.ndarray, proven: bool, case: int) -> None:
+        if lo.shape[0]:
+            self.lo.append(lo)
+            self.hi.append(hi)
+            self.proven.append(np.full(lo.shape[0], proven))
+            self.case.append(np.full(lo.shape[0], case, dtype=np.int64))
+            self.count += lo.shape[0]
+
+    def arrays(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        if not self.lo:
+            return np.empty((0, n)), np.empty((0, n)), np.empty(0, bool), np.empty(0, np.int64)
+        return (np.concatenate(self.lo), np.concatenate(self.hi),
+                np.concatenate(self.proven), np.concatenate(self.case))
+
+
+@dataclass
+class Outcome:
+    """What a bisection (or uniform) run decided."""
+
+    safe: float = 0.0
+    unsafe: float = 0.0
+    undecided: float = 0.0
+    subareas: int = 0
+    stop: Reason | None = None
+    """Why exploration stopped before the worklist was empty (None: it ran out)."""
+    depth_limited: int = 0
+    """Undecided sub-areas left because they could not be split further."""
+    false_boxes: int = 0
+    leaves: Leaves = field(default_factory=Leaves)
+    found: bool = False
+    """A counterexample was confirmed during the run."""
+    peak_stack: int = 0
+    """Most boxes the worklists held at once (memory is about ``peak_stack * 2n * 8`` bytes)."""
+
+
+class Hooks:
+    """What the run calls back: falsification and progress. The default does nothing."""
+
+    def on_batch(self, task: CaseTask, lo: np.ndarray, hi: np.ndarray, status: np.ndarray,
+                 upper: np.ndarray, batch_no: int) -> bool:
+        """After a batch is classified; True when a counterexample was confirmed."""
+        return False
+
+    def keep_going(self, outcome: Outcome, elapsed: float) -> bool:
+        """Progress report; False stops the run (INTERRUPTED)."""
+        return True
+
+
+def bisect(
+    tasks: list[CaseTask],
+    *,
+    n_inputs: int,
+    timeout: float,
+    max_depth: int,
+    max_subareas: int,
+    batch: int,
+    split_rule: str,
+    decide: bool,
+    hooks: Hooks,
+    start: float | None = None,
+) -> Outcome:
+    """Bisect every case's boxes until decided or a budget runs out.
+
+    Cases take turns, one batch each, in a fixed order, so the work done (and thus
+    the result, for a given seed) does not depend on timing or on threads; only
+    where a time budget cuts the run does the amount of work vary.
+    """
+    start = time.perf_counter() if start is None else start
+    out = Outcome()
+    stacks = []
+    for task in tasks:
+        stack = Worklist(n_inputs, capacity=max(1024, 4 * batch))
+        # reversed, so the first root box is on top and is processed first
+        stack.push(task.lo[::-1], task.hi[::-1], task.weight[::-1],
+                   np.zeros(task.lo.shape[0], dtype=np.int64))
+        stacks.append(stack)
+    batch_no = 0
+    turn = 0
+    bounded_s = 0.0
+    try:
+        while any(len(s) for s in stacks):
+            elapsed = time.perf_counter() - start
+            if elapsed >= timeout:
+                out.stop = Reason.TIMEOUT
+                break
+            if out.subareas >= max_subareas or out.leaves.count >= LEAF_CAP:
+                out.stop = Reason.BUDGET
+                break
+            if not hooks.keep_going(out, elapsed):
+                out.stop = Reason.INTERRUPTED
+                break
+            while not len(stacks[turn % len(stacks)]):
+                turn += 1
+            task, stack = tasks[turn % len(tasks)], stacks[turn % len(stacks)]
+            turn += 1
+            size = min(batch, max_subareas - out.subareas)
+            if bounded_s > 0:  # near the deadline, a batch no longer than the time left
+                size = max(1, min(size, int((timeout - elapsed) * out.subareas / bounded_s)))
+            lo, hi, weight, depth = stack.pop(size)
+            t_bound = time.perf_counter()
+            bounds = task.bounder.bound(lo, hi)
+            bounded_s += time.perf_counter() - t_bound
+            out.subareas += lo.shape[0]
+            atoms = atom_status(bounds.lower, bounds.upper, task.strict)
+            status = kleene(task.formula, atoms)
+            safe, unsafe = status == TRUE, status == FALSE
+            out.safe += float(weight[safe].sum())
+            out.unsafe += float(weight[unsafe].sum())
+            out.false_boxes += int(unsafe.sum())
+            out.leaves.add(lo[unsafe], hi[unsafe], True, task.index)
+            open_ = status == UNKNOWN
+            dims = np.full(lo.shape[0], -1)
+            if open_.any():
+                influence = split_influence(bounds, atoms, open_)
+                rule = split_rule if influence is not None else "width"
+                dims[open_] = choose_split(lo[open_], hi[open_], influence, rule)
+            stuck = open_ & ((depth >= max_depth) | (dims < 0))
+            out.depth_limited += int(stuck.sum())
+            out.undecided += float(weight[stuck].sum())
+            out.leaves.add(lo[stuck], hi[stuck], False, task.index)
+            go = open_ & ~stuck
+            if go.any():
+                clo, chi = split(lo[go], hi[go], dims[go])
+                # push in reverse so the first child of the first box is on top
+                stack.push(clo[::-1], chi[::-1], np.repeat(weight[go] * 0.5, 2)[::-1],
+                           np.repeat(depth[go] + 1, 2)[::-1])
+            upper = upper_margin(task.formula, bounds.upper)
+            if hooks.on_batch(task, lo, hi, status, upper, batch_no):
+                out.found = True
+                if decide:
+                    out.stop = None
+                    break
+            batch_no += 1
+            out.peak_stack = max(out.peak_stack, sum(len(s) for s in stacks))
+    except KeyboardInterrupt:
+        out.stop = Reason.INTERRUPTED
+    for task, stack in zip(tasks, stacks, strict=False):
+        lo, hi, weight = stack.drain()
+        out.undecided += float(weight.sum())
+        out.leaves.add(lo, hi, False, task.index)
+    return out
+
+
+def uniform(
+    tasks: list[CaseTask],
+    *,
+    n: int,
+    timeout: float,
+    batch: int,
+    hooks: Hooks,
+    start: float | None = None,
+) -> Outcome:
+    """Split each root box into an equal grid and bound every cell once (no refinement).
+
+    A root box of weight w gets ``max(1, round(n * w))`` cells (all of ``n`` when the
+    problem has one box); every cell of it weighs w / cells, so the failure rate is the
+    volume-weighted fraction of cells not proven safe (the plain fraction for one box).
+    ``max_depth`` and ``max_subareas`` do not apply; the timeout does. Cells a stopped
+    run never reached are recorded as undecided sub-areas.
+    """
+    start = time.perf_counter() if start is None else start
+    out = Outcome()
+    batch_no = 0
+    for task in tasks:
+        for b in range(task.lo.shape[0]):
+            lo0, hi0 = task.lo[b], task.hi[b]
+            grid = uniform_grid(hi0 - lo0, max(1, int(round(n * task.weight[b]))))
+            total = int(np.prod(grid))
+            w = task.weight[b] / total
+            first = 0
+            while out.stop is None and first < total:
+                elapsed = time.perf_counter() - start
+                if elapsed >= timeout:
+                    out.stop = Reason.TIMEOUT
+                    break
+                if not hooks.keep_going(out, elapsed):
+                    out.stop = Reason.INTERRUPTED
+                    break
+                try:
+                    lo, hi = grid_cells(lo0, hi0, grid, first, min(total, first + batch))
+                    bounds = task.bounder.bound(lo, hi)
+                except KeyboardInterrupt:
+                    out.stop = Reason.INTERRUPTED
+                    break
+                first += lo.shape[0]
+                out.subareas += lo.shape[0]
+                status = kleene(task.formula, atom_status(bounds.lower, bounds.upper, task.strict))
+                safe, unsafe, open_ = status == TRUE, status == FALSE, status == UNKNOWN
+                out.safe += w * int(safe.sum())
+                out.unsafe += w * int(unsafe.sum())
+                out.undecided += w * int(open_.sum())
+                out.false_boxes += int(unsafe.sum())
+                out.depth_limited += int(open_.sum())
+                out.leaves.add(lo[unsafe], hi[unsafe], True, task.index)
+                out.leaves.add(lo[open_], hi[open_], False, task.index)
+                upper = upper_margin(task.formula, bounds.upper)
+                if hooks.on_batch(task, lo, hi, status, upper, batch_no):
+                    out.found = True
+                batch_no += 1
+            if first < total:  # stopped: the cells never reached are undecided
+                if first == 0:
+                    out.leaves.add(lo0[None], hi0[None], False, task.index)
+                else:
+                    rest_lo, rest_hi = grid_cells(lo0, hi0, grid, first, total)
+                    out.leaves.add(rest_lo, rest_hi, False, task.index)
+                out.undecided += w * (total - first)
+    return out
+
+

@@ -1,0 +1,263 @@
+"""Counterexample search, and its confirmation on the real model.
+
+Candidates come from anywhere (random points and centres of sub-areas, projected
+sign-gradient steps on the atom that decides the formula's margin) and are
+screened in float64 with the network's exact weights. A candidate counts only
+after it is cast to the model's precision, nudged so that the cast point lies
+in its box, run through onnxruntime on the original ONNX bytes, and the case's
+formula is found false on what onnxruntime returned, in exact rational
+arithmetic. The confirmed point is replayed once more on its own (batch of
+one), so the outputs reported are what a user replaying it gets.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+
+from ivspec.engine.bisect import margin
+from ivspec.engine.result import Counterexample
+from ivspec.network.network import Network
+from ivspec.problem import And, AtomRef, Formula, Problem
+
+SCREEN_TOL = 1e-5
+"""Candidates whose float64 margin is below ``SCREEN_TOL * (1 + max |atom|)`` go to onnxruntime."""
+
+
+def to_precision(
+    x: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype
+) -> tuple[np.ndarray, np.ndarray]:
+    """Points (B, n) as float64 arrays of ``dtype`` values admissible for [lo, hi], and which are.
+
+    Rounds to nearest, then moves any coordinate that fell outside its interval one
+    step of ``dtype`` back in. Where an interval holds no value of ``dtype`` at all
+    (a pinned input such as 0.1 for float32), the coordinate is the nearest value to
+    the point, i.e. exactly what onnxruntime is fed for it (see :func:`admissible`).
+    """
+    dtype = np.dtype(dtype)
+    x = np.clip(np.asarray(x, dtype=np.float64), lo, hi)
+    q = x.astype(dtype)
+    below = q.astype(np.float64) < lo
+    q[below] = np.nextafter(q[below], np.asarray(np.inf, dtype=dtype))
+    above = q.astype(np.float64) > hi
+    q[above] = np.nextafter(q[above], np.asarray(-np.inf, dtype=dtype))
+    gap = ~_holds_a_value(lo, hi, dtype)
+    q = np.where(gap, x.astype(dtype), q)
+    out = q.astype(np.float64)
+    return out, admissible(out, lo, hi, dtype)
+
+
+def _holds_a_value(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """Whether each interval [lo, hi] contains a value of ``dtype``."""
+    up = lo.astype(dtype)
+    up = np.where(up.astype(np.float64) < lo, np.nextafter(up, np.asarray(np.inf, dtype=dtype)),
+                  up)
+    return up.astype(np.float64) <= hi
+
+
+def admissible(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """(B,) whether model-precision points q (B, n) stand for a point of their box [lo, hi].
+
+    Per input: q lies in [lo, hi]; or the interval holds no value of ``dtype`` and q is
+    the round-to-nearest image of one of its ends, so some real point of the box is
+    fed to the model as exactly q.
+    """
+    dtype = np.dtype(dtype)
+    inside = (q >= lo) & (q <= hi)
+    if dtype == np.float64:
+        return inside.all(axis=1)
+    gap = ~_holds_a_value(lo, hi, dtype)
+    near = (q == lo.astype(dtype).astype(np.float64)) | (q == hi.astype(dtype).astype(np.float64))
+    return (inside | (gap & near)).all(axis=1)
+
+
+def in_case(q: np.ndarray, case_lo: np.ndarray, case_hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """(B,) whether each point is admissible for at least one of a case's boxes (k, n)."""
+    ok = np.zeros(q.shape[0], dtype=bool)
+    for lo, hi in zip(case_lo, case_hi, strict=False):
+        ok |= admissible(q, np.broadcast_to(lo, q.shape), np.broadcast_to(hi, q.shape), dtype)
+    return ok
+
+
+def exact_holds(formula: Formula, coeffs: np.ndarray, consts: np.ndarray,
+                strict: np.ndarray, y: np.ndarray) -> bool:
+    """The formula on outputs ``y`` (n_out,), every atom evaluated exactly in rationals."""
+    ys = [Fraction(float(v)) for v in y]
+    cache: dict[int, bool] = {}
+
+    def atom(i: int) -> bool:
+        if i not in cache:
+            terms = (Fraction(float(c)) * v for c, v in zip(coeffs[i], ys, strict=True) if c)
+            value = Fraction(float(consts[i])) + sum(terms, Fraction(0))
+            cache[i] = value > 0 if strict[i] else value >= 0
+        return cache[i]
+
+    def walk(f: Formula) -> bool:
+        if isinstance(f, AtomRef):
+            return atom(f.index)
+        if isinstance(f, And):
+            return all(walk(c) for c in f.children)
+        return any(walk(c) for c in f.children)
+
+    return walk(formula)
+
+
+def forward_masks(network: Network, x: np.ndarray) -> tuple[np.ndarray, list]:
+    """float64 outputs (B, n_out) and each layer's ReLU pattern (None where it has no ReLU)."""
+    a = np.asarray(x, dtype=np.float64)
+    masks: list = []
+    for layer in network.layers:
+        a = a @ layer.weight.T + layer.bias
+        mask = None
+        if layer.relu:
+            mask = a > 0
+            a = np.where(mask, a, 0.0)
+        masks.append(mask)
+    return a, masks
+
+
+def input_gradient(network: Network, masks: list, g_out: np.ndarray) -> np.ndarray:
+    """(B, n_in) gradient of ``g_out . y`` (one row per point) through the given ReLU pattern."""
+    g = g_out
+    for layer, mask in zip(reversed(network.layers), reversed(masks), strict=False):
+        if mask is not None:
+            g = g * mask
+        g = g @ layer.weight
+    return g
+
+
+class Falsifier:
+    """Searches for counterexamples of one problem and keeps the confirmed ones."""
+
+    def __init__(self, network: Network, problem: Problem, rng: np.random.Generator,
+                 keep: int = 10) -> None:
+        self.network = network
+        self.problem = problem
+        self.rng = rng
+        self.keep = keep
+        self.found: list[Counterexample] = []
+        self._seen: set[bytes] = set()
+        self.onnx_points = 0
+
+    @property
+    def full(self) -> bool:
+        return len(self.found) >= self.keep
+
+    # -- screening in float64 --
+
+    def margins(self, case: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
+        c = self.problem.cases[case]
+        y, masks = forward_masks(self.network, x)
+        values = (c.atom_values(y)).T
+        m, atom = margin(c.formula, values)
+        tol = SCREEN_TOL * (1.0 + np.abs(values).max(axis=1))
+        return m - tol, atom, masks
+
+    def descend(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                steps: int, step: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+        """Projected sign-gradient descent on the margin; the best point each row met."""
+        c = self.problem.cases[case]
+        width = hi - lo
+        best_x = x.copy()
+        best_m = np.full(x.shape[0], np.inf)
+        for _ in range(steps + 1):
+            m, atom, masks = self.margins(case, x)
+            better = m < best_m
+            best_m[better], best_x[better] = m[better], x[better]
+            g = input_gradient(self.network, masks, c.coeffs[atom])
+            x = np.clip(x - step * width * np.sign(g), lo, hi)
+            step *= 0.6
+        return best_x, best_m
+
+    # -- confirmation on onnxruntime --
+
+    def confirm(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                limit: int = 32) -> int:
+        """Confirm candidates (B, n) of ``case``, each to lie in its box [lo, hi] (B, n).
+
+        Returns the number of new confirmed counterexamples.
+        """
+        if self.full or x.shape[0] == 0:
+            return 0
+        c = self.problem.cases[case]
+        lo = np.broadcast_to(lo, x.shape)
+        hi = np.broadcast_to(hi, x.shape)
+        q, ok = to_precision(x[:limit], lo[:limit], hi[:limit], self.network.dtype)
+        q = q[ok & in_case(q, c.lo, c.hi, self.network.dtype)]
+        if q.shape[0] == 0:
+            return 0
+        keys = [row.tobytes() for row in q]
+        fresh = [i for i, k in enumerate(keys) if k not in self._seen]
+        q = q[fresh]
+        if q.shape[0] == 0:
+            return 0
+        self.onnx_points += q.shape[0]
+        y = self.network.run_onnx(q)
+        values = c.atom_values(y).T
+        m, _ = margin(c.formula, values)
+        near = np.flatnonzero(m <= 1e-7 * (1.0 + np.abs(values).max(axis=1)))
+        new = 0
+        for i in near[np.argsort(m[near], kind="stable")]:
+            if self.full:
+                break
+            if exact_holds(c.formula, c.coeffs, c.consts, c.strict, y[i]):
+                continue
+            alone = self.network.run_onnx(q[i : i + 1])[0]
+            if exact_holds(c.formula, c.coeffs, c.consts, c.strict, alone):
+                continue
+            self._seen.add(q[i].tobytes())
+            self.found.append(Counterexample(
+                input=q[i].copy(), raw_input=self.problem.raw_inputs(q[i]),
+                output=alone.copy(), case=case,
+            ))
+            new += 1
+        for i in fresh:
+            self._seen.add(keys[i])
+        return new
+
+    def screen_and_confirm(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                           limit: int = 16) -> int:
+        """Confirm the candidates whose float64 margin says they may violate, worst first."""
+        if self.full or x.shape[0] == 0:
+            return 0
+        m, _, _ = self.margins(case, x)
+        pick = np.flatnonzero(m <= 0)
+        pick = pick[np.argsort(m[pick], kind="stable")][:limit]
+        lo = np.broadcast_to(lo, x.shape)
+        hi = np.broadcast_to(hi, x.shape)
+        return self.confirm(case, x[pick], lo[pick], hi[pick], limit)
+
+    # -- searches --
+
+    def search_boxes(self, case: int, lo: np.ndarray, hi: np.ndarray, n_random: int,
+                     starts: int, steps: int) -> int:
+        """Centres and random points of boxes (k, n), then descent from the best ``starts``."""
+        if self.full or lo.shape[0] == 0:
+            return 0
+        k, n = lo.shape
+        per = max(1, n_random // k)
+        pts = [0.5 * (lo + hi)]
+        blo, bhi = [lo], [hi]
+        for _ in range(per):
+            pts.append(lo + self.rng.random((k, n)) * (hi - lo))
+            blo.append(lo)
+            bhi.append(hi)
+        x, plo, phi = np.concatenate(pts), np.concatenate(blo), np.concatenate(bhi)
+        new = self.screen_and_confirm(case, x, plo, phi)
+        if self.full or steps <= 0:
+            return new
+        m, _, _ = self.margins(case, x)
+        best = np.argsort(m, kind="stable")[:starts]
+        dx, _ = self.descend(case, x[best], plo[best], phi[best], steps)
+        return new + self.screen_and_confirm(case, dx, plo[best], phi[best])
+
+    def confirm_false_boxes(self, case: int, lo: np.ndarray, hi: np.ndarray,
+                            tries: int = 4) -> int:
+        """Boxes proven unsafe throughout: their centres, then random points in them."""
+        new = self.confirm(case, 0.5 * (lo + hi), lo, hi)
+        for _ in range(tries):
+            if new or self.full:
+                break
+            new += self.confirm(case, lo + self.rng.random(lo.shape) * (hi - lo), lo, hi)
+        return new

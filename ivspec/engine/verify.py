@@ -1,0 +1,230 @@
+"""One Problem x Network -> PropertyResult: bounding, bisection and falsification together.
+
+Order of work for a property (all of it counted as engine time):
+
+1. a search on the region itself: centres and random points of every root box,
+   then a few projected gradient steps from the most promising;
+2. bisection (or the uniform grid) with a bounder per case; after every batch the
+   falsifier looks at it: centres of the boxes proven unsafe are confirmed at once,
+   and the undecided boxes nearest to failing give centres, random points and,
+   every few batches, gradient steps;
+3. if bounds proved some sub-area unsafe but no point was confirmed, a last,
+   harder try on those sub-areas.
+"""
+
+from __future__ import annotations
+
+import time
+import zlib
+from collections.abc import Callable
+
+import numpy as np
+
+from ivspec.engine import bisect as bs
+from ivspec.engine.falsify import Falsifier
+from ivspec.engine.options import CheckOptions
+from ivspec.engine.result import Progress, PropertyResult, Reason, Verdict, Volume
+from ivspec.errors import Diagnostic, SpecError
+from ivspec.network.network import Network
+from ivspec.problem import Problem
+
+ProgressCallback = Callable[[Progress], object]
+
+KEEP_COUNTEREXAMPLES = 10
+"""Most confirmed counterexamples kept per property (a decide run stops at the first batch)."""
+SEARCH_POINTS = 512
+"""Random points of the region tried before bisection, per case."""
+SEARCH_STARTS = 32
+SEARCH_STEPS = 20
+BATCH_PROBES = 32
+"""Undecided boxes of each batch whose centre and a random point are screened."""
+DESCENT_EVERY = 8
+"""Every this many batches, gradient steps from the probed boxes."""
+PROGRESS_EVERY_S = 0.25
+
+
+def box_weights(problem: Problem) -> list[np.ndarray]:
+    """Volume weight of every root box, per case: its volume over its non-pinned inputs,
+    normalised over all cases' boxes (a problem of only points weighs them equally)."""
+    vols = []
+    for case in problem.cases:
+        width = case.hi - case.lo
+        vols.append(np.prod(np.where(width > 0, width, 1.0), axis=1))
+    total = float(sum(v.sum() for v in vols))
+    if not np.isfinite(total) or total <= 0:
+        count = sum(v.size for v in vols)
+        return [np.full(v.size, 1.0 / count) for v in vols]
+    return [v / total for v in vols]
+
+
+class _Hooks(bs.Hooks):
+    def __init__(self, falsifier: Falsifier, decide: bool, problem: Problem,
+                 progress: ProgressCallback | None, index: int, total: int,
+                 budget: float, start: float) -> None:
+        self.f = falsifier
+        self.decide = decide
+        self.problem = problem
+        self.progress = progress
+        self.index, self.total, self.budget, self.start = index, total, budget, start
+        self.last = -np.inf
+
+    def on_batch(self, task, lo, hi, status, upper, batch_no) -> bool:
+        f = self.f
+        before = len(f.found)
+        if f.full or (f.found and self.decide):
+            return bool(f.found)
+        false = np.flatnonzero(status == bs.FALSE)
+        if false.size:
+            pick = false[np.argsort(upper[false], kind="stable")][:8]
+            f.confirm_false_boxes(task.index, lo[pick], hi[pick])
+        open_ = np.flatnonzero(status == bs.UNKNOWN)
+        if open_.size and not (self.decide and f.found) and not f.full:
+            pick = open_[np.argsort(upper[open_], kind="stable")][:BATCH_PROBES]
+            plo, phi = lo[pick], hi[pick]
+            centres = 0.5 * (plo + phi)
+            rand = plo + f.rng.random(plo.shape) * (phi - plo)
+            x = np.concatenate([centres, rand])
+            blo, bhi = np.concatenate([plo, plo]), np.concatenate([phi, phi])
+            f.screen_and_confirm(task.index, x, blo, bhi)
+            if batch_no % DESCENT_EVERY == 0 and not (self.decide and f.found):
+                dx, _ = f.descend(task.index, x, blo, bhi, steps=5)
+                f.screen_and_confirm(task.index, dx, blo, bhi)
+        return len(f.found) > before
+
+    def keep_going(self, outcome: bs.Outcome, elapsed: float) -> bool:
+        if self.progress is None or elapsed - self.last < PROGRESS_EVERY_S:
+            return True
+        self.last = elapsed
+        answer = self.progress(Progress(
+            property=self.problem.name, index=self.index, total=self.total,
+            subareas=outcome.subareas, decided=min(1.0, outcome.safe + outcome.unsafe),
+            counterexamples=len(self.f.found), elapsed_s=elapsed, budget_s=self.budget,
+        ))
+        return answer is not False
+
+
+def check_fits(problem: Problem, network: Network) -> None:
+    """A problem's sizes must be the network's."""
+    if problem.n_inputs != network.n_inputs or problem.n_outputs != network.n_outputs:
+        raise SpecError(Diagnostic(
+            "E701",
+            f"property {problem.name!r} has {problem.n_inputs} inputs and "
+            f"{problem.n_outputs} outputs, the model {network.n_inputs} and "
+            f"{network.n_outputs}",
+            span=problem.source,
+            help="declare as many inputs and outputs as the ONNX model has",
+        ))
+
+
+def make_tasks(problem: Problem, network: Network, options: CheckOptions) -> list[bs.CaseTask]:
+    from ivspec.engine.bounds import make_bounder
+
+    weights = box_weights(problem)
+    tasks = []
+    for i, case in enumerate(problem.cases):
+        bounder = make_bounder(network, case.coeffs, case.consts, method=options.method,
+                               jobs=options.jobs)
+        bounder.bound(case.lo[:1], case.hi[:1])  # warm-up: compilation is not engine time
+        tasks.append(bs.CaseTask(i, bounder, case.formula, case.strict, case.lo, case.hi,
+                                 weights[i]))
+    return tasks
+
+
+def verify(
+    problem: Problem,
+    network: Network,
+    options: CheckOptions,
+    *,
+    progress: ProgressCallback | None = None,
+    index: int = 0,
+    total: int = 1,
+) -> PropertyResult:
+    """Check one property on one network under ``options``."""
+    check_fits(problem, network)
+    tasks = make_tasks(problem, network, options)
+    mode = options.effective_mode
+    decide = mode == "decide"
+    batch = options.batch or bs.DEFAULT_BATCH[options.method]
+    rng = np.random.default_rng([options.seed, zlib.crc32(problem.name.encode())])
+    falsifier = Falsifier(network, problem, rng, keep=1 if decide else KEEP_COUNTEREXAMPLES)
+    start = time.perf_counter()
+    hooks = _Hooks(falsifier, decide, problem, progress, index, total, options.timeout, start)
+
+    interrupted = False
+    try:
+        for task in tasks:
+            falsifier.search_boxes(task.index, task.lo, task.hi, SEARCH_POINTS,
+                                   SEARCH_STARTS, SEARCH_STEPS)
+    except KeyboardInterrupt:
+        interrupted = True
+
+    if interrupted or (decide and falsifier.found):
+        out = bs.Outcome(undecided=1.0, stop=Reason.INTERRUPTED if interrupted else None)
+        for task in tasks:
+            out.leaves.add(task.lo, task.hi, False, task.index)
+    elif options.uniform is not None:
+        out = bs.uniform(tasks, n=options.uniform, timeout=options.timeout, batch=batch,
+                         hooks=hooks, start=start)
+    else:
+        out = bs.bisect(tasks, n_inputs=problem.n_inputs, timeout=options.timeout,
+                        max_depth=options.max_depth, max_subareas=options.max_subareas,
+                        batch=batch, split_rule=options.split, decide=decide, hooks=hooks,
+                        start=start)
+    if out.false_boxes and not falsifier.found and out.stop is not Reason.INTERRUPTED:
+        lo, hi, proven, case = out.leaves.arrays(problem.n_inputs)
+        for c in np.unique(case[proven]):
+            rows = np.flatnonzero(proven & (case == c))[:256]
+            falsifier.confirm_false_boxes(int(c), lo[rows], hi[rows], tries=8)
+            if falsifier.found:
+                break
+    return _result(problem, options, out, falsifier, time.perf_counter() - start)
+
+
+def _result(problem: Problem, options: CheckOptions, out: bs.Outcome, falsifier: Falsifier,
+            elapsed: float) -> PropertyResult:
+    lo, hi, proven, case = out.leaves.arrays(problem.n_inputs)
+    complete = out.stop is None and out.leaves.count == 0 and not falsifier.found
+    if complete:
+        volume = Volume(1.0, 0.0, 0.0)
+    else:
+        parts = np.array([out.safe, out.unsafe, out.undecided], dtype=np.float64)
+        parts = np.clip(parts, 0.0, None)
+        parts = parts / parts.sum() if parts.sum() > 0 else np.array([0.0, 0.0, 1.0])
+        volume = Volume(float(parts[0]), float(parts[1]), float(parts[2]))
+    if falsifier.found:
+        verdict = Verdict.VIOLATED
+        reason = out.stop if options.effective_mode == "measure" else None
+    elif complete:
+        verdict, reason = Verdict.VERIFIED, None
+    else:
+        verdict = Verdict.UNKNOWN
+        if out.stop is not None:
+            reason = out.stop
+        elif out.depth_limited:
+            reason = Reason.DEPTH
+        else:
+            reason = Reason.UNCONFIRMED
+    failure = 0.0 if verdict is Verdict.VERIFIED else volume.unsafe + volume.undecided
+    tolerated = (options.max_violation_rate is not None
+                 and failure <= options.max_violation_rate)
+    return PropertyResult(
+        name=problem.name, verdict=verdict, reason=reason,
+        counterexamples=tuple(falsifier.found), volume=volume, failure_rate=float(failure),
+        subareas=out.subareas, time_s=elapsed, unsafe_lo=lo, unsafe_hi=hi,
+        unsafe_proven=proven, unsafe_case=case, problem=problem, tolerated=bool(tolerated),
+    )
+
+
+def interrupted_result(problem: Problem) -> PropertyResult:
+    """A property that never ran because the run was stopped before it."""
+    n = problem.n_inputs
+    lo = np.concatenate([c.lo for c in problem.cases])
+    hi = np.concatenate([c.hi for c in problem.cases])
+    case = np.concatenate([np.full(c.lo.shape[0], i) for i, c in enumerate(problem.cases)])
+    return PropertyResult(
+        name=problem.name, verdict=Verdict.UNKNOWN, reason=Reason.INTERRUPTED,
+        counterexamples=(), volume=Volume(0.0, 0.0, 1.0), failure_rate=1.0, subareas=0,
+        time_s=0.0, unsafe_lo=lo.reshape(-1, n), unsafe_hi=hi.reshape(-1, n),
+        unsafe_proven=np.zeros(lo.shape[0], bool), unsafe_case=case.astype(np.int64),
+        problem=problem,
+    )
