@@ -18,7 +18,6 @@ in every case, for every x in its boxes, the formula is true of f(x).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Union
 
 import numpy as np
 
@@ -42,7 +41,7 @@ class Or:
     children: tuple[Formula, ...]
 
 
-Formula = Union[AtomRef, And, Or]
+Formula = AtomRef | And | Or
 
 
 def formula_atoms(formula: Formula) -> list[int]:

@@ -25,7 +25,7 @@ def mlp_onnx_bytes(
     elem = _ONNX_TYPES[dtype]
     nodes, inits = [], []
     current = "input"
-    for k, (w, b) in enumerate(zip(weights, biases)):
+    for k, (w, b) in enumerate(zip(weights, biases, strict=True)):
         inits.append(numpy_helper.from_array(np.asarray(w, dtype=dtype), f"W{k}"))
         inits.append(numpy_helper.from_array(np.asarray(b, dtype=dtype), f"B{k}"))
         out = "output" if k == len(weights) - 1 else f"z{k}"
@@ -56,7 +56,7 @@ def mlp_network(
     biases = [np.asarray(b, dtype=dtype) for b in biases]
     layers = [
         AffineLayer.dense(w, b, relu=k < len(weights) - 1, dtype=dtype)
-        for k, (w, b) in enumerate(zip(weights, biases))
+        for k, (w, b) in enumerate(zip(weights, biases, strict=True))
     ]
     return Network(
         layers=tuple(layers),
@@ -75,7 +75,7 @@ def random_mlp(sizes: Sequence[int], seed: int = 0, dtype: np.dtype = np.float32
     """A random MLP with layer sizes ``sizes`` (inputs first), He-style initialisation."""
     rng = np.random.default_rng(seed)
     weights, biases = [], []
-    for n_in, n_out in zip(sizes, sizes[1:]):
+    for n_in, n_out in zip(sizes, sizes[1:], strict=False):
         weights.append(rng.normal(0.0, np.sqrt(2.0 / n_in), size=(n_out, n_in)))
         biases.append(rng.normal(0.0, 0.1, size=n_out))
     return mlp_network(weights, biases, dtype)

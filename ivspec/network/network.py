@@ -71,7 +71,9 @@ class AffineLayer:
         return self.weight.shape[0]
 
     @classmethod
-    def dense(cls, weight: np.ndarray, bias: np.ndarray, relu: bool, dtype: np.dtype) -> AffineLayer:
+    def dense(
+        cls, weight: np.ndarray, bias: np.ndarray, relu: bool, dtype: np.dtype
+    ) -> AffineLayer:
         """One Gemm (or MatMul + Add) evaluated by onnxruntime in ``dtype``."""
         weight = np.asarray(weight, dtype=np.float64)
         bias = np.asarray(bias, dtype=np.float64)
@@ -122,7 +124,7 @@ class Network:
         object.__setattr__(self, "dtype", np.dtype(self.dtype))
         if not self.layers:
             raise ValueError("a network needs at least one layer")
-        for before, after in zip(self.layers, self.layers[1:]):
+        for before, after in zip(self.layers, self.layers[1:], strict=False):
             if before.n_out != after.n_in:
                 raise ValueError("consecutive layers do not fit together")
 

@@ -13,6 +13,7 @@ import difflib
 import itertools
 import math
 import re
+import sys
 from dataclasses import dataclass, field
 from typing import Union
 
@@ -21,6 +22,10 @@ from ivspec.spec import ast
 
 MAX_BOXES = 4096
 """A precondition whose ``or``s distribute into more boxes than this is an error (E314)."""
+MAX_ELEMENTS = 1_000_000
+"""The most input (or output) elements a file may declare, all groups together (E321)."""
+MAX_INSTANCES = 100_000
+"""The most properties the families of a file may make, all together (E321)."""
 
 # ---- the checked model ----------------------------------------------------------
 
@@ -66,6 +71,19 @@ class LinAtom:
     def negate(self) -> LinAtom:
         return LinAtom(tuple((i, -c) for i, c in self.terms), -self.const, not self.strict)
 
+    @property
+    def constant(self) -> bool | None:
+        """The atom's truth when it involves no output (``terms`` empty), else None."""
+        if self.terms:
+            return None
+        return self.const > 0 if self.strict else self.const >= 0
+
+
+TRUE = LinAtom((), 1.0, True)
+"""The constant-true atom (``1 > 0``): what a formula folds to when it always holds."""
+FALSE = LinAtom((), 0.0, True)
+"""The constant-false atom (``0 > 0``)."""
+
 
 @dataclass(frozen=True, slots=True)
 class FAnd:
@@ -94,6 +112,26 @@ def conj(parts: list[Formula]) -> Formula:
 
 def disj(parts: list[Formula]) -> Formula:
     return parts[0] if len(parts) == 1 else FOr(tuple(parts))
+
+
+def fold(f: Formula) -> Formula:
+    """``f`` with its constant atoms folded away: either :data:`TRUE`, :data:`FALSE`, or a
+    formula in which no atom is constant. The meaning is unchanged."""
+    if isinstance(f, LinAtom):
+        truth = f.constant
+        return f if truth is None else (TRUE if truth else FALSE)
+    is_and = isinstance(f, FAnd)
+    absorbing, neutral = (FALSE, TRUE) if is_and else (TRUE, FALSE)
+    kids = []
+    for child in f.children:
+        c = fold(child)
+        if c == absorbing:
+            return absorbing
+        if c != neutral:
+            kids.append(c)
+    if not kids:
+        return neutral
+    return conj(kids) if is_and else disj(kids)
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,6 +238,10 @@ class _Bail(Exception):
     """An error was recorded; abandon the current property."""
 
 
+_FAILED = _Const(math.nan)
+"""The value of a ``let`` whose definition had an error (already reported)."""
+
+
 class _Checker:
     def __init__(self, spec_file: ast.SpecFile, file: str) -> None:
         self.file = file
@@ -214,6 +256,10 @@ class _Checker:
         self.outputs: list[Group] = []
         self.properties: list[CheckedProperty] = []
         self.property_names: dict[str, Span | None] = {}
+        self.broken: set[str] = set()
+        """Groups whose declaration had an error: uses of them report nothing more."""
+        self.instances = 0
+        """Properties the families made so far; -1 once past MAX_INSTANCES (reported)."""
 
     # -- diagnostics
     def error(self, code: str, message: str, node=None, help: str | None = None) -> None:
@@ -260,12 +306,25 @@ class _Checker:
             later = max(spans, key=lambda s: (s.line, s.column)) if spans else None
             self.error("E202", f"'{decl.name}' is already defined", later,
                        help="groups, constants and family variables share one namespace")
+            self.broken.add(decl.name)
             return
+        family = self.inputs if kind == "input" else self.outputs
+        offset = sum(g.length for g in family)
         size = None
         try:
             if decl.size is not None:
                 size = self.integer(decl.size, "a group size", minimum=1)
-            n = 1 if size is None else size
+        except _Bail:
+            self.broken.add(decl.name)  # uses of it would only repeat the error
+            return
+        n = 1 if size is None else size
+        if offset + n > MAX_ELEMENTS:
+            self.error("E321", f"the {kind}s would have {offset + n:,} elements, more than the "
+                       f"{MAX_ELEMENTS:,} allowed", decl.size or decl,
+                       help="no network this tool checks has that many; is the size a typo?")
+            self.broken.add(decl.name)
+            return
+        try:
             domains = scales = None
             if decl.domain is not None:
                 domains = tuple((iv.lo, iv.hi) for iv in self.intervals(decl.domain, n))
@@ -284,8 +343,7 @@ class _Checker:
                 scales = tuple(scales)
         except _Bail:
             domains = scales = None
-        family = self.inputs if kind == "input" else self.outputs
-        offset = sum(g.length for g in family)
+            self.broken.add(decl.name)
         group = Group(decl.name, size, kind, offset, domains, scales, span=decl.span)
         self.groups[decl.name] = group
         family.append(group)
@@ -309,17 +367,22 @@ class _Checker:
             value = self.let_values[name]
             if value is None:
                 self.fail("E318", f"'{name}' is defined in terms of itself", self.lets[name])
+            if value is _FAILED:  # its error is already reported: no follow-on
+                raise _Bail
             return value
         stmt = self.lets[name]
-        self.let_values[name] = None
+        self.let_values[name] = None  # in progress: meeting it again is a cycle
         saved, self.env = self.env, {}  # a constant never sees family variables
         try:
             value = self.value(stmt.value)
+            if not isinstance(value, (_Const, _Interval)):
+                self.fail("E318", f"'{name}' is not a constant", stmt.value,
+                          help="a let names a number or an interval [a, b]")
+        except _Bail:
+            self.let_values[name] = _FAILED
+            raise
         finally:
             self.env = saved
-        if not isinstance(value, (_Const, _Interval)):
-            self.fail("E318", f"'{name}' is not a constant", stmt.value,
-                      help="a let names a number or an interval [a, b]")
         self.let_values[name] = value
         return value
 
@@ -343,10 +406,20 @@ class _Checker:
             hi = self.integer(dom.hi, "a family bound")
         except _Bail:
             return
+        if self.instances < 0:  # the limit was hit and reported: make nothing more
+            return
+        self.instances += max(0, hi - lo + 1)
+        if self.instances > MAX_INSTANCES:
+            self.instances = -1
+            self.error("E321", f"the families make more than {MAX_INSTANCES:,} properties", dom,
+                       help="split the file, or use shorter ranges")
+            return
         if hi < lo:
             self.warn("W303", f"the family over {stmt.var} in {lo}..{hi} makes no property", dom,
                       help="the range is inclusive and runs upwards")  # fmt: skip
         for v in range(lo, hi + 1):
+            if self.instances < 0:
+                return
             self.env[stmt.var] = v
             try:
                 self.statement(stmt.body)
@@ -403,6 +476,9 @@ class _Checker:
         return names
 
     def unknown(self, text: str, node) -> None:
+        m = re.fullmatch(r"(.*?)\d*", text)
+        if text in self.broken or (m and m.group(1) in self.broken):
+            raise _Bail  # a failed declaration, already reported
         close = difflib.get_close_matches(text, self.known_names(), n=1)
         hint = f"did you mean '{close[0]}'?" if close else None
         if hint is None and self.groups:
@@ -462,6 +538,9 @@ class _Checker:
     # -- expressions
     def value(self, e: ast.Expr) -> _Value:
         if isinstance(e, ast.Num):
+            if not math.isfinite(float(e.value)):
+                self.fail("E322", "the number is too large (it is not finite)", e,
+                          help=f"numbers go up to about {sys.float_info.max:.3g}")
             return _Const(float(e.value))
         if isinstance(e, ast.Ref):
             return self.ref(e)
@@ -509,6 +588,14 @@ class _Checker:
         self.fail("E313", f"{v.kind} is compared with '==', '!=', 'in' or 'not in' only", e)
 
     def binop(self, e: ast.BinOp) -> _Const | _Lin:
+        v = self._binop(e)
+        numbers = [v.value] if isinstance(v, _Const) else [v.const, *v.terms.values()]
+        if not all(map(math.isfinite, numbers)):
+            self.fail("E322", "the arithmetic overflows (the result is not finite)", e,
+                      help=f"numbers go up to about {sys.float_info.max:.3g}")
+        return v
+
+    def _binop(self, e: ast.BinOp) -> _Const | _Lin:
         a, b = self.linear(e.left), self.linear(e.right)
         if isinstance(a, _Const) and isinstance(b, _Const):
             if e.op == "/" and b.value == 0:
@@ -589,7 +676,8 @@ class _Checker:
         if isinstance(v, _Elems):
             return [(i, v.kind) for i in v.indices]
         self.fail("E302", "a list holds elements, not numbers", item,
-                  help="an interval is [a, b] with two constants")
+                  help="name elements only, like [y1, y2]; to compare with a number, "
+                  "write it beside the list: 'y0 < [y1, y2] or y0 < 3'")
 
     def same_group(self, i: int, j: int, kind: str) -> bool:
         family = self.inputs if kind == "input" else self.outputs
@@ -612,7 +700,7 @@ class _Checker:
             boxes = self.pre(prop.pre)
         except _Bail:
             pass
-        post = self.post(prop.post)
+        post = fold(self.post(prop.post))
         if boxes is None:
             raise _Bail
         action = self.action(prop.post)
@@ -769,7 +857,7 @@ class _Checker:
                         if a > b:
                             empty = True
                     if not (math.isfinite(a) and math.isfinite(b)) and g.element(k) not in \
-                            unbounded:  # fmt: skip
+                            unbounded and g.name not in self.broken:  # fmt: skip
                         unbounded.append(g.element(k))
                     lo[i], hi[i] = a, b
             if empty:
@@ -873,24 +961,27 @@ class _Checker:
                 rv = self.quant_list(right, "any")
         lhs, rhs = self.sides(lv, left), self.sides(rv, right)
         outer, inner = lhs, rhs
+        expanded = isinstance(lv, _Quant) or isinstance(rv, _Quant)
 
         def atom(a: _Lin, b: _Lin) -> LinAtom:
-            if op in (">", ">="):
-                diff = _sub(a, b)
-            else:
-                diff = _sub(b, a)
+            diff = _sub(a, b) if op in (">", ">=") else _sub(b, a)
             if not diff.terms:
                 self.fail("E305", "the comparison involves no output", e)
             terms = tuple(sorted((i, c) for i, c in diff.terms.items() if c != 0))
-            if not terms:
-                self.fail("E305", "the comparison involves no output (its terms cancel)", e)
-            return LinAtom(terms, diff.const, op in ("<", ">"))
+            out = LinAtom(terms, diff.const, op in ("<", ">"))
+            # an atom whose outputs cancel is a constant: a list naming the compared output
+            # (y1 < [y0..y2]) or a family member (y{j} < y1 at j = 1) folds it silently
+            if not terms and not expanded and not self.env:
+                truth = "true" if out.constant else "false"
+                self.warn("W305", f"the comparison is always {truth} (its outputs cancel)", e,
+                          help="compare different outputs, or drop the comparison")
+            return out
 
         rows = []
         for a in outer[1]:
             cols = [atom(a, b) for b in inner[1]]
             rows.append(conj(cols) if inner[0] == "all" else disj(cols))
-        return conj(rows) if outer[0] == "all" else disj(rows)
+        return fold(conj(rows) if outer[0] == "all" else disj(rows))
 
     def quant_list(self, node: ast.ListExpr, kind: str) -> _Quant:
         v = self.list_value(node)
@@ -929,8 +1020,8 @@ class _Checker:
                         isinstance(right, ast.Quant) and right.kind == "any"
                     ):
                         items, excepts = right.items, right.excepts
-                        others = set(self.elements(items, excepts, right)[0])
-                        if others == set(range(n)) - {k}:
+                        others = set(self.elements(items, excepts, right)[0]) - {k}
+                        if others == set(range(n)) - {k}:  # y_k < y_k is false: k may be listed
                             return k
             if isinstance(post, ast.Compare) and post.ops == ("!=",):
                 (left, right) = post.operands

@@ -3,6 +3,8 @@
 Boxes and atoms go from the spec's raw units to network units through each
 group's scaling (``network = factor * raw + offset``); strictness is kept.
 The network's sizes, when given, must match the declarations (E311).
+A postcondition the check folded to a constant lowers to one atom with zero
+coefficients: ``1 > 0`` (holds everywhere) or ``0 > 0`` (holds nowhere).
 """
 
 from __future__ import annotations

@@ -60,6 +60,10 @@ CASES = [
      3, 29, 2, "expected a condition on outputs, like 'y0 < y1'"),
     ('E320', H + 'property p: x0 in [0, 1] => y0 < [y0 except y0]\n',
      3, 34, 14, 'the list is empty'),
+    ('E321', 'inputs x[5000000] in [0, 1]\noutputs y[3]\n',
+     1, 10, 7, 'the inputs would have 5,000,000 elements, more than the 1,000,000 allowed'),
+    ('E322', H + 'property p: x0 <= 1e999 => y0 > y1\n',
+     3, 19, 5, 'the number is too large (it is not finite)'),
     ('W301', H + 'property p: x0 in [0.5, 2] => y0 > y1\n',
      3, 13, 14, 'the bound on x0 reaches outside its domain [0, 1] and is clipped'),
     ('W302', H + 'property p: x0 <= 0.5 or x0 >= 2 => y0 > y1\n',
@@ -68,6 +72,8 @@ CASES = [
      3, 10, 4, 'the family over j in 3..1 makes no property'),
     ('W304', H + 'property p: x0 in [0, 1] => y0 < [y1 except y2]\n',
      3, 45, 2, 'an excepted element is not in the list'),
+    ('W305', H + 'property p: x0 in [0, 1] => y0 - y0 > 1\n',
+     3, 29, 11, 'the comparison is always false (its outputs cancel)'),
 ]
 
 
