@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 CONSTRAINTS := constraints/dev.txt
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench bench-smoke case-study clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,9 @@ lint: $(VENV)/.installed-dev
 
 bench: $(VENV)/.installed-dev
 	$(BIN)/python -m bench
+
+bench-smoke: $(VENV)/.installed-dev
+	$(BIN)/python -m bench --smoke
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info
