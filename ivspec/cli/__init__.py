@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import enum
 import importlib
+import os
 import sys
 import traceback
 from collections.abc import Sequence
@@ -68,6 +69,16 @@ def main(argv: Sequence[str] | None = None) -> ExitCode:
         return ExitCode(args.run(args))
     except IvspecError as exc:
         print(exc.render(), file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    except BrokenPipeError:  # the reader went away (`ivspec ... | head`): stop quietly
+        try:  # keep the interpreter's final flush from failing again
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        print("error: output closed before ivspec finished", file=sys.stderr)
+        return ExitCode.BAD_INPUT
+    except OSError as exc:  # a full disk, an unreadable or unwritable path: the environment
+        print(f"error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
     except KeyboardInterrupt:  # Ctrl-C outside the engine's clean stop (or pressed twice)
         print("\ninterrupted: nothing decided is reported", file=sys.stderr)

@@ -82,8 +82,15 @@ def in_case(q: np.ndarray, case_lo: np.ndarray, case_hi: np.ndarray, dtype: np.d
 
 def exact_holds(formula: Formula, coeffs: np.ndarray, consts: np.ndarray,
                 strict: np.ndarray, y: np.ndarray) -> bool:
-    """The formula on outputs ``y`` (n_out,), every atom evaluated exactly in rationals."""
-    ys = [Fraction(float(v)) for v in y]
+    """The formula on outputs ``y`` (n_out,), every atom evaluated exactly in rationals.
+
+    An output that onnxruntime returned as inf or NaN and that an atom uses makes the
+    point no counterexample (True): such a point is never reported as a violation.
+    """
+    used = np.any(np.asarray(coeffs) != 0, axis=0)
+    if not np.all(np.isfinite(np.asarray(y, dtype=np.float64)[used])):
+        return True
+    ys = [Fraction(float(v)) if u else Fraction(0) for v, u in zip(y, used, strict=True)]
     cache: dict[int, bool] = {}
 
     def atom(i: int) -> bool:

@@ -48,8 +48,10 @@ class CheckOptions:
             raise ValueError(f"unknown mode {self.mode!r}")
         if self.split not in ("influence", "width"):
             raise ValueError(f"unknown split rule {self.split!r}")
-        if self.timeout <= 0 or self.max_depth < 0 or self.max_subareas < 1 or self.jobs < 1:
+        if not self.timeout > 0 or self.max_depth < 0 or self.max_subareas < 1 or self.jobs < 1:
             raise ValueError("timeout, max_depth, max_subareas and jobs must be positive")
+        if self.seed < 0:
+            raise ValueError("seed must be a non-negative integer")
         if self.batch is not None and self.batch < 1:
             raise ValueError("batch needs at least one sub-area")
         if self.uniform is not None and self.uniform < 1:

@@ -44,12 +44,16 @@ PROGRESS_EVERY_S = 0.25
 
 
 def box_weights(problem: Problem) -> list[np.ndarray]:
-    """Volume weight of every root box, per case: its volume over its non-pinned inputs,
-    normalised over all cases' boxes (a problem of only points weighs them equally)."""
-    vols = []
+    """Volume weight of every root box, per case, normalised over all cases' boxes.
+
+    Volumes are taken over the inputs that are free (of positive width) in some box of
+    the problem, so a box pinned where another box is free has measure zero and weight
+    0; only a problem made of points alone weighs its boxes equally.
+    """
+    free = np.zeros(problem.n_inputs, dtype=bool)
     for case in problem.cases:
-        width = case.hi - case.lo
-        vols.append(np.prod(np.where(width > 0, width, 1.0), axis=1))
+        free |= (case.hi > case.lo).any(axis=0)
+    vols = [np.prod((case.hi - case.lo)[:, free], axis=1) for case in problem.cases]
     total = float(sum(v.sum() for v in vols))
     if not np.isfinite(total) or total <= 0:
         count = sum(v.size for v in vols)

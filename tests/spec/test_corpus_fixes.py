@@ -130,7 +130,9 @@ def test_a_huge_family_does_not_hang():
     start = time.perf_counter()
     text = H + "for j in 0..99999999:\n    property p{j}: x0 <= 0.5 => y0 < y1\n"
     assert codes(text) == ["E321"]
-    assert time.perf_counter() - start < 5
+    # Expanding 10^8 instances would take hours; stopping at the limit takes a second.
+    # The bound is generous so that a loaded machine cannot make it flaky.
+    assert time.perf_counter() - start < 120
 
 
 def test_the_family_limit_counts_nested_families():

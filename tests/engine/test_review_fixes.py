@@ -1,0 +1,66 @@
+"""Regressions found in review: volumes of mixed pinned/free regions, inf outputs, options."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ivspec.engine.falsify import exact_holds
+from ivspec.engine.options import CheckOptions
+from ivspec.engine.verify import box_weights
+from ivspec.problem import AtomRef, Case, Problem
+
+
+def _problem(cases: list[Case]) -> Problem:
+    return Problem(
+        name="p",
+        cases=tuple(cases),
+        input_names=("x", "z"),
+        output_names=("a", "b"),
+        input_scale=np.ones(2),
+        input_offset=np.zeros(2),
+        output_scale=np.ones(2),
+        output_offset=np.zeros(2),
+    )
+
+
+def _case(lo, hi) -> Case:
+    return Case(lo=lo, hi=hi, coeffs=[[1.0, -1.0]], consts=[0.0], strict=[False],
+                formula=AtomRef(0))
+
+
+def test_a_box_pinned_where_another_is_free_weighs_nothing():
+    pinned_slice = _case([[0.5, 0.0]], [[0.5, 1.0]])
+    full_box = _case([[-1.0, 0.0]], [[-0.1, 1.0]])
+    weights = box_weights(_problem([pinned_slice, full_box]))
+    assert weights[0].tolist() == [0.0]
+    assert weights[1].tolist() == [1.0]
+
+
+def test_boxes_of_one_free_dimension_weigh_by_length():
+    weights = box_weights(_problem([_case([[0.0, 0.0], [0.0, 0.0]], [[0.0, 3.0], [0.0, 1.0]])]))
+    assert weights[0].tolist() == [0.75, 0.25]
+
+
+def test_a_problem_of_points_weighs_them_equally():
+    weights = box_weights(_problem([_case([[0.1, 0.2], [0.3, 0.4]], [[0.1, 0.2], [0.3, 0.4]])]))
+    assert weights[0].tolist() == [0.5, 0.5]
+
+
+@pytest.mark.parametrize("bad", [math.inf, -math.inf, math.nan])
+def test_a_non_finite_output_is_never_a_counterexample(bad):
+    coeffs, consts, strict = np.array([[1.0, -1.0]]), np.array([0.0]), np.array([True])
+    assert exact_holds(AtomRef(0), coeffs, consts, strict, np.array([bad, 1.0])) is True
+    # An output the atom does not use may be anything.
+    coeffs = np.array([[0.0, -1.0]])
+    assert exact_holds(AtomRef(0), coeffs, consts, strict, np.array([bad, 1.0])) is False
+
+
+@pytest.mark.parametrize(
+    "field", [{"seed": -1}, {"timeout": math.nan}, {"timeout": 0.0}, {"jobs": 0}]
+)
+def test_invalid_options_are_refused(field):
+    with pytest.raises(ValueError):
+        CheckOptions(**field)
