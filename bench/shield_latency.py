@@ -143,8 +143,8 @@ def render(rows: list[dict], args: argparse.Namespace, load: tuple[str, str]) ->
         f" --queries {args.queries} --seed {args.seed}`  ",
         f"Machine: {machine()}; Python {platform.python_version()}, numpy {np.__version__}, "
         f"numba {numba.__version__}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.  ",
-        "The machine was shared with other engineers while this ran (load average "
-        f"{load[0]} before, {load[1]} after): each time is the median, over chunks of 25 "
+        f"Load average {load[0]} before, {load[1]} after (2 cores; other work shares them)"
+        ": each time is the median, over chunks of 25 "
         f"calls in {args.repeats} passes, of the mean time per call.",
         "",
         "One call = one observation, `Shield.allowed(obs)` (validation, k-d tree descent, leaf "

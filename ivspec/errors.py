@@ -74,6 +74,12 @@ class Diagnostic:
         return "\n".join(lines)
 
 
+def in_source_order(diagnostics: Iterable[Diagnostic]) -> list[Diagnostic]:
+    """The diagnostics without repeats, sorted by where they point (unplaced ones first)."""
+    unique = list(dict.fromkeys(diagnostics))  # Diagnostic is frozen, so hashable
+    return sorted(unique, key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
+
+
 class IvspecError(Exception):
     """A user-facing error: bad input, never a bug. Carries every diagnostic found."""
 

@@ -123,6 +123,12 @@ class Context:
                               f"in {self.dtype}")
         if not np.all(np.isfinite(t.const)):
             raise self.refuse(f"its {what} holds a non-finite value")
+        values = np.abs(np.asarray(t.const))
+        if np.any((values > 0) & (values < np.finfo(self.dtype).tiny)):
+            # onnxruntime may treat subnormal operands as zero (denormals-are-zero), which
+            # the per-layer rounding bound does not cover.
+            raise self.refuse(f"its {what} holds subnormal values, which onnxruntime may "
+                              "read as zero; round them to zero in the model")
         return t
 
     def ints(self, t: Traced, what: str) -> list[int]:

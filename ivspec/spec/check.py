@@ -17,7 +17,7 @@ import sys
 from dataclasses import dataclass, field
 from typing import Union
 
-from ivspec.errors import Diagnostic, Severity, Span, SpecError
+from ivspec.errors import Diagnostic, Severity, Span, SpecError, in_source_order
 from ivspec.spec import ast
 
 MAX_BOXES = 4096
@@ -1085,7 +1085,7 @@ def check(spec_file: ast.SpecFile, source: str | None = None, file: str = "<stri
     """Check a parsed file; raise :class:`SpecError` with every error, or return the Spec."""
     checker = _Checker(spec_file, file)
     checker.run()
-    diagnostics = _dedupe(checker.diagnostics)
+    diagnostics = in_source_order(checker.diagnostics)
     errors = [d for d in diagnostics if d.severity is Severity.ERROR]
     sources = {file: source} if source is not None else {}
     if errors:
@@ -1099,14 +1099,3 @@ def check(spec_file: ast.SpecFile, source: str | None = None, file: str = "<stri
         source,
         file,
     )
-
-
-def _dedupe(diagnostics: list[Diagnostic]) -> list[Diagnostic]:
-    seen: set = set()
-    out = []
-    for d in diagnostics:
-        key = (d.code, d.message, d.span)
-        if key not in seen:
-            seen.add(key)
-            out.append(d)
-    return sorted(out, key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))

@@ -17,7 +17,7 @@ from pathlib import Path
 from lark import Lark, Token, Transformer, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
-from ivspec.errors import Diagnostic, Span, SpecError
+from ivspec.errors import Diagnostic, Span, SpecError, in_source_order
 from ivspec.spec import ast
 
 
@@ -502,20 +502,8 @@ def parse_ast(text: str, file: str = "<string>") -> ast.SpecFile:
                 span = Span(file, t.line, t.column, t.line, t.end_column - 1)
                 comments.append(ast.Comment(str(t)[1:].rstrip(), span=span))
         return ast.SpecFile(spec.statements, tuple(comments), span=spec.span)
-    diagnostics = _dedupe(diagnostics)
-    diagnostics.sort(key=lambda d: (d.span.line, d.span.column) if d.span else (0, 0))
+    diagnostics = in_source_order(diagnostics)
     raise SpecError(diagnostics, {file: text})
-
-
-def _dedupe(diagnostics: list[Diagnostic]) -> list[Diagnostic]:
-    seen: set = set()
-    out = []
-    for d in diagnostics:
-        key = (d.code, d.message, d.span)
-        if key not in seen:
-            seen.add(key)
-            out.append(d)
-    return out
 
 
 def parse_expr(text: str, file: str = "<string>") -> ast.Expr:

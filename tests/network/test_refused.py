@@ -126,3 +126,11 @@ def test_directory(tmp_path):
     with pytest.raises(ModelError) as info:
         load_network(tmp_path)
     assert str(tmp_path) in str(info.value)
+
+
+def test_subnormal_weights_are_refused():
+    tiny = W.copy()
+    tiny[0, 0] = np.float32(1e-40)  # subnormal in float32
+    nodes = [node("MatMul", ["x", "W"], ["y"], name="mm")]
+    err = refused(model_bytes(nodes, {"W": tiny}, ["batch", 4], ["batch", 3]))
+    assert err.node == "mm" and "subnormal" in str(err)

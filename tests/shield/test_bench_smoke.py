@@ -19,4 +19,4 @@ def test_bench_small_run_writes_its_table(tmp_path) -> None:
     table = out.read_text(encoding="utf-8")
     rows = [line for line in table.splitlines() if line.startswith("| 1")]
     assert [row.split("|")[1].strip() for row in rows] == ["100", "1,000"]
-    assert "Machine:" in table and "shared with other engineers" in table
+    assert "Machine:" in table and "Load average" in table
