@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ivspec.cli import ExitCode
+from ivspec.cli import ExitCode, argtypes
 from ivspec.engine.options import CheckOptions
 from ivspec.engine.result import Progress, PropertyResult, Reason, Report, Verdict, Volume
-from ivspec.errors import Diagnostic, IvspecError, SpecError
+from ivspec.errors import Diagnostic, IvspecError, ModelError, SpecError
 from ivspec.problem import Problem
 from ivspec.report.sources import SourceFile
 
@@ -30,44 +30,17 @@ SPEC_SUFFIXES = (".ivs", ".vnnlib")
 # --- flags shared with ``ivspec plot`` ---------------------------------------------------
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
-    return value
+MAX_UNIFORM = 1_000_000_000
+"""Most sub-areas ``--uniform`` accepts: each is bounded once, so more would not end in any
+useful time (and the sub-area count must stay well inside 64-bit integers)."""
 
+STDOUT = "-"
+"""A report path meaning standard output (the table then goes to stderr)."""
 
-def _natural(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {value}")
-    return value
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected a positive time in seconds, got {text}")
-    return value
-
-
-def _rate(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text!r}") from None
-    if not 0 <= value <= 1:
-        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text}")
-    return value
+REPORT_FLAGS = ("json", "junit", "counterexamples", "unsafe_areas", "vnncomp")
+"""The report options, as argparse names them."""
+TEXT_REPORTS = ("json", "junit", "counterexamples", "vnncomp")
+"""The report options that may be ``-`` (standard output); the .npz of --unsafe-areas not."""
 
 
 _OPTION_FLAGS = ("method", "mode", "timeout", "max_depth", "max_subareas", "jobs", "seed",
@@ -84,17 +57,19 @@ def add_engine_flags(parser: argparse.ArgumentParser, *, mode: bool = True) -> N
         group.add_argument("--mode", choices=("decide", "measure"),
                            help="decide (default): stop at the proof or the first confirmed "
                                 "counterexample; measure: explore the whole region")
-    group.add_argument("--timeout", type=_seconds, metavar="S",
+    group.add_argument("--timeout", type=argtypes.seconds, metavar="S",
                        help="seconds of engine time per property (default 60)")
-    group.add_argument("--max-depth", type=_natural, metavar="D",
+    group.add_argument("--max-depth", type=argtypes.non_negative_int, metavar="D",
                        help="most bisections from the region to a sub-area (default 60)")
-    group.add_argument("--max-subareas", type=_positive_int, metavar="N",
+    group.add_argument("--max-subareas", type=argtypes.positive_int, metavar="N",
                        help="most sub-areas bounded per property")
-    group.add_argument("--jobs", "-j", type=_positive_int, metavar="N",
+    group.add_argument("--jobs", "-j", type=argtypes.positive_int, metavar="N",
                        help="threads for bounding (results do not depend on it)")
-    group.add_argument("--seed", type=int, help="seed of the counterexample search (default 0)")
-    group.add_argument("--uniform", type=_positive_int, metavar="N",
-                       help="the paper's mode: N equal sub-areas, each bounded once (measure)")
+    group.add_argument("--seed", type=argtypes.non_negative_int, metavar="N",
+                       help="seed of the counterexample search, >= 0 (default 0)")
+    group.add_argument("--uniform", type=argtypes.integer(1, MAX_UNIFORM), metavar="N",
+                       help="the paper's mode: N equal sub-areas, each bounded once (measure; "
+                            f"at most {MAX_UNIFORM:,})")
     group.add_argument("--split", choices=("influence", "width"),
                        help="which input to bisect (default influence)")
 
@@ -140,9 +115,18 @@ def spec_files(args: Sequence[str]) -> list[Path]:
     return out
 
 
+def folder_as_model(path: str) -> ModelError:
+    """The loader's M001 for a folder given where an ONNX file belongs."""
+    return ModelError(Diagnostic("M001", f"cannot read model {path}: it is a folder",
+                                 help="give the path of an .onnx file"))
+
+
 def load_model(path: str):
-    """The model as a Network; a missing or unreadable file is bad input (exit 3)."""
-    if not Path(path).is_file():
+    """The model as a Network; a missing or unreadable file is bad input (exit 3): E901 when
+    nothing is there, the loader's ModelError (M001...) otherwise, a folder included."""
+    if Path(path).is_dir():
+        raise folder_as_model(path)
+    if not Path(path).exists():
         raise _missing(path, "model file")
     from ivspec.network import load_network
 
@@ -276,14 +260,52 @@ def _colour(stream) -> bool:
                 and not os.environ.get("NO_COLOR"))
 
 
+def _cannot_write(path: str, why: str, help: str | None = None) -> IvspecError:
+    return IvspecError(Diagnostic("E906", f"cannot write {path}: {why}", help=help))
+
+
+def report_to_stdout(args: argparse.Namespace) -> str | None:
+    """The report option given as ``-`` (standard output), if any."""
+    return next((flag for flag in REPORT_FLAGS if getattr(args, flag, None) == STDOUT), None)
+
+
+def check_report_paths(args: argparse.Namespace) -> None:
+    """Before the run: at most one text report is ``-``, and every other report path names
+    a file (not a folder) in an existing, writable folder. Else E906 (exit 3)."""
+    dashes = [f for f in REPORT_FLAGS if getattr(args, f, None) == STDOUT]
+    if "unsafe_areas" in dashes:
+        raise _cannot_write("-", "--unsafe-areas is a binary .npz file, not for stdout",
+                            help="give it a file name")
+    if len(dashes) > 1:
+        raise _cannot_write("-", "only one report can go to stdout, got "
+                            + ", ".join("--" + f.replace("_", "-") for f in dashes))
+    for flag in REPORT_FLAGS:
+        path = getattr(args, flag, None)
+        if path is None or path == STDOUT:
+            continue
+        target = Path(path)
+        parent = target.parent
+        if target.is_dir():
+            raise _cannot_write(path, "it is a folder", help="give the report's file name")
+        if not parent.is_dir():
+            raise _cannot_write(path, f"no folder {parent}", help="create the folder first")
+        if not os.access(parent, os.W_OK | os.X_OK) or (target.exists()
+                                                        and not os.access(target, os.W_OK)):
+            raise _cannot_write(path, "permission denied")
+
+
 def _write(path: str, make: Callable[[], str | None]) -> None:
     try:
         content = make()
-        if content is not None:
+        if content is None:
+            return
+        if path == STDOUT:
+            sys.stdout.write(content if content.endswith("\n") else content + "\n")
+            sys.stdout.flush()
+        else:
             Path(path).write_text(content, encoding="utf-8")
     except OSError as exc:
-        message = f"cannot write {path}: {exc.strerror or exc}"
-        raise IvspecError(Diagnostic("E906", message)) from None
+        raise _cannot_write(path, exc.strerror or str(exc)) from None
 
 
 def write_outputs(args: argparse.Namespace, report: Report, model: SourceFile,
@@ -309,6 +331,7 @@ def run(args: argparse.Namespace) -> ExitCode:
     from ivspec.report import summary_line, table
 
     options = options_from_args(args)
+    check_report_paths(args)
     network = load_model(args.model)
     model = SourceFile.read(args.model)
     warn = None if args.quiet else (lambda text: print(text, file=sys.stderr))
@@ -325,10 +348,12 @@ def run(args: argparse.Namespace) -> ExitCode:
         finally:
             renderer.finish()
     report = replace(report, model_path=args.model, options=report.options or options.as_dict())
+    # a report on stdout keeps it clean: the table and the summary go to stderr instead
+    human = sys.stderr if report_to_stdout(args) else sys.stdout
     if not args.quiet:
-        print(table(report, colour=_colour(sys.stdout)))
-        print()
-    print(summary_line(report, not_run=len(not_run)))
+        print(table(report, colour=_colour(human)), file=human)
+        print(file=human)
+    print(summary_line(report, not_run=len(not_run)), file=human)
     if interrupt.is_set:
         print("interrupted: the verdicts above are what was decided before Ctrl-C",
               file=stderr)
@@ -347,12 +372,14 @@ def register(subparsers) -> None:
     parser.add_argument("--property", "-p", dest="properties", action="append", metavar="NAME",
                         help="check only properties matching this glob (repeatable)")
     add_engine_flags(parser)
-    parser.add_argument("--max-violation-rate", type=_rate, metavar="R",
+    parser.add_argument("--max-violation-rate", type=argtypes.fraction, metavar="R",
                         help="implies measure: a property failing on at most this fraction of "
                              "its region is tolerated (passes the exit code)")
     parser.add_argument("--quiet", "-q", action="store_true",
                         help="print only the summary and errors")
-    outputs = parser.add_argument_group("reports")
+    outputs = parser.add_argument_group(
+        "reports", "PATH '-' is standard output (one report at most, not --unsafe-areas); "
+                   "the table then goes to stderr")
     outputs.add_argument("--json", metavar="PATH", help="the versioned JSON report")
     outputs.add_argument("--junit", metavar="PATH", help="JUnit XML, one test case per property")
     outputs.add_argument("--counterexamples", metavar="PATH",

@@ -40,8 +40,13 @@ def _shape(shape) -> str:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
+    from pathlib import Path
+
+    from ivspec.cli.check import folder_as_model
     from ivspec.network import load_network
 
+    if Path(args.model).is_dir():
+        raise folder_as_model(args.model)  # the same M001 as ``ivspec check``
     network = load_network(args.model)
     facts = describe(network)
     if args.json:

@@ -9,6 +9,7 @@ inputs not plotted (default: the centre of the region).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 import numpy as np
@@ -69,12 +70,37 @@ def parse_at(problem: Problem, items: list[str], dims: tuple[int, int]) -> dict[
             raw = float(value)
         except ValueError:
             raise IvspecError(Diagnostic("E907", f"--at {name}: not a number: {value!r}")) from None
-        at[d] = float(problem.input_scale[d] * raw + problem.input_offset[d])
+        if not math.isfinite(raw):
+            raise IvspecError(Diagnostic("E907", f"--at {name}: not a finite number: {value!r}"))
+        net = float(problem.input_scale[d] * raw + problem.input_offset[d])
+        lo, hi = _range(problem, d)
+        slack = 1e-9 * max(1.0, abs(lo), abs(hi))  # the raw -> network rounding
+        if not lo - slack <= net <= hi + slack:
+            raw_lo, raw_hi = sorted(float(problem.raw_inputs(_at(problem, d, v))[d])
+                                    for v in (lo, hi))
+            raise IvspecError(Diagnostic(
+                "E907", f"--at {name.strip()}={value} lies outside property "
+                        f"{problem.name!r}'s region",
+                help=f"{problem.input_names[d]} ranges over [{raw_lo:.6g}, {raw_hi:.6g}] there"))
+        at[d] = min(max(net, lo), hi)
     return at
 
 
+def _range(problem: Problem, d: int) -> tuple[float, float]:
+    """Network-unit range of input ``d`` over the property's region (all its cases)."""
+    lo = min(float(np.min(case.lo[..., d])) for case in problem.cases)
+    hi = max(float(np.max(case.hi[..., d])) for case in problem.cases)
+    return lo, hi
+
+
+def _at(problem: Problem, d: int, value: float) -> np.ndarray:
+    x = np.zeros(problem.n_inputs)
+    x[d] = value
+    return x
+
+
 def run(args: argparse.Namespace) -> ExitCode:
-    from ivspec.report.plot import plot_verdict_map
+    from ivspec.report.plot import check_image_path, plot_verdict_map
 
     fixed = {"mode": "measure"}
     if args.timeout is None:
@@ -82,6 +108,7 @@ def run(args: argparse.Namespace) -> ExitCode:
     if args.max_depth is None:
         fixed["max_depth"] = PLOT_MAX_DEPTH
     options = options_from_args(args, **fixed)
+    check_image_path(args.output)  # before the run: a bad suffix or folder fails fast
     network = load_model(args.model)
     selection = select(network, spec_files(args.specs), [args.property])
     if len(selection.problems) != 1:
@@ -121,6 +148,6 @@ def register(subparsers) -> None:
                         help="value of an input not plotted, raw units (repeatable; "
                              "default: the region's centre)")
     parser.add_argument("--output", "-o", required=True, metavar="PATH",
-                        help="the image (.png, .svg, .pdf)")
+                        help="the image; its suffix gives the type (.png, .svg, .pdf, ...)")
     add_engine_flags(parser, mode=False)
     parser.set_defaults(run=run, quiet=True)

@@ -9,8 +9,9 @@ more than about ``batch * max_depth`` boxes however many are made.
 
 Volume weights: every root box of the problem (all cases together) gets the
 weight ``vol_b / sum(vol)``, where ``vol_b`` is the product of its widths over
-its non-pinned (non-zero-width) inputs; overlapping boxes count with
-multiplicity. A split halves a box's weight (splits are at the midpoint of a
+the inputs free (of positive width) in some box of the problem, so a box pinned
+where another is free weighs 0; overlapping boxes count with multiplicity. A
+split halves a box's weight (splits are at the midpoint of a
 non-pinned input), so a sub-area at depth d of root b weighs ``w_b * 2**-d``.
 """
 
@@ -203,6 +204,59 @@ def grid_cells(
     clo = lo + coords * step
     chi = np.where(coords + 1 == grid, hi, lo + (coords + 1) * step)
     return clo, chi
+
+
+def grid_range_boxes(
+    lo: np.ndarray, hi: np.ndarray, grid: np.ndarray, start: int, stop: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes that tile cells ``start..stop-1`` of :func:`grid_cells` exactly: at most
+    ``2 * n + 1`` slabs, whatever the number of cells, with the same cell edges.
+
+    Used to record the cells a stopped uniform run never reached without materialising
+    each one (a 10**11-cell grid would need terabytes).
+    """
+    full_grid = np.asarray(grid, dtype=np.int64)
+    active = np.flatnonzero(full_grid > 1)  # inputs of one cell play no part in the order
+    grid = [int(g) for g in full_grid[active]]
+    n = len(grid)
+    strides = [math.prod(grid[j + 1:]) for j in range(n)]
+    ranges: list[list[tuple[int, int]]] = []
+
+    def cover(prefix: list[int], j: int, a: int, b: int) -> None:
+        # cells [a, b) of the sub-grid on inputs j.., with inputs <j fixed to ``prefix``
+        if a >= b:
+            return
+        s = strides[j]
+        if a % s == 0 and b % s == 0:
+            ranges.append([(c, c + 1) for c in prefix] + [(a // s, b // s)]
+                          + [(0, g) for g in grid[j + 1:]])
+            return
+        ja, jb = a // s, (b - 1) // s
+        if ja == jb:
+            cover([*prefix, ja], j + 1, a - ja * s, b - ja * s)
+            return
+        head = ja if a % s else None
+        if head is not None:
+            cover([*prefix, ja], j + 1, a - ja * s, s)
+        full_lo = ja + 1 if head is not None else ja
+        full_hi = jb if b % s else jb + 1
+        cover(prefix, j, full_lo * s, full_hi * s)
+        if b % s:
+            cover([*prefix, jb], j + 1, 0, b - jb * s)
+
+    if n == 0:  # a single cell
+        ranges = [[]] if start < stop else []
+    else:
+        cover([], 0, start, stop)
+    c0 = np.zeros((len(ranges), lo.shape[0]), dtype=np.int64)
+    c1 = np.ones((len(ranges), lo.shape[0]), dtype=np.int64)
+    for k, box in enumerate(ranges):
+        for j, (a, b) in zip(active, box, strict=True):
+            c0[k, j], c1[k, j] = a, b
+    step = (hi - lo) / full_grid
+    blo = lo + c0 * step
+    bhi = np.where(c1 == full_grid, hi, lo + c1 * step)
+    return blo, bhi
 
 
 # --- the worklist --------------------------------------------------------------------------
@@ -433,8 +487,10 @@ def uniform(
     A root box of weight w gets ``max(1, round(n * w))`` cells (all of ``n`` when the
     problem has one box); every cell of it weighs w / cells, so the failure rate is the
     volume-weighted fraction of cells not proven safe (the plain fraction for one box).
-    ``max_depth`` and ``max_subareas`` do not apply; the timeout does. Cells a stopped
-    run never reached are recorded as undecided sub-areas.
+    ``max_depth`` and ``max_subareas`` do not apply; the timeout and ``LEAF_CAP`` (the run
+    stops, BUDGET, once that many sub-areas are not proven safe) do. Cells a stopped run
+    never reached are recorded as undecided sub-areas: a few slabs that tile them exactly
+    (:func:`grid_range_boxes`), not one box per cell.
     """
     start = time.perf_counter() if start is None else start
     out = Outcome()
@@ -444,12 +500,15 @@ def uniform(
             lo0, hi0 = task.lo[b], task.hi[b]
             grid = uniform_grid(hi0 - lo0, max(1, int(round(n * task.weight[b]))))
             total = int(np.prod(grid))
-            w = task.weight[b] / total
+            wb = float(task.weight[b])  # a cell weighs wb / total
             first = 0
             while out.stop is None and first < total:
                 elapsed = time.perf_counter() - start
                 if elapsed >= timeout:
                     out.stop = Reason.TIMEOUT
+                    break
+                if out.leaves.count >= LEAF_CAP:
+                    out.stop = Reason.BUDGET
                     break
                 if not hooks.keep_going(out, elapsed):
                     out.stop = Reason.INTERRUPTED
@@ -464,9 +523,9 @@ def uniform(
                 out.subareas += lo.shape[0]
                 status = kleene(task.formula, atom_status(bounds.lower, bounds.upper, task.strict))
                 safe, unsafe, open_ = status == TRUE, status == FALSE, status == UNKNOWN
-                out.safe += w * int(safe.sum())
-                out.unsafe += w * int(unsafe.sum())
-                out.undecided += w * int(open_.sum())
+                out.safe += wb * (int(safe.sum()) / total)
+                out.unsafe += wb * (int(unsafe.sum()) / total)
+                out.undecided += wb * (int(open_.sum()) / total)
                 out.false_boxes += int(unsafe.sum())
                 out.depth_limited += int(open_.sum())
                 out.leaves.add(lo[unsafe], hi[unsafe], True, task.index)
@@ -475,13 +534,10 @@ def uniform(
                 if hooks.on_batch(task, lo, hi, status, upper, batch_no):
                     out.found = True
                 batch_no += 1
-            if first < total:  # stopped: the cells never reached are undecided
-                if first == 0:
-                    out.leaves.add(lo0[None], hi0[None], False, task.index)
-                else:
-                    rest_lo, rest_hi = grid_cells(lo0, hi0, grid, first, total)
-                    out.leaves.add(rest_lo, rest_hi, False, task.index)
-                out.undecided += w * (total - first)
+            if first < total:  # stopped: the cells never reached are undecided, as slabs
+                rest_lo, rest_hi = grid_range_boxes(lo0, hi0, grid, first, total)
+                out.leaves.add(rest_lo, rest_hi, False, task.index)
+                out.undecided += wb * ((total - first) / total)
     return out
 
 

@@ -9,6 +9,7 @@ matplotlib is imported on first use (the ``plot`` extra), with the Agg backend.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ivspec.engine.result import PropertyResult
-from ivspec.errors import IvspecError
+from ivspec.errors import Diagnostic, IvspecError
 from ivspec.report.common import percent
 
 SAFE, UNSAFE, UNDECIDED = "#4caf50", "#e53935", "#9e9e9e"
@@ -97,6 +98,52 @@ def _label(result: PropertyResult, d: int) -> str:
     return f"{problem.input_names[d]} ({unit})" if unit else problem.input_names[d]
 
 
+def _pyplot():
+    """matplotlib.pyplot on the Agg backend, or an IvspecError naming the ``plot`` extra."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError as exc:
+        raise IvspecError(
+            f"plotting needs matplotlib ({exc}); install it with: pip install 'ivspec[plot]'"
+        ) from exc
+    return plt
+
+
+def image_formats() -> tuple[str, ...]:
+    """The file suffixes (without the dot) matplotlib can save to, sorted."""
+    plt = _pyplot()
+    fig = plt.figure()
+    try:
+        return tuple(sorted(fig.canvas.get_supported_filetypes()))
+    finally:
+        plt.close(fig)
+
+
+def check_image_path(path: str | Path) -> None:
+    """Raise an IvspecError unless ``path`` can take an image: a supported suffix (E907),
+    not a folder, in an existing writable folder (E906). Call it before a long run."""
+    path = Path(path)
+    if path.is_dir():
+        raise IvspecError(Diagnostic("E906", f"cannot write {path}: it is a folder",
+                                     help="give the image's file name, e.g. map.png"))
+    formats = image_formats()
+    suffix = path.suffix.lower().lstrip(".")
+    if suffix not in formats:
+        got = f"suffix {path.suffix!r}" if path.suffix else "no suffix"
+        raise IvspecError(Diagnostic(
+            "E907", f"cannot tell the image type of {path}: {got}",
+            help=f"end the name with one of: {', '.join('.' + f for f in formats)}"))
+    parent = path.parent
+    if not parent.is_dir():
+        raise IvspecError(Diagnostic("E906", f"cannot write {path}: no folder {parent}"))
+    if not os.access(parent, os.W_OK):
+        raise IvspecError(Diagnostic("E906", f"cannot write {path}: folder {parent} is "
+                                             "not writable"))
+
+
 def plot_verdict_map(
     result: PropertyResult,
     dims: tuple[int, int],
@@ -109,18 +156,10 @@ def plot_verdict_map(
 
     The image format follows the file's suffix (PNG, SVG, PDF). Returns what was drawn.
     """
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        from matplotlib.collections import PolyCollection
-        from matplotlib.lines import Line2D
-        from matplotlib.patches import Patch
-    except ImportError as exc:
-        raise IvspecError(
-            f"plotting needs matplotlib ({exc}); install it with: pip install 'ivspec[plot]'"
-        ) from exc
+    plt = _pyplot()
+    from matplotlib.collections import PolyCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
 
     shown = slice_of(result, dims, at or {})
     problem = result.problem

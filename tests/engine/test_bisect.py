@@ -243,7 +243,53 @@ def test_uniform_stopped_early_records_what_it_never_reached():
     assert lo.tolist() == [[0.0, 0.0]] and hi.tolist() == [[1.0, 1.0]] and not proven.any()
     out = bs.uniform([_task(b)], n=100, timeout=30.0, batch=7, hooks=Recorder(stop_after=2))
     assert out.stop is Reason.INTERRUPTED and out.subareas == 14
-    assert out.leaves.count == 86 + 14 - int(round(out.safe * 100))
+    # the 86 cells never reached: two slabs (the rest of row 1, rows 2-9), not 86 boxes
+    reached_open = 14 - int(round(out.safe * 100))
+    assert out.leaves.count == reached_open + 2
+    lo, hi, proven, _ = out.leaves.arrays(2)
+    rest = np.prod(hi[reached_open:] - lo[reached_open:], axis=1)
+    assert rest.sum() == pytest.approx(0.86) and not proven[reached_open:].any()
+    assert out.safe + out.unsafe + out.undecided == pytest.approx(1.0)
+    assert 0.86 <= out.undecided <= 1.0
+
+
+@pytest.mark.parametrize("grid", [(4, 3, 1), (2, 5, 3), (1, 7), (6,), (3, 1, 2, 2)])
+def test_grid_range_boxes_tile_the_cells_exactly(grid):
+    grid = np.array(grid)
+    n = grid.size
+    lo, hi = np.linspace(-1.0, 0.0, n), np.linspace(0.5, 2.0, n)
+    total = int(np.prod(grid))
+    for a in range(total + 1):
+        for b in range(a, total + 1):
+            clo, chi = bs.grid_cells(lo, hi, grid, a, b)
+            blo, bhi = bs.grid_range_boxes(lo, hi, grid, a, b)
+            assert blo.shape[0] <= 2 * n + 1
+            # every cell lies in exactly one slab, and the volumes agree: an exact tiling
+            inside = np.all((blo[None] <= clo[:, None]) & (chi[:, None] <= bhi[None]), axis=2)
+            assert np.all(inside.sum(axis=1) == 1)
+            assert np.prod(bhi - blo, axis=1).sum() == pytest.approx(
+                np.prod(chi - clo, axis=1).sum())
+
+
+def test_uniform_huge_grid_stopped_early_stays_small():
+    # 10**11 cells and a timeout: the unreached cells were once one array row each (745 GiB)
+    b = LinearBounder([[1.0, 0.0, 0.0]], [-0.35])
+    task = _task(b, lo=((0.0, 0.0, 0.0),), hi=((1.0, 1.0, 1.0),))
+    out = bs.uniform([task], n=10**11, timeout=1e-9, batch=7, hooks=bs.Hooks())
+    assert out.stop is Reason.TIMEOUT and out.undecided == 1.0 and out.leaves.count == 1
+    out = bs.uniform([task], n=10**11, timeout=30.0, batch=1000, hooks=Recorder(stop_after=3))
+    assert out.stop is Reason.INTERRUPTED and out.subareas == 3000
+    assert out.leaves.count <= 3000 + 7
+    assert out.safe + out.unsafe + out.undecided == pytest.approx(1.0)
+    assert out.undecided >= 1.0 - 3000 / 10**11
+
+
+def test_uniform_respects_the_leaf_cap(monkeypatch):
+    monkeypatch.setattr(bs, "LEAF_CAP", 20)
+    b = LinearBounder([[1.0, 1.0]], [-1.0])  # the diagonal: many cells undecided
+    out = bs.uniform([_task(b)], n=10_000, timeout=30.0, batch=10, hooks=bs.Hooks())
+    assert out.stop is Reason.BUDGET and out.subareas < 10_000
+    assert out.leaves.count <= 20 + 10 + 5
     assert out.safe + out.unsafe + out.undecided == pytest.approx(1.0)
 
 
