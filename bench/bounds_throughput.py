@@ -1,7 +1,9 @@
 """Throughput of the interval bound: boxes per second, ivspec's sound float32 path against a
-plain float64 numpy interval (no rounding care) over the same boxes, in chunks of 65,536.
+plain float64 numpy interval (no rounding care) over the same boxes, in chunks of 65,536;
+and the whole engine in the paper's uniform mode (``ivspec.check(..., uniform=N)``), as
+sub-areas per second of the report's ``time_s``.
 
-    .venv/bin/python bench/bounds_throughput.py            # 2**20 boxes, 9-64-64-12, jobs=2
+    .venv/bin/python bench/bounds_throughput.py --write    # 2**20 boxes, 9-64-64-12, jobs=2
     .venv/bin/python bench/bounds_throughput.py --boxes 20000 --repeat 1   # smoke test
 
 The network is the paper's size (9 inputs, two hidden layers of 64, 12 outputs), random;
@@ -12,12 +14,20 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from ivspec.engine.bounds import Bounder
-from ivspec.network import random_mlp
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.engine_benchmarks import machine  # noqa: E402
+from bench.results import replace_section  # noqa: E402
+from bench.scaling import problem  # noqa: E402
+from ivspec.api import check  # noqa: E402
+from ivspec.engine.bounds import Bounder  # noqa: E402
+from ivspec.network import random_mlp  # noqa: E402
 
 BASELINE_CHUNK = 65_536
 
@@ -65,6 +75,7 @@ def main(argv=None) -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--repeat", type=int, default=3, help="best of this many runs")
     parser.add_argument("--sizes", default="9,64,64,12")
+    parser.add_argument("--write", action="store_true", help="update bench/RESULTS.md")
     args = parser.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",")]
     net = random_mlp(sizes, seed=0)
@@ -95,7 +106,33 @@ def main(argv=None) -> None:
         f"ratio: {min(base) / min(ours):.2f}x; sound bounds contain the baseline's: {ok};"
         f" median width ratio {gap_ratio:.6f}"
     )
-    print(f"load average: {os.getloadavg()}")
+    # The whole engine, uniform mode: grid, bounds, Kleene evaluation, bookkeeping.
+    spec = problem(sizes[0], sizes[-1])
+    check(net, spec, method="interval", uniform=1000, jobs=args.jobs)  # warm up the kernels
+    runs = [check(net, spec, method="interval", uniform=n, jobs=args.jobs, timeout=600)
+            .properties[0] for _ in range(args.repeat)]
+    best = min(runs, key=lambda r: r.time_s)
+    engine_rate = best.subareas / best.time_s
+    print(f"engine, uniform mode: {best.subareas:,} sub-areas in {best.time_s:.2f}s of time_s = "
+          f"{engine_rate:,.0f} sub-areas/s ({engine_rate * min(base) / n:.2f}x the baseline)")
+    load = os.getloadavg()
+    print(f"load average: {load}")
+    if args.write:
+        replace_section("engine-throughput", "\n".join([
+            "## Engine: bound throughput", "",
+            f"Machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+            f"load average {load[0]:.2f} after the run. Command: `python "
+            f"bench/bounds_throughput.py --boxes {args.boxes} --jobs {args.jobs} --write`. "
+            f"Network {args.sizes} (random), {m} atoms, {n:,} equal boxes of [0, 1]^9, "
+            f"best of {args.repeat}.", "",
+            "| what | sub-areas/s | against the baseline |", "|---|---:|---:|",
+            f"| plain float64 numpy interval, chunks of {BASELINE_CHUNK:,} (baseline, not "
+            f"sound) | {n / min(base):,.0f} | 1.00x |",
+            f"| ivspec interval bounds alone (sound, float32 GEMMs) | {n / min(ours):,.0f} | "
+            f"{min(base) / min(ours):.2f}x |",
+            f"| ivspec engine, `uniform={best.subareas}` (the report's `time_s`) | "
+            f"{engine_rate:,.0f} | {engine_rate * min(base) / n:.2f}x |",
+        ]))
 
 
 if __name__ == "__main__":

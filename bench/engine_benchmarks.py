@@ -27,15 +27,14 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from bench.results import replace_section  # noqa: E402
 from ivspec.api import check  # noqa: E402
 from ivspec.engine.result import Verdict  # noqa: E402
 
 SHARED = REPO.parent / "shared" / "benchmarks"
 BUDGET = {"acasxu": 60.0, "rl": 5.0}
 """Target seconds per instance (issue 4)."""
-RESULTS = REPO / "bench" / "RESULTS.md"
 STORE = REPO / "bench" / "engine_results.json"
-START, END = "<!-- engine-benchmarks:start -->", "<!-- engine-benchmarks:end -->"
 
 
 @dataclass
@@ -144,7 +143,6 @@ def write(all_rows: dict[str, list[Row]], jobs: int, command: str, peak_mb: floa
             }
     STORE.write_text(json.dumps(store, indent=1) + "\n")
     head = [
-        START,
         "## Engine: shared benchmarks (VNN-COMP ACAS Xu and RL)",
         "",
         "Budgets per instance: ACAS Xu 60 s, RL 5 s (time = the report's engine `time_s`). "
@@ -171,15 +169,7 @@ def write(all_rows: dict[str, list[Row]], jobs: int, command: str, peak_mb: floa
     head += ["", "Runs:", *runs, ""]
     for method, rows in by_method.items():
         body += table(rows, method)
-    section = "\n".join(head + body + [END]) + "\n"
-    text = RESULTS.read_text() if RESULTS.exists() else "# Benchmark results\n\n"
-    if START in text and END in text:
-        before, rest = text.split(START, 1)
-        after = rest.split(END, 1)[1].lstrip("\n")
-        text = before + section + after
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    RESULTS.write_text(text)
+    replace_section("engine-benchmarks", "\n".join(head + body))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,14 +21,13 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from bench.results import replace_section  # noqa: E402
 from ivspec.api import check  # noqa: E402
 from ivspec.network import random_mlp  # noqa: E402
 from ivspec.problem import AtomRef, Case, Or, Problem  # noqa: E402
 
 SHAPES = [("1x64", [64]), ("2x64", [64] * 2), ("3x64", [64] * 3), ("4x64", [64] * 4),
           ("5x64", [64] * 5), ("2x256", [256] * 2)]
-RESULTS = REPO / "bench" / "RESULTS.md"
-START, END = "<!-- engine-scaling:start -->", "<!-- engine-scaling:end -->"
 
 
 def problem(n_in: int = 9, n_out: int = 12) -> Problem:
@@ -83,7 +82,7 @@ def plot(rows, path: Path) -> None:
 def write(rows, subareas: dict[str, int], jobs: int, png: Path) -> None:
     from bench.engine_benchmarks import machine
 
-    lines = [START, "## Engine: time per sub-area against network size", "",
+    lines = ["## Engine: time per sub-area against network size", "",
              f"Machine: {machine()}, shared with other jobs while measured. "
              f"Command: `python bench/scaling.py --subareas {subareas['symbolic']} "
              f"--interval-subareas {subareas['interval']} --jobs {jobs} --write`; "
@@ -93,14 +92,7 @@ def write(rows, subareas: dict[str, int], jobs: int, png: Path) -> None:
              "| network | method | sub-areas | us per sub-area |", "|---|---|---:|---:|"]
     for label, method, per, n in rows:
         lines.append(f"| 9-{label}-12 | {method} | {n} | {per * 1e6:.2f} |")
-    section = "\n".join(lines + ["", END]) + "\n"
-    text = RESULTS.read_text() if RESULTS.exists() else "# Benchmark results\n\n"
-    if START in text and END in text:
-        before, rest = text.split(START, 1)
-        text = before + section + rest.split(END, 1)[1].lstrip("\n")
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    RESULTS.write_text(text)
+    replace_section("engine-scaling", "\n".join(lines))
 
 
 def main(argv: list[str] | None = None) -> int:

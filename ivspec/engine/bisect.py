@@ -31,7 +31,7 @@ TRUE, UNKNOWN, FALSE = np.int8(1), np.int8(0), np.int8(-1)
 LEAF_CAP = 2_000_000
 """Most not-proven-safe sub-areas one property records; past it the run stops (BUDGET)."""
 
-DEFAULT_BATCH = {"symbolic": 4096, "interval": 16384}
+DEFAULT_BATCH = {"symbolic": 4096, "interval": 65536}
 """Sub-areas per bounding call when ``CheckOptions.batch`` is None."""
 
 

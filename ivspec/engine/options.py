@@ -35,7 +35,7 @@ class CheckOptions:
     split: Split = "influence"
     """Which input to bisect: the largest share of the bound gap, or the widest (the paper)."""
     batch: int | None = None
-    """Sub-areas per bounding call; None picks per method (symbolic 4096, interval 16384).
+    """Sub-areas per bounding call; None picks per method (symbolic 4096, interval 65536).
     The order of work, hence the result for a given seed, depends on it, not on ``jobs``."""
     max_violation_rate: float | None = None
     """If set, implies ``measure``: a property whose failure rate is at most this is
