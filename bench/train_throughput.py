@@ -110,8 +110,9 @@ def main(argv: list[str] | None = None) -> int:
         f"Load average {load_before:.1f} before, {load_after:.1f} after (the machine is "
         "shared: numbers are for one run, not the best of several).",
         "",
-        f"Model B, {config.n_envs} environments stepped at once, one gradient step "
-        f"(batch {config.batch_size}) per batched step after {config.learning_starts:,} "
+        f"Model B, {config.n_envs} environments stepped at once, {config.gradient_steps} "
+        f"gradient step(s) (batch {config.batch_size}, {config.n_step}-step returns) per "
+        f"batched step after {config.learning_starts:,} "
         f"transitions; {result.episodes:,} episodes, {result.env_steps:,} env steps, "
         f"{result.gradient_steps:,} gradient steps in {result.wall_s:.1f} s.",
         "",

@@ -53,6 +53,36 @@ def _fraction(text: str) -> float:
     return value
 
 
+def _settings(items: list[str], config_type: type) -> dict[str, object]:
+    """``FIELD=VALUE`` pairs of ``--set``, each VALUE parsed as its field's default's type."""
+    from dataclasses import MISSING, fields
+
+    known = {f.name: f for f in fields(config_type)}
+    out: dict[str, object] = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip().replace("-", "_")
+        if not sep or name not in known or name in ("out_dir", "label", "hidden"):
+            raise IvspecError(f"--set {item!r}: expected FIELD=VALUE with FIELD a TrainConfig "
+                              "field (see docs/training.md)")
+        default = known[name].default
+        try:
+            if isinstance(default, bool):
+                if text.lower() not in ("true", "false", "1", "0", "on", "off"):
+                    raise ValueError(text)
+                value: object = text.lower() in ("true", "1", "on")
+            elif default is not MISSING and default is not None:
+                value = type(default)(float(text) if isinstance(default, int) else text)
+                if isinstance(default, int) and value != float(text):
+                    raise ValueError(text)
+            else:
+                value = text
+        except ValueError:
+            raise IvspecError(f"--set {item!r}: {text!r} is not a valid {name}") from None
+        out[name] = value
+    return out
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "train", help="train the Panda case study's DDQN policy, or plot training curves",
@@ -85,6 +115,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     panda.add_argument("--controller-share", type=_fraction, metavar="F",
                        help="B: share of the random actions taken by the directional "
                             "controller (default 0.25, the paper's)")
+    panda.add_argument("--n-step", type=_positive_int, metavar="N",
+                       help="n-step returns (an addition beyond the paper; see docs/training.md "
+                            "for the default)")
+    panda.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                       dest="settings",
+                       help="any other TrainConfig field, e.g. --set learning_rate=1e-3 "
+                            "(repeatable)")
     panda.add_argument("--threads", type=_positive_int, metavar="N",
                        help="torch threads (default 1)")
     panda.add_argument("--log-every", type=_positive_int, metavar="N", default=100,
@@ -116,9 +153,10 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
     for flag, name in (("episodes", "episodes"), ("n_envs", "n_envs"),
                        ("max_steps", "max_steps"), ("tolerance", "tolerance"),
                        ("eval_every", "eval_every"), ("threads", "torch_threads"),
-                       ("controller_share", "controller_share")):
+                       ("controller_share", "controller_share"), ("n_step", "n_step")):
         if getattr(args, flag) is not None:
             overrides[name] = getattr(args, flag)
+    overrides.update(_settings(args.settings, TrainConfig))
     config = TrainConfig.for_variant(args.variant, **overrides)
     config.validate()
     with _TrainInterrupt(sys.stderr) as interrupt:

@@ -25,6 +25,7 @@ from torch.nn import functional as F
 
 from ivspec.errors import IvspecError
 from ivspec.train.log import LogRow, LogWriter
+from ivspec.train.nstep import NStepWriter
 from ivspec.train.replay import Batch, ReplayBuffer
 
 N_ACTIONS = 12
@@ -60,9 +61,9 @@ class TrainConfig:
     """Joint ranges: ``paper`` (+-120 degrees on joints 1-6) or ``franka``."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden layer widths of the Q network (ReLU); the paper's is 9-64-64-12."""
-    learning_rate: float = 5e-4
+    learning_rate: float = 1e-3
     """Adam's step size."""
-    batch_size: int = 128
+    batch_size: int = 512
     """Transitions per gradient step."""
     buffer_size: int = 500_000
     """Capacity of the replay buffer, in transitions."""
@@ -70,19 +71,26 @@ class TrainConfig:
     """Transitions collected before the first gradient step."""
     train_every: int = 1
     """Batched environment steps between two rounds of gradient steps."""
-    gradient_steps: int = 1
+    gradient_steps: int = 2
     """Gradient steps per round."""
     target_update_every: int = 1_000
-    """Gradient steps between two copies of the online network into the target network."""
+    """Gradient steps between two copies of the online network into the target network
+    (hard updates, when ``target_tau`` is 0)."""
+    target_tau: float = 0.005
+    """Polyak averaging: after every gradient step the target network moves this share of
+    the way to the online one; 0 turns it off (hard copies every ``target_update_every``)."""
+    n_step: int = 10
+    """Steps of reward per transition (n-step returns, an addition beyond the paper's
+    one-step DDQN); 1 is plain one-step Double DQN."""
     epsilon_start: float = 1.0
     """Exploration rate at the start of training."""
-    epsilon_end: float = 0.05
+    epsilon_end: float = 0.1
     """Exploration rate once the decay is over."""
-    epsilon_decay: float = 0.5
+    epsilon_decay: float = 0.6
     """Fraction of the training episodes over which epsilon decreases linearly."""
     gamma: float = 0.99
     """Discount factor (the starting one when ``gamma_schedule`` is on)."""
-    gamma_end: float = 0.9
+    gamma_end: float = 0.95
     """Discount factor at the end of training when ``gamma_schedule`` is on."""
     gamma_schedule: bool = False
     """Model B: gamma decreases linearly from ``gamma`` to ``gamma_end`` over training."""
@@ -136,9 +144,9 @@ class TrainConfig:
         problems = []
         positive = ("episodes", "n_envs", "max_steps", "batch_size", "buffer_size", "train_every",
                     "gradient_steps", "target_update_every", "log_every", "progress_every",
-                    "eval_episodes", "checkpoint_every", "torch_threads")
+                    "eval_episodes", "checkpoint_every", "torch_threads", "n_step")
         problems += [f"{name} must be at least 1" for name in positive if getattr(self, name) < 1]
-        for name in ("epsilon_start", "epsilon_end", "controller_share"):
+        for name in ("epsilon_start", "epsilon_end", "controller_share", "target_tau"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 problems.append(f"{name} must be in [0, 1]")
         for name in ("gamma", "gamma_end"):
@@ -262,17 +270,21 @@ def double_dqn_targets(
     next_obs: torch.Tensor,
     terminated: torch.Tensor,
     gamma: float,
+    n_steps: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """``r + gamma * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a))``.
+    """``r + gamma**n * (1 - terminated) * Q_target(s', argmax_a Q_online(s', a))``.
 
     The online network picks the next action and the target network values it
     (van Hasselt et al., 2016); plain DQN would take ``max_a Q_target(s', a)``.
-    Truncated transitions have ``terminated == 0``: they bootstrap.
+    Truncated transitions have ``terminated == 0``: they bootstrap. ``n_steps``
+    (default 1) is the number of environment steps between ``obs`` and ``next_obs``
+    of each transition (n-step returns: ``rewards`` are then the discounted sums).
     """
     with torch.no_grad():
         next_actions = online(next_obs).argmax(dim=1, keepdim=True)
         next_values = target(next_obs).gather(1, next_actions).squeeze(1)
-        return rewards + gamma * (1.0 - terminated) * next_values
+        discount = gamma if n_steps is None else torch.pow(gamma, n_steps)
+        return rewards + discount * (1.0 - terminated) * next_values
 
 
 def epsilon_at(config: TrainConfig, fraction: float) -> float:
@@ -365,6 +377,7 @@ def gradient_step(
         torch.from_numpy(batch.next_obs),
         torch.from_numpy(batch.terminated),
         gamma,
+        None if batch.n_steps is None else torch.from_numpy(batch.n_steps),
     )
     q = online(obs).gather(1, actions.unsqueeze(1)).squeeze(1)
     loss = F.huber_loss(q, targets, delta=config.huber_delta)
@@ -373,6 +386,13 @@ def gradient_step(
     nn.utils.clip_grad_norm_(online.parameters(), config.max_grad_norm)
     optimizer.step()
     return float(loss.item())
+
+
+def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
+    """``target <- (1 - tau) * target + tau * online``, parameter by parameter."""
+    with torch.no_grad():
+        for t, o in zip(target.parameters(), online.parameters(), strict=True):
+            t.lerp_(o, tau)
 
 
 def make_optimizer(policy: nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
@@ -476,6 +496,7 @@ def train(
     target.eval()
     optimizer = make_optimizer(online, config)
     buffer = ReplayBuffer(config.buffer_size, obs_dim)
+    nstep = NStepWriter(buffer, config.n_step) if config.n_step > 1 else None
 
     out = Path(config.out_dir) if config.out_dir is not None else None
     writer = None
@@ -505,8 +526,12 @@ def train(
             )
             next_obs, rewards, terminated, truncated, info = env.step(actions)
             next_obs = np.asarray(next_obs, dtype=np.float32)
-            store_step(buffer, obs, actions, rewards, next_obs, terminated, truncated, info)
             done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
+            if nstep is None:
+                store_step(buffer, obs, actions, rewards, next_obs, terminated, truncated, info)
+            else:
+                nstep.add(obs, actions, rewards, final_observations(next_obs, done, info),
+                          terminated, done, gamma)
             episodes.record(
                 np.asarray(rewards, dtype=np.float64),
                 done,
@@ -524,7 +549,9 @@ def train(
                     batch = buffer.sample(config.batch_size, rng)
                     losses.append(gradient_step(online, target, optimizer, batch, gamma, config))
                     grad_steps += 1
-                    if grad_steps % config.target_update_every == 0:
+                    if config.target_tau > 0:
+                        polyak_update(target, online, config.target_tau)
+                    elif grad_steps % config.target_update_every == 0:
                         target.load_state_dict(online.state_dict())
 
             logged_rows = len(rows)

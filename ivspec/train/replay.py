@@ -23,6 +23,9 @@ class Batch:
     terminated: np.ndarray
     """(B,) float32, 1 where the episode ended by termination (no bootstrap); 0 otherwise,
     truncation included (bootstrap from ``next_obs``)."""
+    n_steps: np.ndarray | None = None
+    """(B,) float32: environment steps between ``obs`` and ``next_obs`` (the bootstrap is
+    discounted by ``gamma ** n_steps``); None means 1 for every transition."""
 
 
 class ReplayBuffer:
@@ -37,6 +40,7 @@ class ReplayBuffer:
         self.actions = np.zeros(capacity, dtype=np.int64)
         self.rewards = np.zeros(capacity, dtype=np.float32)
         self.terminated = np.zeros(capacity, dtype=np.float32)
+        self.n_steps = np.ones(capacity, dtype=np.float32)
         self._next = 0
         self._size = 0
 
@@ -50,16 +54,20 @@ class ReplayBuffer:
         rewards: np.ndarray,
         next_obs: np.ndarray,
         terminated: np.ndarray,
+        n_steps: np.ndarray | None = None,
     ) -> None:
-        """Append a batch of ``n`` transitions (``n`` may exceed the capacity: the last win)."""
+        """Append a batch of ``n`` transitions (``n`` may exceed the capacity: the last win).
+
+        ``n_steps`` (default 1 each) is how many environment steps each transition spans."""
         obs = np.atleast_2d(obs)
         n = obs.shape[0]
+        n_steps = np.ones(n, dtype=np.float32) if n_steps is None else np.asarray(n_steps)
         if n > self.capacity:  # only the newest `capacity` survive a wrap-around
             keep = slice(n - self.capacity, n)
             self._next = (self._next + n - self.capacity) % self.capacity
             obs, next_obs = obs[keep], np.atleast_2d(next_obs)[keep]
             actions, rewards = np.asarray(actions)[keep], np.asarray(rewards)[keep]
-            terminated = np.asarray(terminated)[keep]
+            terminated, n_steps = np.asarray(terminated)[keep], n_steps[keep]
             n = self.capacity
         idx = (self._next + np.arange(n)) % self.capacity
         self.obs[idx] = obs
@@ -67,6 +75,7 @@ class ReplayBuffer:
         self.actions[idx] = actions
         self.rewards[idx] = rewards
         self.terminated[idx] = terminated
+        self.n_steps[idx] = n_steps
         self._next = int((self._next + n) % self.capacity)
         self._size = min(self.capacity, self._size + n)
 
@@ -81,4 +90,5 @@ class ReplayBuffer:
             rewards=self.rewards[idx],
             next_obs=self.next_obs[idx],
             terminated=self.terminated[idx],
+            n_steps=self.n_steps[idx],
         )

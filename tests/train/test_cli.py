@@ -133,3 +133,18 @@ def test_renderer_tty_rewrites_one_line():
     quiet = io.StringIO()
     TrainRenderer(quiet, "quiet", 100)(_progress(100))
     assert quiet.getvalue() == ""
+
+
+def test_set_parses_fields_by_their_type():
+    from ivspec.cli.train import _settings
+    from ivspec.errors import IvspecError
+    from ivspec.train.ddqn import TrainConfig
+
+    got = _settings(["learning_rate=1e-3", "n_step=5", "gamma-end=0.97",
+                     "mixed_exploration=off", "batch_size=512"], TrainConfig)
+    assert got == {"learning_rate": 1e-3, "n_step": 5, "gamma_end": 0.97,
+                   "mixed_exploration": False, "batch_size": 512}
+    assert isinstance(got["n_step"], int)
+    for bad in ("nope=1", "n_step=2.5", "n_step", "gamma=x", "out_dir=/tmp"):
+        with pytest.raises(IvspecError):
+            _settings([bad], TrainConfig)
