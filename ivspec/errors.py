@@ -87,9 +87,12 @@ class IvspecError(Exception):
         self,
         diagnostics: Iterable[Diagnostic] | Diagnostic | str,
         sources: Mapping[str, str] | None = None,
+        *,
+        code: str = "E000",
     ) -> None:
+        """``diagnostics`` may be a plain message, which becomes one with ``code``."""
         if isinstance(diagnostics, str):
-            diagnostics = [Diagnostic("E000", diagnostics)]
+            diagnostics = [Diagnostic(code, diagnostics)]
         elif isinstance(diagnostics, Diagnostic):
             diagnostics = [diagnostics]
         self.diagnostics: tuple[Diagnostic, ...] = tuple(diagnostics)

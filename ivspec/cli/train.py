@@ -63,8 +63,11 @@ def _settings(items: list[str], config_type: type) -> dict[str, object]:
         name, sep, text = item.partition("=")
         name = name.strip().replace("-", "_")
         if not sep or name not in known or name in ("out_dir", "label", "hidden"):
-            raise IvspecError(f"--set {item!r}: expected FIELD=VALUE with FIELD a TrainConfig "
-                              "field (see docs/training.md)")
+            raise IvspecError(
+                f"--set {item!r}: expected FIELD=VALUE with FIELD a TrainConfig "
+                "field (see docs/training.md)",
+                code="T009",
+            )
         default = known[name].default
         try:
             if isinstance(default, bool):
@@ -78,68 +81,124 @@ def _settings(items: list[str], config_type: type) -> dict[str, object]:
             else:
                 value = text
         except ValueError:
-            raise IvspecError(f"--set {item!r}: {text!r} is not a valid {name}") from None
+            raise IvspecError(
+                f"--set {item!r}: {text!r} is not a valid {name}", code="T009"
+            ) from None
         out[name] = value
     return out
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "train", help="train the Panda case study's DDQN policy, or plot training curves",
+        "train",
+        help="train the Panda case study's DDQN policy, or plot training curves",
         description="Train the Panda case study's DDQN policy (model A: plain DDQN; model B: "
-                    "scaling discount factor and mixed exploration), or plot training curves.",
+        "scaling discount factor and mixed exploration), or plot training curves.",
     )
     tasks = parser.add_subparsers(dest="task", metavar="TASK")
     tasks.required = True
 
-    panda = tasks.add_parser("panda", help="train on the Panda reaching task",
-                             description="Train a 9-64-64-12 Double-DQN policy on "
-                                         "ivspec/PandaReach-v0 and export it to DIR/model.onnx.")
-    panda.add_argument("--variant", required=True, type=str.upper, choices=("A", "B"),
-                       help="A: plain DDQN; B: the paper's two optimisations")
-    panda.add_argument("--out", required=True, metavar="DIR",
-                       help="where model.onnx, train_log.csv, checkpoint.pt, config.json, "
-                            "result.json and curve.png go")
-    panda.add_argument("--episodes", type=_positive_int, metavar="N",
-                       help="training episodes (default 20000)")
+    panda = tasks.add_parser(
+        "panda",
+        help="train on the Panda reaching task",
+        description="Train a 9-64-64-12 Double-DQN policy on "
+        "ivspec/PandaReach-v0 and export it to DIR/model.onnx.",
+    )
+    panda.add_argument(
+        "--variant",
+        required=True,
+        type=str.upper,
+        choices=("A", "B"),
+        help="A: plain DDQN; B: the paper's two optimisations",
+    )
+    panda.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="where model.onnx, train_log.csv, checkpoint.pt, config.json, "
+        "result.json and curve.png go",
+    )
+    panda.add_argument(
+        "--episodes", type=_positive_int, metavar="N", help="training episodes (default 20000)"
+    )
     panda.add_argument("--seed", type=int, default=0, help="seed of everything (default 0)")
-    panda.add_argument("--n-envs", type=_positive_int, metavar="N",
-                       help="environments stepped at once (default 16)")
-    panda.add_argument("--max-steps", type=_positive_int, metavar="N",
-                       help="episode time limit in steps (default 300)")
-    panda.add_argument("--tolerance", type=_metres, metavar="M",
-                       help="success radius in metres (default 0.05)")
-    panda.add_argument("--eval-every", type=_natural, metavar="N",
-                       help="measure the greedy policy every N episodes (a multiple of 100; "
-                            "default 0: off)")
-    panda.add_argument("--controller-share", type=_fraction, metavar="F",
-                       help="B: share of the random actions taken by the directional "
-                            "controller (default 0.25, the paper's)")
-    panda.add_argument("--n-step", type=_positive_int, metavar="N",
-                       help="n-step returns (an addition beyond the paper; see docs/training.md "
-                            "for the default)")
-    panda.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
-                       dest="settings",
-                       help="any other TrainConfig field, e.g. --set learning_rate=1e-3 "
-                            "(repeatable)")
-    panda.add_argument("--threads", type=_positive_int, metavar="N",
-                       help="torch threads (default 1)")
-    panda.add_argument("--log-every", type=_positive_int, metavar="N", default=100,
-                       help="episodes per CSV row and per progress line when piped "
-                            "(default 100)")
+    panda.add_argument(
+        "--n-envs",
+        type=_positive_int,
+        metavar="N",
+        help="environments stepped at once (default 16)",
+    )
+    panda.add_argument(
+        "--max-steps",
+        type=_positive_int,
+        metavar="N",
+        help="episode time limit in steps (default 300)",
+    )
+    panda.add_argument(
+        "--tolerance", type=_metres, metavar="M", help="success radius in metres (default 0.05)"
+    )
+    panda.add_argument(
+        "--eval-every",
+        type=_natural,
+        metavar="N",
+        help="measure the greedy policy every N episodes (a multiple of 100; default 0: off)",
+    )
+    panda.add_argument(
+        "--controller-share",
+        type=_fraction,
+        metavar="F",
+        help="B: share of the random actions taken by the directional "
+        "controller (default 0.25, the paper's)",
+    )
+    panda.add_argument(
+        "--n-step",
+        type=_positive_int,
+        metavar="N",
+        help="n-step returns (an addition beyond the paper; see docs/training.md for the default)",
+    )
+    panda.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        dest="settings",
+        help="any other TrainConfig field, e.g. --set learning_rate=1e-3 (repeatable)",
+    )
+    panda.add_argument(
+        "--threads", type=_positive_int, metavar="N", help="torch threads (default 1)"
+    )
+    panda.add_argument(
+        "--log-every",
+        type=_positive_int,
+        metavar="N",
+        default=100,
+        help="episodes per CSV row and per progress line when piped (default 100)",
+    )
     panda.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     panda.set_defaults(run=run_panda)
 
-    curves = tasks.add_parser("curves", help="plot the success-rate curves of training runs",
-                              description="Plot success rate against episodes for runs (their "
-                                          "output directories or CSV logs), one colour per "
-                                          "variant, a mean per variant.")
+    curves = tasks.add_parser(
+        "curves",
+        help="plot the success-rate curves of training runs",
+        description="Plot success rate against episodes for runs (their "
+        "output directories or CSV logs), one colour per "
+        "variant, a mean per variant.",
+    )
     curves.add_argument("runs", nargs="+", metavar="RUN", help="a run's DIR or its train_log.csv")
     curves.add_argument("--out", required=True, metavar="FILE.png", help="the PNG to write")
-    curves.add_argument("--metric", default="success_rate",
-                        choices=("success_rate", "greedy_success_rate", "mean_length",
-                                 "mean_return", "limit_violations", "loss"),
-                        help="the log column to plot (default success_rate)")
+    curves.add_argument(
+        "--metric",
+        default="success_rate",
+        choices=(
+            "success_rate",
+            "greedy_success_rate",
+            "mean_length",
+            "mean_return",
+            "limit_violations",
+            "loss",
+        ),
+        help="the log column to plot (default success_rate)",
+    )
     curves.set_defaults(run=run_curves)
 
 
@@ -147,21 +206,30 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
     try:
         from ivspec.train.ddqn import TrainConfig, train
     except ImportError as exc:
-        raise IvspecError(f"training needs torch ({exc}): pip install 'ivspec[rl]'") from None
+        raise IvspecError(
+            f"training needs torch ({exc}): pip install 'ivspec[rl]'", code="T010"
+        ) from None
 
     overrides = {"seed": args.seed, "out_dir": args.out, "log_every": args.log_every}
-    for flag, name in (("episodes", "episodes"), ("n_envs", "n_envs"),
-                       ("max_steps", "max_steps"), ("tolerance", "tolerance"),
-                       ("eval_every", "eval_every"), ("threads", "torch_threads"),
-                       ("controller_share", "controller_share"), ("n_step", "n_step")):
+    for flag, name in (
+        ("episodes", "episodes"),
+        ("n_envs", "n_envs"),
+        ("max_steps", "max_steps"),
+        ("tolerance", "tolerance"),
+        ("eval_every", "eval_every"),
+        ("threads", "torch_threads"),
+        ("controller_share", "controller_share"),
+        ("n_step", "n_step"),
+    ):
         if getattr(args, flag) is not None:
             overrides[name] = getattr(args, flag)
     overrides.update(_settings(args.settings, TrainConfig))
     config = TrainConfig.for_variant(args.variant, **overrides)
     config.validate()
     with _TrainInterrupt(sys.stderr) as interrupt:
-        renderer = TrainRenderer(sys.stderr, _style(sys.stderr, args.quiet), config.log_every,
-                                 interrupt=interrupt)
+        renderer = TrainRenderer(
+            sys.stderr, _style(sys.stderr, args.quiet), config.log_every, interrupt=interrupt
+        )
         result = train(config, renderer)
         renderer.finish()
 
@@ -170,15 +238,20 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
         try:
             from ivspec.train.curves import Run, plot_curves
 
-            curve = plot_curves([Run(config.label, result.log)], result.model_path.parent
-                                / "curve.png", title=f"Model {config.label}, seed {config.seed}")
+            curve = plot_curves(
+                [Run(config.label, result.log)],
+                result.model_path.parent / "curve.png",
+                title=f"Model {config.label}, seed {config.seed}",
+            )
         except IvspecError:
             curve = None  # matplotlib missing: the CSV log is still there
     print(f"model: {result.model_path}")
     print(f"log: {result.log_path}" + (f"  curve: {curve}" if curve else ""))
-    print(f"trained {config.label} (seed {config.seed}): {result.episodes:,} episodes, "
-          f"{result.env_steps:,} env steps in {_duration(result.wall_s)} "
-          f"({result.env_steps_per_s:,.0f} steps/s)")
+    print(
+        f"trained {config.label} (seed {config.seed}): {result.episodes:,} episodes, "
+        f"{result.env_steps:,} env steps in {_duration(result.wall_s)} "
+        f"({result.env_steps_per_s:,.0f} steps/s)"
+    )
     line = f"success rate (last {config.log_every} episodes): {_pct(result.success_rate)}"
     if not math.isnan(result.greedy_success_rate):
         line += f"; greedy: {_pct(result.greedy_success_rate)}"
@@ -186,8 +259,10 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
         line += f"; 95% first reached after {_duration(result.wall_to_95)}"
     print(line)
     if result.stopped:
-        print(f"stopped early (Ctrl-C) after {result.episodes:,} of {config.episodes:,} "
-              "episodes: the model is what was trained so far")
+        print(
+            f"stopped early (Ctrl-C) after {result.episodes:,} of {config.episodes:,} "
+            "episodes: the model is what was trained so far"
+        )
     return ExitCode.OK
 
 
@@ -195,8 +270,12 @@ def run_curves(args: argparse.Namespace) -> ExitCode:
     from ivspec.train.curves import plot_curves, read_run
 
     runs = [read_run(path) for path in args.runs]
-    path = plot_curves(runs, args.out, metric=args.metric,
-                       title=f"{args.metric.replace('_', ' ')} of {len(runs)} runs")
+    path = plot_curves(
+        runs,
+        args.out,
+        metric=args.metric,
+        title=f"{args.metric.replace('_', ' ')} of {len(runs)} runs",
+    )
     print(f"wrote {path}")
     return ExitCode.OK
 
@@ -208,8 +287,11 @@ class _TrainInterrupt(Interrupt):
         if self.is_set:
             raise KeyboardInterrupt
         self.is_set = True
-        print("\nstopping: exporting the model trained so far (Ctrl-C again to abort)",
-              file=self.stream, flush=True)
+        print(
+            "\nstopping: exporting the model trained so far (Ctrl-C again to abort)",
+            file=self.stream,
+            flush=True,
+        )
 
 
 def _style(stream: TextIO, quiet: bool) -> str:
@@ -229,12 +311,14 @@ def _duration(seconds: float) -> str:
 
 def describe(p) -> str:
     """``episodes 1,200/20,000  success 43.0%  greedy 51.0%  eps 0.89  gamma 0.985  ...``."""
-    text = (f"episodes {p.episodes:,}/{p.total_episodes:,}  success {_pct(p.success_rate)}")
+    text = f"episodes {p.episodes:,}/{p.total_episodes:,}  success {_pct(p.success_rate)}"
     if not math.isnan(p.greedy_success_rate):
         text += f"  greedy {_pct(p.greedy_success_rate)}"
     rate = p.env_steps / p.wall_s if p.wall_s > 0 else 0.0
-    return (text + f"  eps {p.epsilon:.2f}  gamma {p.gamma:.3f}  {p.env_steps:,} steps "
-            f"({rate:,.0f}/s)  {_duration(p.wall_s)}")
+    return (
+        text + f"  eps {p.epsilon:.2f}  gamma {p.gamma:.3f}  {p.env_steps:,} steps "
+        f"({rate:,.0f}/s)  {_duration(p.wall_s)}"
+    )
 
 
 class TrainRenderer:
@@ -242,8 +326,15 @@ class TrainRenderer:
     ``every`` episodes otherwise, nothing when quiet. It returns False (stop) once
     ``interrupt`` (Ctrl-C) is set."""
 
-    def __init__(self, stream: TextIO, style: str, every: int, min_interval_s: float = 0.2,
-                 clock=time.monotonic, interrupt=None) -> None:
+    def __init__(
+        self,
+        stream: TextIO,
+        style: str,
+        every: int,
+        min_interval_s: float = 0.2,
+        clock=time.monotonic,
+        interrupt=None,
+    ) -> None:
         self.stream, self.style, self.every = stream, style, every
         self.interrupt = interrupt
         self.min_interval_s, self.clock = min_interval_s, clock

@@ -43,7 +43,7 @@ def read_run(path: str | Path, label: str | None = None) -> Run:
         label = label or log.parent.name
     rows = tuple(read_log(log))
     if not rows:
-        raise IvspecError(f"training log {log} has no rows yet")
+        raise IvspecError(f"training log {log} has no rows yet", code="T005")
     return Run(label=label, rows=rows, source=str(log))
 
 
@@ -58,13 +58,15 @@ def plot_curves(
     a bold mean per label, to the PNG file ``path``."""
     runs = list(runs)
     if not runs:
-        raise IvspecError("no runs to plot")
+        raise IvspecError("no runs to plot", code="T006")
     if metric not in LogRow.__dataclass_fields__:
-        raise IvspecError(f"unknown log column {metric!r}")
+        raise IvspecError(f"unknown log column {metric!r}", code="T007")
     try:
         from matplotlib.figure import Figure
     except ImportError:
-        raise IvspecError("plotting needs matplotlib: pip install 'ivspec[plot]'") from None
+        raise IvspecError(
+            "plotting needs matplotlib: pip install 'ivspec[plot]'", code="T008"
+        ) from None
 
     figure = Figure(figsize=(7, 4.2), dpi=120)
     axes = figure.add_subplot()

@@ -124,7 +124,7 @@ class TrainConfig:
         """Model ``A`` (plain DDQN) or ``B`` (scaling gamma and mixed exploration)."""
         key = variant.upper()
         if key not in ("A", "B"):
-            raise IvspecError(f"unknown variant {variant!r} (expected A or B)")
+            raise IvspecError(f"unknown variant {variant!r} (expected A or B)", code="T002")
         on = key == "B"
         base = {"label": key, "gamma_schedule": on, "mixed_exploration": on}
         return cls(**{**base, **overrides})
@@ -142,9 +142,22 @@ class TrainConfig:
     def validate(self) -> None:
         """Raise an :class:`IvspecError` naming every value out of range."""
         problems = []
-        positive = ("episodes", "n_envs", "max_steps", "batch_size", "buffer_size", "train_every",
-                    "gradient_steps", "target_update_every", "log_every", "progress_every",
-                    "eval_episodes", "checkpoint_every", "torch_threads", "n_step")
+        positive = (
+            "episodes",
+            "n_envs",
+            "max_steps",
+            "batch_size",
+            "buffer_size",
+            "train_every",
+            "gradient_steps",
+            "target_update_every",
+            "log_every",
+            "progress_every",
+            "eval_episodes",
+            "checkpoint_every",
+            "torch_threads",
+            "n_step",
+        )
         problems += [f"{name} must be at least 1" for name in positive if getattr(self, name) < 1]
         for name in ("epsilon_start", "epsilon_end", "controller_share", "target_tau"):
             if not 0.0 <= getattr(self, name) <= 1.0:
@@ -164,7 +177,7 @@ class TrainConfig:
         if not self.hidden or min(self.hidden) < 1:
             problems.append("hidden needs at least one layer, each of width at least 1")
         if problems:
-            raise IvspecError("invalid training configuration: " + "; ".join(problems))
+            raise IvspecError("invalid training configuration: " + "; ".join(problems), code="T003")
 
 
 @dataclass(frozen=True)
@@ -453,8 +466,12 @@ class _Episodes:
         ended = np.flatnonzero(done)
         for i in ended:
             self.pending.append(
-                (bool(success[i]), float(self.returns[i]), int(self.lengths[i]),
-                 int(self.violations[i]))
+                (
+                    bool(success[i]),
+                    float(self.returns[i]),
+                    int(self.lengths[i]),
+                    int(self.violations[i]),
+                )
             )
         self.returns[ended] = 0.0
         self.lengths[ended] = 0
@@ -530,8 +547,15 @@ def train(
             if nstep is None:
                 store_step(buffer, obs, actions, rewards, next_obs, terminated, truncated, info)
             else:
-                nstep.add(obs, actions, rewards, final_observations(next_obs, done, info),
-                          terminated, done, gamma)
+                nstep.add(
+                    obs,
+                    actions,
+                    rewards,
+                    final_observations(next_obs, done, info),
+                    terminated,
+                    done,
+                    gamma,
+                )
             episodes.record(
                 np.asarray(rewards, dtype=np.float64),
                 done,
@@ -574,8 +598,13 @@ def train(
 
             if out is not None and episodes.finished >= next_checkpoint:
                 checkpoint_path = save_checkpoint(
-                    out / "checkpoint.pt", online, target, optimizer, config,
-                    episodes.finished, env_steps,
+                    out / "checkpoint.pt",
+                    online,
+                    target,
+                    optimizer,
+                    config,
+                    episodes.finished,
+                    env_steps,
                 )
                 next_checkpoint = (episodes.finished // config.checkpoint_every + 1) * (
                     config.checkpoint_every
@@ -585,16 +614,18 @@ def train(
                 or episodes.finished >= config.episodes
                 or len(rows) > logged_rows
             ):
-                go_on = progress(TrainProgress(
-                    episodes=episodes.finished,
-                    total_episodes=config.episodes,
-                    env_steps=env_steps,
-                    wall_s=time.perf_counter() - start,
-                    success_rate=rows[-1].success_rate if rows else math.nan,
-                    epsilon=epsilon,
-                    gamma=gamma,
-                    greedy_success_rate=greedy_rate,
-                ))
+                go_on = progress(
+                    TrainProgress(
+                        episodes=episodes.finished,
+                        total_episodes=config.episodes,
+                        env_steps=env_steps,
+                        wall_s=time.perf_counter() - start,
+                        success_rate=rows[-1].success_rate if rows else math.nan,
+                        epsilon=epsilon,
+                        gamma=gamma,
+                        greedy_success_rate=greedy_rate,
+                    )
+                )
                 next_progress = (episodes.finished // config.progress_every + 1) * (
                     config.progress_every
                 )
@@ -712,6 +743,8 @@ def load_checkpoint(path: str | Path) -> tuple[QNetwork, TrainConfig, dict[str, 
         policy = QNetwork(weights[0].shape[1], weights[-1].shape[0], config.hidden)
         policy.load_state_dict(data["online"])
     except (OSError, RuntimeError, KeyError, TypeError, IndexError, pickle.UnpicklingError) as exc:
-        raise IvspecError(f"cannot read checkpoint {path}: {exc}".splitlines()[0]) from None
+        raise IvspecError(
+            f"cannot read checkpoint {path}: {exc}".splitlines()[0], code="T004"
+        ) from None
     policy.eval()
     return policy, config, data

@@ -51,44 +51,29 @@ class EvalResult:
 
 
 class OnnxPolicy:
-    """A greedy policy read from an ONNX file: ``argmax`` of its 12 outputs (ties to the lowest)."""
+    """A greedy policy read from an ONNX file: ``argmax`` of its 12 outputs (ties to the lowest).
+
+    The model goes through ``load_network`` (so an unreadable or unsupported file is the
+    same clear error as in ``ivspec check``) and runs in onnxruntime on the file's bytes.
+    """
 
     def __init__(self, path: str | Path) -> None:
-        import onnxruntime as ort
+        from ivspec.network import load_network
 
         self.path = Path(path)
-        if not self.path.is_file():
-            raise ModelError(Diagnostic("M001", f"cannot read model {self.path}: no such file"))
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = 1
-        options.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(
-                str(self.path), options, providers=["CPUExecutionProvider"]
-            )
-        except Exception as exc:  # noqa: BLE001 - onnxruntime raises several private types
-            raise ModelError(
-                Diagnostic("M001", f"cannot load model {self.path}: {exc}".splitlines()[0])
-            ) from None
-        inputs, outputs = self.session.get_inputs(), self.session.get_outputs()
-        shape_in = inputs[0].shape if len(inputs) == 1 else None
-        shape_out = outputs[0].shape if len(outputs) == 1 else None
-        if not (shape_in and shape_in[-1] == 9 and shape_out and shape_out[-1] == 12):
+        self.network = load_network(self.path)
+        if (self.network.n_inputs, self.network.n_outputs) != (9, 12):
             raise ModelError(
                 Diagnostic(
                     "M002",
                     f"{self.path}: the Panda task needs one input of 9 and one output of 12 values",
-                    help=f"the model has inputs {[i.shape for i in inputs]} and outputs "
-                    f"{[o.shape for o in outputs]}",
+                    help=f"the model has {self.network.n_inputs} inputs and "
+                    f"{self.network.n_outputs} outputs",
                 )
             )
-        self.input_name = inputs[0].name
-        dtype = "float64" if "double" in inputs[0].type else "float32"
-        self.dtype = np.dtype(dtype)
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        x = np.asarray(obs, dtype=self.dtype).reshape(1, -1)
-        return np.asarray(self.session.run(None, {self.input_name: x})[0]).reshape(-1)
+        return self.network.run_onnx(np.asarray(obs).reshape(1, -1))[0]
 
     def __call__(self, obs: np.ndarray) -> int:
         return int(np.argmax(self.q_values(obs)))

@@ -74,7 +74,7 @@ def read_log(path: str | Path) -> list[LogRow]:
         with path.open(newline="") as handle:
             records = list(csv.DictReader(handle))
     except OSError as exc:
-        raise IvspecError(f"cannot read training log {path}: {exc.strerror}") from None
+        raise IvspecError(f"cannot read training log {path}: {exc.strerror}", code="T001") from None
     rows = []
     for line, record in enumerate(records, start=2):
         try:

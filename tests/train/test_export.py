@@ -53,8 +53,6 @@ def test_rejects_non_mlp(tmp_path):
 def test_load_network_accepts_export(tmp_path):
     import ivspec.network as network_pkg
 
-    if not hasattr(network_pkg, "load_network"):
-        pytest.skip("ivspec.network.load_network is not written yet")
     policy = _policy(3)
     path = export_onnx(policy, tmp_path / "model.onnx")
     network = network_pkg.load_network(path)

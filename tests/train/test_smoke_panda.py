@@ -41,14 +41,19 @@ def test_smoke_run_trains_logs_and_exports(tiny_run):
 
 
 def test_smoke_model_is_checked(tiny_run):
-    if not (REPO / "ivspec" / "api.py").exists():
-        pytest.skip("ivspec/api.py (ivspec.check) is not written yet")
     import ivspec
     from ivspec.engine.result import Verdict
 
     report = ivspec.check(tiny_run.model_path, SPEC, timeout=0.25)
-    assert len(report.properties) >= 12
+    assert [r.name for r in report.properties][:2] == ["theta_0L", "theta_1L"]
+    assert len(report.properties) == 24
+    network = ivspec.load_network(tiny_run.model_path)
     for result in report.properties:
-        assert result.verdict in (Verdict.VERIFIED, Verdict.VIOLATED, Verdict.UNKNOWN)
+        assert result.time_s > 0
         if result.verdict is Verdict.VIOLATED:
-            assert result.counterexamples
+            # Every counterexample replays on the exported file and breaks its property.
+            for cex in result.counterexamples:
+                case = result.problem.cases[cex.case]
+                assert not case.holds(network.run_onnx(cex.input[None]))[0]
+        else:
+            assert not result.counterexamples
