@@ -898,7 +898,17 @@ class _Checker:
                 if not isinstance(target, _Elems) or target.kind != "output":
                     self.fail("E313", f"{v.kind} is 'in' a list of outputs, like [y1, y2]",
                               e.target)  # fmt: skip
-                f = disj([self.decision(v, k, e.target) for k in target.indices])
+                # `argmax in L` is lowered as `argmax != k` for every k outside L: the same
+                # set (argmax is exactly one output), but a conjunction of disjunctions of
+                # single comparisons, which bounds decide on boxes that a boundary between
+                # two members of L crosses; the disjunction of `argmax == k` is undecidable
+                # on every such box.
+                among = v.among if v.among is not None else range(self.n_outputs_declared())
+                for k in target.indices:
+                    self.decision(v, k, e.target)  # reports an output outside the choice
+                outside = [k for k in among if k not in target.indices]
+                f = conj([negate(self.decision(v, k, e.target)) for k in outside]) \
+                    if outside else TRUE  # fmt: skip
                 parts.append(negate(f) if e.negated else f)
                 continue
             indices = [i for i, _ in self.list_item(item)] if v is None else None
@@ -915,10 +925,13 @@ class _Checker:
                 parts.append(negate(f) if e.negated else f)
         return conj(parts)
 
+    def n_outputs_declared(self) -> int:
+        return sum(g.length for g in self.outputs)
+
     def decision(self, d: _Decision, k: int, node) -> Formula:
         """``argmax == y_k`` with ties to the lowest index (``argmin`` mirrored)."""
         sign = 1.0 if d.kind == "argmax" else -1.0
-        among = d.among if d.among is not None else range(sum(g.length for g in self.outputs))
+        among = d.among if d.among is not None else range(self.n_outputs_declared())
         if k not in among:
             self.fail("E313", f"{d.kind} never chooses an output outside its list", node)
         atoms = [LinAtom(((k, sign), (j, -sign)), 0.0, j < k) for j in among if j != k]

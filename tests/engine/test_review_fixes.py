@@ -64,3 +64,23 @@ def test_a_non_finite_output_is_never_a_counterexample(bad):
 def test_invalid_options_are_refused(field):
     with pytest.raises(ValueError):
         CheckOptions(**field)
+
+
+def test_argmax_in_a_list_is_decided_across_boundaries_inside_the_list():
+    """`argmax in [y0, y1]` holds where y2 is never the largest, even though the boundary
+    between y0 and y1 crosses the region; `argmax in [all]` holds trivially."""
+    import ivspec
+    from ivspec.engine.result import Verdict
+    from ivspec.network import random_mlp
+
+    net = random_mlp([2, 8, 3], seed=1)  # y2 is never the largest on [0, 1]^2 (by ~0.09)
+    spec = (
+        "inputs x[2] in [0, 1]\noutputs y[3]\n"
+        "property some: x0 in [0, 1] => argmax in [y0, y1]\n"
+        "property all_of_them: x0 in [0, 1] => argmax in [y0..y2]\n"
+        "property none_of_them: x0 in [0, 1] => argmax not in [y0..y2]\n"
+    )
+    verdicts = [r.verdict for r in ivspec.check(net, spec, timeout=20).properties]
+    assert verdicts == [Verdict.VERIFIED, Verdict.VERIFIED, Verdict.VIOLATED]
+    x = np.random.default_rng(0).random((20000, 2)).astype(np.float32)
+    assert not np.any(net.run_onnx(x).argmax(axis=1) == 2)
