@@ -27,27 +27,11 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from ivspec.shield import Shield
+from ivspec.shield import Shield, bisect_leaves
 from ivspec.shield_kernels import hits_reference
 
 D = 9
 ACTIONS = 12
-
-
-def bisect_leaves(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """n boxes partitioning [0, 1]^D, by bisecting random leaves on random dims."""
-    lo, hi = np.zeros((1, D)), np.ones((1, D))
-    while lo.shape[0] < n:
-        m = lo.shape[0]
-        k = min(m, n - m)
-        pick = rng.choice(m, k, replace=False)
-        dim = rng.integers(0, D, k)
-        mid = 0.5 * (lo[pick, dim] + hi[pick, dim])
-        new_lo, new_hi = lo[pick].copy(), hi[pick].copy()
-        hi[pick, dim] = mid
-        new_lo[np.arange(k), dim] = mid
-        lo, hi = np.vstack([lo, new_lo]), np.vstack([hi, new_hi])
-    return lo, hi
 
 
 def make_shield(lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator) -> Shield:
@@ -88,10 +72,10 @@ def machine() -> str:
 
 def run(sizes: list[int], queries: int, repeats: int, seed: int) -> list[dict]:
     rng = np.random.default_rng(seed)
-    make_shield(*bisect_leaves(4, rng), rng).allowed(np.zeros(D))  # load the compiled kernels
+    make_shield(*bisect_leaves(4, D, rng), rng).allowed(np.zeros(D))  # load the compiled kernels
     rows = []
     for n in sizes:
-        lo, hi = bisect_leaves(n, rng)
+        lo, hi = bisect_leaves(n, D, rng)
         start, cpu = time.perf_counter(), time.process_time()
         shield = make_shield(lo, hi, rng)
         build_s, build_cpu_s = time.perf_counter() - start, time.process_time() - cpu

@@ -27,6 +27,9 @@ from ivspec.engine.result import PropertyResult, Report
 from ivspec.errors import Diagnostic, IvspecError
 from ivspec.shield_kernels import BoxIndex
 
+DEGRADED_DUPLICATION = 2.0
+"""Stored boxes per box above which the shared tree gives way to one tree per property."""
+
 COVERAGE_TOLERANCE = 1e-6
 """Relative slack when checking that a result lists every sub-area not proven safe."""
 
@@ -112,6 +115,13 @@ class Shield:
     """(r,) int64 index into ``property_names`` of each region box."""
     _unsafe: BoxIndex
     _regions: BoxIndex
+    """Over the region boxes, widened when ``widen_ulps`` is set."""
+    widen_ulps: int | None = None
+    """None: observations are judged exactly. n >= 0: see :meth:`from_arrays`."""
+    _shell: tuple[np.ndarray, ...] | None = None
+    """(wide_lo, wide_hi, lo, hi, action) of the region boxes, when ``widen_ulps`` is set."""
+    _by_property: tuple | None = None
+    """One index per property, used instead of ``_unsafe`` when that one is degraded."""
 
     # ------------------------------------------------------------ building
 
@@ -129,14 +139,28 @@ class Shield:
         region_hi: np.ndarray,
         region_property: np.ndarray,
         unsafe_proven: np.ndarray | None = None,
+        widen_ulps: int | None = None,
     ) -> Shield:
-        """A shield from plain arrays (ValueError when they are inconsistent)."""
+        """A shield from plain arrays (ValueError when they are inconsistent).
+
+        ``widen_ulps``: None tests containment in the boxes exactly as given (float64).
+        An integer n >= 0 widens every region box R to float32 corners (lower corners
+        rounded down, upper ones up: the box the verifier bounds, docs/soundness.md §1)
+        and then n float32 steps further outward, W = ``widen_float32(R, n)``. An
+        observation in W but not in R counts as inside R_a (``in_region``), and its
+        action a is forbidden when its projection onto R (``clip``) lies in a sub-area
+        not proven safe (``allowed``): a float32 observation that rounding put just
+        outside a region is judged, conservatively, as at the region's face. The
+        shield's arrays keep the boxes as given.
+        """
         names = tuple(str(n) for n in property_names)
         actions = tuple(int(a) for a in property_actions)
         if len(names) != len(actions):
             raise ValueError("one action per shielded property")
         if any(a < 0 or a >= n_actions for a in actions):
             raise ValueError(f"actions must lie in range({n_actions}), got {actions}")
+        if widen_ulps is not None and int(widen_ulps) < 0:
+            raise ValueError(f"widen_ulps must be None or at least 0, got {widen_ulps}")
         r_lo = np.asarray(region_lo, dtype=np.float64)
         if r_lo.ndim != 2:
             raise ValueError(f"region boxes must be (r, n_inputs), got {r_lo.shape}")
@@ -158,16 +182,39 @@ class Shield:
             raise ValueError(f"properties without a region box: {[names[i] for i in missing]}")
         act = np.asarray(actions, dtype=np.int64)
         unsafe = BoxIndex.build(u_lo, u_hi, act[u_prop], n_actions)
-        regions = BoxIndex.build(r_lo, r_hi, act[r_prop], n_actions)
+        shell = None
+        w_lo, w_hi = r_lo, r_hi
+        if widen_ulps is None:
+            regions = BoxIndex.build(r_lo, r_hi, act[r_prop], n_actions)
+        else:
+            w_lo, w_hi = widen_float32(r_lo, r_hi, int(widen_ulps))
+            regions = BoxIndex.build(w_lo, w_hi, act[r_prop], n_actions)
+            shell = (w_lo, w_hi, np.array(r_lo, dtype=np.float64),
+                     np.array(r_hi, dtype=np.float64), act[r_prop])
+        by_property = None
+        stats = unsafe.stats
+        if len(names) > 1 and stats["stored"] > DEGRADED_DUPLICATION * max(stats["boxes"], 1):
+            # sub-areas of different properties overlap so much that the shared tree keeps
+            # large leaves: one tree per property (whose sub-areas partition its region)
+            trees = [BoxIndex.build(u_lo[u_prop == i], u_hi[u_prop == i],
+                                    np.full(int((u_prop == i).sum()), act[i]), n_actions)
+                     if np.any(u_prop == i) else None for i in range(len(names))]
+            by_property = (trees, np.array(w_lo, dtype=np.float64),
+                           np.array(w_hi, dtype=np.float64), np.array(r_lo, dtype=np.float64),
+                           np.array(r_hi, dtype=np.float64), r_prop, act[r_prop])
         return cls(n_in, int(n_actions), names, actions, unsafe.lo, unsafe.hi, u_prop,
-                   proven, regions.lo, regions.hi, r_prop, unsafe, regions)
+                   proven, np.array(r_lo, dtype=np.float64), np.array(r_hi, dtype=np.float64),
+                   r_prop, unsafe, regions,
+                   None if widen_ulps is None else int(widen_ulps), shell, by_property)
 
     @classmethod
-    def from_report(cls, report: Report, *, check_coverage: bool = True) -> Shield:
+    def from_report(cls, report: Report, *, check_coverage: bool = True,
+                    widen_ulps: int | None = None) -> Shield:
         """Shield every property of a measure run's report that forbids an action.
 
         ``check_coverage``: raise ValueError when a result's sub-areas cover less volume
         than its failure rate (a run that did not list all it left unproven).
+        ``widen_ulps``: see :meth:`from_arrays` (the check runs on the boxes as reported).
         """
         shielded = [r for r in report.properties if r.problem.action is not None]
         if not shielded:
@@ -198,14 +245,16 @@ class Shield:
             unsafe_lo=np.concatenate(u_lo), unsafe_hi=np.concatenate(u_hi),
             unsafe_property=np.concatenate(u_prop), unsafe_proven=np.concatenate(proven),
             region_lo=np.concatenate(r_lo), region_hi=np.concatenate(r_hi),
-            region_property=np.concatenate(r_prop),
+            region_property=np.concatenate(r_prop), widen_ulps=widen_ulps,
         )
 
     @classmethod
-    def from_unsafe_areas(cls, path: str | Path, *, n_actions: int | None = None) -> Shield:
+    def from_unsafe_areas(cls, path: str | Path, *, n_actions: int | None = None,
+                          widen_ulps: int | None = None) -> Shield:
         """Load an ``--unsafe-areas`` ``.npz`` (see ``docs/shield.md`` for its keys).
 
-        ``n_actions`` is needed only when the file has no ``n_outputs``.
+        ``n_actions`` is needed only when the file has no ``n_outputs``;
+        ``widen_ulps``: see :meth:`from_arrays`.
         """
         path = Path(path)
         try:
@@ -218,11 +267,11 @@ class Shield:
             raise IvspecError(Diagnostic("E801", f"{str(path)!r} is a .npy array, not a .npz"))
         with data:
             arrays = {key: data[key] for key in data.files}
-        return cls._from_area_arrays(arrays, str(path), n_actions)
+        return cls._from_area_arrays(arrays, str(path), n_actions, widen_ulps)
 
     @classmethod
     def _from_area_arrays(cls, a: dict[str, np.ndarray], where: str,
-                          n_actions: int | None) -> Shield:
+                          n_actions: int | None, widen_ulps: int | None = None) -> Shield:
         missing = [key for key in AREA_KEYS_REQUIRED if key not in a]
         if missing:
             raise IvspecError(Diagnostic(
@@ -273,6 +322,8 @@ class Shield:
                 unsafe_property=renumber[u_prop[u_rows]], unsafe_proven=proven[u_rows],
                 region_lo=r_lo[r_rows], region_hi=r_hi[r_rows],
                 region_property=renumber[r_prop[r_rows]],
+                widen_ulps=(int(np.asarray(a["widen_ulps"]).reshape(()))
+                            if widen_ulps is None and "widen_ulps" in a else widen_ulps),
             )
         except ValueError as err:
             raise IvspecError(Diagnostic("E802", f"{where!r}: {err}")) from err
@@ -287,6 +338,8 @@ class Shield:
             "region_lo": self.region_lo, "region_hi": self.region_hi,
             "region_property": self.region_property,
             "n_outputs": np.array(self.n_actions, dtype=np.int64),
+            **({} if self.widen_ulps is None
+               else {"widen_ulps": np.array(self.widen_ulps, dtype=np.int64)}),
         }
 
     def save(self, path: str | Path) -> None:
@@ -308,7 +361,43 @@ class Shield:
         """
         x = self._unsafe.points(obs)
         shape = (self.n_actions,) if x.ndim == 1 else (x.shape[0], self.n_actions)
-        return self._unsafe._run(x, np.empty(shape, dtype=bool), False)
+        if self._by_property is not None:
+            allowed = np.ones(shape, dtype=bool)
+            self._allowed_by_property(np.atleast_2d(x), allowed.reshape(-1, self.n_actions))
+            return allowed
+        allowed = self._unsafe._run(x, np.empty(shape, dtype=bool), False)
+        if self._shell is not None:
+            self._judge_shell(np.atleast_2d(x), allowed.reshape(-1, self.n_actions))
+        return allowed
+
+    def _allowed_by_property(self, x: np.ndarray, allowed: np.ndarray) -> None:
+        """``allowed`` with one tree per property: a point in (the widened) region box r of
+        property p is looked up, projected onto r, in p's tree only."""
+        trees, w_lo, w_hi, lo, hi, r_prop, action = self._by_property
+        inside = np.all((x[:, None, :] >= w_lo) & (x[:, None, :] <= w_hi), axis=2)
+        for r in np.flatnonzero(inside.any(axis=0)):
+            tree = trees[r_prop[r]]
+            if tree is None:
+                continue
+            rows = np.flatnonzero(inside[:, r])
+            points = np.ascontiguousarray(np.clip(x[rows], lo[r], hi[r]))
+            free = tree._run(points, np.empty((rows.size, self.n_actions), dtype=bool), False)
+            allowed[rows, action[r]] &= free[:, action[r]]
+
+    def _judge_shell(self, x: np.ndarray, allowed: np.ndarray) -> None:
+        """Forbid a where x lies in a widened region box of a but outside the box itself,
+        and x's projection onto the box lies in a sub-area not proven safe."""
+        w_lo, w_hi, lo, hi, action = self._shell
+        in_wide = np.all((x[:, None, :] >= w_lo) & (x[:, None, :] <= w_hi), axis=2)
+        in_box = np.all((x[:, None, :] >= lo) & (x[:, None, :] <= hi), axis=2)
+        rows, boxes = np.nonzero(in_wide & ~in_box)
+        if rows.size == 0:
+            return
+        projected = np.clip(x[rows], lo[boxes], hi[boxes])
+        there = self._unsafe._run(projected, np.empty((rows.size, self.n_actions), dtype=bool),
+                                  False)
+        forbidden = ~there[np.arange(rows.size), action[boxes]]
+        allowed[rows[forbidden], action[boxes][forbidden]] = False
 
     def in_region(self, obs: np.ndarray) -> np.ndarray:
         """(n_actions,) or (B, n_actions) bool: True for a where obs lies in a region R_a."""
@@ -327,7 +416,7 @@ class Shield:
         proposed = int(proposed)
         if not 0 <= proposed < self.n_actions:
             raise ValueError(f"action {proposed} is not in range({self.n_actions})")
-        allowed = self._unsafe._run(x, np.empty(self.n_actions, dtype=bool), False)
+        allowed = self.allowed(x)
         if allowed[proposed]:
             return Decision(proposed, proposed, Kind.KEPT)
         q = (np.zeros(self.n_actions) if q_values is None else self._q(q_values))
@@ -365,10 +454,23 @@ class Shield:
         chosen = proposed.copy()
         kinds = np.full(proposed.size, Kind.KEPT.value, dtype=object)
         allowed = self.allowed(x)
-        for row in np.flatnonzero(~allowed[np.arange(x.shape[0]), proposed]):
-            decision = self.correct(x[row], int(proposed[row]), q[row])
-            chosen[row] = decision.action
-            kinds[row] = decision.kind.value
+        rows = np.flatnonzero(~allowed[np.arange(x.shape[0]), proposed])
+        if rows.size:
+            # correct() on every forbidden row at once: the same rules, vectorised
+            outside = ~self.in_region(x[rows])
+            outside[np.arange(rows.size), proposed[rows]] = False
+            fixed = proposed[rows].copy()
+            fixed_kinds = np.full(rows.size, Kind.UNSHIELDED.value, dtype=object)
+            pending = np.ones(rows.size, dtype=bool)
+            for pool, kind in ((outside, Kind.SUBSTITUTED), (allowed[rows], Kind.FALLBACK)):
+                take = pending & pool.any(axis=1)
+                if take.any():
+                    masked = np.where(pool[take], q[rows[take]], -np.inf)
+                    fixed[take] = np.argmax(masked, axis=1)
+                    fixed_kinds[take] = kind.value
+                    pending &= ~take
+            chosen[rows] = fixed
+            kinds[rows] = fixed_kinds
         return BatchDecision(chosen, proposed, kinds.astype(str))
 
     def _q(self, q_values: np.ndarray) -> np.ndarray:
@@ -494,6 +596,19 @@ def _boxes(values: Any, n_in: int, what: str) -> np.ndarray:
     return boxes
 
 
+def widen_float32(lo: np.ndarray, hi: np.ndarray, ulps: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes widened to float32 corners (``lo`` down, ``hi`` up), then ``ulps`` float32
+    steps further outward; returned as float64. They contain the boxes given."""
+    lo32 = np.asarray(lo, dtype=np.float64).astype(np.float32)
+    hi32 = np.asarray(hi, dtype=np.float64).astype(np.float32)
+    down, up = np.float32(-np.inf), np.float32(np.inf)
+    lo32 = np.where(lo32.astype(np.float64) > lo, np.nextafter(lo32, down), lo32)
+    hi32 = np.where(hi32.astype(np.float64) < hi, np.nextafter(hi32, up), hi32)
+    for _ in range(ulps):
+        lo32, hi32 = np.nextafter(lo32, down), np.nextafter(hi32, up)
+    return lo32.astype(np.float64), hi32.astype(np.float64)
+
+
 def _volume(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     width = hi - lo
     return np.prod(np.where(width > 0, width, 1.0), axis=1)
@@ -508,3 +623,20 @@ def _check_coverage(result: PropertyResult, lo: np.ndarray, hi: np.ndarray) -> N
             f"property {result.name!r}: its sub-areas not proven safe cover {covered:.6g} of "
             f"the region, but its failure rate is {result.failure_rate:.6g}; a shield needs a "
             "measure run that lists every sub-area it left unproven")
+
+
+def bisect_leaves(n: int, d: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` boxes partitioning [0, 1]^d, made by bisecting random leaves on random inputs:
+    sub-areas shaped like a bisection run's, for tests and benchmarks of the index."""
+    lo, hi = np.zeros((1, d)), np.ones((1, d))
+    while lo.shape[0] < n:
+        m = lo.shape[0]
+        k = min(m, n - m)
+        pick = rng.choice(m, k, replace=False)
+        dim = rng.integers(0, d, k)
+        mid = 0.5 * (lo[pick, dim] + hi[pick, dim])
+        new_lo, new_hi = lo[pick].copy(), hi[pick].copy()
+        hi[pick, dim] = mid
+        new_lo[np.arange(k), dim] = mid
+        lo, hi = np.vstack([lo, new_lo]), np.vstack([hi, new_hi])
+    return lo, hi

@@ -78,8 +78,14 @@ def margin(formula: Formula, values: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def upper_margin(formula: Formula, upper: np.ndarray) -> np.ndarray:
-    """(B,) an upper bound of the margin on each box: ranks boxes by how likely they fail."""
-    return margin(formula, upper)[0]
+    """(B,) an upper bound of the margin on each box: ranks boxes by how likely they fail.
+
+    The same value as ``margin(formula, upper)[0]``, without tracking the deciding atom.
+    """
+    if isinstance(formula, AtomRef):
+        return upper[:, formula.index]
+    values = [upper_margin(child, upper) for child in formula.children]
+    return (np.minimum if isinstance(formula, And) else np.maximum).reduce(values)
 
 
 # --- splitting ---------------------------------------------------------------------------

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from ivspec import shield_kernels as K
+from ivspec.shield import bisect_leaves
 from ivspec.shield_kernels import BoxIndex, hits_reference
-from tests.shield.helpers import bisect_leaves
 
 D = 9
 
