@@ -38,5 +38,9 @@ bench: $(VENV)/.installed-dev
 bench-smoke: $(VENV)/.installed-dev
 	$(BIN)/python -m bench --smoke
 
+# The Panda case study: verify A and B, shield them, 10,000 episodes each, write docs/case-study.md.
+case-study: $(VENV)/.installed-dev
+	$(BIN)/python examples/panda/case_study.py
+
 clean:
 	rm -rf $(VENV) build dist *.egg-info

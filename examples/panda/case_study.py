@@ -1,0 +1,673 @@
+"""The Panda case study end to end: verify, compare, shield, run episodes, write the doc.
+
+    .venv/bin/python examples/panda/case_study.py            # or: make case-study
+
+1. checks ``specs/panda_workspace.ivs`` on Model A and Model B twice: the paper's way
+   (``uniform=N``, interval bounds) and ivspec's default (symbolic bounds, measure mode
+   with a per-property timeout);
+2. builds a runtime shield per model from its measure run (boxes widened to float32
+   corners plus a few ulps, see docs/shield.md);
+3. runs greedy episodes (onnxruntime, batched env) unshielded and shielded, counting
+   ``limit_violation`` flags, successes and interventions;
+4. writes ``docs/case-study.md`` and its verdict maps in ``docs/case-study/``.
+
+Every number in the doc comes from this run. Model paths are arguments
+(``--model-a``, ``--model-b``); the shipped ``examples/panda/model_{a,b}.onnx`` are
+the defaults.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import os
+import platform
+import shlex
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
+PAPER_TOTALS = {"A": 0.1233, "B": 0.0012}
+"""The paper's Table I totals (Corsi et al., IRC 2020): Model A 12.33 %, Model B 0.12 %."""
+JOINT_UNIT, TARGET_UNIT = "°", "m"
+
+
+@dataclass
+class Config:
+    """What one run of the case study does."""
+
+    model_a: Path = HERE / "model_a.onnx"
+    model_b: Path = HERE / "model_b.onnx"
+    spec: Path = ROOT / "specs" / "panda_workspace.ivs"
+    uniform: int = 4**9
+    """Sub-areas per property in the paper's mode (interval bounds, no refinement)."""
+    timeout: float = 5.0
+    """Seconds per property of ivspec's default run (symbolic, measure mode)."""
+    episodes: int = 10_000
+    seed: int = 0
+    """Base seed of the episodes (sub-env i uses seed + i) and of the checks."""
+    widen_ulps: int = 2
+    """float32 ulps the shield widens every box by (after rounding it out to float32)."""
+    maps: int = 3
+    """Verdict maps drawn (the worst properties of the measure runs)."""
+    map_timeout: float = 5.0
+    """Seconds of the 2-D measure check behind each verdict map."""
+    jobs: int = 1
+    properties: tuple[str, ...] = ()
+    """Glob patterns on property names; empty: all."""
+    doc: Path = ROOT / "docs" / "case-study.md"
+    fig_dir: Path = ROOT / "docs" / "case-study"
+    command: str = ""
+    """How the run was started, for the doc."""
+
+
+@dataclass
+class Episodes:
+    """Greedy episodes of one model, shielded or not."""
+
+    label: str
+    episodes: int
+    success_rate: float
+    violations: int
+    """Limit-violating steps, all episodes together."""
+    episodes_with_violation: int
+    mean_steps: float
+    steps: int
+    interventions: int
+    kinds: dict[str, int] = field(default_factory=dict)
+    shield_s: float = 0.0
+    """Seconds spent in the shield's ``decide_batch``."""
+    wall_s: float = 0.0
+
+
+@dataclass
+class ModelRun:
+    name: str
+    path: Path
+    sha256: str
+    uniform: object = None
+    """Report of the paper's uniform run."""
+    measure: object = None
+    """Report of ivspec's default measure run."""
+    uniform_s: float = 0.0
+    measure_s: float = 0.0
+    shield: object = None
+    shield_build_s: float = 0.0
+    runs: list[Episodes] = field(default_factory=list)
+
+
+@dataclass
+class CaseStudy:
+    config: Config
+    models: list[ModelRun]
+    maps: list
+    started: dt.datetime
+    wall_s: float
+
+
+# ---------------------------------------------------------------- helpers
+
+
+def say(message: str, t0: float) -> None:
+    print(f"[case-study {time.monotonic() - t0:7.1f} s] {message}", flush=True)
+
+
+def machine() -> str:
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        model = next((line.split(":", 1)[1].strip() for line in out.splitlines()
+                      if line.startswith("Model name")), platform.processor())
+    except (OSError, subprocess.SubprocessError):
+        model = platform.processor() or "unknown CPU"
+    return f"{model}, {os.cpu_count()} logical CPUs ({platform.system()} {platform.release()})"
+
+
+def pct(x: float) -> str:
+    """A fraction as a percentage with enough digits for small rates."""
+    x = 100.0 * float(x)
+    if x == 0:
+        return "0%"
+    if x == 100:
+        return "100%"
+    if x > 99.99:
+        return ">99.99%"
+    return f"{x:.2f}%" if x >= 0.01 else f"{x:.2g}%"
+
+
+# ---------------------------------------------------------------- the stages
+
+
+def verify(run: ModelRun, network, cfg: Config, t0: float) -> None:
+    """Both runs, one property at a time (a progress line each)."""
+    run.uniform, run.uniform_s = check_all(
+        run, network, cfg, t0, "uniform", light=True, method="interval",
+        uniform=cfg.uniform)
+    run.measure, run.measure_s = check_all(
+        run, network, cfg, t0, "measure", light=False, method="symbolic", mode="measure",
+        timeout=cfg.timeout)
+
+
+def check_all(run: ModelRun, network, cfg: Config, t0: float, what: str, *, light: bool,
+              **options):
+    import fnmatch
+
+    import ivspec
+    from ivspec.engine.result import Report
+    from ivspec.spec import load_problems
+
+    problems = [p for p in load_problems(cfg.spec, network.n_inputs, network.n_outputs)
+                if not cfg.properties
+                or any(fnmatch.fnmatchcase(p.name, pat) for pat in cfg.properties)]
+    shown = ", ".join(f"{k}={v}" for k, v in options.items())
+    say(f"model {run.name}, {what} run ({shown}): {len(problems)} properties", t0)
+    start = time.monotonic()
+    results = []
+    for i, problem in enumerate(problems):
+        report = ivspec.check(network, problem, seed=cfg.seed, jobs=cfg.jobs, **options)
+        result = report.properties[0]
+        if light:
+            result = lighten(result)
+        results.append(result)
+        say(f"  {run.name} {what} {i + 1}/{len(problems)} {result.name}: "
+            f"{result.verdict.value}, failure {pct(result.failure_rate)}, "
+            f"{result.subareas:,} sub-areas, {result.time_s:.1f} s", t0)
+    wall = time.monotonic() - start
+    out = Report(properties=tuple(results), model_sha256=network.sha256,
+                 model_path=str(run.path), spec_path=str(cfg.spec), options=report.options)
+    summary(run.name, what, out, wall, t0)
+    return out, wall
+
+
+def lighten(result):
+    """The result without its list of sub-areas (up to N per property): the doc needs only
+    the rates, times and counterexamples of the uniform run."""
+    import dataclasses
+
+    return dataclasses.replace(
+        result, unsafe_lo=np.zeros((0, result.problem.n_inputs)),
+        unsafe_hi=np.zeros((0, result.problem.n_inputs)), unsafe_proven=np.zeros(0, dtype=bool),
+        unsafe_case=np.zeros(0, dtype=np.int64))
+
+
+def summary(name: str, what: str, report, wall: float, t0: float) -> None:
+    parts = []
+    for prefix in ("theta_", "band_"):
+        fam = [p.failure_rate for p in report.properties if p.name.startswith(prefix)]
+        if fam:
+            parts.append(f"{prefix}* mean failure {pct(float(np.mean(fam)))}")
+    say(f"{name} {what}: done in {wall:.1f} s; " + ", ".join(parts), t0)
+
+
+def build_shield(run: ModelRun, cfg: Config, t0: float) -> None:
+    from ivspec.shield import Shield
+
+    start = time.monotonic()
+    run.shield = Shield.from_report(run.measure, widen_ulps=cfg.widen_ulps)
+    run.shield_build_s = time.monotonic() - start
+    say(f"model {run.name}: shield over {run.shield.unsafe_lo.shape[0]:,} sub-areas not "
+        f"proven safe, built in {run.shield_build_s:.1f} s", t0)
+
+
+def episodes(run: ModelRun, network, shield, cfg: Config, t0: float) -> Episodes:
+    """``cfg.episodes`` greedy episodes, all at once in the batched env (first episode
+    of each sub-env; the same starts and targets for every model and shield)."""
+    from ivspec.envs.panda import BatchedPandaReach
+
+    label = f"{run.name} {'shielded' if shield is not None else 'unshielded'}"
+    say(f"episodes: {label}, {cfg.episodes:,}", t0)
+    start = time.monotonic()
+    n = cfg.episodes
+    env = BatchedPandaReach(n, seed=cfg.seed)
+    obs = env.reset()
+    done = np.zeros(n, dtype=bool)
+    success = np.zeros(n, dtype=bool)
+    violations = np.zeros(n, dtype=np.int64)
+    lengths = np.zeros(n, dtype=np.int64)
+    interventions = 0
+    kinds: dict[str, int] = {}
+    shield_s = 0.0
+    while not done.all():
+        active = np.flatnonzero(~done)
+        q = network.run_onnx(obs[active])
+        actions = np.zeros(n, dtype=np.int64)
+        if shield is None:
+            actions[active] = np.argmax(q, axis=1)
+        else:
+            tick = time.monotonic()
+            decision = shield.decide_batch(obs[active], q)
+            shield_s += time.monotonic() - tick
+            actions[active] = decision.actions
+            interventions += int(decision.intervened.sum())
+            for kind, count in zip(*np.unique(decision.kinds, return_counts=True), strict=True):
+                kinds[str(kind)] = kinds.get(str(kind), 0) + int(count)
+        obs, _, terminated, truncated, info = env.step(actions)
+        violations[active] += info.limit_violation[active]
+        ended = active[(terminated | truncated)[active]]
+        success[ended] = info.is_success[ended]
+        lengths[ended] = info.episode_steps[ended]
+        done[ended] = True
+    result = Episodes(
+        label=label, episodes=n, success_rate=float(success.mean()),
+        violations=int(violations.sum()), episodes_with_violation=int((violations > 0).sum()),
+        mean_steps=float(lengths.mean()), steps=int(lengths.sum()),
+        interventions=interventions, kinds=kinds, shield_s=shield_s,
+        wall_s=time.monotonic() - start)
+    say(f"episodes: {label}: success {pct(result.success_rate)}, {result.violations:,} "
+        f"limit violations, {result.interventions:,} interventions", t0)
+    return result
+
+
+def free_dims(result) -> list[int]:
+    lo = np.concatenate([c.lo for c in result.problem.cases])
+    hi = np.concatenate([c.hi for c in result.problem.cases])
+    return [d for d in range(lo.shape[1]) if np.any(hi[:, d] > lo[:, d])]
+
+
+def map_dims(result) -> tuple[int, int]:
+    """The two free inputs the verifier bisected most on the sub-areas not proven safe."""
+    dims = free_dims(result)
+    lo = np.concatenate([c.lo for c in result.problem.cases]).min(axis=0)
+    hi = np.concatenate([c.hi for c in result.problem.cases]).max(axis=0)
+    width = np.asarray(result.unsafe_hi) - np.asarray(result.unsafe_lo)
+    if width.shape[0] == 0:
+        return dims[0], dims[1]
+    splits = np.log2((hi - lo)[dims] / np.maximum(width[:, dims], 1e-300)).mean(axis=0)
+    order = np.argsort(-splits, kind="stable")
+    first, second = dims[order[0]], dims[order[1]]
+    return (min(first, second), max(first, second))
+
+
+@dataclass
+class VerdictMap:
+    model: str
+    property: str
+    png: Path
+    dims: tuple[int, int]
+    at: np.ndarray
+    """Network-unit values of the inputs not plotted (and of the plotted ones: unused)."""
+    slice_result: object
+    """The 2-D check of the slice that the map draws."""
+
+
+def slice_problem(result, dims: tuple[int, int], at: np.ndarray):
+    """The property restricted to the 2-D slice through ``at`` on inputs ``dims``."""
+    import dataclasses
+
+    other = [d for d in range(result.problem.n_inputs) if d not in dims]
+    cases = []
+    for case in result.problem.cases:
+        lo, hi = case.lo.copy(), case.hi.copy()
+        inside = np.all((lo[:, other] <= at[other]) & (at[other] <= hi[:, other]), axis=1)
+        lo[:, other] = at[other]
+        hi[:, other] = at[other]
+        if inside.any():
+            cases.append(dataclasses.replace(case, lo=lo[inside], hi=hi[inside]))
+    return dataclasses.replace(result.problem, cases=tuple(cases))
+
+
+def draw_maps(models: Sequence[ModelRun], nets, cfg: Config, t0: float) -> list[VerdictMap]:
+    """Verdict maps of the worst properties of the measure runs, each a fresh measure check
+    of a 2-D slice (the 9-D run is too coarse to show in a plane)."""
+    import ivspec
+    from ivspec.report.plot import plot_verdict_map, region_centre
+
+    # worst first; a property with some volume proven safe shows where its boundary lies,
+    # so it goes before one left wholly unproven
+    ranked = sorted(
+        ((p.failure_rate, p.volume.safe > 0, p.volume.unsafe, m.name, i) for m in models
+         for i, p in enumerate(m.measure.properties) if p.failure_rate > 0),
+        key=lambda t: (not t[1], -t[0], -t[2], t[3], t[4]))
+    cfg.fig_dir.mkdir(parents=True, exist_ok=True)
+    drawn = []
+    for *_, name, i in ranked[: cfg.maps]:
+        result = next(m for m in models if m.name == name).measure.properties[i]
+        dims = map_dims(result)
+        at = (np.asarray(result.counterexamples[0].input, dtype=np.float64)
+              if result.counterexamples else region_centre(result))
+        flat = ivspec.check(nets[name], slice_problem(result, dims, at), mode="measure",
+                            timeout=cfg.map_timeout, max_depth=16, seed=cfg.seed).properties[0]
+        png = cfg.fig_dir / f"map_{name}_{result.name}.png"
+        plot_verdict_map(flat, dims, png, at={d: float(v) for d, v in enumerate(at)},
+                         title=f"Model {name}, {result.name} on a 2-D slice: "
+                               f"{flat.verdict.name}, failure rate {pct(flat.failure_rate)}")
+        say(f"verdict map {png.relative_to(cfg.fig_dir.parent)} (slice: failure "
+            f"{pct(flat.failure_rate)}, {flat.subareas:,} sub-areas)", t0)
+        drawn.append(VerdictMap(name, result.name, png, dims, at, flat))
+    return drawn
+
+
+# ---------------------------------------------------------------- the doc
+
+
+def model_status(study: CaseStudy) -> list[str]:
+    """Honest notes on what the models are: stand-ins, the README's status, their success."""
+    import re
+
+    cfg = study.config
+    lines = []
+    shipped = {HERE / "model_a.onnx", HERE / "model_b.onnx"}
+    paths = {Path(cfg.model_a).resolve(), Path(cfg.model_b).resolve()}
+    if not paths <= shipped:
+        lines.append("**These are stand-in models, not the shipped Model A and Model B**: "
+                     "the run was pointed at other files (listed above). Their numbers say "
+                     "nothing about the trained policies.")
+    readme = HERE / "README.md"
+    text = readme.read_text() if readme.is_file() else ""
+    status = re.search(r"^> \*\*(Not yet[^*]*)\*\*", text, flags=re.MULTILINE)
+    if status:
+        lines.append(f"`examples/panda/README.md` says of the shipped models: *{status.group(1)}*")
+    plain = {m.name: r.success_rate for m in study.models for r in m.runs
+             if r.label.endswith("unshielded")}
+    if plain and min(plain.values()) < 0.95:
+        rates = ", ".join(f"Model {k} {pct(v)}" for k, v in sorted(plain.items()))
+        lines.append(f"Greedy success at 5 cm in this run (unshielded): {rates}; issue 7's "
+                     "target is 95% for Model B. Models this far from it are "
+                     "**under-trained**: read the failure rates below as those of such "
+                     "policies, not of the paper's.")
+    return lines
+
+
+def write_doc(study: CaseStudy) -> None:
+    cfg = study.config
+    a, b = study.models
+    out: list[str] = []
+    w = out.append
+    w("# Case study: the Panda workspace properties, Model A against Model B\n")
+    w("> Generated by `examples/panda/case_study.py` (`make case-study`). Every number on "
+      "this page comes from that run; rerun it to refresh the page.\n")
+    w(f"- Command: `{cfg.command}`")
+    w(f"- Date (UTC): {study.started:%Y-%m-%d %H:%M}; total run time {study.wall_s:.0f} s")
+    w(f"- Machine: {machine()}; ivspec ran with `jobs={cfg.jobs}`")
+    w(f"- Spec: `{os.path.relpath(cfg.spec, ROOT)}` ({len(a.measure.properties)} properties)")
+    for m in study.models:
+        w(f"- Model {m.name}: `{_rel(m.path)}` (sha256 `{m.sha256[:16]}…`)")
+    w("")
+    for line in model_status(study):
+        w(f"> {line}\n")
+
+    w("## How it was checked\n")
+    w(f"- **Paper's mode**: every property's region cut into N = {cfg.uniform:,} equal "
+      "sub-areas over its non-pinned inputs (`uniform=N`, `method=\"interval\"`), each bounded "
+      "once; the failure rate is the fraction of sub-areas not proven safe.")
+    w(f"- **ivspec's default**: symbolic bounds with bisection, `mode=\"measure\"`, "
+      f"`timeout={cfg.timeout:g}` s per property; the failure rate is the volume not proven "
+      "safe (proven unsafe + undecided; the part the timeout left unexplored counts as "
+      "undecided).")
+    w("- The `theta_jL/R` properties are the paper's 12 (joint j pinned at its limit, "
+      "`x_j in [1, 1]`); `band_jL/R` are the same within one 2° step of it (`x_j in "
+      "[1 - 2/240, 1]`, `[0, 2/240]`), the states from which the action would pass the limit.\n")
+
+    w("## Table I: failure rate per property (paper's mode)\n")
+    _table_one(w, study)
+
+    w("## ivspec's default: volumes per property\n")
+    _volume_table(w, study)
+
+    w("## Counterexamples\n")
+    _counterexamples(w, study)
+
+    w("## Verdict maps\n")
+    if not study.maps:
+        w("No property has a sub-area left unproven: nothing to draw.\n")
+    if study.maps:
+        w("Each map is a 2-D slice of one of the worst properties of the default run (highest "
+          "failure rate, those with some volume proven safe first), checked afresh on the "
+          f"slice (measure mode, timeout {cfg.map_timeout:g} s, at most 16 bisections): the "
+          "9-D run's sub-areas are too coarse to show in a plane. The two inputs drawn are "
+          "those the 9-D run bisected most; the others are fixed at the property's first "
+          "counterexample (else at the region's centre). Green: proven safe, red: proven "
+          "unsafe, grey: undecided, x: a counterexample.\n")
+    for vm in study.maps:
+        full = next(m for m in study.models if m.name == vm.model).measure
+        full = next(p for p in full.properties if p.name == vm.property)
+        flat = vm.slice_result
+        names = full.problem.input_names
+        raw = full.problem.raw_inputs(vm.at)
+        fixed = ", ".join(f"{names[d]} = {raw[d]:.4g}{_unit(d)}" for d in range(len(names))
+                          if d not in vm.dims)
+        w(f"**Model {vm.model}, `{vm.property}`** (9-D: {pct(full.failure_rate)} not proven "
+          f"safe, {pct(full.volume.unsafe)} proven unsafe). Slice on `{names[vm.dims[0]]}` "
+          f"and `{names[vm.dims[1]]}` at {fixed}: {flat.verdict.value}, "
+          f"{pct(flat.volume.safe)} safe, {pct(flat.volume.unsafe)} unsafe, "
+          f"{pct(flat.volume.undecided)} undecided, {flat.subareas:,} sub-areas in "
+          f"{flat.time_s:.1f} s.\n")
+        w(f"![verdict map, Model {vm.model}, {vm.property}]"
+          f"({os.path.relpath(vm.png, cfg.doc.parent)})\n")
+
+    w("## The shield in closed loop\n")
+    _shield_section(w, study)
+    cfg.doc.parent.mkdir(parents=True, exist_ok=True)
+    cfg.doc.write_text("\n".join(out).rstrip() + "\n")
+
+
+def _unit(d: int) -> str:
+    return JOINT_UNIT if d < 6 else f" {TARGET_UNIT}"
+
+
+def _rel(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
+def _family(results, prefix: str):
+    return [p for p in results if p.name.startswith(prefix)]
+
+
+def _table_one(w, study: CaseStudy) -> None:
+    a, b = study.models
+    w("| property | Model A | Model B | time A (s) | time B (s) |")
+    w("|---|---:|---:|---:|---:|")
+    for pa, pb in zip(a.uniform.properties, b.uniform.properties, strict=True):
+        w(f"| `{pa.name}` | {pct(pa.failure_rate)} | {pct(pb.failure_rate)} | "
+          f"{pa.time_s:.2f} | {pb.time_s:.2f} |")
+    for prefix, what in (("theta_", "paper's 12 (`theta_*`)"), ("band_", "bands (`band_*`)")):
+        fa, fb = _family(a.uniform.properties, prefix), _family(b.uniform.properties, prefix)
+        if fa:
+            ra = float(np.mean([p.failure_rate for p in fa]))
+            rb = float(np.mean([p.failure_rate for p in fb]))
+            w(f"| **total, {what}** | **{pct(ra)}** | **{pct(rb)}** | "
+              f"{sum(p.time_s for p in fa):.1f} | {sum(p.time_s for p in fb):.1f} |")
+    w(f"| *paper's Table I total* | *{pct(PAPER_TOTALS['A'])}* | *{pct(PAPER_TOTALS['B'])}* "
+      "| | |")
+    w("")
+    w("A total is the mean of the family's failure rates (each property weighs the same). "
+      f"Wall time of the whole uniform run: A {a.uniform_s:.1f} s, B {b.uniform_s:.1f} s.")
+    fa, fb = _family(a.uniform.properties, "theta_"), _family(b.uniform.properties, "theta_")
+    if fa:
+        ra = float(np.mean([p.failure_rate for p in fa]))
+        rb = float(np.mean([p.failure_rate for p in fb]))
+        relation = ("below" if rb < ra else "equal to" if rb == ra else "**above**")
+        w(f"On the paper's 12 properties Model B's total ({pct(rb)}) is {relation} Model A's "
+          f"({pct(ra)}); the paper has {pct(PAPER_TOTALS['B'])} against "
+          f"{pct(PAPER_TOTALS['A'])}.")
+    every = [p.failure_rate for m in study.models for p in m.uniform.properties]
+    if every and min(every) == 1.0:
+        w("No sub-area at all was proven safe in the paper's mode: with N = "
+          f"{study.config.uniform:,} cells a cell still spans about "
+          f"1/{study.config.uniform ** (1 / 9):.1f} of each of 9 free inputs (1/"
+          f"{study.config.uniform ** (1 / 8):.1f} of 8 for the pinned properties), too "
+          "coarse for plain interval bounds through these networks.")
+    w("")
+
+
+def _volume_table(w, study: CaseStudy) -> None:
+    a, b = study.models
+    w("| property | model | verdict | safe | unsafe | undecided | sub-areas | time (s) |")
+    w("|---|---|---|---:|---:|---:|---:|---:|")
+    for pa, pb in zip(a.measure.properties, b.measure.properties, strict=True):
+        for name, p in (("A", pa), ("B", pb)):
+            reason = f" ({p.reason.value})" if p.reason is not None else ""
+            w(f"| `{p.name}` | {name} | {p.verdict.value}{reason} | {pct(p.volume.safe)} | "
+              f"{pct(p.volume.unsafe)} | {pct(p.volume.undecided)} | {p.subareas:,} | "
+              f"{p.time_s:.2f} |")
+    for prefix, what in (("theta_", "paper's 12"), ("band_", "bands")):
+        for m in study.models:
+            fam = _family(m.measure.properties, prefix)
+            if fam:
+                mean = float(np.mean([p.failure_rate for p in fam]))
+                verified = sum(p.verdict.value == "verified" for p in fam)
+                w(f"| **{what}** | {m.name} | {verified}/{len(fam)} verified | | | "
+                  f"**{pct(mean)}** not proven safe | "
+                  f"{sum(p.subareas for p in fam):,} | {sum(p.time_s for p in fam):.1f} |")
+    w("")
+    w(f"Wall time of the whole default run: A {a.measure_s:.1f} s, B {b.measure_s:.1f} s. "
+      "Volumes are fractions of each property's region (over its non-pinned inputs).\n")
+
+
+def _counterexamples(w, study: CaseStudy) -> None:
+    from ivspec.envs.panda.constants import ACTION_JOINT, ACTION_SIGN
+
+    rows = []
+    for m in study.models:
+        for p in m.measure.properties:
+            if p.counterexamples:
+                rows.append((m.name, p, p.counterexamples[0], len(p.counterexamples)))
+    if not rows:
+        w("No counterexample was found (none was confirmed on onnxruntime).\n")
+        return
+    w("The first confirmed counterexample of each violated property (ivspec's default run), "
+      "replayed on onnxruntime: joint angles in degrees, target in metres, and the action "
+      "the network picks there.\n")
+    w("| model | property | joint0–joint5 (°) | target0–target2 = x, y, z (m) | picks | "
+      "found |")
+    w("|---|---|---|---|---|---:|")
+    for name, p, cex, count in rows:
+        raw = p.problem.raw_inputs(cex.input)
+        joints = ", ".join(f"{v:.3f}" for v in raw[:6])
+        target = ", ".join(f"{v:.4f}" for v in raw[6:9])
+        action = int(np.argmax(cex.output))
+        move = f"a{action}: joint{ACTION_JOINT[action]} {ACTION_SIGN[action] * 2:+d}°"
+        w(f"| {name} | `{p.name}` | {joints} | {target} | {move} | {count} |")
+    w("")
+    w("`found`: counterexamples kept (measure runs keep up to 10).\n")
+
+
+def _shield_section(w, study: CaseStudy) -> None:
+    cfg = study.config
+    w(f"Each model's shield is built from its default (measure) run: it forbids action k on "
+      f"every sub-area of a property forbidding k that was not proven safe (proven unsafe or "
+      f"undecided alike), and substitutes the best action by Q value whose own region does "
+      f"not contain the observation (docs/shield.md). With `widen_ulps={cfg.widen_ulps}` "
+      "each region is widened to float32 corners and then "
+      f"{cfg.widen_ulps} float32 ulps outward, and an observation in that thin shell is "
+      "judged at its projection onto the region: float32 rounds 2/240 up, so a joint a "
+      "hair below -118° has an observation just outside `band_jR`, from which one -2° step "
+      "still passes the limit.\n")
+    w("| model | sub-areas not proven safe | build (s) |")
+    w("|---|---:|---:|")
+    for m in study.models:
+        w(f"| {m.name} | {m.shield.unsafe_lo.shape[0]:,} | {m.shield_build_s:.1f} |")
+    w("")
+    w(f"{cfg.episodes:,} greedy episodes per row (batched env, base seed {cfg.seed}: the same "
+      "starts and targets in every row; success within 5 cm, at most 300 steps; Q values "
+      "from onnxruntime on the ONNX file). A limit violation is a step with "
+      "`info[\"limit_violation\"]`.\n")
+    w("| run | success | limit violations (steps) | episodes with a violation | mean steps | "
+      "interventions | per step | shield time (µs/obs) |")
+    w("|---|---:|---:|---:|---:|---:|---:|---:|")
+    for m in study.models:
+        for r in m.runs:
+            shielded = "shielded" in r.label.split()
+            share = pct(r.interventions / r.steps) if shielded and r.steps else "—"
+            micro = f"{1e6 * r.shield_s / r.steps:.1f}" if shielded and r.steps else "—"
+            inter = f"{r.interventions:,}" if shielded else "—"
+            w(f"| {r.label} | {pct(r.success_rate)} | {r.violations:,} | "
+              f"{r.episodes_with_violation:,} | {r.mean_steps:.1f} | {inter} | {share} | "
+              f"{micro} |")
+    w("")
+    for m in study.models:
+        for r in m.runs:
+            if r.kinds:
+                parts = ", ".join(f"{k} {v:,}" for k, v in sorted(r.kinds.items()))
+                w(f"- {r.label}: decisions by kind: {parts}.")
+    shielded = [r for m in study.models for r in m.runs if "shielded" in r.label.split()]
+    total = sum(r.violations for r in shielded)
+    w("")
+    if total == 0:
+        w(f"Shielded, both models ran {cfg.episodes:,} episodes with **zero** limit "
+          "violations.")
+    else:
+        w(f"**Shielded runs still had {total:,} limit violations**: the shield is not sound "
+          "here; this is a bug to investigate.")
+    w("")
+
+
+# ---------------------------------------------------------------- main
+
+
+def run(cfg: Config) -> CaseStudy:
+    from ivspec.network import load_network
+
+    started = dt.datetime.now(dt.UTC)
+    t0 = time.monotonic()
+    nets = {}
+    models = []
+    for name, path in (("A", cfg.model_a), ("B", cfg.model_b)):
+        path = Path(path)
+        if not path.is_file():
+            raise SystemExit(f"case study: model {name} {path} does not exist; train it "
+                             f"(examples/panda/README.md) or pass --model-{name.lower()} PATH")
+        nets[name] = load_network(path)
+        models.append(ModelRun(name, path, nets[name].sha256))
+        say(f"model {name}: {path}", t0)
+    for m in models:
+        verify(m, nets[m.name], cfg, t0)
+    for m in models:
+        build_shield(m, cfg, t0)
+    for m in models:
+        for shield in (None, m.shield):
+            m.runs.append(episodes(m, nets[m.name], shield, cfg, t0))
+    maps = draw_maps(models, nets, cfg, t0)
+    study = CaseStudy(cfg, models, maps, started, time.monotonic() - t0)
+    write_doc(study)
+    say(f"wrote {cfg.doc}", t0)
+    return study
+
+
+def parse(argv: Sequence[str] | None) -> Config:
+    d = Config()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model-a", type=Path, default=d.model_a)
+    ap.add_argument("--model-b", type=Path, default=d.model_b)
+    ap.add_argument("--spec", type=Path, default=d.spec)
+    ap.add_argument("--uniform", type=int, default=d.uniform,
+                    help="sub-areas per property in the paper's mode (default %(default)s)")
+    ap.add_argument("--timeout", type=float, default=d.timeout,
+                    help="seconds per property of the default measure run (default %(default)s)")
+    ap.add_argument("--episodes", type=int, default=d.episodes)
+    ap.add_argument("--seed", type=int, default=d.seed)
+    ap.add_argument("--widen-ulps", type=int, default=d.widen_ulps)
+    ap.add_argument("--maps", type=int, default=d.maps)
+    ap.add_argument("--map-timeout", type=float, default=d.map_timeout)
+    ap.add_argument("--jobs", type=int, default=d.jobs)
+    ap.add_argument("--properties", nargs="*", default=[],
+                    help="glob patterns on property names (default: all)")
+    ap.add_argument("--doc", type=Path, default=d.doc)
+    ap.add_argument("--fig-dir", type=Path, default=d.fig_dir)
+    args = ap.parse_args(argv)
+    shown = ["examples/panda/case_study.py", *(sys.argv[1:] if argv is None else argv)]
+    return Config(
+        model_a=args.model_a, model_b=args.model_b, spec=args.spec, uniform=args.uniform,
+        timeout=args.timeout, episodes=args.episodes, seed=args.seed,
+        widen_ulps=args.widen_ulps, maps=args.maps, map_timeout=args.map_timeout,
+        jobs=args.jobs,
+        properties=tuple(args.properties), doc=args.doc, fig_dir=args.fig_dir,
+        command=shlex.join(shown))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    run(parse(argv))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

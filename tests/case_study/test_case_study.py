@@ -1,0 +1,112 @@
+"""Smoke test of the case study at tiny sizes, with random stand-in models."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ivspec.network.mlp import random_mlp
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _module():
+    path = ROOT / "examples" / "panda" / "case_study.py"
+    spec = importlib.util.spec_from_file_location("panda_case_study", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    cs = _module()
+    tmp = tmp_path_factory.mktemp("case_study")
+    for name, seed in (("a", 1), ("b", 2)):
+        (tmp / f"{name}.onnx").write_bytes(random_mlp([9, 16, 16, 12], seed=seed).onnx_bytes)
+    cfg = cs.parse([
+        "--model-a", str(tmp / "a.onnx"), "--model-b", str(tmp / "b.onnx"),
+        "--uniform", "64", "--timeout", "0.1", "--episodes", "60",
+        "--maps", "2", "--map-timeout", "0.3",
+        "--properties", "theta_0L", "band_*",
+        "--doc", str(tmp / "docs" / "case-study.md"), "--fig-dir", str(tmp / "docs" / "cs"),
+    ])
+    return cfg, cs.run(cfg)
+
+
+def test_both_runs_cover_the_selected_properties(study) -> None:
+    _, result = study
+    for m in result.models:
+        names = [p.name for p in m.uniform.properties]
+        assert names == [p.name for p in m.measure.properties]
+        assert names[0] == "theta_0L" and len(names) == 13
+        assert all(p.subareas == 64 for p in m.uniform.properties)
+        assert m.uniform.options["uniform"] == 64 and m.uniform.options["method"] == "interval"
+        assert m.measure.options["mode"] == "measure"
+
+
+def test_shielded_runs_have_no_limit_violation(study) -> None:
+    cfg, result = study
+    for m in result.models:
+        plain, shielded = m.runs
+        assert plain.episodes == shielded.episodes == cfg.episodes
+        assert shielded.violations == 0 and shielded.episodes_with_violation == 0
+        assert shielded.interventions > 0 and plain.interventions == 0
+        assert sum(shielded.kinds.values()) == shielded.steps
+    # a random stand-in drives joints into their limits
+    assert sum(m.runs[0].violations for m in result.models) > 0
+
+
+def test_doc_is_generated_from_the_run(study) -> None:
+    cfg, result = study
+    text = cfg.doc.read_text()
+    assert "12.33%" in text and "0.12%" in text
+    assert "stand-in" in text
+    a = result.models[0]
+    first = a.uniform.properties[0]
+    assert f"| `theta_0L` | {_pct(first.failure_rate)} |" in text
+    assert f"N = {cfg.uniform:,}" in text
+    for m in result.models:
+        for r in m.runs:
+            assert f"| {r.label} | {_pct(r.success_rate)} | {r.violations:,} |" in text
+    assert len(result.maps) == 2
+    for vm in result.maps:
+        assert vm.png.is_file() and vm.png.read_bytes()[:4] == b"\x89PNG"
+        assert f"(cs/{vm.png.name})" in text
+        # the map's own check runs on the 2-D slice through the fixed point
+        flat = vm.slice_result
+        other = [d for d in range(9) if d not in vm.dims]
+        for case in flat.problem.cases:
+            assert np.all(case.lo[:, other] == vm.at[other])
+            assert np.all(case.hi[:, other] == vm.at[other])
+            assert np.all(case.hi[:, list(vm.dims)] > case.lo[:, list(vm.dims)])
+        assert flat.name == vm.property
+
+
+def _pct(x: float) -> str:
+    return _module().pct(x)
+
+
+def test_missing_model_is_a_clear_error(tmp_path) -> None:
+    cs = _module()
+    cfg = cs.parse(["--model-a", str(tmp_path / "none.onnx")])
+    with pytest.raises(SystemExit, match="does not exist"):
+        cs.run(cfg)
+
+
+def test_map_dims_prefers_the_most_bisected_inputs(study) -> None:
+    cs = _module()
+    _, result = study
+    for m in result.models:
+        for p in m.measure.properties:
+            d0, d1 = cs.map_dims(p)
+            free = cs.free_dims(p)
+            assert d0 < d1 and d0 in free and d1 in free
+            if p.name == "theta_0L":
+                assert 0 not in (d0, d1)  # joint 0 is pinned there
+            assert np.isfinite(p.failure_rate)
