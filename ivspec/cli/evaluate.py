@@ -14,26 +14,46 @@ import sys
 from pathlib import Path
 
 from ivspec.cli import ExitCode
-from ivspec.cli.train import _metres, _pct, _positive_int, _style
+from ivspec.cli.argtypes import non_negative_int, positive_int
+from ivspec.cli.train import _pct, _style, metres
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
-        "evaluate", help="run a Panda policy greedily and report its success rate",
+        "evaluate",
+        help="run a Panda policy greedily and report its success rate",
         description="Run an ONNX Panda policy (9 inputs, 12 action values) greedily on "
-                    "ivspec/PandaReach-v0 from random starts to random targets.",
+        "ivspec/PandaReach-v0 from random starts to random targets.",
     )
     parser.add_argument("model", metavar="MODEL.onnx", help="the policy")
-    parser.add_argument("--episodes", type=_positive_int, default=1000, metavar="N",
-                        help="episodes (default 1000)")
-    parser.add_argument("--tolerance", type=_metres, default=0.05, metavar="M",
-                        help="success radius in metres (default 0.05)")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="episode i starts from reset(seed=SEED+i) (default 0)")
-    parser.add_argument("--fine-approach", action="store_true",
-                        help="let the controller's fine approach finish episodes within 2 cm")
-    parser.add_argument("--max-steps", type=_positive_int, default=300, metavar="N",
-                        help="episode time limit in steps (default 300)")
+    parser.add_argument(
+        "--episodes", type=positive_int, default=1000, metavar="N", help="episodes (default 1000)"
+    )
+    parser.add_argument(
+        "--tolerance",
+        type=metres,
+        default=0.05,
+        metavar="M",
+        help="success radius in metres (default 0.05)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=non_negative_int,
+        default=0,
+        help="episode i starts from reset(seed=SEED+i) (default 0)",
+    )
+    parser.add_argument(
+        "--fine-approach",
+        action="store_true",
+        help="let the controller's fine approach finish episodes within 2 cm",
+    )
+    parser.add_argument(
+        "--max-steps",
+        type=positive_int,
+        default=300,
+        metavar="N",
+        help="episode time limit in steps (default 300)",
+    )
     parser.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     parser.set_defaults(run=run)
@@ -49,19 +69,32 @@ def run(args: argparse.Namespace) -> ExitCode:
             sys.stderr.write(f"\repisode {done:,}/{total:,}")
             sys.stderr.flush()
 
-    result = evaluate(args.model, args.episodes, args.tolerance, args.seed, args.fine_approach,
-                      max_steps=args.max_steps, progress=progress)
+    result = evaluate(
+        args.model,
+        args.episodes,
+        args.tolerance,
+        args.seed,
+        args.fine_approach,
+        max_steps=args.max_steps,
+        progress=progress,
+    )
     if style == "tty":
         sys.stderr.write("\n")
     fine = "with" if result.fine_approach else "without"
-    print(f"{args.model}: {result.episodes:,} greedy episodes, tolerance {result.tolerance:g} m, "
-          f"{fine} the fine approach")
+    print(
+        f"{args.model}: {result.episodes:,} greedy episodes, tolerance {result.tolerance:g} m, "
+        f"{fine} the fine approach"
+    )
     print(f"  success rate      {_pct(result.success_rate)}")
     print(f"  mean steps        {result.mean_steps:.1f}")
-    print(f"  final distance    mean {1000 * result.mean_final_distance:.1f} mm, "
-          f"median {1000 * result.median_final_distance:.1f} mm")
-    print(f"  limit violations  {result.limit_violations:,} steps, in "
-          f"{_pct(result.episodes_with_violation)} of episodes")
+    print(
+        f"  final distance    mean {1000 * result.mean_final_distance:.1f} mm, "
+        f"median {1000 * result.median_final_distance:.1f} mm"
+    )
+    print(
+        f"  limit violations  {result.limit_violations:,} steps, in "
+        f"{_pct(result.episodes_with_violation)} of episodes"
+    )
     within = f"within {100 * FINE_RADIUS:g} cm".ljust(18)
     line = f"  {within}{_pct(result.reached_fine)} of episodes"
     if result.fine_approach and not math.isnan(result.fine_precision):
@@ -81,8 +114,7 @@ def run(args: argparse.Namespace) -> ExitCode:
             "limit_violations": result.limit_violations,
             "episodes_with_violation": result.episodes_with_violation,
             "reached_fine": result.reached_fine,
-            "fine_precision": None if math.isnan(result.fine_precision)
-            else result.fine_precision,
+            "fine_precision": None if math.isnan(result.fine_precision) else result.fine_precision,
         }
         Path(args.json).write_text(json.dumps(summary, indent=2) + "\n")
     return ExitCode.OK

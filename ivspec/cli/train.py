@@ -15,42 +15,12 @@ import time
 from typing import TextIO
 
 from ivspec.cli import ExitCode
+from ivspec.cli.argtypes import fraction, non_negative_int, positive_int, real
 from ivspec.cli.progress import Interrupt
 from ivspec.errors import IvspecError
 
-
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {value}")
-    return value
-
-
-def _natural(text: str) -> int:
-    return 0 if text.strip() == "0" else _positive_int(text)
-
-
-def _metres(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected metres, got {text!r}") from None
-    if not 0 < value < math.inf:
-        raise argparse.ArgumentTypeError(f"expected a positive distance in metres, got {text}")
-    return value
-
-
-def _fraction(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text!r}") from None
-    if not 0 <= value <= 1:
-        raise argparse.ArgumentTypeError(f"expected a fraction in [0, 1], got {text}")
-    return value
+metres = real(positive=True, noun="metres", expected="a positive distance in metres")
+"""A finite distance > 0 in metres (success radii)."""
 
 
 def _settings(items: list[str], config_type: type) -> dict[str, object]:
@@ -119,40 +89,42 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "result.json and curve.png go",
     )
     panda.add_argument(
-        "--episodes", type=_positive_int, metavar="N", help="training episodes (default 20000)"
+        "--episodes", type=positive_int, metavar="N", help="training episodes (default 20000)"
     )
-    panda.add_argument("--seed", type=int, default=0, help="seed of everything (default 0)")
+    panda.add_argument(
+        "--seed", type=non_negative_int, default=0, help="seed of everything (default 0)"
+    )
     panda.add_argument(
         "--n-envs",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="environments stepped at once (default 16)",
     )
     panda.add_argument(
         "--max-steps",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="episode time limit in steps (default 300)",
     )
     panda.add_argument(
-        "--tolerance", type=_metres, metavar="M", help="success radius in metres (default 0.05)"
+        "--tolerance", type=metres, metavar="M", help="success radius in metres (default 0.05)"
     )
     panda.add_argument(
         "--eval-every",
-        type=_natural,
+        type=non_negative_int,
         metavar="N",
         help="measure the greedy policy every N episodes (a multiple of 100; default 0: off)",
     )
     panda.add_argument(
         "--controller-share",
-        type=_fraction,
+        type=fraction,
         metavar="F",
         help="B: share of the random actions taken by the directional "
         "controller (default 0.25, the paper's)",
     )
     panda.add_argument(
         "--n-step",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="n-step returns (an addition beyond the paper; see docs/training.md for the default)",
     )
@@ -165,11 +137,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="any other TrainConfig field, e.g. --set learning_rate=1e-3 (repeatable)",
     )
     panda.add_argument(
-        "--threads", type=_positive_int, metavar="N", help="torch threads (default 1)"
+        "--threads", type=positive_int, metavar="N", help="torch threads (default 1)"
     )
     panda.add_argument(
         "--log-every",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         default=100,
         help="episodes per CSV row and per progress line when piped (default 100)",

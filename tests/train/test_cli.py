@@ -148,3 +148,12 @@ def test_set_parses_fields_by_their_type():
     for bad in ("nope=1", "n_step=2.5", "n_step", "gamma=x", "out_dir=/tmp"):
         with pytest.raises(IvspecError):
             _settings([bad], TrainConfig)
+
+
+def test_negative_seeds_are_usage_errors(capsys):
+    from ivspec.cli import ExitCode, main
+
+    assert main(["train", "panda", "--variant", "A", "--seed", "-3", "--out", "x"]) == 3
+    assert main(["evaluate", "model.onnx", "--seed", "-1"]) == ExitCode.BAD_INPUT
+    err = capsys.readouterr().err
+    assert "expected a number >= 0" in err and "Traceback" not in err
