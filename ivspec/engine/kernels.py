@@ -46,6 +46,19 @@ def _enclose32(lo, hi, fed32, s1, s2, c_out, t_out):  # pragma: no cover - compi
             t_out[b, i] = s1 * r32 + s2 * abs(c32)
 
 
+@numba.njit(inline="always", **_OPTS)
+def _widen_relu32(c, r, relu):  # pragma: no cover - compiled
+    """One neuron's float32 centre and radius through ReLU: the interval [c - r, c + r]
+    becomes [max(l, 0), max(u, 0)]; a straddling one is [0, u], written as centre = radius
+    = u / 2 rounded up (the factor 1 + 4u covers the two roundings, 2^-126 a flush to zero)."""
+    if not relu or c >= r:
+        return c, r
+    if c <= -r:
+        return np.float32(0.0), np.float32(0.0)
+    h = ((c + r) * np.float32(1.0 + 4.0 * 2.0**-24) + np.float32(2.0**-126)) * np.float32(0.5)
+    return h, h
+
+
 @numba.njit(**_OPTS)
 def _interval_hidden32(cz, rz, bias, const, widen, s1, s2, relu):  # pragma: no cover
     """One hidden interval step after its two GEMMs, in place.
@@ -54,22 +67,9 @@ def _interval_hidden32(cz, rz, bias, const, widen, s1, s2, relu):  # pragma: no 
     error, widens the radius, passes the interval through the ReLU (if ``relu``) and
     leaves the next layer's centre in ``cz`` and its ``t = s1 r + s2 |c|`` in ``rz``.
     """
-    step = np.float32(1.0 + 4.0 * 2.0**-24)
-    tiny = np.float32(2.0**-126)
-    half = np.float32(0.5)
     for b in range(cz.shape[0]):
         for i in range(cz.shape[1]):
-            c = cz[b, i] + bias[i]
-            r = (rz[b, i] + const[i]) * widen
-            if not relu or c >= r:
-                pass
-            elif c <= -r:
-                c = np.float32(0.0)
-                r = np.float32(0.0)
-            else:
-                h = ((c + r) * step + tiny) * half
-                c = h
-                r = h
+            c, r = _widen_relu32(cz[b, i] + bias[i], (rz[b, i] + const[i]) * widen, relu)
             cz[b, i] = c
             rz[b, i] = s1 * r + s2 * abs(c)
 
@@ -78,23 +78,10 @@ def _interval_hidden32(cz, rz, bias, const, widen, s1, s2, relu):  # pragma: no 
 def _interval_hidden32_pair(cz, rz, bias, const, widen, g, relu, out):  # pragma: no cover
     """As ``_interval_hidden32``, for a next layer in the general form: writes
     ``[r + g |c|, |c| + r]`` into ``out`` (B, 2n) and the centre into ``cz``."""
-    step = np.float32(1.0 + 4.0 * 2.0**-24)
-    tiny = np.float32(2.0**-126)
-    half = np.float32(0.5)
     n = cz.shape[1]
     for b in range(cz.shape[0]):
         for i in range(n):
-            c = cz[b, i] + bias[i]
-            r = (rz[b, i] + const[i]) * widen
-            if not relu or c >= r:
-                pass
-            elif c <= -r:
-                c = np.float32(0.0)
-                r = np.float32(0.0)
-            else:
-                h = ((c + r) * step + tiny) * half
-                c = h
-                r = h
+            c, r = _widen_relu32(cz[b, i] + bias[i], (rz[b, i] + const[i]) * widen, relu)
             cz[b, i] = c
             out[b, i] = r + g * abs(c)
             out[b, n + i] = abs(c) + r
