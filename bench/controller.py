@@ -7,7 +7,8 @@ Episode ``k`` is the first episode of ``PandaReachEnv(...).reset(seed=k)``: rand
 random target, 300 steps. The success rates come from the batched twin (sub-env ``k``
 seeded ``k``, which follows the single env exactly); the fine approach runs on the single
 env with ``tolerance=0.001``: the directional controller until the flange is within 2 cm,
-then shrinking single-joint steps, all within the same 300-step limit.
+then shrinking single-joint steps, all within the same 300-step limit. Beside them, a
+one-step distance oracle: the ceiling of a myopic policy (see docs/training.md).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ import time
 import numpy as np
 
 from ivspec.envs.panda import BatchedPandaReach, PandaReachEnv, run_controller_episode
+from ivspec.envs.panda.constants import N_ACTIONS
+from ivspec.envs.panda.kinematics import forward_kinematics
 
 
 def success_rate(episodes: int, tolerance: float) -> dict[str, float]:
@@ -36,6 +39,50 @@ def success_rate(episodes: int, tolerance: float) -> dict[str, float]:
     return {
         "success_rate": float(success.mean()),
         "mean_steps_successful": float(lengths[success].mean()) if success.any() else 0.0,
+    }
+
+
+def one_step_oracle(episodes: int, tolerance: float) -> dict[str, float]:
+    """A reference, not a policy the network can copy: the action whose next flange position
+    is closest to the target (exact kinematics), on the same episodes. It is the best a
+    myopic policy can do; its failures show where reaching needs more than one step of
+    foresight. ``either`` counts episodes won by this or by the directional controller."""
+    batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
+    batch.reset()
+    lo, hi = batch.params.lo, batch.params.hi
+    done = np.zeros(episodes, dtype=bool)
+    success = np.zeros(episodes, dtype=bool)
+    stuck = np.zeros(episodes, dtype=bool)  # no action came closer, before the episode ended
+    while not done.all():
+        q, target = batch.q_deg, batch.target_position
+        here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
+        after = np.empty((episodes, N_ACTIONS))
+        for action in range(N_ACTIONS):
+            moved = q.copy()
+            joint = action // 2
+            step = batch.params.step_deg if action % 2 == 0 else -batch.params.step_deg
+            moved[:, joint] = np.clip(moved[:, joint] + step, lo[joint], hi[joint])
+            after[:, action] = np.linalg.norm(
+                forward_kinematics(np.radians(moved))[0] - target, axis=1
+            )
+        stuck |= (after.min(axis=1) >= here) & ~done
+        _, _, terminated, truncated, info = batch.step(after.argmin(axis=1))
+        ended = (terminated | truncated) & ~done
+        success[ended] = info.is_success[ended]
+        done |= ended
+    controller = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
+    controller.reset()
+    won = np.zeros(episodes, dtype=bool)
+    done[:] = False
+    while not done.all():
+        _, _, terminated, truncated, info = controller.step(controller.controller_actions())
+        ended = (terminated | truncated) & ~done
+        won[ended] = info.is_success[ended]
+        done |= ended
+    return {
+        "success_rate": float(success.mean()),
+        "failed_at_a_local_minimum": float((stuck & ~success).mean()),
+        "either_oracle_or_controller": float((success | won).mean()),
     }
 
 
@@ -63,6 +110,9 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
         "directional, tolerance 5 cm": success_rate(args.episodes, 0.05),
         "directional, tolerance 2 cm": success_rate(args.episodes, 0.02),
         "directional + fine approach, tolerance 1 mm": fine_precision(args.episodes),
+        "one-step distance oracle (exact kinematics), tolerance 5 cm": one_step_oracle(
+            args.episodes, 0.05
+        ),
     }
     print(f"episodes: {args.episodes} (seeds 0..{args.episodes - 1}), random starts")
     for name, values in results.items():

@@ -33,6 +33,15 @@ N_ACTIONS = 12
 OBS_DIM = 9
 """Observations of the Panda task: 6 normalised joint angles, then the normalised target."""
 
+VARIANT_RECIPE: dict[str, Any] = {
+    "progress_reward": 50.0,
+    "limit_penalty": 1.0,
+    "n_step": 1,
+    "gamma": 0.5,
+    "gamma_end": 0.4,
+}
+"""What :meth:`TrainConfig.for_variant` sets beyond the two optimisations (both variants)."""
+
 # Action sources reported by `select_actions`.
 GREEDY, RANDOM, CONTROLLER = 0, 1, 2
 
@@ -98,6 +107,15 @@ class TrainConfig:
     """Model B: a share of the epsilon-random actions is the directional controller's action."""
     controller_share: float = 0.25
     """Share of the epsilon-random actions replaced under mixed exploration (paper: 25%)."""
+    progress_reward: float = 0.0
+    """A dense progress term (an addition beyond the paper, :mod:`ivspec.train.shaping`):
+    each step's reward gains ``progress_reward * (d - d')``, the metres the flange came
+    closer to the target; 0 turns it off (the log's returns stay the environment's)."""
+    limit_penalty: float = 0.0
+    """Subtracted from the reward the agent learns from on every step flagged
+    ``limit_violation`` (an addition beyond the paper): pushing a joint against its
+    limit leaves the state unchanged, so a greedy policy that overrates it is stuck
+    there for good; 0 turns it off."""
     huber_delta: float = 1.0
     """Where the Huber loss turns from quadratic to linear."""
     max_grad_norm: float = 10.0
@@ -121,12 +139,24 @@ class TrainConfig:
 
     @classmethod
     def for_variant(cls, variant: str, **overrides: Any) -> TrainConfig:
-        """Model ``A`` (plain DDQN) or ``B`` (scaling gamma and mixed exploration)."""
+        """The case study's recipes: model ``A`` (Double DQN) or ``B`` (the same with the
+        paper's scaling gamma and mixed exploration).
+
+        Both learn from the progress term (``progress_reward=50``) and a penalty for
+        pushing against a joint limit (``limit_penalty=1``), with one-step targets and
+        gamma 0.5 (B: 0.5 -> 0.4), the settings that learned fastest in
+        ``docs/training.md``; the plain ``TrainConfig()`` defaults are the sparse reward
+        alone. ``overrides`` win over both."""
         key = variant.upper()
         if key not in ("A", "B"):
             raise IvspecError(f"unknown variant {variant!r} (expected A or B)", code="T002")
         on = key == "B"
-        base = {"label": key, "gamma_schedule": on, "mixed_exploration": on}
+        base = {
+            "label": key,
+            "gamma_schedule": on,
+            "mixed_exploration": on,
+            **VARIANT_RECIPE,
+        }
         return cls(**{**base, **overrides})
 
     def env_kwargs(self) -> dict[str, Any]:
@@ -170,6 +200,9 @@ class TrainConfig:
         for name in ("tolerance", "step_deg", "learning_rate", "huber_delta", "max_grad_norm"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
+        for name in ("progress_reward", "limit_penalty"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
             problems.append("learning_starts and eval_every must not be negative")
         if self.eval_every and self.eval_every % self.log_every:
@@ -514,6 +547,12 @@ def train(
     optimizer = make_optimizer(online, config)
     buffer = ReplayBuffer(config.buffer_size, obs_dim)
     nstep = NStepWriter(buffer, config.n_step) if config.n_step > 1 else None
+    progress_reward = None
+    if config.progress_reward > 0:
+        from ivspec.envs.panda.env import EnvParams
+        from ivspec.train.shaping import ProgressReward
+
+        progress_reward = ProgressReward(config.progress_reward, EnvParams(**config.env_kwargs()))
 
     out = Path(config.out_dir) if config.out_dir is not None else None
     writer = None
@@ -544,14 +583,23 @@ def train(
             next_obs, rewards, terminated, truncated, info = env.step(actions)
             next_obs = np.asarray(next_obs, dtype=np.float32)
             done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
+            real_next = final_observations(next_obs, done, info)
+            violation = info_field(info, "limit_violation").astype(np.int64)
+            learn_rewards = rewards  # what the agent learns from; the log keeps the env's
+            if progress_reward is not None:
+                learn_rewards = learn_rewards + progress_reward(obs, real_next)
+            if config.limit_penalty > 0:
+                learn_rewards = learn_rewards - np.float32(config.limit_penalty) * violation
             if nstep is None:
-                store_step(buffer, obs, actions, rewards, next_obs, terminated, truncated, info)
+                store_step(
+                    buffer, obs, actions, learn_rewards, next_obs, terminated, truncated, info
+                )
             else:
                 nstep.add(
                     obs,
                     actions,
-                    rewards,
-                    final_observations(next_obs, done, info),
+                    learn_rewards,
+                    real_next,
                     terminated,
                     done,
                     gamma,
@@ -560,7 +608,7 @@ def train(
                 np.asarray(rewards, dtype=np.float64),
                 done,
                 info_field(info, "is_success").astype(bool),
-                info_field(info, "limit_violation").astype(np.int64),
+                violation,
             )
             obs = next_obs
             env_steps += len(actions)

@@ -1,0 +1,105 @@
+"""What the agent learns from beyond the sparse reward: the progress term (the
+environment's own distance, read back from observations) and the limit penalty; the log
+keeps the environment's reward."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("torch")
+
+from ivspec.envs.panda.batched import BatchedPandaReach  # noqa: E402
+from ivspec.envs.panda.env import EnvParams  # noqa: E402
+from ivspec.errors import IvspecError  # noqa: E402
+from ivspec.train.ddqn import TrainConfig, train  # noqa: E402
+from ivspec.train.shaping import ProgressReward  # noqa: E402
+
+
+def test_distance_from_the_observation_is_the_environments():
+    env = BatchedPandaReach(64, seed=3)
+    obs = env.reset()
+    progress = ProgressReward(2.0, EnvParams())
+    for action in range(12):
+        nxt, _, _, _, info = env.step(np.full(64, action, dtype=np.int64))
+        final = np.where(info.is_success[:, None], info.final_obs, nxt)
+        # float32 observations: the angles are known to ~1e-7 of their range
+        np.testing.assert_allclose(progress.distance(final), info.distance, atol=1e-6)
+        np.testing.assert_allclose(
+            progress(obs, final),
+            2.0 * (progress.distance(obs) - progress.distance(final)),
+            rtol=1e-5,
+            atol=1e-6,
+        )
+        obs = nxt
+
+
+def test_moving_closer_is_rewarded_by_the_metres_gained():
+    progress = ProgressReward(10.0, EnvParams())
+    env = BatchedPandaReach(32, seed=5)
+    obs = env.reset()
+    before = progress.distance(obs)
+    nxt, *_, info = env.step(np.zeros(32, dtype=np.int64))
+    live = ~info.is_success
+    term = progress(obs, nxt)[live]
+    np.testing.assert_allclose(term, 10.0 * (before - info.distance)[live], atol=1e-5)
+    assert term.dtype == np.float32
+
+
+def test_training_logs_the_environments_returns_not_the_progress_term():
+    """Returns in the log stay sparse (+1 / -1 / 0 sums) whatever progress_reward is."""
+    config = TrainConfig(
+        episodes=4, n_envs=4, max_steps=20, learning_starts=10, batch_size=8,
+        buffer_size=200, log_every=4, checkpoint_every=100, progress_reward=10.0, n_step=3,
+    )
+    result = train(config)
+    total = result.log[0].mean_return * config.log_every
+    assert total == pytest.approx(round(total), abs=1e-9)
+
+
+@pytest.mark.parametrize("name", ["progress_reward", "limit_penalty"])
+def test_negative_or_infinite_weights_are_refused(name):
+    for bad in (-1.0, float("inf"), float("nan")):
+        with pytest.raises(IvspecError, match=name):
+            TrainConfig(**{name: bad}).validate()
+
+
+def test_limit_penalty_is_taken_off_the_learned_reward_of_violating_steps(monkeypatch):
+    """n_step=1, no progress term: what reaches the buffer is r - penalty * violation."""
+    from ivspec.train import ddqn
+    from tests.train.fake_env import FakeBatchedReach
+
+    steps, stored = [], []
+
+    class RecordingEnv(FakeBatchedReach):
+        def step(self, actions):
+            out = super().step(actions)
+            steps.append((out[1].copy(), out[4]["limit_violation"].copy()))
+            return out
+
+    class RecordingBuffer(ddqn.ReplayBuffer):
+        def add(self, obs, actions, rewards, *rest, **kwargs):
+            stored.append(np.asarray(rewards, dtype=np.float32).copy())
+            super().add(obs, actions, rewards, *rest, **kwargs)
+
+    monkeypatch.setattr(ddqn, "ReplayBuffer", RecordingBuffer)
+    config = TrainConfig(
+        episodes=16, n_envs=8, max_steps=30, learning_starts=10_000, batch_size=8,
+        buffer_size=2_000, log_every=8, checkpoint_every=100, n_step=1, limit_penalty=2.0,
+        step_deg=6.0,  # big steps: the fake's joints hit their limits often
+    )
+    train(config, make_env=lambda n, seed=0, **kw: RecordingEnv(n, seed=seed, **kw))
+    rewards = np.concatenate([r for r, _ in steps])
+    violations = np.concatenate([v for _, v in steps])
+    assert violations.sum() > 10
+    np.testing.assert_array_equal(np.concatenate(stored), rewards - 2.0 * violations)
+
+
+def test_variants_share_the_recipe_and_overrides_win():
+    from ivspec.train.ddqn import VARIANT_RECIPE
+
+    for variant in "AB":
+        config = TrainConfig.for_variant(variant)
+        assert {k: getattr(config, k) for k in VARIANT_RECIPE} == VARIANT_RECIPE
+    assert TrainConfig.for_variant("B", limit_penalty=0.0).limit_penalty == 0.0
+    assert TrainConfig().progress_reward == 0.0 and TrainConfig().limit_penalty == 0.0
