@@ -325,6 +325,8 @@ def draw_maps(models: Sequence[ModelRun], nets, cfg: Config, t0: float) -> list[
          for i, p in enumerate(m.measure.properties) if p.failure_rate > 0),
         key=lambda t: (not t[1], -t[0], -t[2], t[3], t[4]))
     cfg.fig_dir.mkdir(parents=True, exist_ok=True)
+    for stale in cfg.fig_dir.glob("map_*.png"):  # maps of an earlier run's worst properties
+        stale.unlink()
     drawn = []
     for *_, name, i in ranked[: cfg.maps]:
         result = next(m for m in models if m.name == name).measure.properties[i]
