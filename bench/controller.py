@@ -23,8 +23,8 @@ from ivspec.envs.panda.constants import N_ACTIONS
 from ivspec.envs.panda.kinematics import forward_kinematics
 
 
-def success_rate(episodes: int, tolerance: float) -> dict[str, float]:
-    """Directional controller alone, first episode of each sub-env."""
+def controller_episodes(episodes: int, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Directional controller alone, first episode of each sub-env: (success, lengths)."""
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
     batch.reset()
     done = np.zeros(episodes, dtype=bool)
@@ -36,6 +36,11 @@ def success_rate(episodes: int, tolerance: float) -> dict[str, float]:
         success[ended] = info.is_success[ended]
         lengths[ended] = info.episode_steps[ended]
         done |= ended
+    return success, lengths
+
+
+def success_rate(episodes: int, tolerance: float) -> dict[str, float]:
+    success, lengths = controller_episodes(episodes, tolerance)
     return {
         "success_rate": float(success.mean()),
         "mean_steps_successful": float(lengths[success].mean()) if success.any() else 0.0,
@@ -46,7 +51,8 @@ def one_step_oracle(episodes: int, tolerance: float) -> dict[str, float]:
     """A reference, not a policy the network can copy: the action whose next flange position
     is closest to the target (exact kinematics), on the same episodes. It is the best a
     myopic policy can do; its failures show where reaching needs more than one step of
-    foresight. ``either`` counts episodes won by this or by the directional controller."""
+    foresight. ``either_oracle_or_controller`` counts episodes won by this or by the
+    directional controller."""
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
     batch.reset()
     lo, hi = batch.params.lo, batch.params.hi
@@ -70,15 +76,7 @@ def one_step_oracle(episodes: int, tolerance: float) -> dict[str, float]:
         ended = (terminated | truncated) & ~done
         success[ended] = info.is_success[ended]
         done |= ended
-    controller = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
-    controller.reset()
-    won = np.zeros(episodes, dtype=bool)
-    done[:] = False
-    while not done.all():
-        _, _, terminated, truncated, info = controller.step(controller.controller_actions())
-        ended = (terminated | truncated) & ~done
-        won[ended] = info.is_success[ended]
-        done |= ended
+    won, _ = controller_episodes(episodes, tolerance)
     return {
         "success_rate": float(success.mean()),
         "failed_at_a_local_minimum": float((stuck & ~success).mean()),

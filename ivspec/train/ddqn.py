@@ -110,7 +110,8 @@ class TrainConfig:
     progress_reward: float = 0.0
     """A dense progress term (an addition beyond the paper, :mod:`ivspec.train.shaping`):
     each step's reward gains ``progress_reward * (d - d')``, the metres the flange came
-    closer to the target; 0 turns it off (the log's returns stay the environment's)."""
+    closer to the target, read from Panda observations (a ``make_env`` with other
+    observations needs it 0); 0 turns it off (the log's returns stay the environment's)."""
     limit_penalty: float = 0.0
     """Subtracted from the reward the agent learns from on every step flagged
     ``limit_violation`` (an addition beyond the paper): pushing a joint against its

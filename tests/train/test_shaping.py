@@ -11,6 +11,7 @@ pytest.importorskip("torch")
 
 from ivspec.envs.panda.batched import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.env import EnvParams  # noqa: E402
+from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.errors import IvspecError  # noqa: E402
 from ivspec.train.ddqn import TrainConfig, train  # noqa: E402
 from ivspec.train.shaping import ProgressReward  # noqa: E402
@@ -18,32 +19,27 @@ from ivspec.train.shaping import ProgressReward  # noqa: E402
 
 def test_distance_from_the_observation_is_the_environments():
     env = BatchedPandaReach(64, seed=3)
-    obs = env.reset()
+    env.reset()
     progress = ProgressReward(2.0, EnvParams())
     for action in range(12):
         nxt, _, _, _, info = env.step(np.full(64, action, dtype=np.int64))
         final = np.where(info.is_success[:, None], info.final_obs, nxt)
         # float32 observations: the angles are known to ~1e-7 of their range
         np.testing.assert_allclose(progress.distance(final), info.distance, atol=1e-6)
-        np.testing.assert_allclose(
-            progress(obs, final),
-            2.0 * (progress.distance(obs) - progress.distance(final)),
-            rtol=1e-5,
-            atol=1e-6,
-        )
-        obs = nxt
 
 
 def test_moving_closer_is_rewarded_by_the_metres_gained():
+    """Against the env's own state (joint angles, target point), not the observation."""
     progress = ProgressReward(10.0, EnvParams())
     env = BatchedPandaReach(32, seed=5)
     obs = env.reset()
-    before = progress.distance(obs)
+    flange, _ = forward_kinematics(np.radians(env.q_deg))
+    before = np.linalg.norm(flange - env.target_position, axis=1)
     nxt, *_, info = env.step(np.zeros(32, dtype=np.int64))
     live = ~info.is_success
-    term = progress(obs, nxt)[live]
-    np.testing.assert_allclose(term, 10.0 * (before - info.distance)[live], atol=1e-5)
-    assert term.dtype == np.float32
+    term = progress(obs, nxt)
+    np.testing.assert_allclose(term[live], 10.0 * (before - info.distance)[live], atol=1e-5)
+    assert term.dtype == np.float32 and (term[live] != 0).all()
 
 
 def test_training_logs_the_environments_returns_not_the_progress_term():
