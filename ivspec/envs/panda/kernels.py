@@ -382,3 +382,80 @@ def _directional(q, tq, out):
                 best = j
                 sign = e
         out[i] = 2 * best if sign >= 0.0 else 2 * best + 1
+
+
+# --- inverse kinematics -----------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _dls_ik(target, seed_deg, home_deg, lo, hi, iterations, q_out):
+    """Damped least squares from ``seed_deg`` (7,) towards ``target`` (3,), with a null-space
+    pull towards ``home_deg`` (7,); active joints clipped to ``lo``/``hi`` after every
+    step. Writes the angles (degrees) into ``q_out`` (7,); returns the remaining distance."""
+    h = 1e-3  # radians, finite-difference step of the Jacobian
+    damping2 = 0.02 * 0.02
+    pull = 0.05
+    q = seed_deg.copy()
+    jac = np.empty((3, N_ACTIVE))
+    gram = np.empty((3, 3))
+    for _ in range(iterations):
+        p = _pose(q, _DEG2RAD)
+        for j in range(N_ACTIVE):
+            q[j] += h / _DEG2RAD
+            pj = _pose(q, _DEG2RAD)
+            q[j] -= h / _DEG2RAD
+            for r in range(3):
+                jac[r, j] = (pj[r] - p[r]) / h
+        for r in range(3):
+            for c in range(3):
+                acc = 0.0
+                for j in range(N_ACTIVE):
+                    acc += jac[r, j] * jac[c, j]
+                gram[r, c] = acc + (damping2 if r == c else 0.0)
+        inv = np.linalg.inv(gram)
+        err = np.array([target[0] - p[0], target[1] - p[1], target[2] - p[2]])
+        pv = np.empty(N_ACTIVE)
+        for j in range(N_ACTIVE):
+            pv[j] = pull * (home_deg[j] - q[j]) * _DEG2RAD
+        jpv = jac @ pv  # (3,)
+        x = inv @ (err - jpv)  # step = J+ e + (I - J+ J) pv, with J+ = J^T (J J^T + d^2 I)^-1
+        for j in range(N_ACTIVE):
+            step = pv[j]
+            for r in range(3):
+                step += jac[r, j] * x[r]
+            step = min(10.0, max(-10.0, step / _DEG2RAD))
+            q[j] = min(hi[j], max(lo[j], q[j] + step))
+    p = _pose(q, _DEG2RAD)
+    q_out[:] = q
+    return math.sqrt((p[0] - target[0]) ** 2 + (p[1] - target[1]) ** 2 + (p[2] - target[2]) ** 2)
+
+
+@numba.njit(cache=True)
+def _reference_ik(targets, lo, hi, elbow_deg, iterations, q_out, miss_out):
+    """The reference configuration of each target (n, 3): IK from a posture facing the
+    target (joint 1 at its azimuth, the elbow bent by ``elbow_deg``), or from the mirrored
+    posture reaching over the shoulder when that one lands closer and the first misses by
+    more than 2 mm. ``q_out`` (n, 7) degrees, ``miss_out`` (n,) metres."""
+    home = np.zeros(N_JOINTS)
+    seed = np.zeros(N_JOINTS)
+    second = np.empty(N_JOINTS)
+    for k in range(targets.shape[0]):
+        azimuth = math.atan2(targets[k, 1], targets[k, 0]) / _DEG2RAD
+        best = np.inf
+        for mirror in range(2):
+            sign = 1.0 if mirror == 0 else -1.0
+            facing = azimuth
+            if mirror == 1:
+                facing = azimuth - 180.0 if azimuth > 0 else azimuth + 180.0
+            home[:] = 0.0
+            home[0] = min(hi[0], max(lo[0], facing))
+            home[3] = min(hi[3], max(lo[3], -sign * elbow_deg))
+            seed[:] = home
+            seed[1] = min(hi[1], max(lo[1], 20.0 * sign))
+            miss = _dls_ik(targets[k], seed, home, lo, hi, iterations, second)
+            if mirror == 0 or (best > 0.002 and miss < best):
+                best = miss
+                q_out[k, :] = second
+            if best <= 0.002:
+                break
+        miss_out[k] = best

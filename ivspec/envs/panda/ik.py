@@ -1,0 +1,39 @@
+"""A reference configuration for every target: one inverse-kinematics solution, chosen by
+the target alone.
+
+The arm is redundant (six active joints for a three-dimensional target), so a target has
+a whole family of solutions. :func:`reference_configuration` picks one deterministically:
+damped least squares from a posture that faces the target (joint 1 at the target's
+azimuth, the elbow slightly bent, every other joint at 0) and is pulled towards that
+posture in the null space, or from the mirrored posture reaching over the shoulder when
+the target lies behind joint 1's range. Near-central solutions keep the joint-space path
+from a random start short; being a function of the target only, the solution is
+something a policy network can learn (the trainer's reference term,
+:mod:`ivspec.train.shaping`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ivspec.envs.panda import kernels
+from ivspec.envs.panda.constants import N_JOINTS, joint_limits_deg
+
+ELBOW_DEG = 30.0
+"""How far the postures bend the elbow (joint 4), in degrees."""
+ITERATIONS = 200
+"""Damped least-squares iterations per posture."""
+
+
+def reference_configuration(
+    target: np.ndarray, limits: str = "paper"
+) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles ``(n, 7)`` in degrees (joint 7 at 0) for targets ``(n, 3)`` in metres, and
+    the distance ``(n,)`` in metres their flange is left from the target (within 2 mm for
+    all but a few percent of the paper's workspace; the rest are the closest found)."""
+    targets = np.ascontiguousarray(np.asarray(target, dtype=np.float64).reshape(-1, 3))
+    lo, hi = (np.asarray(v, dtype=np.float64) for v in joint_limits_deg(limits))
+    q = np.empty((targets.shape[0], N_JOINTS))
+    miss = np.empty(targets.shape[0])
+    kernels._reference_ik(targets, lo, hi, ELBOW_DEG, ITERATIONS, q, miss)
+    return q, miss

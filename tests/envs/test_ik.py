@@ -1,0 +1,79 @@
+"""The reference configuration: an IK solution chosen by the target alone, checked against
+the forward kinematics and against a plain numpy re-implementation of the same solver."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ivspec.envs.panda import BatchedPandaReach
+from ivspec.envs.panda.constants import N_ACTIVE, joint_limits_deg
+from ivspec.envs.panda.ik import ELBOW_DEG, ITERATIONS, reference_configuration
+from ivspec.envs.panda.kinematics import forward_kinematics_numpy
+
+
+def _flange(q_deg: np.ndarray) -> np.ndarray:
+    return forward_kinematics_numpy(np.radians(q_deg))[0]
+
+
+def _numpy_reference(target: np.ndarray) -> np.ndarray:
+    """The documented algorithm, vectorised over targets with numpy and its own Jacobian."""
+    lo, hi = (np.asarray(v) for v in joint_limits_deg("paper"))
+    n = len(target)
+    azimuth = np.degrees(np.arctan2(target[:, 1], target[:, 0]))
+    results = []
+    for sign in (1.0, -1.0):
+        home = np.zeros((n, 7))
+        facing = azimuth if sign > 0 else np.where(azimuth > 0, azimuth - 180, azimuth + 180)
+        home[:, 0] = np.clip(facing, lo[0], hi[0])
+        home[:, 3] = np.clip(-sign * ELBOW_DEG, lo[3], hi[3])
+        q = home.copy()
+        q[:, 1] = np.clip(20.0 * sign, lo[1], hi[1])
+        h = 1e-3
+        for _ in range(ITERATIONS):
+            p = _flange(q)
+            jac = np.empty((n, 3, N_ACTIVE))
+            for j in range(N_ACTIVE):
+                moved = q.copy()
+                moved[:, j] += np.degrees(h)
+                jac[:, :, j] = (_flange(moved) - p) / h
+            jt = jac.transpose(0, 2, 1)
+            inv = np.linalg.inv(jac @ jt + 0.02**2 * np.eye(3))
+            pull = 0.05 * np.radians(home[:, :N_ACTIVE] - q[:, :N_ACTIVE])
+            rhs = (target - p) - (jac @ pull[..., None])[..., 0]
+            step = pull + (jt @ (inv @ rhs[..., None]))[..., 0]
+            q[:, :N_ACTIVE] = np.clip(
+                q[:, :N_ACTIVE] + np.clip(np.degrees(step), -10, 10), lo[:N_ACTIVE], hi[:N_ACTIVE]
+            )
+        results.append((q, np.linalg.norm(_flange(q) - target, axis=1)))
+    (q, miss), (q_mirror, miss_mirror) = results
+    use = (miss > 0.002) & (miss_mirror < miss)
+    return np.where(use[:, None], q_mirror, q)
+
+
+def _targets(n: int, seed: int) -> np.ndarray:
+    env = BatchedPandaReach(n, seed=seed)
+    env.reset()
+    return env.target_position
+
+
+def test_reference_configurations_reach_the_environments_targets():
+    target = _targets(300, seed=11)
+    q, miss = reference_configuration(target)
+    lo, hi = joint_limits_deg("paper")
+    assert np.all((q >= np.array(lo) - 1e-9) & (q <= np.array(hi) + 1e-9))
+    np.testing.assert_allclose(np.linalg.norm(_flange(q) - target, axis=1), miss, atol=1e-9)
+    assert (miss <= 0.002).mean() >= 0.9
+    assert (miss <= 0.05).mean() >= 0.99
+
+
+def test_the_reference_depends_on_the_target_alone():
+    target = _targets(8, seed=2)
+    batch, _ = reference_configuration(target)
+    one_by_one = np.concatenate([reference_configuration(t[None])[0] for t in target[::-1]])
+    np.testing.assert_array_equal(batch, one_by_one[::-1])
+
+
+def test_the_kernel_agrees_with_a_numpy_reimplementation():
+    target = _targets(40, seed=7)
+    q, _ = reference_configuration(target)
+    np.testing.assert_allclose(q, _numpy_reference(target), atol=1e-6)
