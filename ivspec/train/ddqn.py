@@ -35,6 +35,7 @@ OBS_DIM = 9
 
 VARIANT_RECIPE: dict[str, Any] = {
     "progress_reward": 50.0,
+    "reference_reward": 1.0,
     "limit_penalty": 1.0,
     "n_step": 1,
     "gamma": 0.5,
@@ -112,6 +113,12 @@ class TrainConfig:
     each step's reward gains ``progress_reward * (d - d')``, the metres the flange came
     closer to the target, read from Panda observations (a ``make_env`` with other
     observations needs it 0); 0 turns it off (the log's returns stay the environment's)."""
+    reference_reward: float = 0.0
+    """A joint-space progress term (an addition beyond the paper,
+    :class:`ivspec.train.shaping.ReferenceReward`): each step's reward gains
+    ``reference_reward`` for a step towards the target's reference configuration (one
+    inverse-kinematics solution chosen by the target alone) and loses it for a step
+    away; Panda observations only; 0 turns it off."""
     limit_penalty: float = 0.0
     """Subtracted from the reward the agent learns from on every step flagged
     ``limit_violation`` (an addition beyond the paper): pushing a joint against its
@@ -143,8 +150,10 @@ class TrainConfig:
         """The case study's recipes: model ``A`` (Double DQN) or ``B`` (the same with the
         paper's scaling gamma and mixed exploration).
 
-        Both learn from the progress term (``progress_reward=50``) and a penalty for
-        pushing against a joint limit (``limit_penalty=1``), with one-step targets and
+        Both learn from two dense terms, progress towards the target
+        (``progress_reward=50``) and joint steps towards its reference configuration
+        (``reference_reward=1``), and a penalty for pushing against a joint limit
+        (``limit_penalty=1``), with one-step targets and
         gamma 0.5 (B: 0.5 -> 0.4), the settings that learned fastest in
         ``docs/training.md``; the plain ``TrainConfig()`` defaults are the sparse reward
         alone. ``overrides`` win over both."""
@@ -201,7 +210,7 @@ class TrainConfig:
         for name in ("tolerance", "step_deg", "learning_rate", "huber_delta", "max_grad_norm"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
-        for name in ("progress_reward", "limit_penalty"):
+        for name in ("progress_reward", "reference_reward", "limit_penalty"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
@@ -548,12 +557,16 @@ def train(
     optimizer = make_optimizer(online, config)
     buffer = ReplayBuffer(config.buffer_size, obs_dim)
     nstep = NStepWriter(buffer, config.n_step) if config.n_step > 1 else None
-    progress_reward = None
-    if config.progress_reward > 0:
+    shaping = []  # dense terms added to the reward the agent learns from (Panda only)
+    if config.progress_reward > 0 or config.reference_reward > 0:
         from ivspec.envs.panda.env import EnvParams
-        from ivspec.train.shaping import ProgressReward
+        from ivspec.train.shaping import ProgressReward, ReferenceReward
 
-        progress_reward = ProgressReward(config.progress_reward, EnvParams(**config.env_kwargs()))
+        params = EnvParams(**config.env_kwargs())
+        if config.progress_reward > 0:
+            shaping.append(ProgressReward(config.progress_reward, params))
+        if config.reference_reward > 0:
+            shaping.append(ReferenceReward(config.reference_reward, params))
 
     out = Path(config.out_dir) if config.out_dir is not None else None
     writer = None
@@ -587,8 +600,8 @@ def train(
             real_next = final_observations(next_obs, done, info)
             violation = info_field(info, "limit_violation").astype(np.int64)
             learn_rewards = rewards  # what the agent learns from; the log keeps the env's
-            if progress_reward is not None:
-                learn_rewards = learn_rewards + progress_reward(obs, real_next)
+            for term in shaping:
+                learn_rewards = learn_rewards + term(obs, real_next)
             if config.limit_penalty > 0:
                 learn_rewards = learn_rewards - np.float32(config.limit_penalty) * violation
             if nstep is None:

@@ -1,4 +1,4 @@
-"""A dense progress reward for the Panda task: ``scale * (d - d')`` per step.
+"""Dense rewards for the Panda task: progress towards the target, in space and in joints.
 
 The environment's reward is sparse (+1 within tolerance, -1 at the time limit), and
 under it the values of the 12 actions in a state differ by about ``1 - gamma`` of the
@@ -14,8 +14,16 @@ would leave the optimal policy unchanged, but for the same reason leaves the
 action values' differences as small as the sparse reward's: its discounted sum
 telescopes to ``-Phi(s_0)``, the same for every action.)
 
-It is an addition beyond the paper, off by default (``TrainConfig.progress_reward``);
-the environment and its evaluation keep the sparse reward.
+Greedy on ``d`` alone gets stuck where a joint at its limit blocks every closer step
+(the one-step oracle in ``bench/controller.py``). :class:`ReferenceReward` adds progress
+in joint space towards one inverse-kinematics solution of the target
+(:func:`ivspec.envs.panda.ik.reference_configuration`), which has no such traps: its
+steps are worth +-1 per joint step, the same everywhere, and the solution depends on the
+target only, so the network can learn it.
+
+Both are additions beyond the paper, off by default (``TrainConfig.progress_reward``,
+``TrainConfig.reference_reward``); the environment and its evaluation keep the sparse
+reward.
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ import numpy as np
 
 from ivspec.envs.panda.constants import N_ACTIVE, N_JOINTS
 from ivspec.envs.panda.env import EnvParams
+from ivspec.envs.panda.ik import reference_configuration
 from ivspec.envs.panda.kinematics import forward_kinematics
 
 
@@ -51,3 +60,49 @@ class ProgressReward:
     def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The progress term (B,) float32 of the steps ``obs -> next_obs``."""
         return (self.scale * (self.distance(obs) - self.distance(next_obs))).astype(np.float32)
+
+
+class ReferenceReward:
+    """``scale * (|q - q_ref|_1 - |q' - q_ref|_1) / step_deg`` for Panda observations: +scale
+    for a whole step towards the target's reference configuration ``q_ref``, -scale for one
+    away, a share for a step cut short by a limit or crossing ``q_ref``, 0 for a push
+    against a limit."""
+
+    _CACHE_SIZE = 4096
+
+    def __init__(self, scale: float, params: EnvParams) -> None:
+        self.scale = float(scale)
+        self._lo = params.lo[:N_ACTIVE]
+        self._span = params.span[:N_ACTIVE]
+        self._step = params.step_deg
+        self._box_lo = params.box_lo
+        self._box_span = params.box_span
+        self._limits = params.limits
+        self._references: dict[bytes, np.ndarray] = {}
+
+    def reference(self, obs: np.ndarray) -> np.ndarray:
+        """Reference configurations (B, 6), degrees, of the targets in ``obs`` (B, 9); solved
+        once per distinct target (an episode's observations all carry the same one)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        keys = [row.tobytes() for row in obs[:, N_ACTIVE : N_ACTIVE + 3]]
+        missing = [i for i, key in enumerate(keys) if key not in self._references]
+        if missing and len(self._references) + len(missing) > self._CACHE_SIZE:
+            self._references.clear()
+            missing = list(range(len(keys)))
+        if missing:
+            target = self._box_lo + obs[missing, N_ACTIVE : N_ACTIVE + 3] * self._box_span
+            q, _ = reference_configuration(target, self._limits)
+            for i, row in zip(missing, q[:, :N_ACTIVE], strict=True):
+                self._references[keys[i]] = row
+        return np.stack([self._references[key] for key in keys])
+
+    def joint_distance(self, obs: np.ndarray) -> np.ndarray:
+        """``|q - q_ref|_1`` (B,) in degrees."""
+        obs = np.asarray(obs, dtype=np.float32)
+        q_deg = self._lo + obs[:, :N_ACTIVE].astype(np.float64) * self._span
+        return np.abs(q_deg - self.reference(obs)).sum(axis=1)
+
+    def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
+        """The reference term (B,) float32 of the steps ``obs -> next_obs``."""
+        gained = self.joint_distance(obs) - self.joint_distance(next_obs)
+        return (self.scale * gained / self._step).astype(np.float32)

@@ -11,10 +11,11 @@ pytest.importorskip("torch")
 
 from ivspec.envs.panda.batched import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.env import EnvParams  # noqa: E402
+from ivspec.envs.panda.ik import reference_configuration  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.errors import IvspecError  # noqa: E402
 from ivspec.train.ddqn import TrainConfig, train  # noqa: E402
-from ivspec.train.shaping import ProgressReward  # noqa: E402
+from ivspec.train.shaping import ProgressReward, ReferenceReward  # noqa: E402
 
 
 def test_distance_from_the_observation_is_the_environments():
@@ -42,6 +43,60 @@ def test_moving_closer_is_rewarded_by_the_metres_gained():
     assert term.dtype == np.float32 and (term[live] != 0).all()
 
 
+def test_reference_term_counts_joint_steps_towards_the_targets_reference():
+    """Against the env's own joint angles and target point: +scale for a step that brings
+    the moved joint closer to the reference configuration by a whole step, -scale for
+    one that takes it away, 0 for a push against a limit that does not move the joint."""
+    env = BatchedPandaReach(48, seed=9)
+    obs = env.reset()
+    term = ReferenceReward(3.0, EnvParams())
+    reference, _ = reference_configuration(env.target_position)
+    for action in (0, 5, 7, 10):
+        q, joint = env.q_deg, action // 2
+        nxt, *_, info = env.step(np.full(48, action, dtype=np.int64))
+        moved = env.q_deg  # ended episodes were reset: use their last observation's angles
+        live = ~(info.is_success | (env.episode_steps == 0))
+        before = np.abs(q[:, joint] - reference[:, joint])
+        after = np.abs(moved[:, joint] - reference[:, joint])
+        expected = 3.0 * (before - after) / 2.0
+        got = term(obs, nxt)
+        np.testing.assert_allclose(got[live], expected[live], atol=1e-3)
+        whole = live & (np.abs(before - after) > 1.999)
+        assert set(np.round(got[whole]).tolist()) <= {3.0, -3.0} and whole.sum() > 10
+        obs = nxt
+    for _ in range(125):  # joint 1 up, past its whole range: the last steps push at the limit
+        q = env.q_deg
+        nxt, *_, info = env.step(np.zeros(48, dtype=np.int64))
+        blocked = info.limit_violation & (env.q_deg[:, 0] == q[:, 0]) & (env.episode_steps > 0)
+        np.testing.assert_allclose(term(obs, nxt)[blocked], 0.0, atol=1e-3)
+        obs = nxt
+    assert blocked.sum() > 10
+
+
+def test_reference_term_is_cached_per_target():
+    env = BatchedPandaReach(4, seed=1)
+    obs = env.reset()
+    term = ReferenceReward(1.0, EnvParams())
+    first = term.reference(obs)
+    nxt, *_ = env.step(np.zeros(4, dtype=np.int64))
+    np.testing.assert_array_equal(term.reference(nxt), first)  # same targets, same solution
+    assert len(term._references) == 4
+
+
+def test_reference_cache_overflow_keeps_every_answer(monkeypatch):
+    """When the cache fills up it starts again, and still answers for every row asked."""
+    monkeypatch.setattr(ReferenceReward, "_CACHE_SIZE", 6)
+    env = BatchedPandaReach(4, seed=1)
+    obs = env.reset()
+    term = ReferenceReward(1.0, EnvParams())
+    expected = term.reference(obs)
+    other = BatchedPandaReach(3, seed=50).reset()
+    # two cached rows and three new ones: 4 + 3 > 6, so the cache starts again mid-call
+    mixed = term.reference(np.concatenate([obs[:2], other]))
+    np.testing.assert_array_equal(mixed[:2], expected[:2])
+    assert len(term._references) == 5
+
+
 def test_training_logs_the_environments_returns_not_the_progress_term():
     """Returns in the log stay sparse (+1 / -1 / 0 sums) whatever progress_reward is."""
     config = TrainConfig(
@@ -53,7 +108,7 @@ def test_training_logs_the_environments_returns_not_the_progress_term():
     assert total == pytest.approx(round(total), abs=1e-9)
 
 
-@pytest.mark.parametrize("name", ["progress_reward", "limit_penalty"])
+@pytest.mark.parametrize("name", ["progress_reward", "reference_reward", "limit_penalty"])
 def test_negative_or_infinite_weights_are_refused(name):
     for bad in (-1.0, float("inf"), float("nan")):
         with pytest.raises(IvspecError, match=name):
