@@ -23,6 +23,7 @@ BENCHMARKS = (
      ["--subareas", "200", "--interval-subareas", "2000", "--png", "{tmp}/scaling.png"]),
     ("env_throughput.py", [], ["--quick"]),
     ("controller.py", [], ["--episodes", "20"]),
+    ("ik_oracle.py", [], ["--episodes", "20"]),
     ("shield_latency.py", [], ["--small", "--out", "{tmp}/shield.md"]),
     ("train_throughput.py", [], ["--small", "--out", "{tmp}/train.md"]),
 )

@@ -24,3 +24,26 @@ def test_controller_bench_tiny(capsys):
     two = results["directional, tolerance 2 cm"]["success_rate"]
     assert 0.0 <= two <= five <= 1.0
     assert "episodes: 6" in capsys.readouterr().out
+
+
+def test_ik_oracle_solutions_reach_their_targets():
+    import numpy as np
+
+    bench = runpy.run_path(str(REPO / "bench" / "ik_oracle.py"))
+    rng = np.random.default_rng(3)
+    lo, hi = np.full(6, -120.0), np.full(6, 120.0)
+    drawn = rng.uniform(lo, hi, size=(8, 6))
+    target = bench["flange"](drawn)
+    start = rng.uniform(lo, hi, size=(8, 6))
+    goal, found = bench["nearest_solutions"](target, start, lo, hi)
+    assert found.all()  # every target was drawn from a configuration within the limits
+    assert np.all((goal >= lo) & (goal <= hi))
+    miss = np.linalg.norm(bench["flange"](goal) - target, axis=1)
+    assert np.all(miss < bench["IK_TOLERANCE"])
+
+
+def test_ik_oracle_tiny(capsys):
+    results = _main("ik_oracle.py")(["--episodes", "6"])
+    assert len(results) == 4
+    assert all(0.0 <= r["success_rate"] <= 1.0 for r in results.values())
+    assert "nearest-IK joint-space oracle" in capsys.readouterr().out

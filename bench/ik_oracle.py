@@ -1,0 +1,177 @@
+"""Planners that know the Panda's kinematics: how far a policy could get, and with what reward.
+
+    .venv/bin/python bench/ik_oracle.py              # the recorded run: 1,000 episodes
+    .venv/bin/python bench/ik_oracle.py --episodes 20
+
+Episodes as in ``bench/controller.py`` (``BatchedPandaReach(episodes, seed=0)``,
+sub-env ``k`` seeded ``k``), tolerance 5 cm:
+
+- *nearest-IK*: IK for the target from several seeds (the start, two fixed postures,
+  random blends of the start), the solution within the limits closest to the start in
+  L1, then the joint with the largest remaining error stepped towards it (the
+  directional controller's rule, aimed at that solution instead of the configuration
+  the target was drawn from). A planner, not something the network can copy (the
+  solution depends on the start); it shows that 300 steps leave room for far more than
+  95% once a policy looks past the joint limits.
+- *greedy on the dense reward*: each step, the action with the largest one-step reward
+  the trainer adds (``ReferenceReward`` weight ``reference``, ``ProgressReward`` weight
+  ``progress``; first action on ties): the ceiling of a policy that has learned that
+  reward's one-step values exactly. ``reference=0, progress=50`` is the one-step
+  distance oracle of ``bench/controller.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from ivspec.envs.panda import BatchedPandaReach
+from ivspec.envs.panda.constants import N_ACTIONS, N_ACTIVE, N_JOINTS
+from ivspec.envs.panda.ik import reference_configuration
+from ivspec.envs.panda.kinematics import forward_kinematics
+
+#: (reference, progress) weights of the dense-reward oracles; (1, 50) is the recipe's.
+DENSE_WEIGHTS = ((1.0, 0.0), (1.0, 50.0), (0.0, 50.0))
+
+IK_TOLERANCE = 0.01
+"""Metres: an IK solution counts when its flange is this close to the target."""
+
+
+def flange(q_deg: np.ndarray) -> np.ndarray:
+    """Flange positions (n, 3) of active-joint angles (n, 6) in degrees (joint 7 at 0)."""
+    q = np.zeros((q_deg.shape[0], N_JOINTS))
+    q[:, :N_ACTIVE] = q_deg
+    return forward_kinematics(np.radians(q))[0]
+
+
+def solve_ik(
+    target: np.ndarray, seed: np.ndarray, lo: np.ndarray, hi: np.ndarray, iterations: int = 150
+) -> tuple[np.ndarray, np.ndarray]:
+    """Damped least squares from ``seed`` (n, 6) degrees towards ``target`` (n, 3), clipped to
+    the limits after every step; returns the angles and the remaining distance in metres."""
+    q = seed.copy()
+    h = 1e-3  # radians, for the finite-difference Jacobian
+    damping = 0.02
+    for _ in range(iterations):
+        here = flange(q)
+        jac = np.empty((q.shape[0], 3, N_ACTIVE))
+        for j in range(N_ACTIVE):
+            moved = q.copy()
+            moved[:, j] += np.degrees(h)
+            jac[:, :, j] = (flange(moved) - here) / h
+        jt = jac.transpose(0, 2, 1)
+        gram = jac @ jt + damping**2 * np.eye(3)
+        step = (jt @ np.linalg.solve(gram, (target - here)[..., None]))[..., 0]
+        q = np.clip(q + np.clip(np.degrees(step), -10.0, 10.0), lo, hi)
+    return q, np.linalg.norm(flange(q) - target, axis=1)
+
+
+def nearest_solutions(
+    target: np.ndarray, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, random_seeds: int = 8
+) -> tuple[np.ndarray, np.ndarray]:
+    """The IK solution closest to ``start`` in L1 among those found from several seeds, and
+    whether one was found for each row (else the row keeps the start)."""
+    rng = np.random.default_rng(1)
+    azimuth = np.degrees(np.arctan2(target[:, 1], target[:, 0]))
+    seeds = [start]
+    for sign in (1.0, -1.0):  # reaching forwards, and over the shoulder
+        posture = np.zeros_like(start)
+        posture[:, 0] = azimuth if sign > 0 else azimuth - 180.0 * np.sign(azimuth)
+        posture[:, 1], posture[:, 3], posture[:, 5] = 30.0 * sign, -90.0 * sign, 90.0 * sign
+        seeds.append(np.clip(posture, lo, hi))
+    for _ in range(random_seeds):
+        seeds.append(0.5 * rng.uniform(lo, hi, size=start.shape) + 0.5 * start)
+    best = np.full(start.shape[0], np.inf)
+    chosen = start.copy()
+    for seed in seeds:
+        q, miss = solve_ik(target, seed, lo, hi)
+        length = np.abs(q - start).sum(axis=1)
+        better = (miss < IK_TOLERANCE) & (length < best)
+        best[better] = length[better]
+        chosen[better] = q[better]
+    return chosen, np.isfinite(best)
+
+
+def ik_oracle(episodes: int, tolerance: float) -> dict[str, float]:
+    batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
+    batch.reset()
+    lo, hi = batch.params.lo[:N_ACTIVE], batch.params.hi[:N_ACTIVE]
+    start = batch.q_deg[:, :N_ACTIVE]
+    goal, found = nearest_solutions(batch.target_position, start, lo, hi)
+    path = np.abs(goal - start).sum(axis=1)
+    drawn = np.abs(batch.target_q_deg[:, :N_ACTIVE] - start).sum(axis=1)
+    rows = np.arange(episodes)
+    done = np.zeros(episodes, dtype=bool)
+    success = np.zeros(episodes, dtype=bool)
+    lengths = np.zeros(episodes, dtype=np.int64)
+    while not done.all():
+        error = goal - batch.q_deg[:, :N_ACTIVE]
+        joint = np.abs(error).argmax(axis=1)
+        actions = 2 * joint + (error[rows, joint] < 0)
+        _, _, terminated, truncated, info = batch.step(actions.astype(np.int64))
+        ended = (terminated | truncated) & ~done
+        success[ended] = info.is_success[ended]
+        lengths[ended] = info.episode_steps[ended]
+        done |= ended
+    return {
+        "success_rate": float(success.mean()),
+        "mean_steps_successful": float(lengths[success].mean()) if success.any() else 0.0,
+        "ik_solution_found": float(found.mean()),
+        "median_l1_to_nearest_solution_deg": float(np.median(path)),
+        "median_l1_to_drawn_configuration_deg": float(np.median(drawn)),
+    }
+
+
+def dense_reward_oracle(
+    episodes: int, tolerance: float, reference: float, progress: float
+) -> dict[str, float]:
+    batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
+    batch.reset()
+    p = batch.params
+    goal, miss = reference_configuration(batch.target_position, p.limits)
+    done = np.zeros(episodes, dtype=bool)
+    success = np.zeros(episodes, dtype=bool)
+    lengths = np.zeros(episodes, dtype=np.int64)
+    while not done.all():
+        q, target = batch.q_deg, batch.target_position
+        reward = np.empty((episodes, N_ACTIONS))
+        for action in range(N_ACTIONS):
+            moved, joint = q.copy(), action // 2
+            step = p.step_deg if action % 2 == 0 else -p.step_deg
+            moved[:, joint] = np.clip(moved[:, joint] + step, p.lo[joint], p.hi[joint])
+            gained_deg = np.abs(q - goal).sum(axis=1) - np.abs(moved - goal).sum(axis=1)
+            gained_m = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
+            gained_m -= np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
+            reward[:, action] = reference * gained_deg / p.step_deg + progress * gained_m
+        _, _, terminated, truncated, info = batch.step(reward.argmax(axis=1))
+        ended = (terminated | truncated) & ~done
+        success[ended] = info.is_success[ended]
+        lengths[ended] = info.episode_steps[ended]
+        done |= ended
+    return {
+        "success_rate": float(success.mean()),
+        "mean_steps_successful": float(lengths[success].mean()) if success.any() else 0.0,
+        "reference_within_2mm": float((miss <= 0.002).mean()),
+    }
+
+
+def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--episodes", type=int, default=1000)
+    args = parser.parse_args(argv)
+    start = time.perf_counter()
+    results = {"nearest-IK joint-space oracle": ik_oracle(args.episodes, 0.05)}
+    for reference, progress in DENSE_WEIGHTS:
+        name = f"greedy on the dense reward (reference={reference:g}, progress={progress:g})"
+        results[name] = dense_reward_oracle(args.episodes, 0.05, reference, progress)
+    print(f"episodes: {args.episodes} (seeds 0..{args.episodes - 1}), random starts, 5 cm")
+    for name, values in results.items():
+        print(f"{name}: " + ", ".join(f"{k}={v:.4g}" for k, v in values.items()))
+    print(f"wall time: {time.perf_counter() - start:.1f} s")
+    return results
+
+
+if __name__ == "__main__":
+    main()
