@@ -73,6 +73,10 @@ class TrainConfig:
     """Hidden layer widths of the Q network (ReLU); the paper's is 9-64-64-12."""
     learning_rate: float = 1e-3
     """Adam's step size."""
+    learning_rate_end: float = 0.0
+    """If positive, the step size falls linearly from ``learning_rate`` to this over the
+    second half of the episodes (less noise in the late Q values, where the greedy ranking
+    of close actions is decided); 0 keeps it constant."""
     batch_size: int = 512
     """Transitions per gradient step."""
     buffer_size: int = 500_000
@@ -210,7 +214,7 @@ class TrainConfig:
         for name in ("tolerance", "step_deg", "learning_rate", "huber_delta", "max_grad_norm"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
-        for name in ("progress_reward", "reference_reward", "limit_penalty"):
+        for name in ("progress_reward", "reference_reward", "limit_penalty", "learning_rate_end"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
@@ -355,6 +359,14 @@ def gamma_at(config: TrainConfig, fraction: float) -> float:
         return config.gamma
     t = min(1.0, max(0.0, fraction))
     return config.gamma + (config.gamma_end - config.gamma) * t
+
+
+def learning_rate_at(config: TrainConfig, fraction: float) -> float:
+    """Adam's step size after ``fraction`` (0..1) of the training episodes."""
+    if config.learning_rate_end <= 0:
+        return config.learning_rate
+    t = min(1.0, max(0.0, 2.0 * fraction - 1.0))
+    return config.learning_rate + (config.learning_rate_end - config.learning_rate) * t
 
 
 def select_actions(
@@ -590,6 +602,8 @@ def train(
         while episodes.finished < config.episodes:
             fraction = episodes.finished / config.episodes
             epsilon, gamma = epsilon_at(config, fraction), gamma_at(config, fraction)
+            for group in optimizer.param_groups:
+                group["lr"] = learning_rate_at(config, fraction)
             controller = env.controller_actions() if config.mixed_exploration else None
             actions, _ = select_actions(
                 greedy_q(online, obs), epsilon, rng, controller, config.controller_share

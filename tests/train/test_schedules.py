@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ivspec.train.ddqn import TrainConfig, epsilon_at, gamma_at
+from ivspec.train.ddqn import TrainConfig, epsilon_at, gamma_at, learning_rate_at
 
 
 def test_gamma_decreases_linearly_when_on():
@@ -47,3 +47,33 @@ def test_validate_names_every_problem():
     assert "episodes" in message and "gamma" in message and "controller_share" in message
     with pytest.raises(IvspecError):
         TrainConfig.for_variant("C")
+
+
+def test_learning_rate_falls_over_the_second_half_only_when_asked():
+    config = TrainConfig(learning_rate=1e-3, learning_rate_end=1e-4)
+    assert learning_rate_at(config, 0.0) == learning_rate_at(config, 0.5) == 1e-3
+    assert learning_rate_at(config, 0.75) == pytest.approx(5.5e-4)
+    assert learning_rate_at(config, 1.0) == learning_rate_at(config, 3.0) == pytest.approx(1e-4)
+    assert {learning_rate_at(TrainConfig(), f) for f in (0.0, 0.9, 1.0)} == {1e-3}
+
+
+def test_the_optimiser_runs_at_the_scheduled_rate(monkeypatch):
+    """What Adam is given at each step is the schedule's value, not just the config's."""
+    from ivspec.train import ddqn
+    from tests.train.fake_env import FakeBatchedReach
+
+    seen = []
+    real_step = ddqn.gradient_step
+
+    def recording_step(online, target, optimizer, *args, **kwargs):
+        seen.append(optimizer.param_groups[0]["lr"])
+        return real_step(online, target, optimizer, *args, **kwargs)
+
+    monkeypatch.setattr(ddqn, "gradient_step", recording_step)
+    config = TrainConfig(
+        episodes=16, n_envs=4, max_steps=20, learning_starts=10, batch_size=8,
+        buffer_size=500, log_every=4, checkpoint_every=100, n_step=1,
+        learning_rate=1e-3, learning_rate_end=1e-5,
+    )
+    ddqn.train(config, make_env=lambda n, seed=0, **kw: FakeBatchedReach(n, seed=seed, **kw))
+    assert seen[0] == 1e-3 and seen[-1] < 1e-3 and sorted(seen, reverse=True) == seen
