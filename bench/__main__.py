@@ -24,6 +24,7 @@ BENCHMARKS = (
     ("env_throughput.py", [], ["--quick"]),
     ("controller.py", [], ["--episodes", "20"]),
     ("ik_oracle.py", [], ["--episodes", "20"]),
+    ("learnability.py", [], ["--steps", "40", "--eval-every", "40"]),
     ("shield_latency.py", [], ["--small", "--out", "{tmp}/shield.md"]),
     ("train_throughput.py", [], ["--small", "--out", "{tmp}/train.md"]),
 )

@@ -47,3 +47,11 @@ def test_ik_oracle_tiny(capsys):
     assert len(results) == 4
     assert all(0.0 <= r["success_rate"] <= 1.0 for r in results.values())
     assert "nearest-IK joint-space oracle" in capsys.readouterr().out
+
+
+def test_learnability_probe_tiny(capsys):
+    args = ["--labels", "reference", "--steps", "40", "--eval-every", "40"]
+    rows = _main("learnability.py")(args)
+    assert len(rows) == 1 and rows[0]["step"] == 40
+    assert 0.0 <= rows[0]["greedy_success"] <= 1.0 and rows[0]["states"] == 256 * 600
+    assert "9-64-64-12" in capsys.readouterr().out

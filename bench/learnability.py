@@ -1,0 +1,161 @@
+"""Can a Q network learn a reward's one-step values well enough to act on them greedily?
+
+    .venv/bin/python bench/learnability.py --labels distance --steps 60000
+    .venv/bin/python bench/learnability.py --labels reference --steps 60000
+    .venv/bin/python bench/learnability.py --labels distance --width 256 --steps 100000
+
+A probe of the function-approximation side of issue 7, without the bootstrap: the
+network (9-W-W-12, ReLU) is fitted *supervised* to the exact one-step rewards of all 12
+actions, on the states its own greedy policy visits (DAgger: every 10,000 gradient steps
+it drives 256 environments for 200 more steps with epsilon 0.1 and the new states are
+labelled and added; the first states come from the labels' own argmax with 30% random
+actions). Labels:
+
+- ``distance``: ``50 (d - d'_a)``, the progress term's one-step value;
+- ``reference``: ``(|q - q_ref|_1 - |q'_a - q_ref|_1) / omega``, the reference term's;
+
+each minus 1 for a push against a joint limit. Adam 1e-3 (3e-4 for the second half),
+batch 512, Huber loss. Every ``--eval-every`` steps the greedy policy runs the 1,000
+episodes of ``bench/controller.py`` (tolerance 5 cm). The ceiling of each, greedy on the
+exact labels, is in ``bench/ik_oracle.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from ivspec.envs.panda import BatchedPandaReach
+from ivspec.envs.panda.constants import N_ACTIONS, N_ACTIVE
+from ivspec.envs.panda.ik import reference_configuration
+from ivspec.envs.panda.kinematics import forward_kinematics
+
+N_ENVS = 256
+
+
+class Labeller:
+    """The one-step rewards (n, 12) of every action in each of ``batch``'s current states."""
+
+    def __init__(self, kind: str, batch: BatchedPandaReach) -> None:
+        self.kind, self.batch = kind, batch
+        self.reference = np.zeros((batch.n_envs, N_ACTIVE))
+        self.refresh(np.ones(batch.n_envs, dtype=bool))
+
+    def refresh(self, rows: np.ndarray) -> None:
+        """New episodes in ``rows``: their targets' reference configurations."""
+        if self.kind == "reference" and rows.any():
+            q, _ = reference_configuration(self.batch.target_position[rows])
+            self.reference[rows] = q[:, :N_ACTIVE]
+
+    def __call__(self) -> np.ndarray:
+        p = self.batch.params
+        q, target = self.batch.q_deg, self.batch.target_position
+        here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
+        labels = np.empty((q.shape[0], N_ACTIONS))
+        for action in range(N_ACTIONS):
+            joint = action // 2
+            raw = q[:, joint] + (p.step_deg if action % 2 == 0 else -p.step_deg)
+            moved = q.copy()
+            moved[:, joint] = np.clip(raw, p.lo[joint], p.hi[joint])
+            if self.kind == "distance":
+                there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
+                value = 50.0 * (here - there)
+            else:
+                ref = self.reference[:, joint]
+                value = (np.abs(q[:, joint] - ref) - np.abs(moved[:, joint] - ref)) / p.step_deg
+            labels[:, action] = value - ((raw < p.lo[joint]) | (raw > p.hi[joint]))
+        return labels.astype(np.float32)
+
+
+def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
+    batch = BatchedPandaReach(episodes, seed=0)
+    obs = batch.reset()
+    done = np.zeros(episodes, dtype=bool)
+    success = np.zeros(episodes, dtype=bool)
+    while not done.all():
+        with torch.no_grad():
+            actions = net(torch.from_numpy(obs)).argmax(dim=1).numpy()
+        obs, _, terminated, truncated, info = batch.step(actions.astype(np.int64))
+        ended = (terminated | truncated) & ~done
+        success[ended] = info.is_success[ended]
+        done |= ended
+    return float(success.mean())
+
+
+def run(labels: str, width: int, steps: int, eval_every: int, seed: int = 0) -> list[dict]:
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+    batch = BatchedPandaReach(N_ENVS, seed=10_000 + seed)
+    obs = batch.reset()
+    label = Labeller(labels, batch)
+    net = nn.Sequential(
+        nn.Linear(9, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(),
+        nn.Linear(width, N_ACTIONS),
+    )
+    optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
+    states: list[np.ndarray] = []
+    targets: list[np.ndarray] = []
+
+    def collect(n_steps: int, epsilon: float, expert: bool) -> None:
+        nonlocal obs
+        for _ in range(n_steps):
+            values = label()
+            states.append(obs.copy())
+            targets.append(values)
+            if expert:
+                actions = values.argmax(axis=1)
+            else:
+                with torch.no_grad():
+                    actions = net(torch.from_numpy(obs)).argmax(dim=1).numpy()
+            explore = rng.random(N_ENVS) < epsilon
+            actions[explore] = rng.integers(0, N_ACTIONS, explore.sum())
+            obs, _, terminated, truncated, _ = batch.step(actions.astype(np.int64))
+            label.refresh(terminated | truncated)
+
+    start = time.perf_counter()
+    def dataset() -> tuple[torch.Tensor, torch.Tensor]:
+        return torch.from_numpy(np.concatenate(states)), torch.from_numpy(np.concatenate(targets))
+
+    collect(600, 0.3, expert=True)
+    x, y = dataset()
+    rows = []
+    for step in range(1, steps + 1):
+        if step % 10_000 == 0:
+            if step >= steps // 2:
+                for group in optimizer.param_groups:
+                    group["lr"] = 3e-4
+            collect(200, 0.1, expert=False)
+            x, y = dataset()
+        pick = torch.randint(0, len(x), (512,))
+        loss = F.smooth_l1_loss(net(x[pick]), y[pick])
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        if step % eval_every == 0 or step == steps:
+            row = {"step": step, "greedy_success": greedy_success(net), "loss": loss.item(),
+                   "states": len(x), "wall_s": time.perf_counter() - start}
+            print(", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
+                            for k, v in row.items()), flush=True)
+            rows.append(row)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--labels", choices=("distance", "reference"), default="reference")
+    parser.add_argument("--width", type=int, default=64, help="hidden width (the paper's: 64)")
+    parser.add_argument("--steps", type=int, default=60_000, help="gradient steps")
+    parser.add_argument("--eval-every", type=int, default=20_000)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    print(f"labels={args.labels}, network 9-{args.width}-{args.width}-12, {args.steps} steps")
+    return run(args.labels, args.width, args.steps, args.eval_every)
+
+
+if __name__ == "__main__":
+    main()
