@@ -36,33 +36,41 @@ from ivspec.envs.panda.ik import reference_configuration
 from ivspec.envs.panda.kinematics import forward_kinematics
 
 
-class ProgressReward:
-    """``scale * (distance(obs) - distance(next_obs))`` for Panda observations."""
+class _PandaTerm:
+    """A dense term read from Panda observations: joint angles and target decoded back."""
 
     def __init__(self, scale: float, params: EnvParams) -> None:
         self.scale = float(scale)
-        self._lo = params.lo[:N_ACTIVE]
-        self._span = params.span[:N_ACTIVE]
-        self._rest = params.start_deg[N_ACTIVE:N_JOINTS]
-        self._box_lo = params.box_lo
-        self._box_span = params.box_span
+        self.params = params
+
+    def joints_deg(self, obs: np.ndarray) -> np.ndarray:
+        """The active joints' angles (B, 6), degrees, of observations ``obs`` (B, 9)."""
+        p = self.params
+        return p.lo[:N_ACTIVE] + np.asarray(obs, dtype=np.float64)[:, :N_ACTIVE] * p.span[:N_ACTIVE]
+
+    def target(self, obs: np.ndarray) -> np.ndarray:
+        """The target points (B, 3), metres, of observations ``obs`` (B, 9)."""
+        p = self.params
+        return p.box_lo + np.asarray(obs, dtype=np.float64)[:, N_ACTIVE : N_ACTIVE + 3] * p.box_span
+
+
+class ProgressReward(_PandaTerm):
+    """``scale * (distance(obs) - distance(next_obs))`` for Panda observations."""
 
     def distance(self, obs: np.ndarray) -> np.ndarray:
         """Flange-target distance (B,) in metres of observations ``obs`` (B, 9)."""
-        obs = np.asarray(obs, dtype=np.float64)
-        q_deg = np.empty((obs.shape[0], N_JOINTS))
-        q_deg[:, :N_ACTIVE] = self._lo + obs[:, :N_ACTIVE] * self._span
-        q_deg[:, N_ACTIVE:] = self._rest
+        q_deg = np.empty((len(obs), N_JOINTS))
+        q_deg[:, :N_ACTIVE] = self.joints_deg(obs)
+        q_deg[:, N_ACTIVE:] = self.params.start_deg[N_ACTIVE:N_JOINTS]
         flange, _ = forward_kinematics(np.radians(q_deg))
-        target = self._box_lo + obs[:, N_ACTIVE : N_ACTIVE + 3] * self._box_span
-        return np.linalg.norm(flange - target, axis=1)
+        return np.linalg.norm(flange - self.target(obs), axis=1)
 
     def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The progress term (B,) float32 of the steps ``obs -> next_obs``."""
         return (self.scale * (self.distance(obs) - self.distance(next_obs))).astype(np.float32)
 
 
-class ReferenceReward:
+class ReferenceReward(_PandaTerm):
     """``scale * (|q - q_ref|_1 - |q' - q_ref|_1) / step_deg`` for Panda observations: +scale
     for a whole step towards the target's reference configuration ``q_ref``, -scale for one
     away, a share for a step cut short by a limit or crossing ``q_ref``, 0 for a push
@@ -71,13 +79,7 @@ class ReferenceReward:
     _CACHE_SIZE = 4096
 
     def __init__(self, scale: float, params: EnvParams) -> None:
-        self.scale = float(scale)
-        self._lo = params.lo[:N_ACTIVE]
-        self._span = params.span[:N_ACTIVE]
-        self._step = params.step_deg
-        self._box_lo = params.box_lo
-        self._box_span = params.box_span
-        self._limits = params.limits
+        super().__init__(scale, params)
         self._references: dict[bytes, np.ndarray] = {}
 
     def reference(self, obs: np.ndarray) -> np.ndarray:
@@ -90,19 +92,16 @@ class ReferenceReward:
             self._references.clear()
             missing = list(range(len(keys)))
         if missing:
-            target = self._box_lo + obs[missing, N_ACTIVE : N_ACTIVE + 3] * self._box_span
-            q, _ = reference_configuration(target, self._limits)
+            q, _ = reference_configuration(self.target(obs[missing]), self.params.limits)
             for i, row in zip(missing, q[:, :N_ACTIVE], strict=True):
                 self._references[keys[i]] = row
         return np.stack([self._references[key] for key in keys])
 
     def joint_distance(self, obs: np.ndarray) -> np.ndarray:
         """``|q - q_ref|_1`` (B,) in degrees."""
-        obs = np.asarray(obs, dtype=np.float32)
-        q_deg = self._lo + obs[:, :N_ACTIVE].astype(np.float64) * self._span
-        return np.abs(q_deg - self.reference(obs)).sum(axis=1)
+        return np.abs(self.joints_deg(obs) - self.reference(obs)).sum(axis=1)
 
     def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The reference term (B,) float32 of the steps ``obs -> next_obs``."""
         gained = self.joint_distance(obs) - self.joint_distance(next_obs)
-        return (self.scale * gained / self._step).astype(np.float32)
+        return (self.scale * gained / self.params.step_deg).astype(np.float32)
