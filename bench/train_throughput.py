@@ -6,8 +6,8 @@
 It times a short training run of model B (mixed exploration and the gamma schedule on,
 so the controller is consulted each step) after a tiny warm-up run (imports, numba
 kernels), and beside it the two parts alone: the batched environment stepped with
-random actions, and Double-DQN gradient steps on a full replay buffer. Results go to
-``bench/results_train.md`` with the machine's name.
+random actions, and Double-DQN gradient steps on a full replay buffer. The results replace
+their own section of ``bench/results_train.md`` (the rest stays), with the machine.
 """
 
 from __future__ import annotations
@@ -24,9 +24,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from ivspec.envs.panda.batched import BatchedPandaReach
-from ivspec.train.ddqn import QNetwork, TrainConfig, gradient_step, make_optimizer, train
-from ivspec.train.replay import ReplayBuffer
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.results import replace_section  # noqa: E402
+from ivspec.envs.panda.batched import BatchedPandaReach  # noqa: E402
+from ivspec.train.ddqn import (  # noqa: E402
+    QNetwork,
+    TrainConfig,
+    gradient_step,
+    make_optimizer,
+    train,
+)
+from ivspec.train.replay import ReplayBuffer  # noqa: E402
 
 RESULTS = Path(__file__).with_name("results_train.md")
 
@@ -125,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         "",
     ]
     text = "\n".join(lines)
-    args.out.write_text(text)
+    replace_section("train-throughput", text, args.out)  # other sections of the file stay
     sys.stdout.write(text)
     return 0
 
