@@ -40,6 +40,7 @@ VARIANT_RECIPE: dict[str, Any] = {
     "n_step": 1,
     "gamma": 0.5,
     "gamma_end": 0.4,
+    "learning_rate_end": 1e-4,
 }
 """What :meth:`TrainConfig.for_variant` sets beyond the two optimisations (both variants)."""
 
@@ -157,8 +158,9 @@ class TrainConfig:
         Both learn from two dense terms, progress towards the target
         (``progress_reward=50``) and joint steps towards its reference configuration
         (``reference_reward=1``), and a penalty for pushing against a joint limit
-        (``limit_penalty=1``), with one-step targets and
-        gamma 0.5 (B: 0.5 -> 0.4), the settings that learned fastest in
+        (``limit_penalty=1``), with one-step targets,
+        gamma 0.5 (B: 0.5 -> 0.4) and Adam's step size falling from 1e-3 to 1e-4 over
+        the second half (``learning_rate_end``), the settings that learned fastest in
         ``docs/training.md``; the plain ``TrainConfig()`` defaults are the sparse reward
         alone. ``overrides`` win over both."""
         key = variant.upper()
