@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -23,20 +24,29 @@ from ivspec.envs.panda.constants import N_ACTIONS
 from ivspec.envs.panda.kinematics import forward_kinematics
 
 
-def controller_episodes(episodes: int, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Directional controller alone, first episode of each sub-env: (success, lengths)."""
-    batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
-    batch.reset()
-    done = np.zeros(episodes, dtype=bool)
-    success = np.zeros(episodes, dtype=bool)
-    lengths = np.zeros(episodes, dtype=np.int64)
+def first_episodes(
+    batch: BatchedPandaReach, choose: Callable[[BatchedPandaReach], np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Run every sub-env's current episode to its end with ``choose(batch)`` as the actions;
+    (success, lengths) per sub-env."""
+    n = batch.n_envs
+    done = np.zeros(n, dtype=bool)
+    success = np.zeros(n, dtype=bool)
+    lengths = np.zeros(n, dtype=np.int64)
     while not done.all():
-        _, _, terminated, truncated, info = batch.step(batch.controller_actions())
+        _, _, terminated, truncated, info = batch.step(choose(batch).astype(np.int64))
         ended = (terminated | truncated) & ~done
         success[ended] = info.is_success[ended]
         lengths[ended] = info.episode_steps[ended]
         done |= ended
     return success, lengths
+
+
+def controller_episodes(episodes: int, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Directional controller alone, first episode of each sub-env: (success, lengths)."""
+    batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
+    batch.reset()
+    return first_episodes(batch, BatchedPandaReach.controller_actions)
 
 
 def success_rate(episodes: int, tolerance: float) -> dict[str, float]:

@@ -23,14 +23,19 @@ sub-env ``k`` seeded ``k``), tolerance 5 cm:
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from ivspec.envs.panda import BatchedPandaReach
-from ivspec.envs.panda.constants import N_ACTIONS, N_ACTIVE, N_JOINTS
-from ivspec.envs.panda.ik import reference_configuration
-from ivspec.envs.panda.kinematics import forward_kinematics
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.controller import first_episodes  # noqa: E402
+from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
+from ivspec.envs.panda.constants import N_ACTIONS, N_ACTIVE, N_JOINTS  # noqa: E402
+from ivspec.envs.panda.ik import reference_configuration  # noqa: E402
+from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 
 #: (reference, progress) weights of the dense-reward oracles; (1, 50) is the recipe's.
 DENSE_WEIGHTS = ((1.0, 0.0), (1.0, 50.0), (0.0, 50.0))
@@ -103,18 +108,13 @@ def ik_oracle(episodes: int, tolerance: float) -> dict[str, float]:
     path = np.abs(goal - start).sum(axis=1)
     drawn = np.abs(batch.target_q_deg[:, :N_ACTIVE] - start).sum(axis=1)
     rows = np.arange(episodes)
-    done = np.zeros(episodes, dtype=bool)
-    success = np.zeros(episodes, dtype=bool)
-    lengths = np.zeros(episodes, dtype=np.int64)
-    while not done.all():
+
+    def towards_goal(batch: BatchedPandaReach) -> np.ndarray:
         error = goal - batch.q_deg[:, :N_ACTIVE]
         joint = np.abs(error).argmax(axis=1)
-        actions = 2 * joint + (error[rows, joint] < 0)
-        _, _, terminated, truncated, info = batch.step(actions.astype(np.int64))
-        ended = (terminated | truncated) & ~done
-        success[ended] = info.is_success[ended]
-        lengths[ended] = info.episode_steps[ended]
-        done |= ended
+        return 2 * joint + (error[rows, joint] < 0)
+
+    success, lengths = first_episodes(batch, towards_goal)
     return {
         "success_rate": float(success.mean()),
         "mean_steps_successful": float(lengths[success].mean()) if success.any() else 0.0,
@@ -131,25 +131,21 @@ def dense_reward_oracle(
     batch.reset()
     p = batch.params
     goal, miss = reference_configuration(batch.target_position, p.limits)
-    done = np.zeros(episodes, dtype=bool)
-    success = np.zeros(episodes, dtype=bool)
-    lengths = np.zeros(episodes, dtype=np.int64)
-    while not done.all():
+
+    def best_dense_reward(batch: BatchedPandaReach) -> np.ndarray:
         q, target = batch.q_deg, batch.target_position
+        here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
         reward = np.empty((episodes, N_ACTIONS))
         for action in range(N_ACTIONS):
             moved, joint = q.copy(), action // 2
             step = p.step_deg if action % 2 == 0 else -p.step_deg
             moved[:, joint] = np.clip(moved[:, joint] + step, p.lo[joint], p.hi[joint])
             gained_deg = np.abs(q - goal).sum(axis=1) - np.abs(moved - goal).sum(axis=1)
-            gained_m = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
-            gained_m -= np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
-            reward[:, action] = reference * gained_deg / p.step_deg + progress * gained_m
-        _, _, terminated, truncated, info = batch.step(reward.argmax(axis=1))
-        ended = (terminated | truncated) & ~done
-        success[ended] = info.is_success[ended]
-        lengths[ended] = info.episode_steps[ended]
-        done |= ended
+            there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
+            reward[:, action] = reference * gained_deg / p.step_deg + progress * (here - there)
+        return reward.argmax(axis=1)
+
+    success, lengths = first_episodes(batch, best_dense_reward)
     return {
         "success_rate": float(success.mean()),
         "mean_steps_successful": float(lengths[success].mean()) if success.any() else 0.0,
