@@ -370,9 +370,9 @@ def model_status(study: CaseStudy) -> list[str]:
     if plain and min(plain.values()) < 0.95:
         rates = ", ".join(f"Model {k} {pct(v)}" for k, v in sorted(plain.items()))
         lines.append(f"Greedy success at 5 cm in this run (unshielded): {rates}; issue 7's "
-                     "target is 95% for Model B. Models this far from it are "
-                     "**under-trained**: read the failure rates below as those of such "
-                     "policies, not of the paper's.")
+                     "target is 95% for Model B. These policies are **short of it**: read "
+                     "the failure rates below as those of such policies, not of the "
+                     "paper's.")
     return lines
 
 
@@ -483,14 +483,9 @@ def _table_one(w, study: CaseStudy) -> None:
     w("")
     w("A total is the mean of the family's failure rates (each property weighs the same). "
       f"Wall time of the whole uniform run: A {a.uniform_s:.1f} s, B {b.uniform_s:.1f} s.")
-    fa, fb = _family(a.uniform.properties, "theta_"), _family(b.uniform.properties, "theta_")
-    if fa:
-        ra = float(np.mean([p.failure_rate for p in fa]))
-        rb = float(np.mean([p.failure_rate for p in fb]))
-        relation = ("below" if rb < ra else "equal to" if rb == ra else "**above**")
-        w(f"On the paper's 12 properties Model B's total ({pct(rb)}) is {relation} Model A's "
-          f"({pct(ra)}); the paper has {pct(PAPER_TOTALS['B'])} against "
-          f"{pct(PAPER_TOTALS['A'])}.")
+    comparison = _compare_totals(a.uniform.properties, b.uniform.properties)
+    if comparison:
+        w(f"On the paper's 12 properties {comparison}.")
     every = [p.failure_rate for m in study.models for p in m.uniform.properties]
     if every and min(every) == 1.0:
         w("No sub-area at all was proven safe in the paper's mode: with N = "
@@ -499,6 +494,19 @@ def _table_one(w, study: CaseStudy) -> None:
           f"{study.config.uniform ** (1 / 8):.1f} of 8 for the pinned properties), too "
           "coarse for plain interval bounds through these networks.")
     w("")
+
+
+def _compare_totals(props_a, props_b) -> str:
+    """"Model B's total (x) is below / equal to / above Model A's (y); the paper has ..." over
+    the paper's 12 properties, or "" when the runs have none of them."""
+    fa, fb = _family(props_a, "theta_"), _family(props_b, "theta_")
+    if not fa:
+        return ""
+    ra = float(np.mean([p.failure_rate for p in fa]))
+    rb = float(np.mean([p.failure_rate for p in fb]))
+    relation = "below" if rb < ra else "equal to" if rb == ra else "**above**"
+    return (f"Model B's total ({pct(rb)}) is {relation} Model A's ({pct(ra)}); the paper has "
+            f"{pct(PAPER_TOTALS['B'])} against {pct(PAPER_TOTALS['A'])}")
 
 
 def _volume_table(w, study: CaseStudy) -> None:
@@ -522,7 +530,12 @@ def _volume_table(w, study: CaseStudy) -> None:
                   f"{sum(p.subareas for p in fam):,} | {sum(p.time_s for p in fam):.1f} |")
     w("")
     w(f"Wall time of the whole default run: A {a.measure_s:.1f} s, B {b.measure_s:.1f} s. "
-      "Volumes are fractions of each property's region (over its non-pinned inputs).\n")
+      "Volumes are fractions of each property's region (over its non-pinned inputs).")
+    comparison = _compare_totals(a.measure.properties, b.measure.properties)
+    if comparison:
+        w(f"On the paper's 12 properties, counting what the timeout left undecided as "
+          f"failure (so these totals bound the true ones from above), {comparison}.")
+    w("")
 
 
 def _counterexamples(w, study: CaseStudy) -> None:
