@@ -4,6 +4,7 @@ the forward kinematics and against a plain numpy re-implementation of the same s
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from ivspec.envs.panda import BatchedPandaReach
 from ivspec.envs.panda.constants import N_ACTIVE, joint_limits_deg
@@ -77,3 +78,12 @@ def test_the_kernel_agrees_with_a_numpy_reimplementation():
     target = _targets(40, seed=7)
     q, _ = reference_configuration(target)
     np.testing.assert_allclose(q, _numpy_reference(target), atol=1e-6)
+
+
+def test_one_target_and_bad_shapes():
+    target = _targets(1, seed=4)
+    one, _ = reference_configuration(target[0])
+    np.testing.assert_array_equal(one, reference_configuration(target)[0])
+    for bad in (np.zeros((3, 2)), np.zeros(6), np.zeros((2, 3, 1))):
+        with pytest.raises(ValueError, match="shape"):
+            reference_configuration(bad)

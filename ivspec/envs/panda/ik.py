@@ -31,7 +31,12 @@ def reference_configuration(
     """Joint angles ``(n, 7)`` in degrees (joint 7 at 0) for targets ``(n, 3)`` in metres, and
     the distance ``(n,)`` in metres their flange is left from the target (within 2 mm for
     all but a few percent of the paper's workspace; the rest are the closest found)."""
-    targets = np.ascontiguousarray(np.asarray(target, dtype=np.float64).reshape(-1, 3))
+    targets = np.asarray(target, dtype=np.float64)
+    if targets.shape == (3,):
+        targets = targets[None]
+    if targets.ndim != 2 or targets.shape[1] != 3:
+        raise ValueError(f"targets must have shape (n, 3) or (3,), got {targets.shape}")
+    targets = np.ascontiguousarray(targets)
     lo, hi = (np.asarray(v, dtype=np.float64) for v in joint_limits_deg(limits))
     q = np.empty((targets.shape[0], N_JOINTS))
     miss = np.empty(targets.shape[0])
