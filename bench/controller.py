@@ -15,12 +15,13 @@ from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 
 import numpy as np
 
 from ivspec.envs.panda import BatchedPandaReach, PandaReachEnv, run_controller_episode
 from ivspec.envs.panda.constants import N_ACTIONS
+from ivspec.envs.panda.env import EnvParams
 from ivspec.envs.panda.kinematics import forward_kinematics
 
 
@@ -40,6 +41,19 @@ def first_episodes(
         lengths[ended] = info.episode_steps[ended]
         done |= ended
     return success, lengths
+
+
+def one_step_moves(
+    q: np.ndarray, params: EnvParams
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """For each action: (action, blocked, moved): ``q`` (n, 7) degrees after one step of it,
+    clipped to the limits, and where the step would have passed a limit."""
+    for action in range(N_ACTIONS):
+        joint = action // 2
+        raw = q[:, joint] + (params.step_deg if action % 2 == 0 else -params.step_deg)
+        moved = q.copy()
+        moved[:, joint] = np.clip(raw, params.lo[joint], params.hi[joint])
+        yield action, (raw < params.lo[joint]) | (raw > params.hi[joint]), moved
 
 
 def controller_episodes(episodes: int, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
@@ -65,7 +79,6 @@ def one_step_oracle(episodes: int, tolerance: float) -> dict[str, float]:
     directional controller."""
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
     batch.reset()
-    lo, hi = batch.params.lo, batch.params.hi
     done = np.zeros(episodes, dtype=bool)
     success = np.zeros(episodes, dtype=bool)
     stuck = np.zeros(episodes, dtype=bool)  # no action came closer, before the episode ended
@@ -73,11 +86,7 @@ def one_step_oracle(episodes: int, tolerance: float) -> dict[str, float]:
         q, target = batch.q_deg, batch.target_position
         here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
         after = np.empty((episodes, N_ACTIONS))
-        for action in range(N_ACTIONS):
-            moved = q.copy()
-            joint = action // 2
-            step = batch.params.step_deg if action % 2 == 0 else -batch.params.step_deg
-            moved[:, joint] = np.clip(moved[:, joint] + step, lo[joint], hi[joint])
+        for action, _, moved in one_step_moves(q, batch.params):
             after[:, action] = np.linalg.norm(
                 forward_kinematics(np.radians(moved))[0] - target, axis=1
             )

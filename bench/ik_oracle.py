@@ -31,10 +31,15 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.controller import first_episodes  # noqa: E402
+from bench.controller import first_episodes, one_step_moves  # noqa: E402
 from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
-from ivspec.envs.panda.constants import N_ACTIONS, N_ACTIVE, N_JOINTS  # noqa: E402
-from ivspec.envs.panda.ik import reference_configuration  # noqa: E402
+from ivspec.envs.panda.constants import (  # noqa: E402
+    N_ACTIONS,
+    N_ACTIVE,
+    N_JOINTS,
+    joint_limits_deg,
+)
+from ivspec.envs.panda.ik import reference_configuration, solve_ik  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 
 #: (reference, progress) weights of the dense-reward oracles; (1, 50) is the recipe's.
@@ -44,40 +49,12 @@ IK_TOLERANCE = 0.01
 """Metres: an IK solution counts when its flange is this close to the target."""
 
 
-def flange(q_deg: np.ndarray) -> np.ndarray:
-    """Flange positions (n, 3) of active-joint angles (n, 6) in degrees (joint 7 at 0)."""
-    q = np.zeros((q_deg.shape[0], N_JOINTS))
-    q[:, :N_ACTIVE] = q_deg
-    return forward_kinematics(np.radians(q))[0]
-
-
-def solve_ik(
-    target: np.ndarray, seed: np.ndarray, lo: np.ndarray, hi: np.ndarray, iterations: int = 150
-) -> tuple[np.ndarray, np.ndarray]:
-    """Damped least squares from ``seed`` (n, 6) degrees towards ``target`` (n, 3), clipped to
-    the limits after every step; returns the angles and the remaining distance in metres."""
-    q = seed.copy()
-    h = 1e-3  # radians, for the finite-difference Jacobian
-    damping = 0.02
-    for _ in range(iterations):
-        here = flange(q)
-        jac = np.empty((q.shape[0], 3, N_ACTIVE))
-        for j in range(N_ACTIVE):
-            moved = q.copy()
-            moved[:, j] += np.degrees(h)
-            jac[:, :, j] = (flange(moved) - here) / h
-        jt = jac.transpose(0, 2, 1)
-        gram = jac @ jt + damping**2 * np.eye(3)
-        step = (jt @ np.linalg.solve(gram, (target - here)[..., None]))[..., 0]
-        q = np.clip(q + np.clip(np.degrees(step), -10.0, 10.0), lo, hi)
-    return q, np.linalg.norm(flange(q) - target, axis=1)
-
-
 def nearest_solutions(
-    target: np.ndarray, start: np.ndarray, lo: np.ndarray, hi: np.ndarray, random_seeds: int = 8
+    target: np.ndarray, start: np.ndarray, limits: str = "paper", random_seeds: int = 8
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The IK solution closest to ``start`` in L1 among those found from several seeds, and
-    whether one was found for each row (else the row keeps the start)."""
+    """The IK solution (n, 6) degrees closest to ``start`` (n, 6) in L1 among those found
+    from several seeds, and whether one was found for each row (else it keeps the start)."""
+    lo, hi = (np.asarray(v)[:N_ACTIVE] for v in joint_limits_deg(limits))
     rng = np.random.default_rng(1)
     azimuth = np.degrees(np.arctan2(target[:, 1], target[:, 0]))
     seeds = [start]
@@ -91,7 +68,10 @@ def nearest_solutions(
     best = np.full(start.shape[0], np.inf)
     chosen = start.copy()
     for seed in seeds:
-        q, miss = solve_ik(target, seed, lo, hi)
+        full = np.zeros((start.shape[0], N_JOINTS))
+        full[:, :N_ACTIVE] = seed
+        q, miss = solve_ik(target, full, limits, iterations=150)
+        q = q[:, :N_ACTIVE]
         length = np.abs(q - start).sum(axis=1)
         better = (miss < IK_TOLERANCE) & (length < best)
         best[better] = length[better]
@@ -102,9 +82,8 @@ def nearest_solutions(
 def ik_oracle(episodes: int, tolerance: float) -> dict[str, float]:
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
     batch.reset()
-    lo, hi = batch.params.lo[:N_ACTIVE], batch.params.hi[:N_ACTIVE]
     start = batch.q_deg[:, :N_ACTIVE]
-    goal, found = nearest_solutions(batch.target_position, start, lo, hi)
+    goal, found = nearest_solutions(batch.target_position, start, batch.params.limits)
     path = np.abs(goal - start).sum(axis=1)
     drawn = np.abs(batch.target_q_deg[:, :N_ACTIVE] - start).sum(axis=1)
     rows = np.arange(episodes)
@@ -136,10 +115,7 @@ def dense_reward_oracle(
         q, target = batch.q_deg, batch.target_position
         here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
         reward = np.empty((episodes, N_ACTIONS))
-        for action in range(N_ACTIONS):
-            moved, joint = q.copy(), action // 2
-            step = p.step_deg if action % 2 == 0 else -p.step_deg
-            moved[:, joint] = np.clip(moved[:, joint] + step, p.lo[joint], p.hi[joint])
+        for action, _, moved in one_step_moves(q, p):
             gained_deg = np.abs(q - goal).sum(axis=1) - np.abs(moved - goal).sum(axis=1)
             there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
             reward[:, action] = reference * gained_deg / p.step_deg + progress * (here - there)

@@ -23,17 +23,23 @@ exact labels, is in ``bench/ik_oracle.py``.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 from torch.nn import functional as F
 
-from ivspec.envs.panda import BatchedPandaReach
-from ivspec.envs.panda.constants import N_ACTIONS, N_ACTIVE
-from ivspec.envs.panda.ik import reference_configuration
-from ivspec.envs.panda.kinematics import forward_kinematics
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.controller import one_step_moves  # noqa: E402
+from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
+from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  # noqa: E402
+from ivspec.envs.panda.ik import reference_configuration  # noqa: E402
+from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
+from ivspec.train.ddqn import greedy_success_rate  # noqa: E402
 
 N_ENVS = 256
 
@@ -57,34 +63,21 @@ class Labeller:
         q, target = self.batch.q_deg, self.batch.target_position
         here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
         labels = np.empty((q.shape[0], N_ACTIONS))
-        for action in range(N_ACTIONS):
-            joint = action // 2
-            raw = q[:, joint] + (p.step_deg if action % 2 == 0 else -p.step_deg)
-            moved = q.copy()
-            moved[:, joint] = np.clip(raw, p.lo[joint], p.hi[joint])
+        for action, blocked, moved in one_step_moves(q, p):
             if self.kind == "distance":
                 there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
                 value = 50.0 * (here - there)
             else:
-                ref = self.reference[:, joint]
-                value = (np.abs(q[:, joint] - ref) - np.abs(moved[:, joint] - ref)) / p.step_deg
-            labels[:, action] = value - ((raw < p.lo[joint]) | (raw > p.hi[joint]))
+                ref = self.reference
+                value = np.abs(q[:, :N_ACTIVE] - ref).sum(axis=1)
+                value = (value - np.abs(moved[:, :N_ACTIVE] - ref).sum(axis=1)) / p.step_deg
+            labels[:, action] = value - blocked
         return labels.astype(np.float32)
 
 
 def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
-    batch = BatchedPandaReach(episodes, seed=0)
-    obs = batch.reset()
-    done = np.zeros(episodes, dtype=bool)
-    success = np.zeros(episodes, dtype=bool)
-    while not done.all():
-        with torch.no_grad():
-            actions = net(torch.from_numpy(obs)).argmax(dim=1).numpy()
-        obs, _, terminated, truncated, info = batch.step(actions.astype(np.int64))
-        ended = (terminated | truncated) & ~done
-        success[ended] = info.is_success[ended]
-        done |= ended
-    return float(success.mean())
+    """Greedy success at 5 cm on the episodes of ``bench/controller.py``."""
+    return greedy_success_rate(net, BatchedPandaReach(episodes, seed=0), DEFAULT_MAX_STEPS)
 
 
 def run(labels: str, width: int, steps: int, eval_every: int, seed: int = 0) -> list[dict]:
@@ -117,10 +110,10 @@ def run(labels: str, width: int, steps: int, eval_every: int, seed: int = 0) -> 
             obs, _, terminated, truncated, _ = batch.step(actions.astype(np.int64))
             label.refresh(terminated | truncated)
 
-    start = time.perf_counter()
     def dataset() -> tuple[torch.Tensor, torch.Tensor]:
         return torch.from_numpy(np.concatenate(states)), torch.from_numpy(np.concatenate(targets))
 
+    start = time.perf_counter()
     collect(600, 0.3, expert=True)
     x, y = dataset()
     rows = []

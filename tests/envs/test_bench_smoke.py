@@ -29,17 +29,20 @@ def test_controller_bench_tiny(capsys):
 def test_ik_oracle_solutions_reach_their_targets():
     import numpy as np
 
+    from ivspec.envs.panda.kinematics import forward_kinematics_numpy
+
+    def flange(q6):
+        return forward_kinematics_numpy(np.radians(np.pad(q6, ((0, 0), (0, 1)))))[0]
+
     bench = runpy.run_path(str(REPO / "bench" / "ik_oracle.py"))
     rng = np.random.default_rng(3)
-    lo, hi = np.full(6, -120.0), np.full(6, 120.0)
-    drawn = rng.uniform(lo, hi, size=(8, 6))
-    target = bench["flange"](drawn)
-    start = rng.uniform(lo, hi, size=(8, 6))
-    goal, found = bench["nearest_solutions"](target, start, lo, hi)
+    drawn = rng.uniform(-120.0, 120.0, size=(8, 6))
+    target = flange(drawn)
+    start = rng.uniform(-120.0, 120.0, size=(8, 6))
+    goal, found = bench["nearest_solutions"](target, start)
     assert found.all()  # every target was drawn from a configuration within the limits
-    assert np.all((goal >= lo) & (goal <= hi))
-    miss = np.linalg.norm(bench["flange"](goal) - target, axis=1)
-    assert np.all(miss < bench["IK_TOLERANCE"])
+    assert np.all(np.abs(goal) <= 120.0)
+    assert np.all(np.linalg.norm(flange(goal) - target, axis=1) < bench["IK_TOLERANCE"])
 
 
 def test_ik_oracle_tiny(capsys):

@@ -8,7 +8,7 @@ import pytest
 
 from ivspec.envs.panda import BatchedPandaReach
 from ivspec.envs.panda.constants import N_ACTIVE, joint_limits_deg
-from ivspec.envs.panda.ik import ELBOW_DEG, ITERATIONS, reference_configuration
+from ivspec.envs.panda.ik import ELBOW_DEG, ITERATIONS, reference_configuration, solve_ik
 from ivspec.envs.panda.kinematics import forward_kinematics_numpy
 
 
@@ -87,3 +87,18 @@ def test_one_target_and_bad_shapes():
     for bad in (np.zeros((3, 2)), np.zeros(6), np.zeros((2, 3, 1))):
         with pytest.raises(ValueError, match="shape"):
             reference_configuration(bad)
+
+
+def test_local_solver_converges_from_a_nearby_seed_and_checks_shapes():
+    rng = np.random.default_rng(8)
+    drawn = np.zeros((16, 7))
+    drawn[:, :N_ACTIVE] = rng.uniform(-100.0, 100.0, size=(16, N_ACTIVE))
+    target = _flange(drawn)
+    seed = drawn.copy()
+    seed[:, :N_ACTIVE] += rng.uniform(-10.0, 10.0, size=(16, N_ACTIVE))
+    q, miss = solve_ik(target, seed)
+    assert np.all(miss < 1e-3)
+    np.testing.assert_allclose(np.linalg.norm(_flange(q) - target, axis=1), miss, atol=1e-9)
+    assert np.all(q[:, N_ACTIVE:] == 0.0) and np.all(np.abs(q) <= 120.0)
+    with pytest.raises(ValueError, match="seeds must have shape"):
+        solve_ik(target, seed[:, :N_ACTIVE])

@@ -25,20 +25,48 @@ ITERATIONS = 200
 """Damped least-squares iterations per posture."""
 
 
+def _targets(target: np.ndarray) -> np.ndarray:
+    targets = np.asarray(target, dtype=np.float64)
+    if targets.shape == (3,):
+        targets = targets[None]
+    if targets.ndim != 2 or targets.shape[1] != 3:
+        raise ValueError(f"targets must have shape (n, 3) or (3,), got {targets.shape}")
+    return np.ascontiguousarray(targets)
+
+
+def _limits(limits: str) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = joint_limits_deg(limits)
+    return np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+
+
 def reference_configuration(
     target: np.ndarray, limits: str = "paper"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles ``(n, 7)`` in degrees (joint 7 at 0) for targets ``(n, 3)`` in metres, and
     the distance ``(n,)`` in metres their flange is left from the target (within 2 mm for
     all but a few percent of the paper's workspace; the rest are the closest found)."""
-    targets = np.asarray(target, dtype=np.float64)
-    if targets.shape == (3,):
-        targets = targets[None]
-    if targets.ndim != 2 or targets.shape[1] != 3:
-        raise ValueError(f"targets must have shape (n, 3) or (3,), got {targets.shape}")
-    targets = np.ascontiguousarray(targets)
-    lo, hi = (np.asarray(v, dtype=np.float64) for v in joint_limits_deg(limits))
+    targets = _targets(target)
+    lo, hi = _limits(limits)
     q = np.empty((targets.shape[0], N_JOINTS))
     miss = np.empty(targets.shape[0])
     kernels._reference_ik(targets, lo, hi, ELBOW_DEG, ITERATIONS, q, miss)
+    return q, miss
+
+
+def solve_ik(
+    target: np.ndarray, seed_deg: np.ndarray, limits: str = "paper", iterations: int = ITERATIONS
+) -> tuple[np.ndarray, np.ndarray]:
+    """Plain damped least squares (no null-space pull) from each row of ``seed_deg`` (n, 7)
+    degrees towards ``target`` (n, 3) metres, clipped to the limits after every step: the
+    angles (n, 7) and the distance (n,) left. A local solver: from a poor seed it stops
+    where a limit blocks it."""
+    targets = _targets(target)
+    seeds = np.ascontiguousarray(np.asarray(seed_deg, dtype=np.float64))
+    if seeds.shape != (targets.shape[0], N_JOINTS):
+        expected = (targets.shape[0], N_JOINTS)
+        raise ValueError(f"seeds must have shape {expected}, got {seeds.shape}")
+    lo, hi = _limits(limits)
+    q = np.empty_like(seeds)
+    miss = np.empty(targets.shape[0])
+    kernels._solve_ik(targets, seeds, seeds, 0.0, lo, hi, iterations, q, miss)
     return q, miss

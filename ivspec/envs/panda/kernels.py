@@ -388,13 +388,13 @@ def _directional(q, tq, out):
 
 
 @numba.njit(cache=True)
-def _dls_ik(target, seed_deg, home_deg, lo, hi, iterations, q_out):
+def _dls_ik(target, seed_deg, home_deg, pull, lo, hi, iterations, q_out):
     """Damped least squares from ``seed_deg`` (7,) towards ``target`` (3,), with a null-space
-    pull towards ``home_deg`` (7,); active joints clipped to ``lo``/``hi`` after every
-    step. Writes the angles (degrees) into ``q_out`` (7,); returns the remaining distance."""
+    pull of gain ``pull`` towards ``home_deg`` (7,); active joints clipped to ``lo``/``hi``
+    after every step. Writes the angles (degrees) into ``q_out`` (7,); returns the
+    remaining distance."""
     h = 1e-3  # radians, finite-difference step of the Jacobian
     damping2 = 0.02 * 0.02
-    pull = 0.05
     q = seed_deg.copy()
     jac = np.empty((3, N_ACTIVE))
     gram = np.empty((3, 3))
@@ -452,10 +452,17 @@ def _reference_ik(targets, lo, hi, elbow_deg, iterations, q_out, miss_out):
             home[3] = min(hi[3], max(lo[3], -sign * elbow_deg))
             seed[:] = home
             seed[1] = min(hi[1], max(lo[1], 20.0 * sign))
-            miss = _dls_ik(targets[k], seed, home, lo, hi, iterations, second)
+            miss = _dls_ik(targets[k], seed, home, 0.05, lo, hi, iterations, second)
             if mirror == 0 or (best > 0.002 and miss < best):
                 best = miss
                 q_out[k, :] = second
             if best <= 0.002:
                 break
         miss_out[k] = best
+
+
+@numba.njit(cache=True)
+def _solve_ik(targets, seeds, homes, pull, lo, hi, iterations, q_out, miss_out):
+    """:func:`_dls_ik` row by row: targets (n, 3), seeds and homes (n, 7) degrees."""
+    for k in range(targets.shape[0]):
+        miss_out[k] = _dls_ik(targets[k], seeds[k], homes[k], pull, lo, hi, iterations, q_out[k])
