@@ -8,6 +8,7 @@ actions replaced by the directional controller's action).
 
 from __future__ import annotations
 
+import copy
 import itertools
 import json
 import math
@@ -39,8 +40,9 @@ VARIANT_RECIPE: dict[str, Any] = {
     "limit_penalty": 1.0,
     "n_step": 1,
     "gamma": 0.5,
-    "gamma_end": 0.4,
+    "gamma_end": 0.1,
     "learning_rate_end": 1e-4,
+    "centred_inputs": True,
 }
 """What :meth:`TrainConfig.for_variant` sets beyond the two optimisations (both variants)."""
 
@@ -72,6 +74,11 @@ class TrainConfig:
     """Joint ranges: ``paper`` (+-120 degrees on joints 1-6) or ``franka``."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden layer widths of the Q network (ReLU); the paper's is 9-64-64-12."""
+    centred_inputs: bool = False
+    """The network's first layer sees ``2 * obs - 1`` (the observations, in [0, 1], centred
+    on 0: an addition beyond the paper that makes Adam fit the same network faster); the
+    exported model folds it into the first layer's weights, so it still takes the
+    environment's observation."""
     learning_rate: float = 1e-3
     """Adam's step size."""
     learning_rate_end: float = 0.0
@@ -307,12 +314,18 @@ MakeEnv = Callable[..., BatchedEnv]
 
 
 class QNetwork(nn.Module):
-    """The Q network: ``obs_dim`` -> hidden ReLU layers -> ``n_actions`` action values."""
+    """The Q network: ``obs_dim`` -> hidden ReLU layers -> ``n_actions`` action values; with
+    ``centred``, the first layer is applied to ``2 * obs - 1``."""
 
     def __init__(
-        self, obs_dim: int = OBS_DIM, n_actions: int = N_ACTIONS, hidden: tuple[int, ...] = (64, 64)
+        self,
+        obs_dim: int = OBS_DIM,
+        n_actions: int = N_ACTIONS,
+        hidden: tuple[int, ...] = (64, 64),
+        centred: bool = False,
     ) -> None:
         super().__init__()
+        self.centred = centred
         sizes = (obs_dim, *hidden, n_actions)
         layers: list[nn.Module] = []
         for k, (n_in, n_out) in enumerate(itertools.pairwise(sizes)):
@@ -322,7 +335,18 @@ class QNetwork(nn.Module):
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.layers(x)
+        return self.layers(2.0 * x - 1.0 if self.centred else x)
+
+    def as_mlp(self) -> nn.Sequential:
+        """The same function as a plain Linear/ReLU stack on the observation (a copy; the
+        centring folded into the first layer: ``W (2x - 1) + b = (2W) x + (b - W 1)``)."""
+        layers = copy.deepcopy(self.layers)
+        if self.centred:
+            first = layers[0]
+            with torch.no_grad():
+                first.bias -= first.weight.sum(dim=1)
+                first.weight *= 2.0
+        return layers
 
 
 def double_dqn_targets(
@@ -564,8 +588,8 @@ def train(
 
     obs = np.asarray(env.reset(), dtype=np.float32)
     obs_dim = obs.shape[1]
-    online = QNetwork(obs_dim, N_ACTIONS, tuple(config.hidden))
-    target = QNetwork(obs_dim, N_ACTIONS, tuple(config.hidden))
+    online = QNetwork(obs_dim, N_ACTIONS, tuple(config.hidden), config.centred_inputs)
+    target = QNetwork(obs_dim, N_ACTIONS, tuple(config.hidden), config.centred_inputs)
     target.load_state_dict(online.state_dict())
     target.eval()
     optimizer = make_optimizer(online, config)
@@ -818,7 +842,9 @@ def load_checkpoint(path: str | Path) -> tuple[QNetwork, TrainConfig, dict[str, 
         values["hidden"] = tuple(values.get("hidden", (64, 64)))
         config = replace(TrainConfig(), **values)
         weights = [v for k, v in data["online"].items() if k.endswith(".weight")]
-        policy = QNetwork(weights[0].shape[1], weights[-1].shape[0], config.hidden)
+        policy = QNetwork(
+            weights[0].shape[1], weights[-1].shape[0], config.hidden, config.centred_inputs
+        )
         policy.load_state_dict(data["online"])
     except (OSError, RuntimeError, KeyError, TypeError, IndexError, pickle.UnpicklingError) as exc:
         raise IvspecError(

@@ -17,13 +17,16 @@ OPSET = 17
 def export_onnx(policy: nn.Module, path: str | Path) -> Path:
     """Write ``policy`` (a float32 ReLU MLP) to ``path`` as ONNX with a dynamic batch dimension.
 
+    A policy with an ``as_mlp()`` method (the trainer's ``QNetwork``, whose input centring
+    it folds into the first layer) is exported as the plain Linear/ReLU stack it returns.
+
     Uses torch's TorchScript exporter (``dynamo=False``: the dynamo exporter
     needs onnxscript); where a torch without it is installed, the weights are
     written directly as a ``Gemm``/``Relu`` graph instead. Returns ``path``.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    policy = policy.to("cpu").eval()
+    policy = _plain(policy.to("cpu").eval())
     n_in = _linears(policy)[0].in_features
     try:
         _export_torch(policy, path, n_in)
@@ -65,8 +68,16 @@ def _export_weights(policy: nn.Module, path: Path) -> None:
     path.write_bytes(mlp_onnx_bytes(weights, biases, np.float32, OPSET))
 
 
+def _plain(policy: nn.Module) -> nn.Module:
+    """``policy.as_mlp()`` where the policy has one (in eval mode), else ``policy``."""
+    as_mlp = getattr(policy, "as_mlp", None)
+    return as_mlp().eval() if callable(as_mlp) else policy
+
+
 def _linears(policy: nn.Module) -> list[nn.Linear]:
-    """The Linear layers of a ReLU MLP, in order; anything else is refused."""
+    """The Linear layers of a ReLU MLP (after :func:`_plain`), in order; anything else is
+    refused."""
+    policy = _plain(policy)
     linears = []
     for module in policy.modules():
         if isinstance(module, nn.Linear):

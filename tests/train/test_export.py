@@ -12,9 +12,9 @@ from ivspec.train.ddqn import QNetwork
 from ivspec.train.export import _export_weights, export_onnx
 
 
-def _policy(seed: int = 0) -> QNetwork:
+def _policy(seed: int = 0, centred: bool = False) -> QNetwork:
     torch.manual_seed(seed)
-    return QNetwork(9, 12, (64, 64))
+    return QNetwork(9, 12, (64, 64), centred)
 
 
 def _run(path, x):
@@ -26,9 +26,10 @@ def _dims(value_info):
     return [d.dim_param or d.dim_value for d in value_info.type.tensor_type.shape.dim]
 
 
+@pytest.mark.parametrize("centred", [False, True])
 @pytest.mark.parametrize("writer", ["torch", "weights"])
-def test_outputs_equal_torch(tmp_path, writer):
-    policy = _policy()
+def test_outputs_equal_torch(tmp_path, writer, centred):
+    policy = _policy(centred=centred)
     path = tmp_path / "model.onnx"
     if writer == "torch":
         assert export_onnx(policy, path) == path
@@ -43,6 +44,22 @@ def test_outputs_equal_torch(tmp_path, writer):
         expected = policy(torch.from_numpy(x)).numpy()
     np.testing.assert_allclose(_run(path, x), expected, rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(_run(path, x[:1]), expected[:1], rtol=1e-5, atol=1e-6)
+
+
+def test_centring_is_folded_into_the_first_layer(tmp_path):
+    """The centred network's export is the plain network whose first layer absorbs
+    ``x -> 2x - 1``: still only Gemm/Relu nodes, computing the plain network on 2x - 1."""
+    centred, plain = _policy(4, centred=True), _policy(4)
+    x = np.random.default_rng(5).random((64, 9), dtype=np.float32)
+    with torch.no_grad():
+        as_is = plain(torch.from_numpy(x)).numpy()
+        assert not np.allclose(centred(torch.from_numpy(x)).numpy(), as_is)
+        shifted = plain(torch.from_numpy(2 * x - 1)).numpy()
+    path = export_onnx(centred, tmp_path / "centred.onnx")
+    ops = {node.op_type for node in onnx.load(str(path)).graph.node}
+    assert ops <= {"Gemm", "Relu", "MatMul", "Add"}
+    np.testing.assert_allclose(_run(path, x), shifted, rtol=1e-5, atol=1e-5)
+    assert centred.centred  # exporting folds a copy, not the network itself
 
 
 def test_rejects_non_mlp(tmp_path):

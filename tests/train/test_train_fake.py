@@ -44,12 +44,13 @@ def test_tiny_run_writes_log_checkpoint_and_model(tmp_path):
 
     policy, loaded_config, raw = load_checkpoint(result.checkpoint_path)
     assert loaded_config == config and raw["episodes"] == result.episodes
+    assert policy.centred and config.centred_inputs  # the recipe centres; the ONNX folds it
     x = np.random.default_rng(0).random((11, 9), dtype=np.float32)
     with torch.no_grad():
         expected = result.policy(torch.from_numpy(x)).numpy()
         np.testing.assert_array_equal(policy(torch.from_numpy(x)).numpy(), expected)
     session = ort.InferenceSession(str(result.model_path), providers=["CPUExecutionProvider"])
-    np.testing.assert_allclose(session.run(None, {"input": x})[0], expected, atol=1e-6)
+    np.testing.assert_allclose(session.run(None, {"input": x})[0], expected, rtol=1e-5, atol=1e-6)
     summary = json.loads((tmp_path / "result.json").read_text())
     assert summary["label"] == "B" and summary["episodes"] == result.episodes
     assert json.loads((tmp_path / "config.json").read_text())["mixed_exploration"] is True
