@@ -79,6 +79,11 @@ class TrainConfig:
     on 0: an addition beyond the paper that makes Adam fit the same network faster); the
     exported model folds it into the first layer's weights, so it still takes the
     environment's observation."""
+    dueling: bool = False
+    """The last layer learnt as a state value plus action advantages, ``Q = V + A -
+    mean(A)`` (Wang et al. 2016; an addition beyond the paper): every sample's gradient
+    moves the shared ``V``, where a plain head moves only the taken action's output.
+    Exported folded into one 64 -> 12 layer, the same 9-64-64-12 network."""
     learning_rate: float = 1e-3
     """Adam's step size."""
     learning_rate_end: float = 0.0
@@ -165,9 +170,10 @@ class TrainConfig:
         Both learn from two dense terms, progress towards the target
         (``progress_reward=50``) and joint steps towards its reference configuration
         (``reference_reward=1``), and a penalty for pushing against a joint limit
-        (``limit_penalty=1``), with one-step targets,
-        gamma 0.5 (B: 0.5 -> 0.4) and Adam's step size falling from 1e-3 to 1e-4 over
-        the second half (``learning_rate_end``), the settings that learned fastest in
+        (``limit_penalty=1``), with one-step targets, gamma 0.5 (B: 0.5 -> 0.1), Adam's
+        step size falling from 1e-3 to 1e-4 over the second half (``learning_rate_end``)
+        and centred inputs (``centred_inputs``: the same 9-64-64-12 network once
+        exported), the settings that learned fastest in
         ``docs/training.md``; the plain ``TrainConfig()`` defaults are the sparse reward
         alone. ``overrides`` win over both."""
         key = variant.upper()
@@ -315,7 +321,10 @@ MakeEnv = Callable[..., BatchedEnv]
 
 class QNetwork(nn.Module):
     """The Q network: ``obs_dim`` -> hidden ReLU layers -> ``n_actions`` action values; with
-    ``centred``, the first layer is applied to ``2 * obs - 1``."""
+    ``centred``, the first layer is applied to ``2 * obs - 1``; with ``dueling``, the last
+    layer is split into a state value and action advantages (Wang et al. 2016),
+    ``Q = V + A - mean(A)``. Both are parametrisations of the same Linear/ReLU network
+    (:meth:`as_mlp`)."""
 
     def __init__(
         self,
@@ -323,9 +332,11 @@ class QNetwork(nn.Module):
         n_actions: int = N_ACTIONS,
         hidden: tuple[int, ...] = (64, 64),
         centred: bool = False,
+        dueling: bool = False,
     ) -> None:
         super().__init__()
         self.centred = centred
+        self.value = nn.Linear(hidden[-1], 1) if dueling else None
         sizes = (obs_dim, *hidden, n_actions)
         layers: list[nn.Module] = []
         for k, (n_in, n_out) in enumerate(itertools.pairwise(sizes)):
@@ -335,17 +346,29 @@ class QNetwork(nn.Module):
         self.layers = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.layers(2.0 * x - 1.0 if self.centred else x)
+        x = 2.0 * x - 1.0 if self.centred else x
+        if self.value is None:
+            return self.layers(x)
+        features = self.layers[:-1](x)
+        advantage = self.layers[-1](features)
+        return self.value(features) + advantage - advantage.mean(dim=1, keepdim=True)
 
     def as_mlp(self) -> nn.Sequential:
-        """The same function as a plain Linear/ReLU stack on the observation (a copy; the
-        centring folded into the first layer: ``W (2x - 1) + b = (2W) x + (b - W 1)``)."""
+        """The same function as a plain Linear/ReLU stack on the observation (a copy): the
+        centring folded into the first layer, ``W (2x - 1) + b = (2W) x + (b - W 1)``, and
+        the dueling head into the last, ``W = W_A - mean_rows(W_A) + w_V``, likewise ``b``."""
         layers = copy.deepcopy(self.layers)
-        if self.centred:
-            first = layers[0]
-            with torch.no_grad():
+        with torch.no_grad():
+            if self.centred:
+                first = layers[0]
                 first.bias -= first.weight.sum(dim=1)
                 first.weight *= 2.0
+            if self.value is not None:
+                last = layers[-1]
+                last.weight -= last.weight.mean(dim=0, keepdim=True)
+                last.weight += self.value.weight
+                last.bias -= last.bias.mean()
+                last.bias += self.value.bias
         return layers
 
 
@@ -588,8 +611,8 @@ def train(
 
     obs = np.asarray(env.reset(), dtype=np.float32)
     obs_dim = obs.shape[1]
-    online = QNetwork(obs_dim, N_ACTIONS, tuple(config.hidden), config.centred_inputs)
-    target = QNetwork(obs_dim, N_ACTIONS, tuple(config.hidden), config.centred_inputs)
+    network = (obs_dim, N_ACTIONS, tuple(config.hidden), config.centred_inputs, config.dueling)
+    online, target = QNetwork(*network), QNetwork(*network)
     target.load_state_dict(online.state_dict())
     target.eval()
     optimizer = make_optimizer(online, config)
@@ -841,11 +864,13 @@ def load_checkpoint(path: str | Path) -> tuple[QNetwork, TrainConfig, dict[str, 
         values = {k: v for k, v in data["config"].items() if k in known}
         values["hidden"] = tuple(values.get("hidden", (64, 64)))
         config = replace(TrainConfig(), **values)
-        weights = [v for k, v in data["online"].items() if k.endswith(".weight")]
+        online = data["online"]
+        weights = [v for k, v in online.items() if k.startswith("layers.") and k.endswith("weight")]
         policy = QNetwork(
-            weights[0].shape[1], weights[-1].shape[0], config.hidden, config.centred_inputs
+            weights[0].shape[1], weights[-1].shape[0], config.hidden, config.centred_inputs,
+            config.dueling,
         )
-        policy.load_state_dict(data["online"])
+        policy.load_state_dict(online)
     except (OSError, RuntimeError, KeyError, TypeError, IndexError, pickle.UnpicklingError) as exc:
         raise IvspecError(
             f"cannot read checkpoint {path}: {exc}".splitlines()[0], code="T004"

@@ -60,6 +60,19 @@ def _log_without_time(result):
     return [(r.episodes, r.env_steps, r.success_rate, r.loss, r.mean_length) for r in result.log]
 
 
+def test_dueling_run_round_trips_through_checkpoint_and_onnx(tmp_path):
+    config = TrainConfig.for_variant("A", seed=2, out_dir=str(tmp_path), dueling=True, **TINY)
+    result = train(config, make_env=make_fake)
+    policy, loaded_config, _ = load_checkpoint(result.checkpoint_path)
+    assert loaded_config.dueling and policy.value is not None
+    x = np.random.default_rng(3).random((13, 9), dtype=np.float32)
+    with torch.no_grad():
+        expected = result.policy(torch.from_numpy(x)).numpy()
+        np.testing.assert_array_equal(policy(torch.from_numpy(x)).numpy(), expected)
+    session = ort.InferenceSession(str(result.model_path), providers=["CPUExecutionProvider"])
+    np.testing.assert_allclose(session.run(None, {"input": x})[0], expected, rtol=1e-5, atol=1e-5)
+
+
 def test_same_seed_same_run_other_seed_other_run():
     config = TrainConfig.for_variant("A", seed=1, **{**TINY, "eval_every": 0})
     first, second = train(config, make_env=make_fake), train(config, make_env=make_fake)
