@@ -3,6 +3,7 @@
     .venv/bin/python bench/learnability.py --labels distance --steps 60000
     .venv/bin/python bench/learnability.py --labels reference --steps 60000
     .venv/bin/python bench/learnability.py --labels distance --width 256 --steps 100000
+    .venv/bin/python bench/learnability.py --labels recipe --steps 300000 [--centred]
 
 A probe of the function-approximation side of issue 7, without the bootstrap: the
 network (9-W-W-12, ReLU) is fitted *supervised* to the exact one-step rewards of all 12
@@ -13,11 +14,13 @@ actions). Labels:
 
 - ``distance``: ``50 (d - d'_a)``, the progress term's one-step value;
 - ``reference``: ``(|q - q_ref|_1 - |q'_a - q_ref|_1) / omega``, the reference term's;
+- ``recipe``: the two summed, the trainer's dense reward with ``VARIANT_RECIPE``'s weights;
 
-each minus 1 for a push against a joint limit. Adam 1e-3 (3e-4 for the second half),
-batch 512, Huber loss. Every ``--eval-every`` steps the greedy policy runs the 1,000
-episodes of ``bench/controller.py`` (tolerance 5 cm). The ceiling of each, greedy on the
-exact labels, is in ``bench/ik_oracle.py``.
+each minus 1 for a push against a joint limit. The network is the trainer's ``QNetwork``
+(``--centred``: ``centred_inputs``, the first layer sees ``2 obs - 1``). Adam 1e-3
+(3e-4 for the second half), batch 512, Huber loss. Every ``--eval-every`` steps the greedy
+policy runs the 1,000 episodes of ``bench/controller.py`` (tolerance 5 cm). The ceiling of
+each, greedy on the exact labels, is in ``bench/ik_oracle.py``.
 """
 
 from __future__ import annotations
@@ -39,7 +42,7 @@ from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  # noqa: E402
 from ivspec.envs.panda.ik import reference_configuration  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
-from ivspec.train.ddqn import greedy_success_rate  # noqa: E402
+from ivspec.train.ddqn import VARIANT_RECIPE, QNetwork, greedy_success_rate  # noqa: E402
 
 N_ENVS = 256
 
@@ -54,7 +57,7 @@ class Labeller:
 
     def refresh(self, rows: np.ndarray) -> None:
         """New episodes in ``rows``: their targets' reference configurations."""
-        if self.kind == "reference" and rows.any():
+        if self.kind != "distance" and rows.any():
             q, _ = reference_configuration(self.batch.target_position[rows])
             self.reference[rows] = q[:, :N_ACTIVE]
 
@@ -64,14 +67,16 @@ class Labeller:
         here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
         labels = np.empty((q.shape[0], N_ACTIONS))
         for action, blocked, moved in one_step_moves(q, p):
-            if self.kind == "distance":
+            value = -blocked.astype(np.float64)
+            if self.kind != "reference":
                 there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
-                value = 50.0 * (here - there)
-            else:
+                value += VARIANT_RECIPE["progress_reward"] * (here - there)
+            if self.kind != "distance":
                 ref = self.reference
-                value = np.abs(q[:, :N_ACTIVE] - ref).sum(axis=1)
-                value = (value - np.abs(moved[:, :N_ACTIVE] - ref).sum(axis=1)) / p.step_deg
-            labels[:, action] = value - blocked
+                gained = np.abs(q[:, :N_ACTIVE] - ref).sum(axis=1)
+                gained -= np.abs(moved[:, :N_ACTIVE] - ref).sum(axis=1)
+                value += VARIANT_RECIPE["reference_reward"] * gained / p.step_deg
+            labels[:, action] = value
         return labels.astype(np.float32)
 
 
@@ -80,16 +85,15 @@ def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
     return greedy_success_rate(net, BatchedPandaReach(episodes, seed=0), DEFAULT_MAX_STEPS)
 
 
-def run(labels: str, width: int, steps: int, eval_every: int, seed: int = 0) -> list[dict]:
+def run(
+    labels: str, width: int, steps: int, eval_every: int, centred: bool = False, seed: int = 0
+) -> list[dict]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     batch = BatchedPandaReach(N_ENVS, seed=10_000 + seed)
     obs = batch.reset()
     label = Labeller(labels, batch)
-    net = nn.Sequential(
-        nn.Linear(9, width), nn.ReLU(), nn.Linear(width, width), nn.ReLU(),
-        nn.Linear(width, N_ACTIONS),
-    )
+    net = QNetwork(9, N_ACTIONS, (width, width), centred)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     states: list[np.ndarray] = []
     targets: list[np.ndarray] = []
@@ -140,14 +144,18 @@ def run(labels: str, width: int, steps: int, eval_every: int, seed: int = 0) -> 
 
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--labels", choices=("distance", "reference"), default="reference")
+    parser.add_argument(
+        "--labels", choices=("distance", "reference", "recipe"), default="reference"
+    )
     parser.add_argument("--width", type=int, default=64, help="hidden width (the paper's: 64)")
     parser.add_argument("--steps", type=int, default=60_000, help="gradient steps")
     parser.add_argument("--eval-every", type=int, default=20_000)
+    parser.add_argument("--centred", action="store_true", help="centred_inputs, as the recipe")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    print(f"labels={args.labels}, network 9-{args.width}-{args.width}-12, {args.steps} steps")
-    return run(args.labels, args.width, args.steps, args.eval_every)
+    print(f"labels={args.labels}, network 9-{args.width}-{args.width}-12"
+          f"{' centred' if args.centred else ''}, {args.steps} steps")
+    return run(args.labels, args.width, args.steps, args.eval_every, args.centred)
 
 
 if __name__ == "__main__":
