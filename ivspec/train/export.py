@@ -17,8 +17,9 @@ OPSET = 17
 def export_onnx(policy: nn.Module, path: str | Path) -> Path:
     """Write ``policy`` (a float32 ReLU MLP) to ``path`` as ONNX with a dynamic batch dimension.
 
-    A policy with an ``as_mlp()`` method (the trainer's ``QNetwork``, whose input centring
-    it folds into the first layer) is exported as the plain Linear/ReLU stack it returns.
+    A policy with an ``as_mlp()`` method (the trainer's ``QNetwork``, which folds its input
+    centring and dueling head into its first and last layers) is exported as the plain
+    Linear/ReLU stack that method returns.
 
     Uses torch's TorchScript exporter (``dynamo=False``: the dynamo exporter
     needs onnxscript); where a torch without it is installed, the weights are

@@ -55,11 +55,13 @@ def test_centring_is_folded_into_the_first_layer(tmp_path):
         as_is = plain(torch.from_numpy(x)).numpy()
         assert not np.allclose(centred(torch.from_numpy(x)).numpy(), as_is)
         shifted = plain(torch.from_numpy(2 * x - 1)).numpy()
+    before = [p.detach().clone() for p in centred.parameters()]
     path = export_onnx(centred, tmp_path / "centred.onnx")
     ops = {node.op_type for node in onnx.load(str(path)).graph.node}
     assert ops <= {"Gemm", "Relu", "MatMul", "Add"}
     np.testing.assert_allclose(_run(path, x), shifted, rtol=1e-5, atol=1e-5)
-    assert centred.centred  # exporting folds a copy, not the network itself
+    # exporting folds a copy: the network being trained keeps its own weights
+    assert all(torch.equal(a, b) for a, b in zip(before, centred.parameters(), strict=True))
 
 
 def test_dueling_head_is_folded_into_the_last_layer(tmp_path):
