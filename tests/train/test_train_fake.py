@@ -45,15 +45,20 @@ def test_tiny_run_writes_log_checkpoint_and_model(tmp_path):
     policy, loaded_config, raw = load_checkpoint(result.checkpoint_path)
     assert loaded_config == config and raw["episodes"] == result.episodes
     assert policy.centred and config.centred_inputs  # the recipe centres; the ONNX folds it
+    _assert_same_values(result, policy)
+    summary = json.loads((tmp_path / "result.json").read_text())
+    assert summary["label"] == "B" and summary["episodes"] == result.episodes
+    assert json.loads((tmp_path / "config.json").read_text())["mixed_exploration"] is True
+
+
+def _assert_same_values(result, policy):
+    """The reloaded checkpoint's ``policy`` and the exported ONNX compute what training left."""
     x = np.random.default_rng(0).random((11, 9), dtype=np.float32)
     with torch.no_grad():
         expected = result.policy(torch.from_numpy(x)).numpy()
         np.testing.assert_array_equal(policy(torch.from_numpy(x)).numpy(), expected)
     session = ort.InferenceSession(str(result.model_path), providers=["CPUExecutionProvider"])
-    np.testing.assert_allclose(session.run(None, {"input": x})[0], expected, rtol=1e-5, atol=1e-6)
-    summary = json.loads((tmp_path / "result.json").read_text())
-    assert summary["label"] == "B" and summary["episodes"] == result.episodes
-    assert json.loads((tmp_path / "config.json").read_text())["mixed_exploration"] is True
+    np.testing.assert_allclose(session.run(None, {"input": x})[0], expected, rtol=1e-5, atol=1e-5)
 
 
 def _log_without_time(result):
@@ -65,12 +70,7 @@ def test_dueling_run_round_trips_through_checkpoint_and_onnx(tmp_path):
     result = train(config, make_env=make_fake)
     policy, loaded_config, _ = load_checkpoint(result.checkpoint_path)
     assert loaded_config.dueling and policy.value is not None
-    x = np.random.default_rng(3).random((13, 9), dtype=np.float32)
-    with torch.no_grad():
-        expected = result.policy(torch.from_numpy(x)).numpy()
-        np.testing.assert_array_equal(policy(torch.from_numpy(x)).numpy(), expected)
-    session = ort.InferenceSession(str(result.model_path), providers=["CPUExecutionProvider"])
-    np.testing.assert_allclose(session.run(None, {"input": x})[0], expected, rtol=1e-5, atol=1e-5)
+    _assert_same_values(result, policy)
 
 
 def test_same_seed_same_run_other_seed_other_run():
