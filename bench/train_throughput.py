@@ -67,7 +67,7 @@ def env_only(n_envs: int, steps: int, seed: int) -> float:
 def gradient_only(config: TrainConfig, steps: int) -> float:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    online, target = QNetwork(hidden=config.hidden), QNetwork(hidden=config.hidden)
+    online, target = QNetwork.for_config(config), QNetwork.for_config(config)
     optimizer = make_optimizer(online, config)
     buffer = ReplayBuffer(50_000, 9)
     n = 50_000

@@ -345,6 +345,13 @@ class QNetwork(nn.Module):
                 layers.append(nn.ReLU())
         self.layers = nn.Sequential(*layers)
 
+    @classmethod
+    def for_config(
+        cls, config: TrainConfig, obs_dim: int = OBS_DIM, n_actions: int = N_ACTIONS
+    ) -> QNetwork:
+        """The network ``config`` describes: its hidden widths, centring and dueling head."""
+        return cls(obs_dim, n_actions, tuple(config.hidden), config.centred_inputs, config.dueling)
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = 2.0 * x - 1.0 if self.centred else x
         if self.value is None:
@@ -611,8 +618,8 @@ def train(
 
     obs = np.asarray(env.reset(), dtype=np.float32)
     obs_dim = obs.shape[1]
-    network = (obs_dim, N_ACTIONS, tuple(config.hidden), config.centred_inputs, config.dueling)
-    online, target = QNetwork(*network), QNetwork(*network)
+    online = QNetwork.for_config(config, obs_dim)
+    target = QNetwork.for_config(config, obs_dim)
     target.load_state_dict(online.state_dict())
     target.eval()
     optimizer = make_optimizer(online, config)
@@ -866,10 +873,7 @@ def load_checkpoint(path: str | Path) -> tuple[QNetwork, TrainConfig, dict[str, 
         config = replace(TrainConfig(), **values)
         online = data["online"]
         weights = [v for k, v in online.items() if k.startswith("layers.") and k.endswith("weight")]
-        policy = QNetwork(
-            weights[0].shape[1], weights[-1].shape[0], config.hidden, config.centred_inputs,
-            config.dueling,
-        )
+        policy = QNetwork.for_config(config, weights[0].shape[1], weights[-1].shape[0])
         policy.load_state_dict(online)
     except (OSError, RuntimeError, KeyError, TypeError, IndexError, pickle.UnpicklingError) as exc:
         raise IvspecError(
