@@ -7,9 +7,12 @@
    with a per-property timeout);
 2. builds a runtime shield per model from its measure run (boxes widened to float32
    corners plus a few ulps, see docs/shield.md);
-3. runs greedy episodes (onnxruntime, batched env) unshielded and shielded, counting
+3. samples every property's region densely through onnxruntime (no engine code): an
+   estimate of the true failure rate between the verifier's bounds, and a check that the
+   shield forbids the action at every sample where the network picks it;
+4. runs greedy episodes (onnxruntime, batched env) unshielded and shielded, counting
    ``limit_violation`` flags, successes and interventions;
-4. writes ``docs/case-study.md`` and its verdict maps in ``docs/case-study/``.
+5. writes ``docs/case-study.md`` and its verdict maps in ``docs/case-study/``.
 
 Every number in the doc comes from this run. Model paths are arguments
 (``--model-a``, ``--model-b``); the shipped ``examples/panda/model_{a,b}.onnx`` are
@@ -50,6 +53,8 @@ class Config:
     """Sub-areas per property in the paper's mode (interval bounds, no refinement)."""
     timeout: float = 5.0
     """Seconds per property of ivspec's default run (symbolic, measure mode)."""
+    samples: int = 200_000
+    """Uniform samples per property for the sampled failure rate."""
     episodes: int = 10_000
     seed: int = 0
     """Base seed of the episodes (sub-env i uses seed + i) and of the checks."""
@@ -88,6 +93,25 @@ class Episodes:
 
 
 @dataclass
+class Sampled:
+    """Uniform samples of one property's region, run through onnxruntime."""
+
+    name: str
+    samples: int
+    failures: int
+    """Samples where the network picks the property's action (the property fails there)."""
+    low: float
+    high: float
+    """Wilson 95% interval of the failure rate."""
+    shield_missed: int
+    """Failing samples where the shield still allows the action (must be 0)."""
+
+    @property
+    def rate(self) -> float:
+        return self.failures / self.samples
+
+
+@dataclass
 class ModelRun:
     name: str
     path: Path
@@ -100,6 +124,8 @@ class ModelRun:
     measure_s: float = 0.0
     shield: object = None
     shield_build_s: float = 0.0
+    sampled: list[Sampled] = field(default_factory=list)
+    sample_s: float = 0.0
     runs: list[Episodes] = field(default_factory=list)
 
 
@@ -213,6 +239,54 @@ def build_shield(run: ModelRun, cfg: Config, t0: float) -> None:
     run.shield_build_s = time.monotonic() - start
     say(f"model {run.name}: shield over {run.shield.unsafe_lo.shape[0]:,} sub-areas not "
         f"proven safe, built in {run.shield_build_s:.1f} s", t0)
+
+
+def wilson(failures: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion."""
+    p = failures / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def sample_regions(run: ModelRun, network, cfg: Config, t0: float) -> None:
+    """``cfg.samples`` uniform points per property region, the network's choice there from
+    onnxruntime, and the shield's mask at the points where that choice breaks the property.
+
+    Shares no code with the engine: the region boxes come from the spec, the outputs from
+    the ONNX file. The failure test is the property's own ("action k's value is below some
+    other action's" fails where it is at least every other's).
+    """
+    rng = np.random.default_rng(cfg.seed)
+    start = time.monotonic()
+    for result in run.measure.properties:
+        problem = result.problem
+        k = problem.action
+        if k is None:
+            continue
+        lo = np.concatenate([c.lo for c in problem.cases])
+        hi = np.concatenate([c.hi for c in problem.cases])
+        free = (hi - lo) > 0
+        volume = np.prod(np.where(free, hi - lo, 1.0), axis=1)
+        box = rng.choice(len(lo), size=cfg.samples, p=volume / volume.sum())
+        x = lo[box] + (hi[box] - lo[box]) * rng.random((cfg.samples, lo.shape[1]))
+        x = np.clip(x.astype(network.dtype), lo[box], hi[box]).astype(network.dtype)
+        y = network.run_onnx(x)
+        others = np.delete(y, k, axis=1).max(axis=1)
+        fails = y[:, k] >= others
+        missed = int(run.shield.allowed(x[fails])[:, k].sum()) if fails.any() else 0
+        n_fail = int(fails.sum())
+        run.sampled.append(Sampled(result.name, cfg.samples, n_fail,
+                                   *wilson(n_fail, cfg.samples), missed))
+    run.sample_s = time.monotonic() - start
+    for prefix in ("theta_", "band_"):
+        fam = [s for s in run.sampled if s.name.startswith(prefix)]
+        if fam:
+            say(f"model {run.name}: {prefix}* sampled failure "
+                f"{pct(float(np.mean([s.rate for s in fam])))}", t0)
+    missed = sum(s.shield_missed for s in run.sampled)
+    say(f"model {run.name}: {len(run.sampled)} regions sampled in {run.sample_s:.1f} s; "
+        f"failing samples the shield lets through: {missed}", t0)
 
 
 def episodes(run: ModelRun, network, shield, cfg: Config, t0: float) -> Episodes:
@@ -402,6 +476,9 @@ def write_doc(study: CaseStudy) -> None:
       f"`timeout={cfg.timeout:g}` s per property; the failure rate is the volume not proven "
       "safe (proven unsafe + undecided; the part the timeout left unexplored counts as "
       "undecided).")
+    w(f"- **Sampling**: {cfg.samples:,} uniform points per property region through "
+      "onnxruntime, an estimate of the true failure rate that shares no code with the "
+      "engine; the verifier's numbers bound it.")
     w("- The `theta_jL/R` properties are the paper's 12 (joint j pinned at its limit, "
       "`x_j in [1, 1]`); `band_jL/R` are the same within one 2° step of it (`x_j in "
       "[1 - 2/240, 1]`, `[0, 2/240]`), the states from which the action would pass the limit.\n")
@@ -411,6 +488,9 @@ def write_doc(study: CaseStudy) -> None:
 
     w("## ivspec's default: volumes per property\n")
     _volume_table(w, study)
+
+    w("## Sampled failure rate: what the networks actually do\n")
+    _sampled_section(w, study)
 
     w("## Counterexamples\n")
     _counterexamples(w, study)
@@ -538,6 +618,76 @@ def _volume_table(w, study: CaseStudy) -> None:
     w("")
 
 
+def _sampled_total(fam: list[Sampled]) -> tuple[float, float]:
+    """Mean failure rate of a family and the half-width of its normal 95% interval."""
+    rates = np.array([s.rate for s in fam])
+    var = sum(s.rate * (1 - s.rate) / s.samples for s in fam) / len(fam) ** 2
+    return float(rates.mean()), float(1.96 * np.sqrt(var))
+
+
+def _sampled_section(w, study: CaseStudy) -> None:
+    a, b = study.models
+    if not a.sampled:
+        w("No property of the form \"action k is not chosen here\": nothing sampled.\n")
+        return
+    n = a.sampled[0].samples
+    w(f"{n:,} points drawn uniformly in each property's region (float32, the networks' "
+      "precision) and run through onnxruntime on the ONNX files: the share where the "
+      "network picks the forbidden action estimates the property's true failure rate (the "
+      "volume where it is broken), which the verifier bounds from below by the volume proven "
+      "unsafe and from above by the volume not proven safe. An estimate, not a proof; it "
+      "shares no code with the engine. In brackets: the Wilson 95% interval.\n")
+    w("| property | A sampled | A verifier: unsafe – not proven safe | B sampled | "
+      "B verifier: unsafe – not proven safe |")
+    w("|---|---:|---:|---:|---:|")
+    verdicts = {m.name: {p.name: p for p in m.measure.properties} for m in study.models}
+    inconsistent = []
+    for sa, sb in zip(a.sampled, b.sampled, strict=True):
+        cells = []
+        for m, s in (("A", sa), ("B", sb)):
+            p = verdicts[m][s.name]
+            upper = p.volume.unsafe + p.volume.undecided
+            if s.low > upper or s.high < p.volume.unsafe:
+                inconsistent.append(f"{m} `{s.name}`")
+            cells += [f"{pct(s.rate)} [{pct(s.low)}, {pct(s.high)}]",
+                      f"{pct(p.volume.unsafe)} – {pct(upper)}"]
+        w(f"| `{sa.name}` | " + " | ".join(cells) + " |")
+    totals = {}
+    for prefix, what in (("theta_", "paper's 12"), ("band_", "bands")):
+        fam_a, fam_b = _family(a.sampled, prefix), _family(b.sampled, prefix)
+        if fam_a:
+            (ra, ha), (rb, hb) = _sampled_total(fam_a), _sampled_total(fam_b)
+            totals[prefix] = (ra, ha, rb, hb)
+            w(f"| **total, {what}** | **{pct(ra)}** ± {pct(ha)} | | **{pct(rb)}** ± {pct(hb)} "
+              "| |")
+    w("")
+    w(f"Sampling took A {a.sample_s:.1f} s, B {b.sample_s:.1f} s (with the shield lookups "
+      "below). A total is the mean over the family, ± its normal 95% half-width.")
+    if "theta_" in totals:
+        ra, ha, rb, hb = totals["theta_"]
+        relation = "below" if rb < ra else "equal to" if rb == ra else "**above**"
+        apart = ("the intervals do not overlap" if abs(rb - ra) > ha + hb
+                 else "the intervals overlap")
+        w(f"Sampled, on the paper's 12 properties, Model B's total ({pct(rb)}) is {relation} "
+          f"Model A's ({pct(ra)}); {apart}. The paper has {pct(PAPER_TOTALS['B'])} against "
+          f"{pct(PAPER_TOTALS['A'])}.")
+    if inconsistent:
+        w(f"**Sampled rates outside the verifier's bounds** ({', '.join(inconsistent)}): a "
+          "soundness bug to investigate.")
+    else:
+        w("Every sampled rate is consistent with the verifier's bounds (its interval meets "
+          "them).")
+    fails = sum(s.failures for m in study.models for s in m.sampled)
+    missed = sum(s.shield_missed for m in study.models for s in m.sampled)
+    if missed:
+        w(f"**The shield allows the forbidden action at {missed:,} of the {fails:,} failing "
+          "samples**: it is not sound there; a bug to investigate.")
+    else:
+        w(f"At every one of the {fails:,} failing samples (both models) the shield forbids "
+          "the action the network picks.")
+    w("")
+
+
 def _counterexamples(w, study: CaseStudy) -> None:
     from ivspec.envs.panda.constants import ACTION_JOINT, ACTION_SIGN
 
@@ -639,6 +789,8 @@ def run(cfg: Config) -> CaseStudy:
     for m in models:
         build_shield(m, cfg, t0)
     for m in models:
+        sample_regions(m, nets[m.name], cfg, t0)
+    for m in models:
         for shield in (None, m.shield):
             m.runs.append(episodes(m, nets[m.name], shield, cfg, t0))
     maps = draw_maps(models, nets, cfg, t0)
@@ -658,6 +810,8 @@ def parse(argv: Sequence[str] | None) -> Config:
                     help="sub-areas per property in the paper's mode (default %(default)s)")
     ap.add_argument("--timeout", type=float, default=d.timeout,
                     help="seconds per property of the default measure run (default %(default)s)")
+    ap.add_argument("--samples", type=int, default=d.samples,
+                    help="uniform samples per property region (default %(default)s)")
     ap.add_argument("--episodes", type=int, default=d.episodes)
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--widen-ulps", type=int, default=d.widen_ulps)
@@ -672,7 +826,7 @@ def parse(argv: Sequence[str] | None) -> Config:
     shown = ["examples/panda/case_study.py", *(sys.argv[1:] if argv is None else argv)]
     return Config(
         model_a=args.model_a, model_b=args.model_b, spec=args.spec, uniform=args.uniform,
-        timeout=args.timeout, episodes=args.episodes, seed=args.seed,
+        timeout=args.timeout, samples=args.samples, episodes=args.episodes, seed=args.seed,
         widen_ulps=args.widen_ulps, maps=args.maps, map_timeout=args.map_timeout,
         jobs=args.jobs,
         properties=tuple(args.properties), doc=args.doc, fig_dir=args.fig_dir,

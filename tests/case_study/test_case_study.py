@@ -31,7 +31,7 @@ def study(tmp_path_factory):
         (tmp / f"{name}.onnx").write_bytes(random_mlp([9, 16, 16, 12], seed=seed).onnx_bytes)
     cfg = cs.parse([
         "--model-a", str(tmp / "a.onnx"), "--model-b", str(tmp / "b.onnx"),
-        "--uniform", "64", "--timeout", "0.1", "--episodes", "60",
+        "--uniform", "64", "--timeout", "0.1", "--episodes", "60", "--samples", "4000",
         "--maps", "2", "--map-timeout", "0.3",
         "--properties", "theta_0L", "band_*",
         "--doc", str(tmp / "docs" / "case-study.md"), "--fig-dir", str(tmp / "docs" / "cs"),
@@ -86,6 +86,27 @@ def test_doc_is_generated_from_the_run(study) -> None:
             assert np.all(case.hi[:, other] == vm.at[other])
             assert np.all(case.hi[:, list(vm.dims)] > case.lo[:, list(vm.dims)])
         assert flat.name == vm.property
+
+
+def test_sampled_failure_rates_agree_with_onnxruntime_and_the_shield(study) -> None:
+    cfg, result = study
+    cs = _module()
+    for m in result.models:
+        assert [s.name for s in m.sampled] == [p.name for p in m.measure.properties]
+        for s, p in zip(m.sampled, m.measure.properties, strict=True):
+            assert s.samples == 4000 and s.low <= s.rate <= s.high
+            # the sampled rate can be no larger than the volume not proven safe
+            assert s.low <= p.volume.unsafe + p.volume.undecided
+            assert s.shield_missed == 0
+    # random stand-ins pick the forbidden action somewhere
+    assert sum(s.failures for m in result.models for s in m.sampled) > 0
+    text = cfg.doc.read_text()
+    assert "## Sampled failure rate" in text and "the shield forbids" in text
+    first = result.models[0].sampled[0]
+    assert f"| `{first.name}` | {_pct(first.rate)} [" in text
+    assert cs.wilson(0, 100)[0] == 0.0 and 0 < cs.wilson(0, 100)[1] < 0.05
+    low, high = cs.wilson(50, 100)
+    assert low < 0.5 < high and abs((0.5 - low) - (high - 0.5)) < 1e-12
 
 
 def _pct(x: float) -> str:
