@@ -41,9 +41,10 @@ from ivspec.envs.panda.constants import (  # noqa: E402
 )
 from ivspec.envs.panda.ik import reference_configuration, solve_ik  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
+from ivspec.train.shaping import joint_distance  # noqa: E402
 
-#: (reference, progress) weights of the dense-reward oracles; (1, 50) is the recipe's.
-DENSE_WEIGHTS = ((1.0, 0.0), (1.0, 50.0), (0.0, 50.0))
+DENSE_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 50.0, 0.0), (0.0, 50.0, 0.0), (1.0, 50.0, 30.0))
+"""(reference weight, progress weight, reference softness in degrees) of the dense rows."""
 
 IK_TOLERANCE = 0.01
 """Metres: an IK solution counts when its flange is this close to the target."""
@@ -104,7 +105,7 @@ def ik_oracle(episodes: int, tolerance: float) -> dict[str, float]:
 
 
 def dense_reward_oracle(
-    episodes: int, tolerance: float, reference: float, progress: float
+    episodes: int, tolerance: float, reference: float, progress: float, softness: float = 0.0
 ) -> dict[str, float]:
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
     batch.reset()
@@ -116,7 +117,8 @@ def dense_reward_oracle(
         here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
         reward = np.empty((episodes, N_ACTIONS))
         for action, _, moved in one_step_moves(q, p):
-            gained_deg = np.abs(q - goal).sum(axis=1) - np.abs(moved - goal).sum(axis=1)
+            gained_deg = (joint_distance(q[:, :N_ACTIVE] - goal[:, :N_ACTIVE], softness)
+                          - joint_distance(moved[:, :N_ACTIVE] - goal[:, :N_ACTIVE], softness))
             there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
             reward[:, action] = reference * gained_deg / p.step_deg + progress * (here - there)
         return reward.argmax(axis=1)
@@ -135,9 +137,10 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     args = parser.parse_args(argv)
     start = time.perf_counter()
     results = {"nearest-IK joint-space oracle": ik_oracle(args.episodes, 0.05)}
-    for reference, progress in DENSE_WEIGHTS:
-        name = f"greedy on the dense reward (reference={reference:g}, progress={progress:g})"
-        results[name] = dense_reward_oracle(args.episodes, 0.05, reference, progress)
+    for reference, progress, softness in DENSE_WEIGHTS:
+        name = (f"greedy on the dense reward (reference={reference:g}, progress={progress:g}"
+                f"{f', softness={softness:g}' if softness else ''})")
+        results[name] = dense_reward_oracle(args.episodes, 0.05, reference, progress, softness)
     print(f"episodes: {args.episodes} (seeds 0..{args.episodes - 1}), random starts, 5 cm")
     for name, values in results.items():
         print(f"{name}: " + ", ".join(f"{k}={v:.4g}" for k, v in values.items()))

@@ -43,6 +43,7 @@ from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  
 from ivspec.envs.panda.ik import reference_configuration  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.train.ddqn import VARIANT_RECIPE, QNetwork, greedy_success_rate  # noqa: E402
+from ivspec.train.shaping import joint_distance  # noqa: E402
 
 N_ENVS = 256
 
@@ -50,8 +51,8 @@ N_ENVS = 256
 class Labeller:
     """The one-step rewards (n, 12) of every action in each of ``batch``'s current states."""
 
-    def __init__(self, kind: str, batch: BatchedPandaReach) -> None:
-        self.kind, self.batch = kind, batch
+    def __init__(self, kind: str, batch: BatchedPandaReach, softness: float = 0.0) -> None:
+        self.kind, self.batch, self.softness = kind, batch, softness
         self.reference = np.zeros((batch.n_envs, N_ACTIVE))
         self.refresh(np.ones(batch.n_envs, dtype=bool))
 
@@ -73,8 +74,8 @@ class Labeller:
                 value += VARIANT_RECIPE["progress_reward"] * (here - there)
             if self.kind != "distance":
                 ref = self.reference
-                gained = np.abs(q[:, :N_ACTIVE] - ref).sum(axis=1)
-                gained -= np.abs(moved[:, :N_ACTIVE] - ref).sum(axis=1)
+                gained = joint_distance(q[:, :N_ACTIVE] - ref, self.softness)
+                gained -= joint_distance(moved[:, :N_ACTIVE] - ref, self.softness)
                 value += VARIANT_RECIPE["reference_reward"] * gained / p.step_deg
             labels[:, action] = value
         return labels.astype(np.float32)
@@ -86,13 +87,14 @@ def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
 
 
 def run(
-    labels: str, width: int, steps: int, eval_every: int, centred: bool = False, seed: int = 0
+    labels: str, width: int, steps: int, eval_every: int, centred: bool = False, seed: int = 0,
+    batch_size: int = 512, lr_end: float | None = None, softness: float = 0.0,
 ) -> list[dict]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     batch = BatchedPandaReach(N_ENVS, seed=10_000 + seed)
     obs = batch.reset()
-    label = Labeller(labels, batch)
+    label = Labeller(labels, batch, softness)
     net = QNetwork(9, N_ACTIONS, (width, width), centred)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     states: list[np.ndarray] = []
@@ -122,13 +124,17 @@ def run(
     x, y = dataset()
     rows = []
     for step in range(1, steps + 1):
+        if lr_end is not None and step > steps // 2:
+            fall = (step - steps // 2) / (steps - steps // 2)
+            for group in optimizer.param_groups:
+                group["lr"] = 1e-3 + fall * (lr_end - 1e-3)
         if step % 10_000 == 0:
-            if step >= steps // 2:
+            if lr_end is None and step >= steps // 2:
                 for group in optimizer.param_groups:
                     group["lr"] = 3e-4
             collect(200, 0.1, expert=False)
             x, y = dataset()
-        pick = torch.randint(0, len(x), (512,))
+        pick = torch.randint(0, len(x), (batch_size,))
         loss = F.smooth_l1_loss(net(x[pick]), y[pick])
         optimizer.zero_grad()
         loss.backward()
@@ -151,11 +157,27 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--steps", type=int, default=60_000, help="gradient steps")
     parser.add_argument("--eval-every", type=int, default=20_000)
     parser.add_argument("--centred", action="store_true", help="centred_inputs, as the recipe")
+    parser.add_argument("--batch", type=int, default=512, help="states per gradient step")
+    parser.add_argument("--seed", type=int, default=0, help="torch, exploration and states")
+    parser.add_argument(
+        "--softness", type=float, default=VARIANT_RECIPE.get("reference_softness", 0.0),
+        help="the reference term's softness in degrees (TrainConfig.reference_softness; "
+        "default: the recipe's)",
+    )
+    parser.add_argument(
+        "--lr-end", type=float, default=None,
+        help="Adam's step size falls linearly from 1e-3 to this over the second half "
+        "(default: 3e-4 from the middle on)",
+    )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     print(f"labels={args.labels}, network 9-{args.width}-{args.width}-12"
-          f"{' centred' if args.centred else ''}, {args.steps} steps")
-    return run(args.labels, args.width, args.steps, args.eval_every, args.centred)
+          f"{' centred' if args.centred else ''}, {args.steps} steps, batch {args.batch}"
+          f"{'' if args.lr_end is None else f', lr 1e-3 -> {args.lr_end:g}'}, seed {args.seed}"
+          f"{f', softness {args.softness:g} deg' if args.softness else ''}")
+    return run(args.labels, args.width, args.steps, args.eval_every, args.centred,
+               seed=args.seed, batch_size=args.batch, lr_end=args.lr_end,
+               softness=args.softness)
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ OBS_DIM = 9
 VARIANT_RECIPE: dict[str, Any] = {
     "progress_reward": 50.0,
     "reference_reward": 1.0,
+    "reference_softness": 30.0,
     "limit_penalty": 1.0,
     "n_step": 1,
     "gamma": 0.5,
@@ -136,6 +137,11 @@ class TrainConfig:
     ``reference_reward`` for a step towards the target's reference configuration (one
     inverse-kinematics solution chosen by the target alone) and loses it for a step
     away; Panda observations only; 0 turns it off."""
+    reference_softness: float = 0.0
+    """Degrees over which the reference term fades out near the reference configuration:
+    a step's worth is ``tanh(e / s)`` of a full one at joint error ``e`` (the change of
+    ``s log cosh(e / s)``, :func:`ivspec.train.shaping.joint_distance`) instead of +-1 up to
+    the reference; 0 is the plain ``|e|``."""
     limit_penalty: float = 0.0
     """Subtracted from the reward the agent learns from on every step flagged
     ``limit_violation`` (an addition beyond the paper): pushing a joint against its
@@ -229,7 +235,8 @@ class TrainConfig:
         for name in ("tolerance", "step_deg", "learning_rate", "huber_delta", "max_grad_norm"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
-        for name in ("progress_reward", "reference_reward", "limit_penalty", "learning_rate_end"):
+        for name in ("progress_reward", "reference_reward", "reference_softness",
+                     "limit_penalty", "learning_rate_end"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
@@ -634,7 +641,8 @@ def train(
         if config.progress_reward > 0:
             shaping.append(ProgressReward(config.progress_reward, params))
         if config.reference_reward > 0:
-            shaping.append(ReferenceReward(config.reference_reward, params))
+            shaping.append(ReferenceReward(config.reference_reward, params,
+                                           config.reference_softness))
 
     out = Path(config.out_dir) if config.out_dir is not None else None
     writer = None

@@ -19,7 +19,10 @@ Greedy on ``d`` alone gets stuck where a joint at its limit blocks every closer 
 in joint space towards one inverse-kinematics solution of the target
 (:func:`ivspec.envs.panda.ik.reference_configuration`), which has no such traps: its
 steps are worth +-1 per joint step, the same everywhere, and the solution depends on the
-target only, so the network can learn it.
+target only, so the network can learn it. With a ``softness`` of s degrees the joint
+distance ``|e|`` becomes ``s log cosh(e / s)``: still +-1 per step far from the
+reference, but a smooth ramp ``tanh(e / s)`` within a few s of it instead of a jump, which
+a ReLU network fits more easily (``bench/learnability.py``).
 
 Both are additions beyond the paper, off by default (``TrainConfig.progress_reward``,
 ``TrainConfig.reference_reward``); the environment and its evaluation keep the sparse
@@ -70,16 +73,28 @@ class ProgressReward(_PandaTerm):
         return (self.scale * (self.distance(obs) - self.distance(next_obs))).astype(np.float32)
 
 
+def joint_distance(error_deg: np.ndarray, softness: float = 0.0) -> np.ndarray:
+    """Summed over the last axis: ``|e|`` per joint error ``e`` (degrees), or with
+    ``softness`` s > 0 its smooth version ``s log cosh(e / s)`` (``|e| - s log 2`` far from 0,
+    ``e^2 / 2s`` near it), whose change over a step is ``tanh(e / s)`` per degree."""
+    e = np.abs(np.asarray(error_deg, dtype=np.float64))
+    if softness > 0:
+        e = e + softness * (np.log1p(np.exp(-2.0 * e / softness)) - np.log(2.0))
+    return e.sum(axis=-1)
+
+
 class ReferenceReward(_PandaTerm):
-    """``scale * (|q - q_ref|_1 - |q' - q_ref|_1) / step_deg`` for Panda observations: +scale
-    for a whole step towards the target's reference configuration ``q_ref``, -scale for one
-    away, a share for a step cut short by a limit or crossing ``q_ref``, 0 for a push
-    against a limit."""
+    """``scale * (D(q - q_ref) - D(q' - q_ref)) / step_deg`` for Panda observations, with
+    ``D`` the :func:`joint_distance` (``|.|_1``, or its smooth form with ``softness``):
+    +scale for a whole step towards the target's reference configuration ``q_ref``, -scale
+    for one away, a share for a step cut short by a limit, crossing ``q_ref`` or (soft)
+    near it, 0 for a push against a limit."""
 
     _CACHE_SIZE = 4096
 
-    def __init__(self, scale: float, params: EnvParams) -> None:
+    def __init__(self, scale: float, params: EnvParams, softness: float = 0.0) -> None:
         super().__init__(scale, params)
+        self.softness = float(softness)
         self._references: dict[bytes, np.ndarray] = {}
 
     def reference(self, obs: np.ndarray) -> np.ndarray:
@@ -98,8 +113,8 @@ class ReferenceReward(_PandaTerm):
         return np.stack([self._references[key] for key in keys])
 
     def joint_distance(self, obs: np.ndarray) -> np.ndarray:
-        """``|q - q_ref|_1`` (B,) in degrees."""
-        return np.abs(self.joints_deg(obs) - self.reference(obs)).sum(axis=1)
+        """``D(q - q_ref)`` (B,) in degrees."""
+        return joint_distance(self.joints_deg(obs) - self.reference(obs), self.softness)
 
     def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The reference term (B,) float32 of the steps ``obs -> next_obs``."""

@@ -15,7 +15,7 @@ from ivspec.envs.panda.ik import reference_configuration  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.errors import IvspecError  # noqa: E402
 from ivspec.train.ddqn import TrainConfig, train  # noqa: E402
-from ivspec.train.shaping import ProgressReward, ReferenceReward  # noqa: E402
+from ivspec.train.shaping import ProgressReward, ReferenceReward, joint_distance  # noqa: E402
 
 
 def test_distance_from_the_observation_is_the_environments():
@@ -108,7 +108,52 @@ def test_training_logs_the_environments_returns_not_the_progress_term():
     assert total == pytest.approx(round(total), abs=1e-9)
 
 
-@pytest.mark.parametrize("name", ["progress_reward", "reference_reward", "limit_penalty"])
+def test_soft_joint_distance_is_the_plain_one_far_away_and_smooth_near_zero():
+    e = np.array([[-150.0, -40.0, -1.0, 0.0, 2.0, 90.0]])
+    np.testing.assert_array_equal(joint_distance(e), [np.abs(e).sum()])
+    s = 10.0
+    single = [joint_distance(np.array([[x]]), s)[0] for x in (-150.0, 0.0, 0.5, 90.0)]
+    assert single[1] == 0.0
+    np.testing.assert_allclose(single[0], 150.0 - s * np.log(2.0), rtol=1e-12)
+    np.testing.assert_allclose(single[3], 90.0 - s * np.log(2.0), atol=1e-6)
+    np.testing.assert_allclose(single[2], 0.5**2 / (2 * s), rtol=1e-3)  # quadratic near 0
+    # its slope is tanh(e / s): the worth of a small step, per degree
+    for x in (-25.0, -3.0, 4.0, 60.0):
+        h = 1e-4
+        slope = (joint_distance(np.array([[x + h]]), s) - joint_distance(np.array([[x - h]]), s))
+        np.testing.assert_allclose(slope / (2 * h), np.tanh(x / s), atol=1e-7)
+    # summed over joints, like the plain one; huge errors do not overflow
+    np.testing.assert_allclose(joint_distance(e, s), sum(
+        joint_distance(e[:, [j]], s) for j in range(e.shape[1])), rtol=1e-12)
+    assert np.isfinite(joint_distance(np.array([[1e6]]), 1e-3)).all()
+
+
+def test_soft_reference_term_fades_near_the_reference_and_cancels_a_step_back():
+    env = BatchedPandaReach(48, seed=9)
+    obs = env.reset()
+    plain = ReferenceReward(1.0, EnvParams())
+    soft = ReferenceReward(1.0, EnvParams(), softness=30.0)
+    reference, _ = reference_configuration(env.target_position)
+    q = env.q_deg.copy()
+    nxt, *_, info = env.step(np.full(48, 4, dtype=np.int64))  # joint 2 up by one step
+    live = ~(info.is_success | (env.episode_steps == 0) | info.limit_violation)
+    back, *_ = env.step(np.full(48, 5, dtype=np.int64))
+    error = q[:, 2] - reference[:, 2]
+    there = soft(obs, nxt)
+    # the step's worth is tanh of the error (mid-step) against the plain term's sign
+    np.testing.assert_allclose(there[live], np.tanh(-(error[live] + 1.0) / 30.0), atol=1e-3)
+    far = live & (np.abs(error) > 120)
+    assert far.any()
+    np.testing.assert_allclose(there[far], plain(obs, nxt)[far], atol=1e-3)
+    near = live & (np.abs(error) < 10)
+    assert (np.abs(there[near]) < 0.35).all()
+    # a potential: a step and its reverse sum to zero
+    undone = live & (env.episode_steps == 2)
+    np.testing.assert_allclose((there + soft(nxt, back))[undone], 0.0, atol=1e-5)
+
+
+@pytest.mark.parametrize("name", ["progress_reward", "reference_reward", "reference_softness",
+                                  "limit_penalty"])
 def test_negative_or_infinite_weights_are_refused(name):
     for bad in (-1.0, float("inf"), float("nan")):
         with pytest.raises(IvspecError, match=name):
