@@ -4,6 +4,7 @@
     .venv/bin/python bench/learnability.py --labels reference --steps 60000
     .venv/bin/python bench/learnability.py --labels distance --width 256 --steps 100000
     .venv/bin/python bench/learnability.py --labels recipe --steps 300000 [--centred]
+    .venv/bin/python bench/learnability.py --labels recipe --centred --softness 0
 
 A probe of the function-approximation side of issue 7, without the bootstrap: the
 network (9-W-W-12, ReLU) is fitted *supervised* to the exact one-step rewards of all 12
@@ -13,12 +14,15 @@ labelled and added; the first states come from the labels' own argmax with 30% r
 actions). Labels:
 
 - ``distance``: ``50 (d - d'_a)``, the progress term's one-step value;
-- ``reference``: ``(|q - q_ref|_1 - |q'_a - q_ref|_1) / omega``, the reference term's;
+- ``reference``: ``(D(q - q_ref) - D(q'_a - q_ref)) / omega``, the reference term's, ``D``
+  the joint distance with ``--softness`` (default: the recipe's, 30 degrees; 0 is the
+  plain ``|.|_1`` that the rows recorded before the fifth session used);
 - ``recipe``: the two summed, the trainer's dense reward with ``VARIANT_RECIPE``'s weights;
 
 each minus 1 for a push against a joint limit. The network is the trainer's ``QNetwork``
 (``--centred``: ``centred_inputs``, the first layer sees ``2 obs - 1``). Adam 1e-3
-(3e-4 for the second half), batch 512, Huber loss. Every ``--eval-every`` steps the greedy
+(3e-4 for the second half, or falling linearly to ``--lr-end``), batch 512 (``--batch``),
+Huber loss. Every ``--eval-every`` steps the greedy
 policy runs the 1,000 episodes of ``bench/controller.py`` (tolerance 5 cm). The ceiling of
 each, greedy on the exact labels, is in ``bench/ik_oracle.py``.
 """
