@@ -760,6 +760,10 @@ def _shield_section(w, study: CaseStudy) -> None:
     if total == 0:
         w(f"Shielded, both models ran {cfg.episodes:,} episodes with **zero** limit "
           "violations.")
+    elif not any(p.name.startswith("band_") for p in study.models[0].measure.properties):
+        w(f"Shielded runs still had {total:,} limit violations: this run's shield covers "
+          "only the selected properties, and without the `band_*` family it forbids "
+          "nothing from within one step of a limit, where a step still passes it.")
     else:
         w(f"**Shielded runs still had {total:,} limit violations**: the shield is not sound "
           "here; this is a bug to investigate.")
