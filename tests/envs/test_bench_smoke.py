@@ -47,14 +47,17 @@ def test_ik_oracle_solutions_reach_their_targets():
 
 def test_ik_oracle_tiny(capsys):
     results = _main("ik_oracle.py")(["--episodes", "6"])
-    assert len(results) == 4
+    assert len(results) == 1 + 4  # the planner and the dense-reward rows
     assert all(0.0 <= r["success_rate"] <= 1.0 for r in results.values())
-    assert "nearest-IK joint-space oracle" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "nearest-IK joint-space oracle" in out and "softness=30" in out
 
 
 def test_learnability_probe_tiny(capsys):
-    args = ["--labels", "reference", "--steps", "40", "--eval-every", "40"]
+    args = ["--labels", "reference", "--steps", "40", "--eval-every", "40", "--batch", "64",
+            "--lr-end", "1e-4"]
     rows = _main("learnability.py")(args)
     assert len(rows) == 1 and rows[0]["step"] == 40
     assert 0.0 <= rows[0]["greedy_success"] <= 1.0 and rows[0]["states"] == 256 * 600
-    assert "9-64-64-12" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "9-64-64-12" in out and "softness 30 deg" in out and "batch 64" in out
