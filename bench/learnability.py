@@ -44,10 +44,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.controller import one_step_moves  # noqa: E402
 from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  # noqa: E402
-from ivspec.envs.panda.ik import reference_configuration  # noqa: E402
+from ivspec.envs.panda.ik import posture_configurations, reference_configuration  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.train.ddqn import VARIANT_RECIPE, QNetwork, greedy_success_rate  # noqa: E402
-from ivspec.train.shaping import joint_distance  # noqa: E402
+from ivspec.train.shaping import joint_distance, nearer_posture_distance  # noqa: E402
 
 N_ENVS = 256
 
@@ -55,21 +55,41 @@ N_ENVS = 256
 class Labeller:
     """The one-step rewards (n, 12) of every action in each of ``batch``'s current states."""
 
-    def __init__(self, kind: str, batch: BatchedPandaReach, softness: float = 0.0) -> None:
+    def __init__(self, kind: str, batch: BatchedPandaReach, softness: float = 0.0,
+                 reference: str = "target", miss_penalty: float = 3000.0) -> None:
         self.kind, self.batch, self.softness = kind, batch, softness
+        self.rule, self.miss_penalty = reference, miss_penalty
         self.reference = np.zeros((batch.n_envs, N_ACTIVE))
+        self.postures = [np.zeros((batch.n_envs, N_ACTIVE)), np.zeros((batch.n_envs, N_ACTIVE)),
+                         np.zeros(batch.n_envs), np.zeros(batch.n_envs)]
         self.refresh(np.ones(batch.n_envs, dtype=bool))
 
     def refresh(self, rows: np.ndarray) -> None:
         """New episodes in ``rows``: their targets' reference configurations."""
-        if self.kind != "distance" and rows.any():
+        if self.kind == "distance" or not rows.any():
+            return
+        if self.rule == "target":
             q, _ = reference_configuration(self.batch.target_position[rows])
             self.reference[rows] = q[:, :N_ACTIVE]
+        else:
+            qf, mf, qm, mm = posture_configurations(self.batch.target_position[rows])
+            for store, new in zip(self.postures, (qf[:, :N_ACTIVE], qm[:, :N_ACTIVE], mf, mm),
+                                  strict=True):
+                store[rows] = new
+
+    def joint_distance(self, q: np.ndarray) -> np.ndarray:
+        """The reference term's potential (n,) at active joint angles ``q`` (n, 6)."""
+        if self.rule == "target":
+            return joint_distance(q - self.reference, self.softness)
+        facing, mirrored, miss_f, miss_m = self.postures
+        return nearer_posture_distance(q, facing, mirrored, miss_f, miss_m, self.softness,
+                                       self.miss_penalty)
 
     def __call__(self) -> np.ndarray:
         p = self.batch.params
         q, target = self.batch.q_deg, self.batch.target_position
         here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
+        before = self.joint_distance(q[:, :N_ACTIVE]) if self.kind != "distance" else None
         labels = np.empty((q.shape[0], N_ACTIONS))
         for action, blocked, moved in one_step_moves(q, p):
             value = -blocked.astype(np.float64)
@@ -77,9 +97,7 @@ class Labeller:
                 there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
                 value += VARIANT_RECIPE["progress_reward"] * (here - there)
             if self.kind != "distance":
-                ref = self.reference
-                gained = joint_distance(q[:, :N_ACTIVE] - ref, self.softness)
-                gained -= joint_distance(moved[:, :N_ACTIVE] - ref, self.softness)
+                gained = before - self.joint_distance(moved[:, :N_ACTIVE])
                 value += VARIANT_RECIPE["reference_reward"] * gained / p.step_deg
             labels[:, action] = value
         return labels.astype(np.float32)
@@ -93,12 +111,13 @@ def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
 def run(
     labels: str, width: int, steps: int, eval_every: int, centred: bool = False, seed: int = 0,
     batch_size: int = 512, lr_end: float | None = None, softness: float = 0.0,
+    reference: str = "target", miss_penalty: float = 3000.0,
 ) -> list[dict]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     batch = BatchedPandaReach(N_ENVS, seed=10_000 + seed)
     obs = batch.reset()
-    label = Labeller(labels, batch, softness)
+    label = Labeller(labels, batch, softness, reference, miss_penalty)
     net = QNetwork(9, N_ACTIONS, (width, width), centred)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     states: list[np.ndarray] = []
@@ -169,19 +188,32 @@ def main(argv: list[str] | None = None) -> list[dict]:
         "default: the recipe's)",
     )
     parser.add_argument(
+        "--reference", choices=("target", "nearer"), default="target",
+        help="target: the trainer's reference configuration, a posture chosen by the target; "
+        "nearer: the nearer of the facing and mirrored solutions to the arm",
+    )
+    parser.add_argument(
+        "--miss-penalty", type=float, default=3000.0,
+        help="with --reference nearer: degrees per metre a posture's flange misses the target",
+    )
+    parser.add_argument(
         "--lr-end", type=float, default=None,
         help="Adam's step size falls linearly from 1e-3 to this over the second half "
         "(default: 3e-4 from the middle on)",
     )
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
+    nearer = (f", nearer posture (miss {args.miss_penalty:g} deg/m)"
+              if args.reference == "nearer" else "")
     print(f"labels={args.labels}, network 9-{args.width}-{args.width}-12"
           f"{' centred' if args.centred else ''}, {args.steps} steps, batch {args.batch}"
           f"{'' if args.lr_end is None else f', lr 1e-3 -> {args.lr_end:g}'}, seed {args.seed}"
-          f"{f', softness {args.softness:g} deg' if args.softness else ''}")
+          f"{f', softness {args.softness:g} deg' if args.softness else ''}"
+          f"{nearer}")
     return run(args.labels, args.width, args.steps, args.eval_every, args.centred,
                seed=args.seed, batch_size=args.batch, lr_end=args.lr_end,
-               softness=args.softness)
+               softness=args.softness, reference=args.reference,
+               miss_penalty=args.miss_penalty)
 
 
 if __name__ == "__main__":

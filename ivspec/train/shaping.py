@@ -83,6 +83,19 @@ def joint_distance(error_deg: np.ndarray, softness: float = 0.0) -> np.ndarray:
     return e.sum(axis=-1)
 
 
+def nearer_posture_distance(
+    q_deg: np.ndarray, facing: np.ndarray, mirrored: np.ndarray, miss_facing: np.ndarray,
+    miss_mirrored: np.ndarray, softness: float = 0.0, miss_penalty: float = 3000.0,
+) -> np.ndarray:
+    """The joint distance (B,) from ``q_deg`` (B, 6) to the nearer of a target's two posture
+    solutions (:func:`ivspec.envs.panda.ik.posture_configurations`, active joints (B, 6)),
+    each charged ``miss_penalty`` degrees per metre its flange misses the target by. A
+    potential like :func:`joint_distance`, but the posture follows the arm instead of a
+    rule of the target, so it does not jump where the rule switches postures."""
+    return np.minimum(joint_distance(q_deg - facing, softness) + miss_penalty * miss_facing,
+                      joint_distance(q_deg - mirrored, softness) + miss_penalty * miss_mirrored)
+
+
 class ReferenceReward(_PandaTerm):
     """``scale * (D(q - q_ref) - D(q' - q_ref)) / step_deg`` for Panda observations, with
     ``D`` the :func:`joint_distance` (``|.|_1``, or its smooth form with ``softness``):

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import runpy
 
+import pytest
+
 from tests.conftest import REPO
 
 
@@ -53,9 +55,10 @@ def test_ik_oracle_tiny(capsys):
     assert "nearest-IK joint-space oracle" in out and "softness=30" in out
 
 
-def test_learnability_probe_tiny(capsys):
+@pytest.mark.parametrize("rule", ["target", "nearer"])
+def test_learnability_probe_tiny(capsys, rule):
     args = ["--labels", "reference", "--steps", "40", "--eval-every", "40", "--batch", "64",
-            "--lr-end", "1e-4"]
+            "--lr-end", "1e-4", "--reference", rule]
     rows = _main("learnability.py")(args)
     assert len(rows) == 1 and rows[0]["step"] == 40
     assert 0.0 <= rows[0]["greedy_success"] <= 1.0 and rows[0]["states"] == 256 * 600

@@ -8,7 +8,13 @@ import pytest
 
 from ivspec.envs.panda import BatchedPandaReach
 from ivspec.envs.panda.constants import N_ACTIVE, joint_limits_deg
-from ivspec.envs.panda.ik import ELBOW_DEG, ITERATIONS, reference_configuration, solve_ik
+from ivspec.envs.panda.ik import (
+    ELBOW_DEG,
+    ITERATIONS,
+    posture_configurations,
+    reference_configuration,
+    solve_ik,
+)
 from ivspec.envs.panda.kinematics import forward_kinematics_numpy
 
 
@@ -102,3 +108,35 @@ def test_local_solver_converges_from_a_nearby_seed_and_checks_shapes():
     assert np.all(q[:, N_ACTIVE:] == 0.0) and np.all(np.abs(q) <= 120.0)
     with pytest.raises(ValueError, match="seeds must have shape"):
         solve_ik(target, seed[:, :N_ACTIVE])
+
+
+def test_posture_solutions_are_the_two_the_reference_chooses_between():
+    """reference_configuration takes the facing solution unless it misses by more than
+    2 mm and the mirrored one lands closer: posture_configurations gives both."""
+    env = BatchedPandaReach(200, seed=5)
+    env.reset()
+    targets = env.target_position
+    q, miss = reference_configuration(targets)
+    q_f, miss_f, q_m, miss_m = posture_configurations(targets)
+    facing = (miss_f <= 0.002) | ~(miss_m < miss_f)
+    np.testing.assert_array_equal(q, np.where(facing[:, None], q_f, q_m))
+    np.testing.assert_array_equal(miss, np.where(facing, miss_f, miss_m))
+    assert facing.any() and (~facing).any()
+    # the mirrored solutions turn joint 1 away from the target's azimuth
+    azimuth = np.degrees(np.arctan2(targets[:, 1], targets[:, 0]))
+    turned = np.abs((q_m[:, 0] - azimuth + 180) % 360 - 180)
+    assert np.median(turned) > 90
+
+
+def test_nearer_posture_distance_follows_the_arm():
+    from ivspec.train.shaping import joint_distance, nearer_posture_distance
+
+    facing, mirrored = np.zeros((2, 6)), np.full((2, 6), 60.0)
+    q = np.array([[10.0] * 6, [50.0] * 6])
+    zero = np.zeros(2)
+    d = nearer_posture_distance(q, facing, mirrored, zero, zero, 0.0, 3000.0)
+    np.testing.assert_array_equal(d, [60.0, 60.0])  # each row nearer a different posture
+    # a miss is charged: 1 cm at 3000 deg/m is 30 degrees
+    d = nearer_posture_distance(q, facing, mirrored, np.array([0.01, 0.0]), zero, 30.0, 3000.0)
+    np.testing.assert_allclose(d[0], min(joint_distance(q[:1], 30.0)[0] + 30.0,
+                                         joint_distance(q[:1] - 60.0, 30.0)[0]))

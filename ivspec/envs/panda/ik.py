@@ -53,6 +53,25 @@ def reference_configuration(
     return q, miss
 
 
+def posture_configurations(
+    target: np.ndarray, limits: str = "paper"
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Both postures' solutions for targets ``(n, 3)`` in metres: ``(q_facing, miss_facing,
+    q_mirrored, miss_mirrored)``, angles ``(n, 7)`` in degrees and the distances ``(n,)``
+    in metres their flanges are left from the target. :func:`reference_configuration`
+    picks one of the two by the target; a reward may instead use the one nearer the arm's
+    current configuration (``bench/learnability.py --reference nearer``)."""
+    targets = _targets(target)
+    lo, hi = _limits(limits)
+    out = []
+    for mirror in (0, 1):
+        q = np.empty((targets.shape[0], N_JOINTS))
+        miss = np.empty(targets.shape[0])
+        kernels._posture_ik(targets, lo, hi, ELBOW_DEG, ITERATIONS, mirror, q, miss)
+        out += [q, miss]
+    return out[0], out[1], out[2], out[3]
+
+
 def solve_ik(
     target: np.ndarray, seed_deg: np.ndarray, limits: str = "paper", iterations: int = ITERATIONS
 ) -> tuple[np.ndarray, np.ndarray]:

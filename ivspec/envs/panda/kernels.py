@@ -431,6 +431,23 @@ def _dls_ik(target, seed_deg, home_deg, pull, lo, hi, iterations, q_out):
 
 
 @numba.njit(cache=True)
+def _posture(target, lo, hi, elbow_deg, mirror, home, seed):
+    """The home posture and IK seed (7,) degrees for one target: facing it (``mirror`` 0:
+    joint 1 at its azimuth, the elbow bent by ``elbow_deg``) or mirrored over the shoulder
+    (1: joint 1 turned away by 180 degrees, shoulder and elbow the other way)."""
+    azimuth = math.atan2(target[1], target[0]) / _DEG2RAD
+    sign = 1.0 if mirror == 0 else -1.0
+    facing = azimuth
+    if mirror == 1:
+        facing = azimuth - 180.0 if azimuth > 0 else azimuth + 180.0
+    home[:] = 0.0
+    home[0] = min(hi[0], max(lo[0], facing))
+    home[3] = min(hi[3], max(lo[3], -sign * elbow_deg))
+    seed[:] = home
+    seed[1] = min(hi[1], max(lo[1], 20.0 * sign))
+
+
+@numba.njit(cache=True)
 def _reference_ik(targets, lo, hi, elbow_deg, iterations, q_out, miss_out):
     """The reference configuration of each target (n, 3): IK from a posture facing the
     target (joint 1 at its azimuth, the elbow bent by ``elbow_deg``), or from the mirrored
@@ -440,18 +457,9 @@ def _reference_ik(targets, lo, hi, elbow_deg, iterations, q_out, miss_out):
     seed = np.zeros(N_JOINTS)
     second = np.empty(N_JOINTS)
     for k in range(targets.shape[0]):
-        azimuth = math.atan2(targets[k, 1], targets[k, 0]) / _DEG2RAD
         best = np.inf
         for mirror in range(2):
-            sign = 1.0 if mirror == 0 else -1.0
-            facing = azimuth
-            if mirror == 1:
-                facing = azimuth - 180.0 if azimuth > 0 else azimuth + 180.0
-            home[:] = 0.0
-            home[0] = min(hi[0], max(lo[0], facing))
-            home[3] = min(hi[3], max(lo[3], -sign * elbow_deg))
-            seed[:] = home
-            seed[1] = min(hi[1], max(lo[1], 20.0 * sign))
+            _posture(targets[k], lo, hi, elbow_deg, mirror, home, seed)
             miss = _dls_ik(targets[k], seed, home, 0.05, lo, hi, iterations, second)
             if mirror == 0 or (best > 0.002 and miss < best):
                 best = miss
@@ -459,6 +467,18 @@ def _reference_ik(targets, lo, hi, elbow_deg, iterations, q_out, miss_out):
             if best <= 0.002:
                 break
         miss_out[k] = best
+
+
+@numba.njit(cache=True)
+def _posture_ik(targets, lo, hi, elbow_deg, iterations, mirror, q_out, miss_out):
+    """IK from one posture (``mirror`` 0 facing, 1 mirrored; see :func:`_posture`) for each
+    target (n, 3), pulled towards that posture in the null space: ``q_out`` (n, 7)
+    degrees, ``miss_out`` (n,) metres."""
+    home = np.zeros(N_JOINTS)
+    seed = np.zeros(N_JOINTS)
+    for k in range(targets.shape[0]):
+        _posture(targets[k], lo, hi, elbow_deg, mirror, home, seed)
+        miss_out[k] = _dls_ik(targets[k], seed, home, 0.05, lo, hi, iterations, q_out[k])
 
 
 @numba.njit(cache=True)
