@@ -39,9 +39,13 @@ from ivspec.envs.panda.constants import (  # noqa: E402
     N_JOINTS,
     joint_limits_deg,
 )
-from ivspec.envs.panda.ik import reference_configuration, solve_ik  # noqa: E402
+from ivspec.envs.panda.ik import (  # noqa: E402
+    posture_configurations,
+    reference_configuration,
+    solve_ik,
+)
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
-from ivspec.train.shaping import joint_distance  # noqa: E402
+from ivspec.train.shaping import joint_distance, nearer_posture_distance  # noqa: E402
 
 DENSE_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 50.0, 0.0), (0.0, 50.0, 0.0), (1.0, 50.0, 30.0))
 """(reference weight, progress weight, reference softness in degrees) of the dense rows."""
@@ -105,20 +109,32 @@ def ik_oracle(episodes: int, tolerance: float) -> dict[str, float]:
 
 
 def dense_reward_oracle(
-    episodes: int, tolerance: float, reference: float, progress: float, softness: float = 0.0
+    episodes: int, tolerance: float, reference: float, progress: float, softness: float = 0.0,
+    nearer: bool = False,
 ) -> dict[str, float]:
+    """Greedy on the dense reward's exact one-step values; ``nearer``: the reference
+    potential to the nearer of the two postures (``nearer_posture_distance``) instead of
+    the reference configuration."""
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
     batch.reset()
     p = batch.params
     goal, miss = reference_configuration(batch.target_position, p.limits)
+    goal = goal[:, :N_ACTIVE]
+    facing, miss_f, mirrored, miss_m = posture_configurations(batch.target_position, p.limits)
+
+    def potential(q: np.ndarray) -> np.ndarray:
+        if nearer:
+            return nearer_posture_distance(q, facing[:, :N_ACTIVE], mirrored[:, :N_ACTIVE],
+                                           miss_f, miss_m, softness)
+        return joint_distance(q - goal, softness)
 
     def best_dense_reward(batch: BatchedPandaReach) -> np.ndarray:
         q, target = batch.q_deg, batch.target_position
         here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
+        before = potential(q[:, :N_ACTIVE])
         reward = np.empty((episodes, N_ACTIONS))
         for action, _, moved in one_step_moves(q, p):
-            gained_deg = (joint_distance(q[:, :N_ACTIVE] - goal[:, :N_ACTIVE], softness)
-                          - joint_distance(moved[:, :N_ACTIVE] - goal[:, :N_ACTIVE], softness))
+            gained_deg = before - potential(moved[:, :N_ACTIVE])
             there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
             reward[:, action] = reference * gained_deg / p.step_deg + progress * (here - there)
         return reward.argmax(axis=1)
@@ -141,6 +157,8 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
         name = (f"greedy on the dense reward (reference={reference:g}, progress={progress:g}"
                 f"{f', softness={softness:g}' if softness else ''})")
         results[name] = dense_reward_oracle(args.episodes, 0.05, reference, progress, softness)
+    name = "greedy on the dense reward (reference=1, progress=50, softness=30, nearer posture)"
+    results[name] = dense_reward_oracle(args.episodes, 0.05, 1.0, 50.0, 30.0, nearer=True)
     print(f"episodes: {args.episodes} (seeds 0..{args.episodes - 1}), random starts, 5 cm")
     for name, values in results.items():
         print(f"{name}: " + ", ".join(f"{k}={v:.4g}" for k, v in values.items()))

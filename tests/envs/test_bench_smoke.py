@@ -49,7 +49,7 @@ def test_ik_oracle_solutions_reach_their_targets():
 
 def test_ik_oracle_tiny(capsys):
     results = _main("ik_oracle.py")(["--episodes", "6"])
-    assert len(results) == 1 + 4  # the planner and the dense-reward rows
+    assert len(results) == 1 + 5  # the planner and the dense-reward rows
     assert all(0.0 <= r["success_rate"] <= 1.0 for r in results.values())
     out = capsys.readouterr().out
     assert "nearest-IK joint-space oracle" in out and "softness=30" in out
