@@ -142,6 +142,15 @@ class TrainConfig:
     a step's worth is ``tanh(e / s)`` of a full one at joint error ``e`` (the change of
     ``s log cosh(e / s)``, :func:`ivspec.train.shaping.joint_distance`) instead of +-1 up to
     the reference; 0 is the plain ``|e|``."""
+    reference_rule: str = "target"
+    """Which configuration the reference term pulls towards: "target", the reference
+    configuration (a posture chosen by the target alone); "nearer", whichever of the
+    target's facing and mirrored solutions is nearer the arm
+    (:func:`ivspec.train.shaping.nearer_posture_distance`), so the posture follows the
+    state instead of jumping where the target's rule switches."""
+    reference_miss_penalty: float = 3000.0
+    """With ``reference_rule="nearer"``: degrees of joint distance charged per metre a
+    posture's solution misses the target by."""
     limit_penalty: float = 0.0
     """Subtracted from the reward the agent learns from on every step flagged
     ``limit_violation`` (an addition beyond the paper): pushing a joint against its
@@ -236,11 +245,13 @@ class TrainConfig:
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
         for name in ("progress_reward", "reference_reward", "reference_softness",
-                     "limit_penalty", "learning_rate_end"):
+                     "reference_miss_penalty", "limit_penalty", "learning_rate_end"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
             problems.append("learning_starts and eval_every must not be negative")
+        if self.reference_rule not in ("target", "nearer"):
+            problems.append('reference_rule must be "target" or "nearer"')
         if self.eval_every and self.eval_every % self.log_every:
             problems.append("eval_every must be a multiple of log_every")
         if not self.hidden or min(self.hidden) < 1:
@@ -641,8 +652,9 @@ def train(
         if config.progress_reward > 0:
             shaping.append(ProgressReward(config.progress_reward, params))
         if config.reference_reward > 0:
-            shaping.append(ReferenceReward(config.reference_reward, params,
-                                           config.reference_softness))
+            shaping.append(ReferenceReward(
+                config.reference_reward, params, config.reference_softness,
+                config.reference_rule, config.reference_miss_penalty))
 
     out = Path(config.out_dir) if config.out_dir is not None else None
     writer = None

@@ -35,7 +35,7 @@ import numpy as np
 
 from ivspec.envs.panda.constants import N_ACTIVE, N_JOINTS
 from ivspec.envs.panda.env import EnvParams
-from ivspec.envs.panda.ik import reference_configuration
+from ivspec.envs.panda.ik import posture_configurations, reference_configuration
 from ivspec.envs.panda.kinematics import forward_kinematics
 
 
@@ -101,17 +101,33 @@ class ReferenceReward(_PandaTerm):
     ``D`` the :func:`joint_distance` (``|.|_1``, or its smooth form with ``softness``):
     +scale for a whole step towards the target's reference configuration ``q_ref``, -scale
     for one away, a share for a step cut short by a limit, crossing ``q_ref`` or (soft)
-    near it, 0 for a push against a limit."""
+    near it, 0 for a push against a limit. With ``rule="nearer"`` the potential is
+    :func:`nearer_posture_distance` instead: towards whichever of the target's facing and
+    mirrored solutions is nearer the arm, each charged ``miss_penalty`` degrees per metre
+    it misses the target by."""
 
     _CACHE_SIZE = 4096
+    RULES = ("target", "nearer")
 
-    def __init__(self, scale: float, params: EnvParams, softness: float = 0.0) -> None:
+    def __init__(self, scale: float, params: EnvParams, softness: float = 0.0,
+                 rule: str = "target", miss_penalty: float = 3000.0) -> None:
         super().__init__(scale, params)
-        self.softness = float(softness)
+        if rule not in self.RULES:
+            raise ValueError(f"rule must be one of {self.RULES}, got {rule!r}")
+        self.softness, self.rule, self.miss_penalty = float(softness), rule, float(miss_penalty)
         self._references: dict[bytes, np.ndarray] = {}
 
+    def _solve(self, targets: np.ndarray) -> np.ndarray:
+        """Per target: the reference's 6 active angles ("target"), or the facing and the
+        mirrored solution's and their two misses, 14 numbers ("nearer")."""
+        if self.rule == "target":
+            q, _ = reference_configuration(targets, self.params.limits)
+            return q[:, :N_ACTIVE]
+        q_f, miss_f, q_m, miss_m = posture_configurations(targets, self.params.limits)
+        return np.column_stack([q_f[:, :N_ACTIVE], q_m[:, :N_ACTIVE], miss_f, miss_m])
+
     def reference(self, obs: np.ndarray) -> np.ndarray:
-        """Reference configurations (B, 6), degrees, of the targets in ``obs`` (B, 9); solved
+        """What :meth:`_solve` gives (B, 6 or 14) for the targets in ``obs`` (B, 9); solved
         once per distinct target (an episode's observations all carry the same one)."""
         obs = np.asarray(obs, dtype=np.float32)
         keys = [row.tobytes() for row in obs[:, N_ACTIVE : N_ACTIVE + 3]]
@@ -120,14 +136,19 @@ class ReferenceReward(_PandaTerm):
             self._references.clear()
             missing = list(range(len(keys)))
         if missing:
-            q, _ = reference_configuration(self.target(obs[missing]), self.params.limits)
-            for i, row in zip(missing, q[:, :N_ACTIVE], strict=True):
+            solved = self._solve(self.target(obs[missing]))
+            for i, row in zip(missing, solved, strict=True):
                 self._references[keys[i]] = row
         return np.stack([self._references[key] for key in keys])
 
     def joint_distance(self, obs: np.ndarray) -> np.ndarray:
-        """``D(q - q_ref)`` (B,) in degrees."""
-        return joint_distance(self.joints_deg(obs) - self.reference(obs), self.softness)
+        """The potential (B,) in degrees: ``D(q - q_ref)``, or the nearer posture's."""
+        q, ref = self.joints_deg(obs), self.reference(obs)
+        if self.rule == "target":
+            return joint_distance(q - ref, self.softness)
+        k = N_ACTIVE
+        return nearer_posture_distance(q, ref[:, :k], ref[:, k : 2 * k], ref[:, 2 * k],
+                                       ref[:, 2 * k + 1], self.softness, self.miss_penalty)
 
     def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The reference term (B,) float32 of the steps ``obs -> next_obs``."""

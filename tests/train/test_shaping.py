@@ -153,7 +153,7 @@ def test_soft_reference_term_fades_near_the_reference_and_cancels_a_step_back():
 
 
 @pytest.mark.parametrize("name", ["progress_reward", "reference_reward", "reference_softness",
-                                  "limit_penalty"])
+                                  "reference_miss_penalty", "limit_penalty"])
 def test_negative_or_infinite_weights_are_refused(name):
     for bad in (-1.0, float("inf"), float("nan")):
         with pytest.raises(IvspecError, match=name):
@@ -199,3 +199,30 @@ def test_variants_share_the_recipe_and_overrides_win():
         assert {k: getattr(config, k) for k in VARIANT_RECIPE} == VARIANT_RECIPE
     assert TrainConfig.for_variant("B", limit_penalty=0.0).limit_penalty == 0.0
     assert TrainConfig().progress_reward == 0.0 and TrainConfig().limit_penalty == 0.0
+
+
+def test_nearer_rule_pulls_towards_the_posture_nearer_the_arm():
+    """Against posture_configurations and the potential computed by hand; a step and its
+    reverse still sum to zero; the target rule is unchanged by the option."""
+    from ivspec.envs.panda.ik import posture_configurations
+    from ivspec.train.shaping import nearer_posture_distance
+
+    env = BatchedPandaReach(64, seed=11)
+    obs = env.reset()
+    q = env.q_deg.copy()
+    term = ReferenceReward(1.0, EnvParams(), softness=30.0, rule="nearer", miss_penalty=3000.0)
+    q_f, miss_f, q_m, miss_m = posture_configurations(env.target_position)
+    expected = nearer_posture_distance(q[:, :6], q_f[:, :6], q_m[:, :6], miss_f, miss_m, 30.0)
+    np.testing.assert_allclose(term.joint_distance(obs), expected, atol=1e-3)
+    nxt, *_, info = env.step(np.full(64, 2, dtype=np.int64))
+    back, *_ = env.step(np.full(64, 3, dtype=np.int64))
+    undone = ~(info.is_success | info.limit_violation) & (env.episode_steps == 2)
+    assert undone.any()
+    np.testing.assert_allclose((term(obs, nxt) + term(nxt, back))[undone], 0.0, atol=1e-5)
+    # the nearer rule sometimes pulls where the target's rule does not
+    target_rule = ReferenceReward(1.0, EnvParams(), softness=30.0)
+    assert not np.allclose(term(obs, nxt), target_rule(obs, nxt), atol=1e-3)
+    with pytest.raises(ValueError, match="rule"):
+        ReferenceReward(1.0, EnvParams(), rule="closest")
+    with pytest.raises(IvspecError, match="reference_rule"):
+        TrainConfig(reference_rule="closest").validate()
