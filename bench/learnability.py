@@ -188,9 +188,11 @@ def main(argv: list[str] | None = None) -> list[dict]:
         "default: the recipe's)",
     )
     parser.add_argument(
-        "--reference", choices=("target", "nearer"), default="target",
+        "--reference", choices=("target", "nearer"),
+        default=VARIANT_RECIPE.get("reference_rule", "target"),
         help="target: the trainer's reference configuration, a posture chosen by the target; "
-        "nearer: the nearer of the facing and mirrored solutions to the arm",
+        "nearer: the nearer of the facing and mirrored solutions to the arm (default: the "
+        "recipe's)",
     )
     parser.add_argument(
         "--miss-penalty", type=float, default=3000.0,

@@ -38,6 +38,7 @@ VARIANT_RECIPE: dict[str, Any] = {
     "progress_reward": 50.0,
     "reference_reward": 1.0,
     "reference_softness": 30.0,
+    "reference_rule": "nearer",
     "limit_penalty": 1.0,
     "n_step": 1,
     "gamma": 0.5,
