@@ -39,13 +39,9 @@ from ivspec.envs.panda.constants import (  # noqa: E402
     N_JOINTS,
     joint_limits_deg,
 )
-from ivspec.envs.panda.ik import (  # noqa: E402
-    posture_configurations,
-    reference_configuration,
-    solve_ik,
-)
+from ivspec.envs.panda.ik import reference_configuration, solve_ik  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
-from ivspec.train.shaping import joint_distance, nearer_posture_distance  # noqa: E402
+from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
 
 DENSE_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 50.0, 0.0), (0.0, 50.0, 0.0), (1.0, 50.0, 30.0))
 """(reference weight, progress weight, reference softness in degrees) of the dense rows."""
@@ -118,15 +114,12 @@ def dense_reward_oracle(
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
     batch.reset()
     p = batch.params
-    goal, miss = reference_configuration(batch.target_position, p.limits)
-    goal = goal[:, :N_ACTIVE]
-    facing, miss_f, mirrored, miss_m = posture_configurations(batch.target_position, p.limits)
+    _, miss = reference_configuration(batch.target_position, p.limits)
+    rule = "nearer" if nearer else "target"
+    solved = solve_references(batch.target_position, rule, p.limits)
 
     def potential(q: np.ndarray) -> np.ndarray:
-        if nearer:
-            return nearer_posture_distance(q, facing[:, :N_ACTIVE], mirrored[:, :N_ACTIVE],
-                                           miss_f, miss_m, softness)
-        return joint_distance(q - goal, softness)
+        return reference_potential(q, solved, rule, softness)
 
     def best_dense_reward(batch: BatchedPandaReach) -> np.ndarray:
         q, target = batch.q_deg, batch.target_position

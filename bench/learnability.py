@@ -44,10 +44,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.controller import one_step_moves  # noqa: E402
 from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  # noqa: E402
-from ivspec.envs.panda.ik import posture_configurations, reference_configuration  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.train.ddqn import VARIANT_RECIPE, QNetwork, greedy_success_rate  # noqa: E402
-from ivspec.train.shaping import joint_distance, nearer_posture_distance  # noqa: E402
+from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
 
 N_ENVS = 256
 
@@ -59,31 +58,18 @@ class Labeller:
                  reference: str = "target", miss_penalty: float = 3000.0) -> None:
         self.kind, self.batch, self.softness = kind, batch, softness
         self.rule, self.miss_penalty = reference, miss_penalty
-        self.reference = np.zeros((batch.n_envs, N_ACTIVE))
-        self.postures = [np.zeros((batch.n_envs, N_ACTIVE)), np.zeros((batch.n_envs, N_ACTIVE)),
-                         np.zeros(batch.n_envs), np.zeros(batch.n_envs)]
+        width = N_ACTIVE if reference == "target" else 2 * N_ACTIVE + 2
+        self.solved = np.zeros((batch.n_envs, width))
         self.refresh(np.ones(batch.n_envs, dtype=bool))
 
     def refresh(self, rows: np.ndarray) -> None:
-        """New episodes in ``rows``: their targets' reference configurations."""
-        if self.kind == "distance" or not rows.any():
-            return
-        if self.rule == "target":
-            q, _ = reference_configuration(self.batch.target_position[rows])
-            self.reference[rows] = q[:, :N_ACTIVE]
-        else:
-            qf, mf, qm, mm = posture_configurations(self.batch.target_position[rows])
-            for store, new in zip(self.postures, (qf[:, :N_ACTIVE], qm[:, :N_ACTIVE], mf, mm),
-                                  strict=True):
-                store[rows] = new
+        """New episodes in ``rows``: what their targets' reference potential needs."""
+        if self.kind != "distance" and rows.any():
+            self.solved[rows] = solve_references(self.batch.target_position[rows], self.rule)
 
     def joint_distance(self, q: np.ndarray) -> np.ndarray:
         """The reference term's potential (n,) at active joint angles ``q`` (n, 6)."""
-        if self.rule == "target":
-            return joint_distance(q - self.reference, self.softness)
-        facing, mirrored, miss_f, miss_m = self.postures
-        return nearer_posture_distance(q, facing, mirrored, miss_f, miss_m, self.softness,
-                                       self.miss_penalty)
+        return reference_potential(q, self.solved, self.rule, self.softness, self.miss_penalty)
 
     def __call__(self) -> np.ndarray:
         p = self.batch.params

@@ -251,7 +251,7 @@ class TrainConfig:
                 problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
             problems.append("learning_starts and eval_every must not be negative")
-        if self.reference_rule not in ("target", "nearer"):
+        if self.reference_rule not in ("target", "nearer"):  # shaping.REFERENCE_RULES
             problems.append('reference_rule must be "target" or "nearer"')
         if self.eval_every and self.eval_every % self.log_every:
             problems.append("eval_every must be a multiple of log_every")

@@ -22,7 +22,10 @@ steps are worth +-1 per joint step, the same everywhere, and the solution depend
 target only, so the network can learn it. With a ``softness`` of s degrees the joint
 distance ``|e|`` becomes ``s log cosh(e / s)``: still +-1 per step far from the
 reference, but a smooth ramp ``tanh(e / s)`` within a few s of it instead of a jump, which
-a ReLU network fits more easily (``bench/learnability.py``).
+a ReLU network fits more easily (``bench/learnability.py``); with ``rule="nearer"`` the
+pull is towards whichever of the target's two posture solutions is nearer the arm
+(:func:`nearer_posture_distance`), so it no longer jumps where the target's choice of
+posture switches.
 
 Both are additions beyond the paper, off by default (``TrainConfig.progress_reward``,
 ``TrainConfig.reference_reward``); the environment and its evaluation keep the sparse
@@ -96,6 +99,32 @@ def nearer_posture_distance(
                       joint_distance(q_deg - mirrored, softness) + miss_penalty * miss_mirrored)
 
 
+REFERENCE_RULES = ("target", "nearer")
+
+
+def solve_references(targets: np.ndarray, rule: str = "target",
+                     limits: str = "paper") -> np.ndarray:
+    """What the reference potential needs per target (n, 3): the reference configuration's
+    6 active angles ("target"), or the facing and mirrored solutions' and their two misses,
+    14 numbers ("nearer")."""
+    if rule == "target":
+        q, _ = reference_configuration(targets, limits)
+        return q[:, :N_ACTIVE]
+    q_f, miss_f, q_m, miss_m = posture_configurations(targets, limits)
+    return np.column_stack([q_f[:, :N_ACTIVE], q_m[:, :N_ACTIVE], miss_f, miss_m])
+
+
+def reference_potential(q_deg: np.ndarray, solved: np.ndarray, rule: str = "target",
+                        softness: float = 0.0, miss_penalty: float = 3000.0) -> np.ndarray:
+    """The reference term's potential (B,) in degrees at active angles ``q_deg`` (B, 6),
+    from :func:`solve_references`' rows ``solved``."""
+    if rule == "target":
+        return joint_distance(q_deg - solved, softness)
+    k = N_ACTIVE
+    return nearer_posture_distance(q_deg, solved[:, :k], solved[:, k : 2 * k], solved[:, 2 * k],
+                                   solved[:, 2 * k + 1], softness, miss_penalty)
+
+
 class ReferenceReward(_PandaTerm):
     """``scale * (D(q - q_ref) - D(q' - q_ref)) / step_deg`` for Panda observations, with
     ``D`` the :func:`joint_distance` (``|.|_1``, or its smooth form with ``softness``):
@@ -107,28 +136,19 @@ class ReferenceReward(_PandaTerm):
     it misses the target by."""
 
     _CACHE_SIZE = 4096
-    RULES = ("target", "nearer")
 
     def __init__(self, scale: float, params: EnvParams, softness: float = 0.0,
                  rule: str = "target", miss_penalty: float = 3000.0) -> None:
         super().__init__(scale, params)
-        if rule not in self.RULES:
-            raise ValueError(f"rule must be one of {self.RULES}, got {rule!r}")
+        if rule not in REFERENCE_RULES:
+            raise ValueError(f"rule must be one of {REFERENCE_RULES}, got {rule!r}")
         self.softness, self.rule, self.miss_penalty = float(softness), rule, float(miss_penalty)
         self._references: dict[bytes, np.ndarray] = {}
 
-    def _solve(self, targets: np.ndarray) -> np.ndarray:
-        """Per target: the reference's 6 active angles ("target"), or the facing and the
-        mirrored solution's and their two misses, 14 numbers ("nearer")."""
-        if self.rule == "target":
-            q, _ = reference_configuration(targets, self.params.limits)
-            return q[:, :N_ACTIVE]
-        q_f, miss_f, q_m, miss_m = posture_configurations(targets, self.params.limits)
-        return np.column_stack([q_f[:, :N_ACTIVE], q_m[:, :N_ACTIVE], miss_f, miss_m])
-
     def reference(self, obs: np.ndarray) -> np.ndarray:
-        """What :meth:`_solve` gives (B, 6 or 14) for the targets in ``obs`` (B, 9); solved
-        once per distinct target (an episode's observations all carry the same one)."""
+        """What :func:`solve_references` gives (B, 6 or 14) for the targets in ``obs``
+        (B, 9); solved once per distinct target (an episode's observations all carry the
+        same one)."""
         obs = np.asarray(obs, dtype=np.float32)
         keys = [row.tobytes() for row in obs[:, N_ACTIVE : N_ACTIVE + 3]]
         missing = [i for i, key in enumerate(keys) if key not in self._references]
@@ -136,19 +156,16 @@ class ReferenceReward(_PandaTerm):
             self._references.clear()
             missing = list(range(len(keys)))
         if missing:
-            solved = self._solve(self.target(obs[missing]))
+            targets = self.target(obs[missing])
+            solved = solve_references(targets, self.rule, self.params.limits)
             for i, row in zip(missing, solved, strict=True):
                 self._references[keys[i]] = row
         return np.stack([self._references[key] for key in keys])
 
     def joint_distance(self, obs: np.ndarray) -> np.ndarray:
         """The potential (B,) in degrees: ``D(q - q_ref)``, or the nearer posture's."""
-        q, ref = self.joints_deg(obs), self.reference(obs)
-        if self.rule == "target":
-            return joint_distance(q - ref, self.softness)
-        k = N_ACTIVE
-        return nearer_posture_distance(q, ref[:, :k], ref[:, k : 2 * k], ref[:, 2 * k],
-                                       ref[:, 2 * k + 1], self.softness, self.miss_penalty)
+        return reference_potential(self.joints_deg(obs), self.reference(obs), self.rule,
+                                   self.softness, self.miss_penalty)
 
     def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The reference term (B,) float32 of the steps ``obs -> next_obs``."""
