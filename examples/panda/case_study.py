@@ -249,6 +249,15 @@ def wilson(failures: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
+def inward(bound: np.ndarray, dtype, up: bool = True) -> np.ndarray:
+    """``bound`` rounded to ``dtype`` towards the inside of its box: a lower bound (``up``)
+    to the nearest value at or above it, an upper bound to the nearest at or below it."""
+    rounded = bound.astype(dtype)
+    if up:
+        return np.where(rounded < bound, np.nextafter(rounded, np.array(np.inf, dtype)), rounded)
+    return np.where(rounded > bound, np.nextafter(rounded, np.array(-np.inf, dtype)), rounded)
+
+
 def sample_regions(run: ModelRun, network, cfg: Config, t0: float) -> None:
     """``cfg.samples`` uniform points per property region, the network's choice there from
     onnxruntime, and the shield's mask at the points where that choice breaks the property.
@@ -270,7 +279,8 @@ def sample_regions(run: ModelRun, network, cfg: Config, t0: float) -> None:
         volume = np.prod(np.where(free, hi - lo, 1.0), axis=1)
         box = rng.choice(len(lo), size=cfg.samples, p=volume / volume.sum())
         x = lo[box] + (hi[box] - lo[box]) * rng.random((cfg.samples, lo.shape[1]))
-        x = np.clip(x.astype(network.dtype), lo[box], hi[box]).astype(network.dtype)
+        lo_in, hi_in = inward(lo[box], network.dtype), inward(hi[box], network.dtype, up=False)
+        x = np.clip(x.astype(network.dtype), lo_in, hi_in)
         y = network.run_onnx(x)
         others = np.delete(y, k, axis=1).max(axis=1)
         fails = y[:, k] >= others

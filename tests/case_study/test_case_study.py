@@ -131,3 +131,17 @@ def test_map_dims_prefers_the_most_bisected_inputs(study) -> None:
             if p.name == "theta_0L":
                 assert 0 not in (d0, d1)  # joint 0 is pinned there
             assert np.isfinite(p.failure_rate)
+
+
+def test_sample_bounds_round_inwards_to_float32() -> None:
+    cs = _module()
+    f32 = np.dtype(np.float32)
+    lo = np.array([1 - 2 / 240, 0.1, 0.0])  # 1 - 2/240 and 0.1 are not float32 values
+    hi = np.array([1.0, 2 / 240, 0.5])
+    lo32, hi32 = cs.inward(lo, f32), cs.inward(hi, f32, up=False)
+    assert lo32.dtype == f32 and hi32.dtype == f32
+    assert np.all(lo32.astype(np.float64) >= lo) and np.all(hi32.astype(np.float64) <= hi)
+    # the nearest such values: one float32 step further in would cross the bound
+    assert np.all(np.nextafter(lo32, np.float32(-np.inf)).astype(np.float64) < lo)
+    assert np.all(np.nextafter(hi32, np.float32(np.inf)).astype(np.float64) > hi)
+    assert lo32[2] == 0.0 and hi32[0] == 1.0 and hi32[2] == 0.5
