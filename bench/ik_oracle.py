@@ -41,7 +41,7 @@ from ivspec.envs.panda.constants import (  # noqa: E402
 )
 from ivspec.envs.panda.ik import reference_configuration, solve_ik  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
-from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
+from ivspec.train.shaping import flange_potential, reference_potential, solve_references  # noqa: E402
 
 DENSE_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 50.0, 0.0), (0.0, 50.0, 0.0), (1.0, 50.0, 30.0))
 """(reference weight, progress weight, reference softness in degrees) of the dense rows."""
@@ -106,11 +106,12 @@ def ik_oracle(episodes: int, tolerance: float) -> dict[str, float]:
 
 def dense_reward_oracle(
     episodes: int, tolerance: float, reference: float, progress: float, softness: float = 0.0,
-    nearer: bool = False,
+    nearer: bool = False, progress_softness: float = 0.0,
 ) -> dict[str, float]:
     """Greedy on the dense reward's exact one-step values; ``nearer``: the reference
     potential to the nearer of the two postures (``nearer_posture_distance``) instead of
-    the reference configuration."""
+    the reference configuration; ``progress_softness``: the progress term's potential is
+    ``flange_potential(d, progress_softness)``."""
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
     batch.reset()
     p = batch.params
@@ -123,12 +124,15 @@ def dense_reward_oracle(
 
     def best_dense_reward(batch: BatchedPandaReach) -> np.ndarray:
         q, target = batch.q_deg, batch.target_position
-        here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
+        here = flange_potential(
+            np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1),
+            progress_softness)
         before = potential(q[:, :N_ACTIVE])
         reward = np.empty((episodes, N_ACTIONS))
         for action, _, moved in one_step_moves(q, p):
             gained_deg = before - potential(moved[:, :N_ACTIVE])
-            there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
+            there = flange_potential(np.linalg.norm(
+                forward_kinematics(np.radians(moved))[0] - target, axis=1), progress_softness)
             reward[:, action] = reference * gained_deg / p.step_deg + progress * (here - there)
         return reward.argmax(axis=1)
 

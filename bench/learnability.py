@@ -19,10 +19,13 @@ actions). Labels:
   plain ``|.|_1`` that the rows recorded before the fifth session used);
 - ``recipe``: the two summed, the trainer's dense reward with ``VARIANT_RECIPE``'s weights;
 
-each minus 1 for a push against a joint limit. The network is the trainer's ``QNetwork``
-(``--centred``: ``centred_inputs``, the first layer sees ``2 obs - 1``). Adam 1e-3
-(3e-4 for the second half, or falling linearly to ``--lr-end``), batch 512 (``--batch``),
-Huber loss. Every ``--eval-every`` steps the greedy
+each minus 1 for a push against a joint limit (all of it in :class:`Labels`:
+``--progress-weight``, ``--reference-weight``, ``--progress-softness`` c for the potential
+``sqrt(d^2 + c^2) - c`` instead of ``d``). ``--tolerance`` ends the state-collecting
+episodes there (the trainer's ``tolerance``); ``--onnx`` exports the fitted network.
+The network is the trainer's ``QNetwork`` (``--centred``: ``centred_inputs``, the first
+layer sees ``2 obs - 1``). Adam 1e-3 (3e-4 for the second half, or falling linearly to
+``--lr-end``), batch 512 (``--batch``), Huber loss. Every ``--eval-every`` steps the greedy
 policy runs the 1,000 episodes of ``bench/controller.py`` (tolerance 5 cm). The ceiling of
 each, greedy on the exact labels, is in ``bench/ik_oracle.py``.
 """
@@ -32,6 +35,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -46,45 +50,67 @@ from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.train.ddqn import VARIANT_RECIPE, QNetwork, greedy_success_rate  # noqa: E402
-from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
+from ivspec.train.export import export_onnx  # noqa: E402
+from ivspec.train.shaping import flange_potential, reference_potential, solve_references  # noqa: E402
 
 N_ENVS = 256
+
+
+@dataclass(frozen=True)
+class Labels:
+    """Which one-step rewards the probe fits (defaults: the recipe's)."""
+
+    kind: str = "recipe"
+    """``distance``, ``reference`` or ``recipe`` (the two summed)."""
+    softness: float = VARIANT_RECIPE.get("reference_softness", 0.0)
+    """The reference term's softness, degrees (``TrainConfig.reference_softness``)."""
+    rule: str = VARIANT_RECIPE.get("reference_rule", "target")
+    """``target`` or ``nearer`` (``TrainConfig.reference_rule``)."""
+    miss_penalty: float = 3000.0
+    """Degrees per metre a posture misses the target by (``nearer`` only)."""
+    progress_weight: float = VARIANT_RECIPE["progress_reward"]
+    reference_weight: float = VARIANT_RECIPE["reference_reward"]
+    progress_softness: float = 0.0
+    """Metres: the progress potential ``flange_potential(d, progress_softness)``."""
 
 
 class Labeller:
     """The one-step rewards (n, 12) of every action in each of ``batch``'s current states."""
 
-    def __init__(self, kind: str, batch: BatchedPandaReach, softness: float = 0.0,
-                 reference: str = "target", miss_penalty: float = 3000.0) -> None:
-        self.kind, self.batch, self.softness = kind, batch, softness
-        self.rule, self.miss_penalty = reference, miss_penalty
-        width = N_ACTIVE if reference == "target" else 2 * N_ACTIVE + 2
+    def __init__(self, spec: Labels, batch: BatchedPandaReach) -> None:
+        self.spec, self.batch = spec, batch
+        width = N_ACTIVE if spec.rule == "target" else 2 * N_ACTIVE + 2
         self.solved = np.zeros((batch.n_envs, width))
         self.refresh(np.ones(batch.n_envs, dtype=bool))
 
     def refresh(self, rows: np.ndarray) -> None:
         """New episodes in ``rows``: what their targets' reference potential needs."""
-        if self.kind != "distance" and rows.any():
-            self.solved[rows] = solve_references(self.batch.target_position[rows], self.rule)
+        if self.spec.kind != "distance" and rows.any():
+            self.solved[rows] = solve_references(self.batch.target_position[rows], self.spec.rule)
 
     def joint_distance(self, q: np.ndarray) -> np.ndarray:
         """The reference term's potential (n,) at active joint angles ``q`` (n, 6)."""
-        return reference_potential(q, self.solved, self.rule, self.softness, self.miss_penalty)
+        s = self.spec
+        return reference_potential(q, self.solved, s.rule, s.softness, s.miss_penalty)
+
+    def flange_potential(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The progress term's potential (n,) at joint angles ``q`` (n, 7)."""
+        distance = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
+        return flange_potential(distance, self.spec.progress_softness)
 
     def __call__(self) -> np.ndarray:
-        p = self.batch.params
+        spec, p = self.spec, self.batch.params
         q, target = self.batch.q_deg, self.batch.target_position
-        here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
-        before = self.joint_distance(q[:, :N_ACTIVE]) if self.kind != "distance" else None
+        here = self.flange_potential(q, target) if spec.kind != "reference" else None
+        before = self.joint_distance(q[:, :N_ACTIVE]) if spec.kind != "distance" else None
         labels = np.empty((q.shape[0], N_ACTIONS))
         for action, blocked, moved in one_step_moves(q, p):
             value = -blocked.astype(np.float64)
-            if self.kind != "reference":
-                there = np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1)
-                value += VARIANT_RECIPE["progress_reward"] * (here - there)
-            if self.kind != "distance":
+            if spec.kind != "reference":
+                value += spec.progress_weight * (here - self.flange_potential(moved, target))
+            if spec.kind != "distance":
                 gained = before - self.joint_distance(moved[:, :N_ACTIVE])
-                value += VARIANT_RECIPE["reference_reward"] * gained / p.step_deg
+                value += spec.reference_weight * gained / p.step_deg
             labels[:, action] = value
         return labels.astype(np.float32)
 
@@ -95,15 +121,15 @@ def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
 
 
 def run(
-    labels: str, width: int, steps: int, eval_every: int, centred: bool = False, seed: int = 0,
-    batch_size: int = 512, lr_end: float | None = None, softness: float = 0.0,
-    reference: str = "target", miss_penalty: float = 3000.0,
+    labels: Labels, width: int, steps: int, eval_every: int, centred: bool = False,
+    seed: int = 0, batch_size: int = 512, lr_end: float | None = None, tolerance: float = 0.05,
+    onnx_path: str | None = None,
 ) -> list[dict]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
-    batch = BatchedPandaReach(N_ENVS, seed=10_000 + seed)
+    batch = BatchedPandaReach(N_ENVS, seed=10_000 + seed, tolerance=tolerance)
     obs = batch.reset()
-    label = Labeller(labels, batch, softness, reference, miss_penalty)
+    label = Labeller(labels, batch)
     net = QNetwork(9, N_ACTIONS, (width, width), centred)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     states: list[np.ndarray] = []
@@ -154,6 +180,8 @@ def run(
             print(", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                             for k, v in row.items()), flush=True)
             rows.append(row)
+    if onnx_path:
+        export_onnx(net, onnx_path)
     return rows
 
 
@@ -169,19 +197,18 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--batch", type=int, default=512, help="states per gradient step")
     parser.add_argument("--seed", type=int, default=0, help="torch, exploration and states")
     parser.add_argument(
-        "--softness", type=float, default=VARIANT_RECIPE.get("reference_softness", 0.0),
+        "--softness", type=float, default=Labels.softness,
         help="the reference term's softness in degrees (TrainConfig.reference_softness; "
         "default: the recipe's)",
     )
     parser.add_argument(
-        "--reference", choices=("target", "nearer"),
-        default=VARIANT_RECIPE.get("reference_rule", "target"),
+        "--reference", choices=("target", "nearer"), default=Labels.rule,
         help="target: the trainer's reference configuration, a posture chosen by the target; "
         "nearer: the nearer of the facing and mirrored solutions to the arm (default: the "
         "recipe's)",
     )
     parser.add_argument(
-        "--miss-penalty", type=float, default=3000.0,
+        "--miss-penalty", type=float, default=Labels.miss_penalty,
         help="with --reference nearer: degrees per metre a posture's flange misses the target",
     )
     parser.add_argument(
@@ -189,19 +216,31 @@ def main(argv: list[str] | None = None) -> list[dict]:
         help="Adam's step size falls linearly from 1e-3 to this over the second half "
         "(default: 3e-4 from the middle on)",
     )
+    parser.add_argument(
+        "--tolerance", type=float, default=0.05,
+        help="metres: where the episodes that collect training states end (the trainer's "
+        "TrainConfig.tolerance); the greedy measurement stays at 5 cm",
+    )
+    parser.add_argument(
+        "--progress-softness", type=float, default=Labels.progress_softness,
+        help="metres: the progress term's potential is sqrt(d^2 + c^2) - c instead of d",
+    )
+    parser.add_argument("--progress-weight", type=float, default=Labels.progress_weight,
+                        help="the progress term's weight (default: the recipe's)")
+    parser.add_argument("--reference-weight", type=float, default=Labels.reference_weight,
+                        help="the reference term's weight (default: the recipe's)")
+    parser.add_argument("--onnx", metavar="PATH", help="export the fitted network here")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    nearer = (f", nearer posture (miss {args.miss_penalty:g} deg/m)"
-              if args.reference == "nearer" else "")
-    print(f"labels={args.labels}, network 9-{args.width}-{args.width}-12"
-          f"{' centred' if args.centred else ''}, {args.steps} steps, batch {args.batch}"
+    labels = Labels(args.labels, args.softness, args.reference, args.miss_penalty,
+                    args.progress_weight, args.reference_weight, args.progress_softness)
+    print(f"network 9-{args.width}-{args.width}-12{' centred' if args.centred else ''}, "
+          f"{args.steps} steps, batch {args.batch}"
           f"{'' if args.lr_end is None else f', lr 1e-3 -> {args.lr_end:g}'}, seed {args.seed}"
-          f"{f', softness {args.softness:g} deg' if args.softness else ''}"
-          f"{nearer}")
-    return run(args.labels, args.width, args.steps, args.eval_every, args.centred,
-               seed=args.seed, batch_size=args.batch, lr_end=args.lr_end,
-               softness=args.softness, reference=args.reference,
-               miss_penalty=args.miss_penalty)
+          f"{'' if args.tolerance == 0.05 else f', states to {args.tolerance:g} m'}; {labels}")
+    return run(labels, args.width, args.steps, args.eval_every, args.centred, seed=args.seed,
+               batch_size=args.batch, lr_end=args.lr_end, tolerance=args.tolerance,
+               onnx_path=args.onnx)
 
 
 if __name__ == "__main__":

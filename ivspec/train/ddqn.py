@@ -65,7 +65,7 @@ class TrainConfig:
     n_envs: int = 16
     """Environments stepped at once by the batched twin."""
     tolerance: float = 0.05
-    """Metres: an episode succeeds when the flange is this close to the target."""
+    """Metres: an episode succeeds (and ends) when the flange is this close to the target."""
     step_deg: float = 2.0
     """Degrees a joint turns per action (the paper's omega)."""
     max_steps: int = 300
@@ -171,6 +171,9 @@ class TrainConfig:
     ``eval_episodes`` fresh episodes; 0 turns it off."""
     eval_episodes: int = 100
     """Episodes per greedy measurement."""
+    eval_tolerance: float = 0.0
+    """Metres: the greedy measurement's tolerance; 0 uses ``tolerance``. (Training to 2 cm
+    and measuring at 5 cm logs the criterion the models are judged by.)"""
     checkpoint_every: int = 1_000
     """Episodes between two checkpoints (one is always written at the end)."""
     torch_threads: int = 1
@@ -214,6 +217,11 @@ class TrainConfig:
             "limits": self.limits,
         }
 
+    @property
+    def eval_tolerance_m(self) -> float:
+        """The greedy measurement's tolerance in metres."""
+        return self.eval_tolerance or self.tolerance
+
     def validate(self) -> None:
         """Raise an :class:`IvspecError` naming every value out of range."""
         problems = []
@@ -246,7 +254,8 @@ class TrainConfig:
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
         for name in ("progress_reward", "reference_reward", "reference_softness",
-                     "reference_miss_penalty", "limit_penalty", "learning_rate_end"):
+                     "reference_miss_penalty", "limit_penalty", "learning_rate_end",
+                     "eval_tolerance"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
@@ -633,7 +642,8 @@ def train(
     env = make_env(config.n_envs, seed=config.seed, **config.env_kwargs())
     eval_env = None
     if config.eval_every:
-        eval_env = make_env(config.eval_episodes, seed=config.seed + 10_007, **config.env_kwargs())
+        eval_env = make_env(config.eval_episodes, seed=config.seed + 10_007,
+                            **{**config.env_kwargs(), "tolerance": config.eval_tolerance_m})
 
     obs = np.asarray(env.reset(), dtype=np.float32)
     obs_dim = obs.shape[1]

@@ -55,12 +55,21 @@ def test_ik_oracle_tiny(capsys):
     assert "nearest-IK joint-space oracle" in out and "softness=30" in out
 
 
-@pytest.mark.parametrize("rule", ["target", "nearer"])
-def test_learnability_probe_tiny(capsys, rule):
-    args = ["--labels", "reference", "--steps", "40", "--eval-every", "40", "--batch", "64",
-            "--lr-end", "1e-4", "--reference", rule]
+@pytest.mark.parametrize(("rule", "kind", "extra"), [
+    ("target", "reference", []),
+    ("nearer", "recipe", ["--progress-softness", "0.1", "--reference-weight", "2"]),
+])
+def test_learnability_probe_tiny(capsys, tmp_path, rule, kind, extra):
+    args = ["--labels", kind, "--steps", "40", "--eval-every", "40", "--batch", "64",
+            "--lr-end", "1e-4", "--reference", rule, *extra]
+    if extra:
+        args += ["--onnx", str(tmp_path / "probe.onnx")]
     rows = _main("learnability.py")(args)
     assert len(rows) == 1 and rows[0]["step"] == 40
     assert 0.0 <= rows[0]["greedy_success"] <= 1.0 and rows[0]["states"] == 256 * 600
     out = capsys.readouterr().out
-    assert "9-64-64-12" in out and "softness 30 deg" in out and "batch 64" in out
+    assert "9-64-64-12" in out and "batch 64" in out and "softness=30" in out
+    assert f"rule='{rule}'" in out and f"kind='{kind}'" in out
+    if extra:
+        assert "progress_softness=0.1" in out and "reference_weight=2.0" in out
+        assert (tmp_path / "probe.onnx").stat().st_size > 0

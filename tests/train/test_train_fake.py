@@ -112,3 +112,24 @@ def test_bad_checkpoint_is_a_user_error(tmp_path):
         load_checkpoint(tmp_path / "junk.pt")
     with pytest.raises(IvspecError):
         load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_greedy_measurement_uses_eval_tolerance_and_leaves_training_alone():
+    made = []
+
+    def recording(n_envs, seed=0, **kwargs):
+        made.append((n_envs, kwargs["tolerance"]))
+        return make_fake(n_envs, seed=seed, **kwargs)
+
+    base = TrainConfig.for_variant("B", seed=3, **{**TINY, "tolerance": 0.3})
+    plain = train(base, make_env=recording)
+    assert made == [(8, 0.3), (16, 0.3)]
+    made.clear()
+    wider = train(TrainConfig.for_variant("B", seed=3, **{**TINY, "tolerance": 0.3,
+                                                          "eval_tolerance": 0.6}),
+                  make_env=recording)
+    assert made == [(8, 0.3), (16, 0.6)]
+    # the same training: only the greedy column of the log may differ
+    assert _log_without_time(plain) == _log_without_time(wider)
+    for a, b in zip(plain.policy.parameters(), wider.policy.parameters(), strict=True):
+        assert torch.equal(a, b)
