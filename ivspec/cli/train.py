@@ -107,7 +107,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="episode time limit in steps (default 300)",
     )
     panda.add_argument(
-        "--tolerance", type=metres, metavar="M", help="success radius in metres (default 0.05)"
+        "--tolerance", type=metres, metavar="M",
+        help="radius in metres where a training episode succeeds and ends (default: the "
+        "recipe's 0.02; the greedy measurements stay at 0.05, --set eval_tolerance=M)"
     )
     panda.add_argument(
         "--eval-every",

@@ -45,6 +45,8 @@ VARIANT_RECIPE: dict[str, Any] = {
     "gamma_end": 0.1,
     "learning_rate_end": 1e-4,
     "centred_inputs": True,
+    "tolerance": 0.02,
+    "eval_tolerance": 0.05,
 }
 """What :meth:`TrainConfig.for_variant` sets beyond the two optimisations (both variants)."""
 
@@ -192,7 +194,9 @@ class TrainConfig:
         (``limit_penalty=1``), with one-step targets, gamma 0.5 (B: 0.5 -> 0.1), Adam's
         step size falling from 1e-3 to 1e-4 over the second half (``learning_rate_end``)
         and centred inputs (``centred_inputs``: the same 9-64-64-12 network once
-        exported), the settings that learned fastest in
+        exported); episodes end at 2 cm (``tolerance``, where the controller's fine
+        approach takes over) while the greedy measurements count 5 cm
+        (``eval_tolerance``): the settings that learned fastest in
         ``docs/training.md``; the plain ``TrainConfig()`` defaults are the sparse reward
         alone. ``overrides`` win over both."""
         key = variant.upper()

@@ -121,7 +121,7 @@ def test_greedy_measurement_uses_eval_tolerance_and_leaves_training_alone():
         made.append((n_envs, kwargs["tolerance"]))
         return make_fake(n_envs, seed=seed, **kwargs)
 
-    base = TrainConfig.for_variant("B", seed=3, **{**TINY, "tolerance": 0.3})
+    base = TrainConfig.for_variant("B", seed=3, **{**TINY, "tolerance": 0.3, "eval_tolerance": 0})
     plain = train(base, make_env=recording)
     assert made == [(8, 0.3), (16, 0.3)]
     made.clear()
