@@ -215,6 +215,21 @@ def test_report_in_a_read_only_folder_fails_before_the_run(cli, no_engine, model
     assert "permission denied" in call.err
 
 
+def test_report_in_an_unwritable_folder_fails_before_the_run_as_any_user(
+        cli, no_engine, model, props, tmp_path, monkeypatch):
+    """The same check where the OS would let root write anyway: the folder is reported
+    unwritable by ``os.access``, as a read-only mount or a locked folder would be."""
+    import ivspec.cli.check as check
+
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    real = os.access
+    monkeypatch.setattr(check.os, "access", lambda p, mode: Path(p) != locked and real(p, mode))
+    call = cli("check", model, props, "--vnncomp", locked / "r.txt")
+    assert call.code == ExitCode.BAD_INPUT and "E906" in call.err
+    assert "permission denied" in call.err and not (locked / "r.txt").exists()
+
+
 # --- item 7: shared argument types; --seed >= 0 --------------------------------------------
 
 
