@@ -56,6 +56,17 @@ def one_step_moves(
         yield action, (raw < params.lo[joint]) | (raw > params.hi[joint]), moved
 
 
+def flange_potential(distance_m: np.ndarray, softness: float = 0.0) -> np.ndarray:
+    """The progress term's potential of a flange-target distance ``d`` (metres): ``d``
+    itself, or with ``softness`` c > 0 the smooth ``sqrt(d^2 + c^2) - c`` (``d - c`` far
+    from the target, ``d^2 / 2c`` near it), whose gradient turns smoothly through 0 at
+    the target instead of being a unit vector that flips direction across it."""
+    d = np.asarray(distance_m, dtype=np.float64)
+    if softness > 0:
+        return np.hypot(d, softness) - softness
+    return d
+
+
 def controller_episodes(episodes: int, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     """Directional controller alone, first episode of each sub-env: (success, lengths)."""
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)

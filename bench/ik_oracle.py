@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.controller import first_episodes, one_step_moves  # noqa: E402
+from bench.controller import first_episodes, flange_potential, one_step_moves  # noqa: E402
 from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.constants import (  # noqa: E402
     N_ACTIONS,
@@ -41,7 +41,7 @@ from ivspec.envs.panda.constants import (  # noqa: E402
 )
 from ivspec.envs.panda.ik import reference_configuration, solve_ik  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
-from ivspec.train.shaping import flange_potential, reference_potential, solve_references  # noqa: E402
+from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
 
 DENSE_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 50.0, 0.0), (0.0, 50.0, 0.0), (1.0, 50.0, 30.0))
 """(reference weight, progress weight, reference softness in degrees) of the dense rows."""

@@ -45,13 +45,13 @@ from torch.nn import functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.controller import one_step_moves  # noqa: E402
+from bench.controller import flange_potential, one_step_moves  # noqa: E402
 from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.train.ddqn import VARIANT_RECIPE, QNetwork, greedy_success_rate  # noqa: E402
 from ivspec.train.export import export_onnx  # noqa: E402
-from ivspec.train.shaping import flange_potential, reference_potential, solve_references  # noqa: E402
+from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
 
 N_ENVS = 256
 

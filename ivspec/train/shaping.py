@@ -76,17 +76,6 @@ class ProgressReward(_PandaTerm):
         return (self.scale * (self.distance(obs) - self.distance(next_obs))).astype(np.float32)
 
 
-def flange_potential(distance_m: np.ndarray, softness: float = 0.0) -> np.ndarray:
-    """The progress term's potential of a flange-target distance ``d`` (metres): ``d``
-    itself, or with ``softness`` c > 0 the smooth ``sqrt(d^2 + c^2) - c`` (``d - c`` far
-    from the target, ``d^2 / 2c`` near it), whose gradient turns smoothly through 0 at
-    the target instead of being a unit vector that flips direction across it."""
-    d = np.asarray(distance_m, dtype=np.float64)
-    if softness > 0:
-        return np.hypot(d, softness) - softness
-    return d
-
-
 def joint_distance(error_deg: np.ndarray, softness: float = 0.0) -> np.ndarray:
     """Summed over the last axis: ``|e|`` per joint error ``e`` (degrees), or with
     ``softness`` s > 0 its smooth version ``s log cosh(e / s)`` (``|e| - s log 2`` far from 0,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import runpy
 
+import numpy as np
 import pytest
 
 from tests.conftest import REPO
@@ -73,3 +74,13 @@ def test_learnability_probe_tiny(capsys, tmp_path, rule, kind, extra):
     if extra:
         assert "progress_softness=0.1" in out and "reference_weight=2.0" in out
         assert (tmp_path / "probe.onnx").stat().st_size > 0
+
+
+def test_flange_potential_is_the_distance_or_its_smooth_form():
+    flange_potential = runpy.run_path(str(REPO / "bench" / "controller.py"))["flange_potential"]
+    d = np.array([0.0, 0.03, 0.5, 2.0])
+    np.testing.assert_array_equal(flange_potential(d), d)
+    smooth = flange_potential(d, 0.1)
+    assert smooth[0] == 0.0 and np.all(np.diff(smooth) > 0)
+    np.testing.assert_allclose(smooth[1], 0.03**2 / 0.2, rtol=0.03)  # d^2 / 2c near 0
+    np.testing.assert_allclose(smooth[3], 2.0 - 0.1, atol=0.003)  # d - c far away
