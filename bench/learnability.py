@@ -93,7 +93,7 @@ class Labeller:
         s = self.spec
         return reference_potential(q, self.solved, s.rule, s.softness, s.miss_penalty)
 
-    def flange_potential(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
+    def progress_potential(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The progress term's potential (n,) at joint angles ``q`` (n, 7)."""
         distance = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
         return flange_potential(distance, self.spec.progress_softness)
@@ -101,13 +101,13 @@ class Labeller:
     def __call__(self) -> np.ndarray:
         spec, p = self.spec, self.batch.params
         q, target = self.batch.q_deg, self.batch.target_position
-        here = self.flange_potential(q, target) if spec.kind != "reference" else None
+        here = self.progress_potential(q, target) if spec.kind != "reference" else None
         before = self.joint_distance(q[:, :N_ACTIVE]) if spec.kind != "distance" else None
         labels = np.empty((q.shape[0], N_ACTIONS))
         for action, blocked, moved in one_step_moves(q, p):
             value = -blocked.astype(np.float64)
             if spec.kind != "reference":
-                value += spec.progress_weight * (here - self.flange_potential(moved, target))
+                value += spec.progress_weight * (here - self.progress_potential(moved, target))
             if spec.kind != "distance":
                 gained = before - self.joint_distance(moved[:, :N_ACTIVE])
                 value += spec.reference_weight * gained / p.step_deg
@@ -188,7 +188,7 @@ def run(
 def main(argv: list[str] | None = None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
-        "--labels", choices=("distance", "reference", "recipe"), default="reference"
+        "--labels", choices=("distance", "reference", "recipe"), default=Labels.kind
     )
     parser.add_argument("--width", type=int, default=64, help="hidden width (the paper's: 64)")
     parser.add_argument("--steps", type=int, default=60_000, help="gradient steps")
