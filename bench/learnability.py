@@ -51,6 +51,7 @@ from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
 from ivspec.train.ddqn import VARIANT_RECIPE, QNetwork, greedy_success_rate  # noqa: E402
 from ivspec.train.export import export_onnx  # noqa: E402
+from ivspec.train.redo import recycle_dormant  # noqa: E402
 from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
 
 N_ENVS = 256
@@ -115,6 +116,21 @@ class Labeller:
         return labels.astype(np.float32)
 
 
+def rank_loss(values: torch.Tensor, labels: torch.Tensor, kind: str, scale: float) -> torch.Tensor:
+    """A loss on the ranking of the actions (beside the Huber fit of their values).
+
+    ``ce``: cross-entropy of ``softmax(values / scale)`` against ``softmax(labels / scale)``
+    (policy distillation); ``margin``: the large-margin loss ``max_a (Q_a + scale [a != a*])
+    - Q_a*`` towards the labels' best action ``a*`` (DQfD's supervised term).
+    """
+    if kind == "ce":
+        teacher = F.softmax(labels / scale, dim=1)
+        return -(teacher * F.log_softmax(values / scale, dim=1)).sum(dim=1).mean()
+    best = labels.argmax(dim=1, keepdim=True)
+    margin = torch.full_like(values, scale).scatter_(1, best, 0.0)
+    return ((values + margin).max(dim=1).values - values.gather(1, best).squeeze(1)).mean()
+
+
 def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
     """Greedy success at 5 cm on the episodes of ``bench/controller.py``."""
     return greedy_success_rate(net, BatchedPandaReach(episodes, seed=0), DEFAULT_MAX_STEPS)
@@ -123,7 +139,9 @@ def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
 def run(
     labels: Labels, width: int, steps: int, eval_every: int, centred: bool = False,
     seed: int = 0, batch_size: int = 512, lr_end: float | None = None, tolerance: float = 0.05,
-    onnx_path: str | None = None,
+    onnx_path: str | None = None, rank: str = "none", rank_weight: float = 1.0,
+    rank_scale: float = 0.1, focus: str = "none", focus_strength: float = 1.0,
+    recycle: float = 0.0,
 ) -> list[dict]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -154,9 +172,24 @@ def run(
     def dataset() -> tuple[torch.Tensor, torch.Tensor]:
         return torch.from_numpy(np.concatenate(states)), torch.from_numpy(np.concatenate(targets))
 
+    def sampler() -> np.ndarray | None:
+        """Cumulative sampling weights of the states (None: uniform)."""
+        if focus == "none":
+            return None
+        with torch.no_grad():
+            values = torch.cat([net(x[i : i + 65536]) for i in range(0, len(x), 65536)])
+        if focus == "regret":
+            chosen = y.gather(1, values.argmax(dim=1, keepdim=True)).squeeze(1)
+            weight = 1.0 + focus_strength * (y.max(dim=1).values - chosen) / 0.1
+        else:
+            error = F.smooth_l1_loss(values, y, reduction="none").mean(dim=1)
+            weight = (error + 1e-3) ** focus_strength
+        return np.cumsum(weight.double().numpy())
+
     start = time.perf_counter()
     collect(600, 0.3, expert=True)
     x, y = dataset()
+    cumulative = None
     rows = []
     for step in range(1, steps + 1):
         if lr_end is not None and step > steps // 2:
@@ -167,10 +200,22 @@ def run(
             if lr_end is None and step >= steps // 2:
                 for group in optimizer.param_groups:
                     group["lr"] = 3e-4
+            if recycle > 0:
+                recycled = recycle_dormant(net, optimizer, x[torch.randint(0, len(x), (8192,))],
+                                           recycle)
+                print(f"step={step}, recycled={recycled}", flush=True)
             collect(200, 0.1, expert=False)
             x, y = dataset()
-        pick = torch.randint(0, len(x), (batch_size,))
-        loss = F.smooth_l1_loss(net(x[pick]), y[pick])
+            cumulative = sampler()
+        if cumulative is None:
+            pick = torch.randint(0, len(x), (batch_size,))
+        else:
+            draws = rng.random(batch_size) * cumulative[-1]
+            pick = torch.from_numpy(np.minimum(np.searchsorted(cumulative, draws), len(x) - 1))
+        values, labels_ = net(x[pick]), y[pick]
+        loss = F.smooth_l1_loss(values, labels_)
+        if rank != "none":
+            loss = loss + rank_weight * rank_loss(values, labels_, rank, rank_scale)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -230,17 +275,41 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--reference-weight", type=float, default=Labels.reference_weight,
                         help="the reference term's weight (default: the recipe's)")
     parser.add_argument("--onnx", metavar="PATH", help="export the fitted network here")
+    parser.add_argument("--rank", choices=("none", "ce", "margin"), default="none",
+                        help="add a loss on the actions' ranking (see rank_loss)")
+    parser.add_argument("--rank-weight", type=float, default=1.0, help="its weight")
+    parser.add_argument("--rank-scale", type=float, default=0.1,
+                        help="ce: the temperature; margin: the margin")
+    parser.add_argument("--focus", choices=("none", "regret", "error"), default="none",
+                        help="sample states by the greedy action's regret (1 + k regret / 0.1) "
+                        "or by the fit's error (PER-like, error ** k), reweighted every 10,000 "
+                        "steps")
+    parser.add_argument("--focus-strength", type=float, default=1.0, help="k")
+    parser.add_argument("--recycle", type=float, default=0.0, metavar="TAU",
+                        help="every 10,000 steps re-initialise the hidden units whose mean "
+                        "activation is under TAU of their layer's (ReDo; 0: never)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     labels = Labels(args.labels, args.softness, args.reference, args.miss_penalty,
                     args.progress_weight, args.reference_weight, args.progress_softness)
+    extras = [f"{args.steps} steps", f"batch {args.batch}", f"seed {args.seed}"]
+    if args.lr_end is not None:
+        extras.append(f"lr 1e-3 -> {args.lr_end:g}")
+    if args.tolerance != 0.05:
+        extras.append(f"states to {args.tolerance:g} m")
+    if args.rank != "none":
+        extras.append(f"rank {args.rank} x{args.rank_weight:g} (scale {args.rank_scale:g})")
+    if args.focus != "none":
+        extras.append(f"focus {args.focus} k={args.focus_strength:g}")
+    if args.recycle:
+        extras.append(f"recycle at {args.recycle:g}")
     print(f"network 9-{args.width}-{args.width}-12{' centred' if args.centred else ''}, "
-          f"{args.steps} steps, batch {args.batch}"
-          f"{'' if args.lr_end is None else f', lr 1e-3 -> {args.lr_end:g}'}, seed {args.seed}"
-          f"{'' if args.tolerance == 0.05 else f', states to {args.tolerance:g} m'}; {labels}")
+          f"{', '.join(extras)}; {labels}")
     return run(labels, args.width, args.steps, args.eval_every, args.centred, seed=args.seed,
                batch_size=args.batch, lr_end=args.lr_end, tolerance=args.tolerance,
-               onnx_path=args.onnx)
+               onnx_path=args.onnx, rank=args.rank, rank_weight=args.rank_weight,
+               rank_scale=args.rank_scale, focus=args.focus,
+               focus_strength=args.focus_strength, recycle=args.recycle)
 
 
 if __name__ == "__main__":

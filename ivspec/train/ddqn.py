@@ -27,6 +27,7 @@ from torch.nn import functional as F
 from ivspec.errors import IvspecError
 from ivspec.train.log import LogRow, LogWriter
 from ivspec.train.nstep import NStepWriter
+from ivspec.train.redo import recycle_dormant
 from ivspec.train.replay import Batch, ReplayBuffer
 
 N_ACTIONS = 12
@@ -49,6 +50,9 @@ VARIANT_RECIPE: dict[str, Any] = {
     "eval_tolerance": 0.05,
 }
 """What :meth:`TrainConfig.for_variant` sets beyond the two optimisations (both variants)."""
+
+RECYCLE_BATCH = 4096
+"""Replay states a check for dormant units scores the hidden units on (``recycle_tau``)."""
 
 # Action sources reported by `select_actions`.
 GREEDY, RANDOM, CONTROLLER = 0, 1, 2
@@ -159,6 +163,12 @@ class TrainConfig:
     ``limit_violation`` (an addition beyond the paper): pushing a joint against its
     limit leaves the state unchanged, so a greedy policy that overrates it is stuck
     there for good; 0 turns it off."""
+    recycle_tau: float = 0.0
+    """ReDo (:mod:`ivspec.train.redo`, an addition beyond the paper): every
+    ``recycle_every`` gradient steps, hidden units whose mean activation on a replay batch
+    is at most this share of their layer's mean are re-initialised; 0 turns it off."""
+    recycle_every: int = 10_000
+    """Gradient steps between two checks for dormant units (with ``recycle_tau``)."""
     huber_delta: float = 1.0
     """Where the Huber loss turns from quadratic to linear."""
     max_grad_norm: float = 10.0
@@ -244,6 +254,7 @@ class TrainConfig:
             "checkpoint_every",
             "torch_threads",
             "n_step",
+            "recycle_every",
         )
         problems += [f"{name} must be at least 1" for name in positive if getattr(self, name) < 1]
         for name in ("epsilon_start", "epsilon_end", "controller_share", "target_tau"):
@@ -259,7 +270,7 @@ class TrainConfig:
                 problems.append(f"{name} must be positive")
         for name in ("progress_reward", "reference_reward", "reference_softness",
                      "reference_miss_penalty", "limit_penalty", "learning_rate_end",
-                     "eval_tolerance"):
+                     "eval_tolerance", "recycle_tau"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
@@ -310,6 +321,8 @@ class TrainResult:
     """Environment steps taken."""
     gradient_steps: int
     """Gradient steps taken."""
+    recycled_units: int
+    """Hidden units re-initialised as dormant, summed over the checks (``recycle_tau``)."""
     wall_s: float
     """Seconds the run took."""
     log: tuple[LogRow, ...]
@@ -681,7 +694,7 @@ def train(
     episodes = _Episodes(config.n_envs)
     rows: list[LogRow] = []
     losses: list[float] = []
-    env_steps = grad_steps = batched_steps = 0
+    env_steps = grad_steps = batched_steps = recycled = 0
     greedy_rate = math.nan
     wall_to_95: float | None = None
     next_progress = config.progress_every
@@ -740,6 +753,10 @@ def train(
                     batch = buffer.sample(config.batch_size, rng)
                     losses.append(gradient_step(online, target, optimizer, batch, gamma, config))
                     grad_steps += 1
+                    if config.recycle_tau > 0 and grad_steps % config.recycle_every == 0:
+                        states = torch.from_numpy(buffer.sample(RECYCLE_BATCH, rng).obs)
+                        recycled += sum(recycle_dormant(online, optimizer, states,
+                                                        config.recycle_tau))
                     if config.target_tau > 0:
                         polyak_update(target, online, config.target_tau)
                     elif grad_steps % config.target_update_every == 0:
@@ -820,6 +837,7 @@ def train(
         episodes=episodes.finished,
         env_steps=env_steps,
         gradient_steps=grad_steps,
+        recycled_units=recycled,
         wall_s=wall,
         log=tuple(rows),
         success_rate=rows[-1].success_rate if rows else math.nan,
@@ -862,6 +880,7 @@ def _summary(result: TrainResult) -> dict[str, Any]:
         "episodes": result.episodes,
         "env_steps": result.env_steps,
         "gradient_steps": result.gradient_steps,
+        "recycled_units": result.recycled_units,
         "wall_s": number(result.wall_s),
         "env_steps_per_s": number(result.env_steps_per_s),
         "success_rate": number(result.success_rate),
