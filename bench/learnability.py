@@ -152,6 +152,7 @@ def run(
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     states: list[np.ndarray] = []
     targets: list[np.ndarray] = []
+    distances: list[np.ndarray] = []  # the flange's distance to the target in each state
 
     def collect(n_steps: int, epsilon: float, expert: bool) -> None:
         nonlocal obs
@@ -159,6 +160,8 @@ def run(
             values = label()
             states.append(obs.copy())
             targets.append(values)
+            flange = forward_kinematics(np.radians(batch.q_deg))[0]
+            distances.append(np.linalg.norm(flange - batch.target_position, axis=1))
             if expert:
                 actions = values.argmax(axis=1)
             else:
@@ -176,6 +179,9 @@ def run(
         """Cumulative sampling weights of the states (None: uniform)."""
         if focus == "none":
             return None
+        if focus == "near":
+            d = np.concatenate(distances)
+            return np.cumsum(1.0 + focus_strength * np.exp(-d / 0.1))
         with torch.no_grad():
             values = torch.cat([net(x[i : i + 65536]) for i in range(0, len(x), 65536)])
         if focus == "regret":
@@ -280,10 +286,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--rank-weight", type=float, default=1.0, help="its weight")
     parser.add_argument("--rank-scale", type=float, default=0.1,
                         help="ce: the temperature; margin: the margin")
-    parser.add_argument("--focus", choices=("none", "regret", "error"), default="none",
-                        help="sample states by the greedy action's regret (1 + k regret / 0.1) "
-                        "or by the fit's error (PER-like, error ** k), reweighted every 10,000 "
-                        "steps")
+    parser.add_argument("--focus", choices=("none", "regret", "error", "near"), default="none",
+                        help="sample states by the greedy action's regret (1 + k regret / 0.1), "
+                        "by the fit's error (PER-like, error ** k), reweighted every 10,000 "
+                        "steps, or by nearness to the target (1 + k exp(-d / 0.1 m))")
     parser.add_argument("--focus-strength", type=float, default=1.0, help="k")
     parser.add_argument("--recycle", type=float, default=0.0, metavar="TAU",
                         help="every 10,000 steps re-initialise the hidden units whose mean "

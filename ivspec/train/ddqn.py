@@ -163,6 +163,13 @@ class TrainConfig:
     ``limit_violation`` (an addition beyond the paper): pushing a joint against its
     limit leaves the state unchanged, so a greedy policy that overrates it is stuck
     there for good; 0 turns it off."""
+    replay_focus: float = 0.0
+    """Focused replay (an addition beyond the paper): a transition is sampled in proportion
+    to ``1 + replay_focus * exp(-d / replay_focus_radius)``, ``d`` the flange's distance to
+    the target in the state it starts from (Panda observations, one-step transitions), so
+    the states of the final approach are replayed more often; 0 samples uniformly."""
+    replay_focus_radius: float = 0.1
+    """Metres over which focused replay's extra weight fades with the distance."""
     recycle_tau: float = 0.0
     """ReDo (:mod:`ivspec.train.redo`, an addition beyond the paper): every
     ``recycle_every`` gradient steps, hidden units whose mean activation on a replay batch
@@ -265,18 +272,21 @@ class TrainConfig:
                 problems.append(f"{name} must be in [0, 1)")
         if not 0.0 < self.epsilon_decay <= 1.0:
             problems.append("epsilon_decay must be in (0, 1]")
-        for name in ("tolerance", "step_deg", "learning_rate", "huber_delta", "max_grad_norm"):
+        for name in ("tolerance", "step_deg", "learning_rate", "huber_delta", "max_grad_norm",
+                     "replay_focus_radius"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
         for name in ("progress_reward", "reference_reward", "reference_softness",
                      "reference_miss_penalty", "limit_penalty", "learning_rate_end",
-                     "eval_tolerance", "recycle_tau"):
+                     "eval_tolerance", "recycle_tau", "replay_focus"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 problems.append(f"{name} must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
             problems.append("learning_starts and eval_every must not be negative")
         if self.reference_rule not in ("target", "nearer"):  # shaping.REFERENCE_RULES
             problems.append('reference_rule must be "target" or "nearer"')
+        if self.replay_focus > 0 and self.n_step > 1:
+            problems.append("replay_focus needs one-step transitions (n_step 1)")
         if self.eval_every and self.eval_every % self.log_every:
             problems.append("eval_every must be a multiple of log_every")
         if not self.hidden or min(self.hidden) < 1:
@@ -520,12 +530,14 @@ def store_step(
     terminated: np.ndarray,
     truncated: np.ndarray,
     info: Any,
+    weights: np.ndarray | None = None,
 ) -> None:
     """Add one batched step to the buffer: truncation bootstraps from the final observation,
-    termination does not bootstrap at all."""
+    termination does not bootstrap at all. ``weights``: sampling weights (focused replay)."""
     done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
     real_next = final_observations(next_obs, done, info)
-    buffer.add(obs, actions, rewards, real_next, np.asarray(terminated, dtype=np.float32))
+    buffer.add(obs, actions, rewards, real_next, np.asarray(terminated, dtype=np.float32),
+               weights=weights)
 
 
 def gradient_step(
@@ -669,14 +681,18 @@ def train(
     target.load_state_dict(online.state_dict())
     target.eval()
     optimizer = make_optimizer(online, config)
-    buffer = ReplayBuffer(config.buffer_size, obs_dim)
+    buffer = ReplayBuffer(config.buffer_size, obs_dim,
+                          1.0 + config.replay_focus if config.replay_focus > 0 else None)
     nstep = NStepWriter(buffer, config.n_step) if config.n_step > 1 else None
     shaping = []  # dense terms added to the reward the agent learns from (Panda only)
-    if config.progress_reward > 0 or config.reference_reward > 0:
+    focus_distance = None  # the flange-target distance of observations, for focused replay
+    if config.progress_reward > 0 or config.reference_reward > 0 or config.replay_focus > 0:
         from ivspec.envs.panda.env import EnvParams
         from ivspec.train.shaping import ProgressReward, ReferenceReward
 
         params = EnvParams(**config.env_kwargs())
+        if config.replay_focus > 0:
+            focus_distance = ProgressReward(0.0, params).distance
         if config.progress_reward > 0:
             shaping.append(ProgressReward(config.progress_reward, params))
         if config.reference_reward > 0:
@@ -723,8 +739,13 @@ def train(
             if config.limit_penalty > 0:
                 learn_rewards = learn_rewards - np.float32(config.limit_penalty) * violation
             if nstep is None:
+                weights = None
+                if focus_distance is not None:
+                    nearness = np.exp(-focus_distance(obs) / config.replay_focus_radius)
+                    weights = (1.0 + config.replay_focus * nearness).astype(np.float32)
                 store_step(
-                    buffer, obs, actions, learn_rewards, next_obs, terminated, truncated, info
+                    buffer, obs, actions, learn_rewards, next_obs, terminated, truncated, info,
+                    weights,
                 )
             else:
                 nstep.add(
