@@ -28,6 +28,14 @@ layer sees ``2 obs - 1``). Adam 1e-3 (3e-4 for the second half, or falling linea
 ``--lr-end``), batch 512 (``--batch``), Huber loss. Every ``--eval-every`` steps the greedy
 policy runs the 1,000 episodes of ``bench/controller.py`` (tolerance 5 cm). The ceiling of
 each, greedy on the exact labels, is in ``bench/ik_oracle.py``.
+
+Ways to fit the same labels differently (the seventh session's table in
+``bench/results_train.md``): ``--rank`` adds a loss on the actions' ranking
+(:func:`rank_loss`), ``--focus`` samples the states unevenly (by regret, by the fit's
+error, or by nearness to the target, the trainer's ``replay_focus``), ``--recycle``
+re-initialises dormant units (ReDo, the trainer's ``recycle_tau``). Diagnostics that are
+not the issue's network: ``--width``, and ``--relative-target`` (the target given in joint
+1's frame, :class:`RelativeTarget`).
 """
 
 from __future__ import annotations
@@ -131,6 +139,31 @@ def rank_loss(values: torch.Tensor, labels: torch.Tensor, kind: str, scale: floa
     return ((values + margin).max(dim=1).values - values.gather(1, best).squeeze(1)).mean()
 
 
+class RelativeTarget(nn.Module):
+    """A diagnostic input transform, not the issue's network: the target's x and y are
+    given in joint 1's rotating frame (``u = x cos q1 + y sin q1``, ``v = -x sin q1 + y cos
+    q1``, mapped to [0, 1] over the box's x range) instead of the base frame, so the network
+    no longer has to learn the task's symmetry about the base axis itself."""
+
+    def __init__(self, net: nn.Module, params) -> None:
+        super().__init__()
+        self.net = net
+        self.centred = getattr(net, "centred", False)
+        self.layers = net.layers
+        self.q1 = (float(params.lo[0]), float(params.span[0]))
+        self.box = (float(params.box_lo[0]), float(params.box_span[0]),
+                    float(params.box_lo[1]), float(params.box_span[1]))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        q1 = torch.deg2rad(self.q1[0] + obs[:, 0] * self.q1[1])
+        x = self.box[0] + obs[:, 6] * self.box[1]
+        y = self.box[2] + obs[:, 7] * self.box[3]
+        u = x * torch.cos(q1) + y * torch.sin(q1)
+        v = -x * torch.sin(q1) + y * torch.cos(q1)
+        scaled = [(w - self.box[0]) / self.box[1] for w in (u, v)]
+        return self.net(torch.cat([obs[:, :6], torch.stack(scaled, 1), obs[:, 8:]], dim=1))
+
+
 def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
     """Greedy success at 5 cm on the episodes of ``bench/controller.py``."""
     return greedy_success_rate(net, BatchedPandaReach(episodes, seed=0), DEFAULT_MAX_STEPS)
@@ -141,7 +174,7 @@ def run(
     seed: int = 0, batch_size: int = 512, lr_end: float | None = None, tolerance: float = 0.05,
     onnx_path: str | None = None, rank: str = "none", rank_weight: float = 1.0,
     rank_scale: float = 0.1, focus: str = "none", focus_strength: float = 1.0,
-    recycle: float = 0.0,
+    recycle: float = 0.0, relative_target: bool = False,
 ) -> list[dict]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -149,6 +182,8 @@ def run(
     obs = batch.reset()
     label = Labeller(labels, batch)
     net = QNetwork(9, N_ACTIONS, (width, width), centred)
+    if relative_target:
+        net = RelativeTarget(net, batch.params)
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     states: list[np.ndarray] = []
     targets: list[np.ndarray] = []
@@ -291,6 +326,9 @@ def main(argv: list[str] | None = None) -> list[dict]:
                         "by the fit's error (PER-like, error ** k), reweighted every 10,000 "
                         "steps, or by nearness to the target (1 + k exp(-d / 0.1 m))")
     parser.add_argument("--focus-strength", type=float, default=1.0, help="k")
+    parser.add_argument("--relative-target", action="store_true",
+                        help="diagnostic, not the issue's network: the target's x, y in joint "
+                        "1's frame (RelativeTarget)")
     parser.add_argument("--recycle", type=float, default=0.0, metavar="TAU",
                         help="every 10,000 steps re-initialise the hidden units whose mean "
                         "activation is under TAU of their layer's (ReDo; 0: never)")
@@ -307,6 +345,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         extras.append(f"rank {args.rank} x{args.rank_weight:g} (scale {args.rank_scale:g})")
     if args.focus != "none":
         extras.append(f"focus {args.focus} k={args.focus_strength:g}")
+    if args.relative_target:
+        extras.append("target in joint 1's frame")
     if args.recycle:
         extras.append(f"recycle at {args.recycle:g}")
     print(f"network 9-{args.width}-{args.width}-12{' centred' if args.centred else ''}, "
@@ -315,7 +355,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                batch_size=args.batch, lr_end=args.lr_end, tolerance=args.tolerance,
                onnx_path=args.onnx, rank=args.rank, rank_weight=args.rank_weight,
                rank_scale=args.rank_scale, focus=args.focus,
-               focus_strength=args.focus_strength, recycle=args.recycle)
+               focus_strength=args.focus_strength, recycle=args.recycle,
+               relative_target=args.relative_target)
 
 
 if __name__ == "__main__":

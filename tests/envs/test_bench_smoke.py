@@ -59,11 +59,13 @@ def test_ik_oracle_tiny(capsys):
 @pytest.mark.parametrize(("rule", "kind", "extra"), [
     ("target", "reference", []),
     ("nearer", "recipe", ["--progress-softness", "0.1", "--reference-weight", "2"]),
+    ("nearer", "recipe", ["--rank", "margin", "--relative-target"]),
 ])
 def test_learnability_probe_tiny(capsys, tmp_path, rule, kind, extra):
     args = ["--labels", kind, "--steps", "40", "--eval-every", "40", "--batch", "64",
             "--lr-end", "1e-4", "--reference", rule, *extra]
-    if extra:
+    exported = "--progress-softness" in extra
+    if exported:
         args += ["--onnx", str(tmp_path / "probe.onnx")]
     rows = _main("learnability.py")(args)
     assert len(rows) == 1 and rows[0]["step"] == 40
@@ -71,9 +73,24 @@ def test_learnability_probe_tiny(capsys, tmp_path, rule, kind, extra):
     out = capsys.readouterr().out
     assert "9-64-64-12" in out and "batch 64" in out and "softness=30" in out
     assert f"rule='{rule}'" in out and f"kind='{kind}'" in out
-    if extra:
+    if exported:
         assert "progress_softness=0.1" in out and "reference_weight=2.0" in out
         assert (tmp_path / "probe.onnx").stat().st_size > 0
+    if "--rank" in extra:
+        assert "rank margin x1" in out and "target in joint 1's frame" in out
+
+
+def test_probe_rank_losses():
+    import torch
+
+    rank_loss = runpy.run_path(str(REPO / "bench" / "learnability.py"))["rank_loss"]
+    labels = torch.tensor([[0.0, 1.0, 0.5]])
+    # margin: max(Q_a + 0.2 [a != 1]) - Q_1 = max(0.2, 0.4, 0.9 + 0.2) - 0.4 = 0.7
+    values = torch.tensor([[0.0, 0.4, 0.9]])
+    torch.testing.assert_close(rank_loss(values, labels, "margin", 0.2), torch.tensor(0.7))
+    # ce is smallest when the values rank the actions as the labels do
+    good = rank_loss(labels.clone(), labels, "ce", 0.1)
+    assert good < rank_loss(values, labels, "ce", 0.1)
 
 
 def test_flange_potential_is_the_distance_or_its_smooth_form():
