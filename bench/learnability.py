@@ -102,10 +102,14 @@ class Labeller:
         s = self.spec
         return reference_potential(q, self.solved, s.rule, s.softness, s.miss_penalty)
 
+    @staticmethod
+    def distance(q: np.ndarray, target: np.ndarray) -> np.ndarray:
+        """The flange's distance (n,) to ``target`` (n, 3) at joint angles ``q`` (n, 7)."""
+        return np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
+
     def progress_potential(self, q: np.ndarray, target: np.ndarray) -> np.ndarray:
         """The progress term's potential (n,) at joint angles ``q`` (n, 7)."""
-        distance = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
-        return flange_potential(distance, self.spec.progress_softness)
+        return flange_potential(self.distance(q, target), self.spec.progress_softness)
 
     def __call__(self) -> np.ndarray:
         spec, p = self.spec, self.batch.params
@@ -145,11 +149,8 @@ class RelativeTarget(nn.Module):
     q1``, mapped to [0, 1] over the box's x range) instead of the base frame, so the network
     no longer has to learn the task's symmetry about the base axis itself."""
 
-    def __init__(self, net: nn.Module, params) -> None:
+    def __init__(self, params) -> None:
         super().__init__()
-        self.net = net
-        self.centred = getattr(net, "centred", False)
-        self.layers = net.layers
         self.q1 = (float(params.lo[0]), float(params.span[0]))
         self.box = (float(params.box_lo[0]), float(params.box_span[0]),
                     float(params.box_lo[1]), float(params.box_span[1]))
@@ -161,7 +162,7 @@ class RelativeTarget(nn.Module):
         u = x * torch.cos(q1) + y * torch.sin(q1)
         v = -x * torch.sin(q1) + y * torch.cos(q1)
         scaled = [(w - self.box[0]) / self.box[1] for w in (u, v)]
-        return self.net(torch.cat([obs[:, :6], torch.stack(scaled, 1), obs[:, 8:]], dim=1))
+        return torch.cat([obs[:, :6], torch.stack(scaled, 1), obs[:, 8:]], dim=1)
 
 
 def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
@@ -181,9 +182,9 @@ def run(
     batch = BatchedPandaReach(N_ENVS, seed=10_000 + seed, tolerance=tolerance)
     obs = batch.reset()
     label = Labeller(labels, batch)
-    net = QNetwork(9, N_ACTIONS, (width, width), centred)
-    if relative_target:
-        net = RelativeTarget(net, batch.params)
+    model = QNetwork(9, N_ACTIONS, (width, width), centred)
+    encode = RelativeTarget(batch.params) if relative_target else nn.Identity()
+    net = nn.Sequential(encode, model)  # what acts and is fitted; model is what is exported
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
     states: list[np.ndarray] = []
     targets: list[np.ndarray] = []
@@ -195,8 +196,8 @@ def run(
             values = label()
             states.append(obs.copy())
             targets.append(values)
-            flange = forward_kinematics(np.radians(batch.q_deg))[0]
-            distances.append(np.linalg.norm(flange - batch.target_position, axis=1))
+            if focus == "near":
+                distances.append(label.distance(batch.q_deg, batch.target_position))
             if expert:
                 actions = values.argmax(axis=1)
             else:
@@ -242,8 +243,8 @@ def run(
                 for group in optimizer.param_groups:
                     group["lr"] = 3e-4
             if recycle > 0:
-                recycled = recycle_dormant(net, optimizer, x[torch.randint(0, len(x), (8192,))],
-                                           recycle)
+                sample = encode(x[torch.randint(0, len(x), (8192,))])
+                recycled = recycle_dormant(model, optimizer, sample, recycle)
                 print(f"step={step}, recycled={recycled}", flush=True)
             collect(200, 0.1, expert=False)
             x, y = dataset()
@@ -267,7 +268,7 @@ def run(
                             for k, v in row.items()), flush=True)
             rows.append(row)
     if onnx_path:
-        export_onnx(net, onnx_path)
+        export_onnx(model, onnx_path)
     return rows
 
 
@@ -333,6 +334,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                         help="every 10,000 steps re-initialise the hidden units whose mean "
                         "activation is under TAU of their layer's (ReDo; 0: never)")
     args = parser.parse_args(argv)
+    if args.relative_target and args.onnx:
+        parser.error("--onnx exports the issue's network; --relative-target changes its inputs")
     torch.set_num_threads(1)
     labels = Labels(args.labels, args.softness, args.reference, args.miss_penalty,
                     args.progress_weight, args.reference_weight, args.progress_softness)

@@ -407,6 +407,16 @@ class QNetwork(nn.Module):
         """The network ``config`` describes: its hidden widths, centring and dueling head."""
         return cls(obs_dim, n_actions, tuple(config.hidden), config.centred_inputs, config.dueling)
 
+    def hidden_activations(self, x: torch.Tensor) -> list[torch.Tensor]:
+        """The output of each hidden ReLU layer for observations ``x``."""
+        h = 2.0 * x - 1.0 if self.centred else x
+        outputs = []
+        for layer in self.layers[:-1]:
+            h = layer(h)
+            if isinstance(layer, nn.ReLU):
+                outputs.append(h)
+        return outputs
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = 2.0 * x - 1.0 if self.centred else x
         if self.value is None:

@@ -20,15 +20,9 @@ from torch import nn
 def dormant_units(net: nn.Module, states: torch.Tensor, tau: float) -> list[torch.Tensor]:
     """Boolean masks, one per hidden layer of the :class:`~ivspec.train.ddqn.QNetwork`
     ``net``, of the units whose score on ``states`` is at most ``tau``."""
-    linears = [m for m in net.layers if isinstance(m, nn.Linear)]
-    h = 2.0 * states - 1.0 if net.centred else states
-    masks = []
     with torch.no_grad():
-        for layer in linears[:-1]:
-            h = torch.relu(layer(h))
-            score = h.mean(dim=0)
-            masks.append(score <= tau * score.mean())
-    return masks
+        scores = [h.mean(dim=0) for h in net.hidden_activations(states)]
+    return [score <= tau * score.mean() for score in scores]
 
 
 def recycle_dormant(

@@ -43,7 +43,7 @@ class ReplayBuffer:
             raise ValueError("max_weight must be at least 1")
         self.capacity = int(capacity)
         self.max_weight = max_weight
-        self.weights = np.ones(capacity, dtype=np.float32)
+        self.weights = None if max_weight is None else np.ones(capacity, dtype=np.float32)
         self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.actions = np.zeros(capacity, dtype=np.int64)
@@ -69,22 +69,26 @@ class ReplayBuffer:
         """Append a batch of ``n`` transitions (``n`` may exceed the capacity: the last win).
 
         ``n_steps`` (default 1 each) is how many environment steps each transition spans;
-        ``weights`` (default 1 each) how likely it is to be sampled, with ``max_weight``."""
+        ``weights`` (default 1 each; only for a buffer with ``max_weight``) how likely each
+        is to be sampled."""
         obs = np.atleast_2d(obs)
         n = obs.shape[0]
         n_steps = np.ones(n, dtype=np.float32) if n_steps is None else np.asarray(n_steps)
-        weights = np.ones(n, dtype=np.float32) if weights is None else np.asarray(weights)
-        if self.max_weight is not None and not (
-            np.all(weights >= 1.0) and np.all(weights <= self.max_weight)
-        ):
-            raise ValueError(f"replay weights must lie in [1, {self.max_weight}]")
+        if weights is not None:
+            if self.max_weight is None:
+                raise ValueError("weights need a buffer with a max_weight")
+            weights = np.asarray(weights)
+            if not (np.all(weights >= 1.0) and np.all(weights <= self.max_weight)):
+                raise ValueError(f"replay weights must lie in [1, {self.max_weight}]")
+        elif self.max_weight is not None:
+            weights = np.ones(n, dtype=np.float32)
         if n > self.capacity:  # only the newest `capacity` survive a wrap-around
             keep = slice(n - self.capacity, n)
             self._next = (self._next + n - self.capacity) % self.capacity
             obs, next_obs = obs[keep], np.atleast_2d(next_obs)[keep]
             actions, rewards = np.asarray(actions)[keep], np.asarray(rewards)[keep]
             terminated, n_steps = np.asarray(terminated)[keep], n_steps[keep]
-            weights = weights[keep]
+            weights = None if weights is None else weights[keep]
             n = self.capacity
         idx = (self._next + np.arange(n)) % self.capacity
         self.obs[idx] = obs
@@ -93,7 +97,8 @@ class ReplayBuffer:
         self.rewards[idx] = rewards
         self.terminated[idx] = terminated
         self.n_steps[idx] = n_steps
-        self.weights[idx] = weights
+        if self.weights is not None:
+            self.weights[idx] = weights
         self._next = int((self._next + n) % self.capacity)
         self._size = min(self.capacity, self._size + n)
 

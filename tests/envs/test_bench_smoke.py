@@ -80,6 +80,12 @@ def test_learnability_probe_tiny(capsys, tmp_path, rule, kind, extra):
         assert "rank margin x1" in out and "target in joint 1's frame" in out
 
 
+def test_probe_refuses_to_export_a_network_with_other_inputs(tmp_path):
+    with pytest.raises(SystemExit):
+        _main("learnability.py")(["--relative-target", "--onnx", str(tmp_path / "p.onnx")])
+    assert not (tmp_path / "p.onnx").exists()
+
+
 def test_probe_rank_losses():
     import torch
 

@@ -89,6 +89,10 @@ def test_weights_survive_the_ring_and_are_checked():
         buffer.add(*_step(5, 1), weights=np.array([2.5], dtype=np.float32))
     with pytest.raises(ValueError, match="max_weight"):
         ReplayBuffer(3, 2, max_weight=0.5)
-    uniform = ReplayBuffer(3, 2)  # without max_weight, weights are stored and ignored
-    uniform.add(*_step(0, 3), weights=np.array([1.0, 9.0, 1.0], dtype=np.float32))
-    assert uniform.sample(8, np.random.default_rng(0)).actions.shape == (8,)
+    uniform = ReplayBuffer(3, 2)  # weights mean nothing without a max_weight: refused
+    with pytest.raises(ValueError, match="max_weight"):
+        uniform.add(*_step(0, 3), weights=np.array([1.0, 9.0, 1.0], dtype=np.float32))
+    assert uniform.weights is None
+    weighted = ReplayBuffer(3, 2, max_weight=2.0)  # no weights given: each counts 1
+    weighted.add(*_step(0, 2))
+    assert weighted.weights[:2].tolist() == [1.0, 1.0]

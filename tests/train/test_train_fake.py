@@ -19,7 +19,7 @@ TINY = dict(
     episodes=60, n_envs=8, max_steps=30, batch_size=32, buffer_size=5_000, learning_starts=200,
     target_update_every=50, log_every=20, progress_every=10, checkpoint_every=40,
     eval_every=20, eval_episodes=16,
-    progress_reward=0.0, replay_focus=0.0,  # the fake env has no Panda kinematics to measure with
+    progress_reward=0.0,  # the fake env has no Panda kinematics to measure progress with
 )
 
 
