@@ -33,14 +33,16 @@ Ways to fit the same labels differently (the seventh session's table in
 ``bench/results_train.md``): ``--rank`` adds a loss on the actions' ranking
 (:func:`rank_loss`), ``--focus`` samples the states unevenly (by regret, by the fit's
 error, or by nearness to the target, the trainer's ``replay_focus``), ``--recycle``
-re-initialises dormant units (ReDo, the trainer's ``recycle_tau``). Diagnostics that are
-not the issue's network: ``--width``, and ``--relative-target`` (the target given in joint
-1's frame, :class:`RelativeTarget`).
+re-initialises dormant units (ReDo, the trainer's ``recycle_tau``), ``--ema`` also measures
+an exponential moving average of the weights (Polyak averaging of the iterates).
+Diagnostics that are not the issue's network: ``--width``, and ``--relative-target`` (the
+target given in joint 1's frame, :class:`RelativeTarget`).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import sys
 import time
 from dataclasses import dataclass
@@ -175,7 +177,7 @@ def run(
     seed: int = 0, batch_size: int = 512, lr_end: float | None = None, tolerance: float = 0.05,
     onnx_path: str | None = None, rank: str = "none", rank_weight: float = 1.0,
     rank_scale: float = 0.1, focus: str = "none", focus_strength: float = 1.0,
-    recycle: float = 0.0, relative_target: bool = False,
+    recycle: float = 0.0, relative_target: bool = False, ema: float = 0.0,
 ) -> list[dict]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -186,6 +188,7 @@ def run(
     encode = RelativeTarget(batch.params) if relative_target else nn.Identity()
     net = nn.Sequential(encode, model)  # what acts and is fitted; model is what is exported
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-3)
+    average = copy.deepcopy(net) if ema > 0 else None  # exponential average of the weights
     states: list[np.ndarray] = []
     targets: list[np.ndarray] = []
     distances: list[np.ndarray] = []  # the flange's distance to the target in each state
@@ -261,9 +264,15 @@ def run(
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
+        if average is not None:
+            with torch.no_grad():
+                for kept, live in zip(average.parameters(), net.parameters(), strict=True):
+                    kept.lerp_(live, 1.0 - ema)
         if step % eval_every == 0 or step == steps:
             row = {"step": step, "greedy_success": greedy_success(net), "loss": loss.item(),
                    "states": len(x), "wall_s": time.perf_counter() - start}
+            if average is not None:
+                row["ema_success"] = greedy_success(average)
             print(", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
                             for k, v in row.items()), flush=True)
             rows.append(row)
@@ -333,7 +342,13 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--recycle", type=float, default=0.0, metavar="TAU",
                         help="every 10,000 steps re-initialise the hidden units whose mean "
                         "activation is under TAU of their layer's (ReDo; 0: never)")
+    parser.add_argument("--ema", type=float, default=0.0, metavar="DECAY",
+                        help="also measure an exponential moving average of the weights "
+                        "(each step keeps DECAY of it; 0: none; --onnx still exports the "
+                        "live weights)")
     args = parser.parse_args(argv)
+    if not 0.0 <= args.ema < 1.0:
+        parser.error("--ema needs 0 <= DECAY < 1")
     if args.relative_target and args.onnx:
         parser.error("--onnx exports the issue's network; --relative-target changes its inputs")
     torch.set_num_threads(1)
@@ -352,6 +367,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
         extras.append("target in joint 1's frame")
     if args.recycle:
         extras.append(f"recycle at {args.recycle:g}")
+    if args.ema:
+        extras.append(f"weights averaged at {args.ema:g}")
     print(f"network 9-{args.width}-{args.width}-12{' centred' if args.centred else ''}, "
           f"{', '.join(extras)}; {labels}")
     return run(labels, args.width, args.steps, args.eval_every, args.centred, seed=args.seed,
@@ -359,7 +376,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                onnx_path=args.onnx, rank=args.rank, rank_weight=args.rank_weight,
                rank_scale=args.rank_scale, focus=args.focus,
                focus_strength=args.focus_strength, recycle=args.recycle,
-               relative_target=args.relative_target)
+               relative_target=args.relative_target, ema=args.ema)
 
 
 if __name__ == "__main__":

@@ -59,7 +59,7 @@ def test_ik_oracle_tiny(capsys):
 @pytest.mark.parametrize(("rule", "kind", "extra"), [
     ("target", "reference", []),
     ("nearer", "recipe", ["--progress-softness", "0.1", "--reference-weight", "2"]),
-    ("nearer", "recipe", ["--rank", "margin", "--relative-target"]),
+    ("nearer", "recipe", ["--rank", "margin", "--relative-target", "--ema", "0.9"]),
 ])
 def test_learnability_probe_tiny(capsys, tmp_path, rule, kind, extra):
     args = ["--labels", kind, "--steps", "40", "--eval-every", "40", "--batch", "64",
@@ -78,12 +78,20 @@ def test_learnability_probe_tiny(capsys, tmp_path, rule, kind, extra):
         assert (tmp_path / "probe.onnx").stat().st_size > 0
     if "--rank" in extra:
         assert "rank margin x1" in out and "target in joint 1's frame" in out
+        assert "weights averaged at 0.9" in out and 0.0 <= rows[0]["ema_success"] <= 1.0
+    else:
+        assert "ema_success" not in rows[0]
 
 
 def test_probe_refuses_to_export_a_network_with_other_inputs(tmp_path):
     with pytest.raises(SystemExit):
         _main("learnability.py")(["--relative-target", "--onnx", str(tmp_path / "p.onnx")])
     assert not (tmp_path / "p.onnx").exists()
+
+
+def test_probe_refuses_an_average_that_never_moves():
+    with pytest.raises(SystemExit):
+        _main("learnability.py")(["--ema", "1"])
 
 
 def test_probe_rank_losses():
