@@ -145,6 +145,14 @@ def rank_loss(values: torch.Tensor, labels: torch.Tensor, kind: str, scale: floa
     return ((values + margin).max(dim=1).values - values.gather(1, best).squeeze(1)).mean()
 
 
+def update_average(average: nn.Module, live: nn.Module, decay: float) -> None:
+    """One step of the exponential moving average: each of ``average``'s parameters becomes
+    ``decay * average + (1 - decay) * live``."""
+    with torch.no_grad():
+        for kept, now in zip(average.parameters(), live.parameters(), strict=True):
+            kept.lerp_(now, 1.0 - decay)
+
+
 class RelativeTarget(nn.Module):
     """A diagnostic input transform, not the issue's network: the target's x and y are
     given in joint 1's rotating frame (``u = x cos q1 + y sin q1``, ``v = -x sin q1 + y cos
@@ -265,9 +273,7 @@ def run(
         loss.backward()
         optimizer.step()
         if average is not None:
-            with torch.no_grad():
-                for kept, live in zip(average.parameters(), net.parameters(), strict=True):
-                    kept.lerp_(live, 1.0 - ema)
+            update_average(average, net, ema)
         if step % eval_every == 0 or step == steps:
             row = {"step": step, "greedy_success": greedy_success(net), "loss": loss.item(),
                    "states": len(x), "wall_s": time.perf_counter() - start}

@@ -94,6 +94,20 @@ def test_probe_refuses_an_average_that_never_moves():
         _main("learnability.py")(["--ema", "1"])
 
 
+def test_probe_weight_average_known_answer():
+    import torch
+
+    update_average = runpy.run_path(str(REPO / "bench" / "learnability.py"))["update_average"]
+    average, live = torch.nn.Linear(2, 1), torch.nn.Linear(2, 1)
+    torch.nn.init.zeros_(average.weight), torch.nn.init.zeros_(average.bias)
+    torch.nn.init.ones_(live.weight), torch.nn.init.ones_(live.bias)
+    update_average(average, live, 0.75)  # 0.75 * 0 + 0.25 * 1
+    torch.testing.assert_close(average.weight, torch.full((1, 2), 0.25))
+    update_average(average, live, 0.75)  # 0.75 * 0.25 + 0.25 * 1
+    torch.testing.assert_close(average.bias, torch.tensor([0.4375]))
+    torch.testing.assert_close(live.weight, torch.ones(1, 2))  # the live weights untouched
+
+
 def test_probe_rank_losses():
     import torch
 
