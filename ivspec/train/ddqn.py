@@ -407,9 +407,13 @@ class QNetwork(nn.Module):
         """The network ``config`` describes: its hidden widths, centring and dueling head."""
         return cls(obs_dim, n_actions, tuple(config.hidden), config.centred_inputs, config.dueling)
 
+    def _layer_input(self, x: torch.Tensor) -> torch.Tensor:
+        """What the first layer sees: the observations, centred with ``centred``."""
+        return 2.0 * x - 1.0 if self.centred else x
+
     def hidden_activations(self, x: torch.Tensor) -> list[torch.Tensor]:
         """The output of each hidden ReLU layer for observations ``x``."""
-        h = 2.0 * x - 1.0 if self.centred else x
+        h = self._layer_input(x)
         outputs = []
         for layer in self.layers[:-1]:
             h = layer(h)
@@ -418,7 +422,7 @@ class QNetwork(nn.Module):
         return outputs
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = 2.0 * x - 1.0 if self.centred else x
+        x = self._layer_input(x)
         if self.value is None:
             return self.layers(x)
         features = self.layers[:-1](x)
