@@ -164,6 +164,11 @@ class Problem:
     """Where the property was written, for reports; None for problems built in code."""
     input_units: tuple[str, ...] = field(default=())
     """Optional unit label per input element (e.g. "deg"), for reports; may be empty."""
+    inputs_as_written: bool = False
+    """True when each box is exactly the inputs its spec allows (VNN-LIB, strict bounds
+    already moved inside): a counterexample must lie in its box at the model's precision,
+    and only a zero-width interval (a pin) holding no value of that precision is fed its
+    nearest one. False (.ivs): any interval holding no such value is fed its nearest one."""
 
     def __post_init__(self) -> None:
         for name in ("input_scale", "input_offset", "output_scale", "output_offset"):

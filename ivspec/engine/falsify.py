@@ -4,10 +4,12 @@ Candidates come from anywhere (random points and centres of sub-areas, projected
 sign-gradient steps on the atom that decides the formula's margin) and are
 screened in float64 with the network's exact weights. A candidate counts only
 after it is cast to the model's precision, nudged so that the cast point lies
-in its box, run through onnxruntime on the original ONNX bytes, and the case's
-formula is found false on what onnxruntime returned, in exact rational
-arithmetic. The confirmed point is replayed once more on its own (batch of
-one), so the outputs reported are what a user replaying it gets.
+in its box (strictly so for a problem whose boxes are its inputs as written, a
+VNN-LIB file's: only a pin may stand for its nearest value), run through
+onnxruntime on the original ONNX bytes, and the case's formula is found false on
+what onnxruntime returned, in exact rational arithmetic. The confirmed point is
+replayed once more on its own (batch of one), so the outputs reported are what a
+user replaying it gets.
 """
 
 from __future__ import annotations
@@ -26,14 +28,16 @@ SCREEN_TOL = 1e-5
 
 
 def to_precision(
-    x: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype
+    x: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype, pins_only: bool = False
 ) -> tuple[np.ndarray, np.ndarray]:
     """Points (B, n) as float64 arrays of ``dtype`` values admissible for [lo, hi], and which are.
 
     Rounds to nearest, then moves any coordinate that fell outside its interval one
     step of ``dtype`` back in. Where an interval holds no value of ``dtype`` at all
     (a pinned input such as 0.1 for float32), the coordinate is the nearest value to
-    the point, i.e. exactly what onnxruntime is fed for it (see :func:`admissible`).
+    the point, i.e. exactly what onnxruntime is fed for it (see :func:`admissible`);
+    with ``pins_only`` that holds for zero-width intervals only, and a wider interval
+    without a value of ``dtype`` admits no point.
     """
     dtype = np.dtype(dtype)
     x = np.clip(np.asarray(x, dtype=np.float64), lo, hi)
@@ -42,10 +46,10 @@ def to_precision(
     q[below] = np.nextafter(q[below], np.asarray(np.inf, dtype=dtype))
     above = q.astype(np.float64) > hi
     q[above] = np.nextafter(q[above], np.asarray(-np.inf, dtype=dtype))
-    gap = ~_holds_a_value(lo, hi, dtype)
+    gap = _fed_nearest(lo, hi, dtype, pins_only)
     q = np.where(gap, x.astype(dtype), q)
     out = q.astype(np.float64)
-    return out, admissible(out, lo, hi, dtype)
+    return out, admissible(out, lo, hi, dtype, pins_only)
 
 
 def _holds_a_value(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
@@ -56,27 +60,36 @@ def _holds_a_value(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarra
     return up.astype(np.float64) <= hi
 
 
-def admissible(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
+def _fed_nearest(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype, pins_only: bool) -> np.ndarray:
+    """Where an interval holds no value of ``dtype`` and its point is fed as the nearest one."""
+    gap = ~_holds_a_value(lo, hi, dtype)
+    return gap & (lo == hi) if pins_only else gap
+
+
+def admissible(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype,
+               pins_only: bool = False) -> np.ndarray:
     """(B,) whether model-precision points q (B, n) stand for a point of their box [lo, hi].
 
-    Per input: q lies in [lo, hi]; or the interval holds no value of ``dtype`` and q is
-    the round-to-nearest image of one of its ends, so some real point of the box is
-    fed to the model as exactly q.
+    Per input: q lies in [lo, hi]; or the interval holds no value of ``dtype`` (with
+    ``pins_only``: and has zero width) and q is the round-to-nearest image of one of its
+    ends, so some real point of the box is fed to the model as exactly q.
     """
     dtype = np.dtype(dtype)
     inside = (q >= lo) & (q <= hi)
     if dtype == np.float64:
         return inside.all(axis=1)
-    gap = ~_holds_a_value(lo, hi, dtype)
+    gap = _fed_nearest(lo, hi, dtype, pins_only)
     near = (q == lo.astype(dtype).astype(np.float64)) | (q == hi.astype(dtype).astype(np.float64))
     return (inside | (gap & near)).all(axis=1)
 
 
-def in_case(q: np.ndarray, case_lo: np.ndarray, case_hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
+def in_case(q: np.ndarray, case_lo: np.ndarray, case_hi: np.ndarray, dtype: np.dtype,
+            pins_only: bool = False) -> np.ndarray:
     """(B,) whether each point is admissible for at least one of a case's boxes (k, n)."""
     ok = np.zeros(q.shape[0], dtype=bool)
     for lo, hi in zip(case_lo, case_hi, strict=False):
-        ok |= admissible(q, np.broadcast_to(lo, q.shape), np.broadcast_to(hi, q.shape), dtype)
+        ok |= admissible(q, np.broadcast_to(lo, q.shape), np.broadcast_to(hi, q.shape), dtype,
+                         pins_only)
     return ok
 
 
@@ -190,8 +203,9 @@ class Falsifier:
         c = self.problem.cases[case]
         lo = np.broadcast_to(lo, x.shape)
         hi = np.broadcast_to(hi, x.shape)
-        q, ok = to_precision(x[:limit], lo[:limit], hi[:limit], self.network.dtype)
-        q = q[ok & in_case(q, c.lo, c.hi, self.network.dtype)]
+        dtype, pins_only = self.network.dtype, self.problem.inputs_as_written
+        q, ok = to_precision(x[:limit], lo[:limit], hi[:limit], dtype, pins_only)
+        q = q[ok & in_case(q, c.lo, c.hi, dtype, pins_only)]
         if q.shape[0] == 0:
             return 0
         keys = [row.tobytes() for row in q]

@@ -4,14 +4,20 @@ A ``.vnnlib`` file asserts the UNSAFE region: inputs ``X_i`` in some boxes and
 outputs ``Y_j`` meeting a condition. The property ivspec verifies is its
 negation, so for every (box, unsafe output condition) pair the case formula
 is the negation normal form of ``not condition``; VIOLATED means the
-asserted region is reachable (``sat``). See docs/vnnlib.md.
+asserted region is reachable (``sat``). Numbers are read exactly (as
+fractions) and each input box becomes the float64 values that satisfy its
+bounds as written, strict ones included. See docs/vnnlib.md.
 """
 
 from __future__ import annotations
 
+import math
 import re
+import unicodedata
 from collections.abc import Iterator
 from dataclasses import dataclass
+from decimal import Decimal
+from fractions import Fraction
 from pathlib import Path
 
 import numpy as np
@@ -21,11 +27,23 @@ from ivspec.problem import And, AtomRef, Case, Formula, Or, Problem
 
 MAX_TERMS = 100_000
 """Most (box, condition) terms the disjunctive expansion may produce."""
+MAX_DEPTH = 100
+"""Deepest nesting of parentheses accepted (V010); real files nest a handful deep."""
+MAX_NUMBER_CHARS = 800
+"""Longest numeral accepted (V009); a float64 needs at most 767 significant digits."""
 
-_NUMBER = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?$")
-_VAR = re.compile(r"([XY])_(\d+)$")
+_NUMBER = re.compile(r"([+-]?)([0-9]*)(?:\.([0-9]*))?(?:[eE]([+-]?[0-9]+))?")
+_NUMBERISH = re.compile(r"[+-]?\.?[0-9]")
+_NONFINITE = re.compile(r"[+-]?(inf|infinity|nan)", re.IGNORECASE)
+_VAR = re.compile(r"([XY])_(0|[1-9][0-9]{0,8})")
 _IGNORED = {"check-sat", "get-model", "exit", "set-logic", "set-info", "set-option"}
 _COMPARISONS = ("<=", ">=", "<", ">", "=")
+_MAX = Fraction(np.finfo(np.float64).max)
+_TINY = Fraction(2) ** -1075  # half the smallest subnormal: anything smaller rounds to 0
+# a token: blanks, a newline, a comment, a parenthesis, a symbol or numeral (printable ASCII),
+# a |quoted symbol| or a "string" ("" inside is a quote), as SMT-LIB writes them
+_TOKEN = re.compile(r'(?P<blank>[ \t\r\f\v]+)|(?P<nl>\n)|(?P<comment>;[^\n]*)|(?P<paren>[()])'
+                    r"|(?P<atom>[!#-'*-:<-{}~]+)|(?P<quoted>\|[^|\\]*\|)|(?P<string>\"(?:[^\"]|\"\")*\")")
 
 
 # --- tokens and s-expressions ----------------------------------------------------------------
@@ -48,26 +66,39 @@ def _error(code: str, message: str, span: Span | None, source: str, help: str | 
     return SpecError(Diagnostic(code, message, span, help=help), sources)
 
 
+def _char_name(ch: str) -> str:
+    """``U+200B ZERO WIDTH SPACE``: a character by its code point and Unicode name."""
+    name = unicodedata.name(ch, "") or ("a control character" if ord(ch) < 0x100 else "")
+    return f"U+{ord(ch):04X} {name}".rstrip()
+
+
 def _tokens(text: str, path: str) -> Iterator[tuple[str, Span]]:
-    line, col, i, n = 1, 1, 0, len(text)
+    line, start, i, n = 1, 0, 0, len(text)
     while i < n:
-        ch = text[i]
-        if ch == "\n":
-            line, col, i = line + 1, 1, i + 1
-        elif ch.isspace():
-            col, i = col + 1, i + 1
-        elif ch == ";":
-            while i < n and text[i] != "\n":
-                i += 1
-        elif ch in "()":
-            yield ch, Span.point(path, line, col)
-            col, i = col + 1, i + 1
-        else:
-            j = i
-            while j < n and not text[j].isspace() and text[j] not in "();":
-                j += 1
-            yield text[i:j], Span(path, line, col, line, col + j - i - 1)
-            col, i = col + j - i, j
+        match = _TOKEN.match(text, i)
+        col = i - start + 1
+        if match is None:
+            ch = text[i]
+            if ch in "|\"":
+                what = "quoted symbol" if ch == "|" else "string"
+                raise _error("V001", f"unterminated {what}", Span.point(path, line, col), text,
+                             f"close it with {ch}")
+            help = ("VNN-LIB is ASCII: numbers use the digits 0-9, names the letters A-Z, a-z"
+                    if ord(ch) > 127 else "remove it")
+            raise _error("V008", f"unexpected character {_char_name(ch)}",
+                         Span.point(path, line, col), text, help)
+        kind, j = match.lastgroup, match.end()
+        if kind == "nl":
+            line, start = line + 1, j
+        elif kind in ("paren", "atom", "quoted", "string"):
+            tok = match.group()
+            newlines = tok.count("\n")
+            end_line = line + newlines
+            end_col = (j - 1 - (text.rfind("\n", i, j) + 1) + 1) if newlines else col + j - i - 1
+            yield tok, Span(path, line, col, end_line, end_col)
+            if newlines:
+                line, start = end_line, text.rfind("\n", i, j) + 1
+        i = j
 
 
 def _read(text: str, path: str) -> list[_Atom | _List]:
@@ -75,6 +106,9 @@ def _read(text: str, path: str) -> list[_Atom | _List]:
     top: list[_Atom | _List] = []
     for tok, span in _tokens(text, path):
         if tok == "(":
+            if len(stack) >= MAX_DEPTH:
+                raise _error("V010", f"parentheses nest deeper than {MAX_DEPTH}", span, text,
+                             "flatten the formula: (and a b c ...) takes any number of operands")
             stack.append(([], span))
         elif tok == ")":
             if not stack:
@@ -96,27 +130,38 @@ def _read(text: str, path: str) -> list[_Atom | _List]:
 
 @dataclass(frozen=True, slots=True)
 class _Lin:
-    """``x . cx + y . cy + const`` with sparse coefficients."""
+    """``x . cx + y . cy + const`` with sparse exact (Fraction) coefficients."""
 
     cx: dict
     cy: dict
-    const: float
+    const: Fraction
 
-    def scaled(self, k: float) -> _Lin:
+    def scaled(self, k: Fraction) -> _Lin:
+        if not k:
+            return _Lin({}, {}, Fraction(0))
         return _Lin({i: k * v for i, v in self.cx.items()}, {j: k * v for j, v in self.cy.items()},
                     k * self.const)
 
-    def plus(self, other: _Lin, sign: float = 1.0) -> _Lin:
-        cx, cy = dict(self.cx), dict(self.cy)
-        for i, v in other.cx.items():
-            cx[i] = cx[i] + sign * v if i in cx else sign * v
-        for j, v in other.cy.items():
-            cy[j] = cy[j] + sign * v if j in cy else sign * v
-        return _Lin(cx, cy, self.const + sign * other.const)
+    @staticmethod
+    def total(parts: list[_Lin], signs: list[int]) -> _Lin:
+        """The signed sum of ``parts``, in one pass (linear in their total size)."""
+        cx: dict = {}
+        cy: dict = {}
+        const = Fraction(0)
+        for part, sign in zip(parts, signs, strict=True):
+            for table, terms in ((cx, part.cx), (cy, part.cy)):
+                for k, v in terms.items():
+                    table[k] = table.get(k, 0) + sign * v
+            const += sign * part.const
+        return _Lin({k: v for k, v in cx.items() if v}, {k: v for k, v in cy.items() if v}, const)
 
     @property
     def is_const(self) -> bool:
-        return not any(self.cx.values()) and not any(self.cy.values())
+        return not self.cx and not self.cy
+
+
+_ZERO = _Lin({}, {}, Fraction(0))
+_ONE = _Lin({}, {}, Fraction(1))
 
 
 @dataclass(frozen=True, slots=True)
@@ -128,13 +173,27 @@ class _Cmp:
     span: Span
 
     def negated(self) -> _Cmp:
-        return _Cmp(self.expr.scaled(-1.0), not self.strict, self.span)
+        return _Cmp(self.expr.scaled(Fraction(-1)), not self.strict, self.span)
 
 
 @dataclass(frozen=True, slots=True)
 class _Bool:
     op: str  # "and" | "or"
     kids: tuple
+    inputs: bool  # whether some atom below constrains inputs
+
+
+def _bool(op: str, kids) -> _Cmp | _Bool:
+    """``op`` over ``kids`` (a single kid stands for itself). Nesting is kept as written, so
+    that export and import give back the same formula; MAX_DEPTH bounds it."""
+    kids = tuple(kids)
+    if len(kids) == 1:
+        return kids[0]
+    return _Bool(op, kids, any(_has_inputs(k) for k in kids))
+
+
+def _has_inputs(f) -> bool:
+    return bool(f.expr.cx) if isinstance(f, _Cmp) else f.inputs
 
 
 class _Parser:
@@ -174,10 +233,11 @@ class _Parser:
         if len(items) != 3 or not all(isinstance(i, _Atom) for i in items[1:]):
             raise self.fail("V001", "expected (declare-const NAME Real)", node.span)
         name, sort = items[1], items[2]
-        match = _VAR.match(name.text)
+        match = _VAR.fullmatch(name.text)
         if not match:
             raise self.fail("V003", f"cannot declare '{name.text}': names are X_i and Y_j",
-                            name.span)
+                            name.span, "i and j are 0, 1, 2, ... (no leading zeros, at most "
+                            "9 digits)")
         if sort.text != "Real":
             raise self.fail("V004", f"'{name.text}' is declared {sort.text}; only Real is "
                             "supported", sort.span)
@@ -192,8 +252,7 @@ class _Parser:
         if isinstance(node, _Atom):
             if node.text in ("true", "false"):
                 value = (node.text == "true") != negate
-                zero = _Lin({}, {}, 0.0)
-                return _Cmp(zero, not value, node.span)  # 0 >= 0 is true, 0 > 0 false
+                return _Cmp(_ONE if value else _ZERO, not value, node.span)  # 1 >= 0, 0 > 0
             raise self.fail("V001", f"expected a formula, found '{node.text}'", node.span)
         head = self.head(node)
         args = node.items[1:]
@@ -201,8 +260,7 @@ class _Parser:
             if not args:
                 raise self.fail("V001", f"'{head}' needs operands", node.span)
             op = head if not negate else ("or" if head == "and" else "and")
-            kids = tuple(self.formula(a, negate) for a in args)
-            return kids[0] if len(kids) == 1 else _Bool(op, kids)
+            return _bool(op, [self.formula(a, negate) for a in args])
         if head == "not":
             if len(args) != 1:
                 raise self.fail("V001", "'not' takes one formula", node.span)
@@ -219,22 +277,58 @@ class _Parser:
         atoms = []
         for left, right in zip(terms, terms[1:], strict=False):
             if op in ("<=", "<"):
-                atoms.append(_Cmp(right.plus(left, -1.0), op == "<", node.span))
+                atoms.append(_Cmp(_Lin.total([right, left], [1, -1]), op == "<", node.span))
             elif op in (">=", ">"):
-                atoms.append(_Cmp(left.plus(right, -1.0), op == ">", node.span))
+                atoms.append(_Cmp(_Lin.total([left, right], [1, -1]), op == ">", node.span))
             else:
-                atoms.append(_Cmp(right.plus(left, -1.0), False, node.span))
-                atoms.append(_Cmp(left.plus(right, -1.0), False, node.span))
+                atoms.append(_Cmp(_Lin.total([right, left], [1, -1]), False, node.span))
+                atoms.append(_Cmp(_Lin.total([left, right], [1, -1]), False, node.span))
         if negate:
-            atoms = [a.negated() for a in atoms]
-            return atoms[0] if len(atoms) == 1 else _Bool("or", tuple(atoms))
-        return atoms[0] if len(atoms) == 1 else _Bool("and", tuple(atoms))
+            return _bool("or", [a.negated() for a in atoms])
+        return _bool("and", atoms)
+
+    def number(self, node: _Atom) -> Fraction | None:
+        """The exact value of a numeral, None when ``node`` is no numeral; V009 when it is
+        malformed, not finite, or beyond float64."""
+        text = node.text
+        match = _NUMBER.fullmatch(text)
+        if match is None or not (match.group(2) or match.group(3)):
+            if _NONFINITE.fullmatch(text):
+                raise self.fail("V009", f"'{text}' is not a finite number", node.span,
+                                "bounds and coefficients are finite decimal numbers")
+            if _NUMBERISH.match(text) and not _VAR.fullmatch(text):
+                raise self.fail("V009", f"malformed number '{text}'", node.span,
+                                "numbers look like 3, -0.5, 1.25e-3")
+            return None
+        if len(text) > MAX_NUMBER_CHARS:
+            raise self.fail("V009", f"a number of {len(text)} characters (at most "
+                            f"{MAX_NUMBER_CHARS})", node.span)
+        sign, whole, frac, exp = match.groups()
+        digits = ((whole or "") + (frac or "")).lstrip("0")
+        if not digits:
+            return Fraction(0)
+        if exp is not None and len(exp.lstrip("+-").lstrip("0")) > 6:
+            big = not exp.startswith("-")
+        else:
+            # the value is m * 10**e; its magnitude lies in [10**(order), 10**(order + 1))
+            e = int(exp or 0) - len(frac or "")
+            order = len(digits) + e - 1
+            big = order > 308
+            if not big and order >= -330:
+                value = Fraction(int(digits)) * Fraction(10) ** e
+                if value <= _MAX and value > _TINY:
+                    return -value if sign == "-" else value
+                big = value > _MAX
+        what = "above the largest" if big else "below the smallest nonzero"
+        raise self.fail("V009", f"the number '{text}' is out of range ({what} float64)",
+                        node.span, "numbers are read as float64: at most about 1.8e308 in size")
 
     def term(self, node) -> _Lin:
         if isinstance(node, _Atom):
-            if _NUMBER.match(node.text):
-                return _Lin({}, {}, float(node.text))
-            match = _VAR.match(node.text)
+            value = self.number(node)
+            if value is not None:
+                return _Lin({}, {}, value)
+            match = _VAR.fullmatch(node.text)
             if not match:
                 raise self.fail("V003", f"unknown name '{node.text}'", node.span,
                                 "variables are X_i (inputs) and Y_j (outputs)")
@@ -243,26 +337,21 @@ class _Parser:
             if index not in table:
                 raise self.fail("V003", f"'{node.text}' is used but not declared", node.span,
                                 f"add (declare-const {node.text} Real)")
-            return _Lin({index: 1.0}, {}, 0.0) if match.group(1) == "X" else \
-                _Lin({}, {index: 1.0}, 0.0)
+            one = {index: Fraction(1)}
+            return _Lin(one, {}, Fraction(0)) if match.group(1) == "X" else \
+                _Lin({}, one, Fraction(0))
         head = self.head(node)
         args = [self.term(a) for a in node.items[1:]]
         if not args:
             raise self.fail("V001", f"'{head}' needs operands", node.span)
         if head == "+":
-            total = args[0]
-            for a in args[1:]:
-                total = total.plus(a)
-            return total
+            return _Lin.total(args, [1] * len(args))
         if head == "-":
             if len(args) == 1:
-                return args[0].scaled(-1.0)
-            total = args[0]
-            for a in args[1:]:
-                total = total.plus(a, -1.0)
-            return total
+                return args[0].scaled(Fraction(-1))
+            return _Lin.total(args, [1] + [-1] * (len(args) - 1))
         if head == "*":
-            factor, linear = 1.0, None
+            factor, linear = Fraction(1), None
             for a in args:
                 if a.is_const:
                     factor *= a.const
@@ -272,85 +361,153 @@ class _Parser:
                     raise self.fail("V004", "a product of variables is not linear", node.span)
             return _Lin({}, {}, factor) if linear is None else linear.scaled(factor)
         if head == "/" and len(args) == 2 and args[1].is_const and args[1].const != 0:
-            return args[0].scaled(1.0 / args[1].const)
+            return args[0].scaled(1 / args[1].const)
         raise self.fail("V004", f"unsupported term '{head}'", node.items[0].span,
-                        "terms are numbers, X_i, Y_j, (+ ...), (- ...), (* c t)")
+                        "terms are numbers, X_i, Y_j, (+ ...), (- ...), (* c t), (/ t c)")
 
 
 # --- lowering to Problem ---------------------------------------------------------------------
 
 
-def _split(f, parser: _Parser) -> list[tuple[list[_Cmp], tuple]]:
+def _split(f, parser: _Parser) -> list[tuple[list[_Cmp], list]]:
     """``f`` as a disjunction of (input atoms, conjunction of output formulas) terms."""
     if isinstance(f, _Cmp):
-        if any(f.expr.cx.values()) and any(f.expr.cy.values()):
+        if f.expr.cx and f.expr.cy:
             raise parser.fail("V004", "a constraint mixes inputs and outputs", f.span,
                               "constrain inputs and outputs separately")
-        if any(f.expr.cx.values()):
-            return [([f], ())]
-        return [([], (f,))]
-    if not _has_inputs(f):
-        return [([], (f,))]
+        return [([f], [])] if f.expr.cx else [([], [f])]
+    if not f.inputs:
+        return [([], [f])]
     parts = [_split(k, parser) for k in f.kids]
     if f.op == "or":
         return [t for p in parts for t in p]
-    terms: list[tuple[list[_Cmp], tuple]] = [([], ())]
+    # operands with one term are gathered once; only the others multiply out
+    fixed_x: list[_Cmp] = []
+    fixed_o: list = []
+    terms = [(fixed_x, fixed_o)]
     for part in parts:
+        if len(part) == 1:
+            fixed_x.extend(part[0][0])
+            fixed_o.extend(part[0][1])
+    for part in parts:
+        if len(part) == 1:
+            continue
         if len(terms) * len(part) > MAX_TERMS:
             raise parser.fail("V004", f"the formula expands to more than {MAX_TERMS} boxes", None)
         terms = [(xa + xb, oa + ob) for xa, oa in terms for xb, ob in part]
     return terms
 
 
-def _has_inputs(f) -> bool:
-    if isinstance(f, _Cmp):
-        return any(f.expr.cx.values())
-    return any(_has_inputs(k) for k in f.kids)
+def _up(q: Fraction, strict: bool) -> float:
+    """The smallest float64 above ``q`` (``strict``) or at least ``q``."""
+    f = float(q)
+    return math.nextafter(f, math.inf) if f < q or (strict and f == q) else f
 
 
-def _box(atoms: list[_Cmp], n_in: int, parser: _Parser, stmt_span: Span | None):
-    lo, hi = np.full(n_in, -np.inf), np.full(n_in, np.inf)
+def _down(q: Fraction, strict: bool) -> float:
+    """The largest float64 below ``q`` (``strict``) or at most ``q``."""
+    f = float(q)
+    return math.nextafter(f, -math.inf) if f > q or (strict and f == q) else f
+
+
+def _box(atoms: list[_Cmp], n_in: int, parser: _Parser, stmt_span: Span):
+    """The float64 box of one term: (lo, hi), or (None, hull) when no float64 input satisfies
+    the bounds as written (hull: the real box's closure, rounded outward, or None)."""
+    lo: list = [None] * n_in  # (bound, strict), the tightest so far
+    hi: list = [None] * n_in
     for atom in atoms:
-        nz = {i: v for i, v in atom.expr.cx.items() if v != 0}
-        if len(nz) != 1:
+        if len(atom.expr.cx) != 1:
             raise parser.fail("V004", "only bounds on single inputs are supported (a box)",
                               atom.span, "write each bound as (<= X_i c) or (>= X_i c)")
-        (i, a), = nz.items()
-        bound = -atom.expr.const / a  # a * x + const >= 0
-        if a > 0:
-            lo[i] = max(lo[i], bound)
-        else:
-            hi[i] = min(hi[i], bound)
+        ((i, a),) = atom.expr.cx.items()
+        bound = -atom.expr.const / a  # a x + const > 0 (>= 0)
+        if abs(bound) > _MAX:
+            raise parser.fail("V009", f"a bound of X_{i} is out of range (beyond float64)",
+                              atom.span)
+        if a > 0:  # x > bound
+            if lo[i] is None or bound > lo[i][0] or (bound == lo[i][0] and atom.strict):
+                lo[i] = (bound, atom.strict)
+        elif hi[i] is None or bound < hi[i][0] or (bound == hi[i][0] and atom.strict):
+            hi[i] = (bound, atom.strict)
     for i in range(n_in):
         for side, arr in (("lower", lo), ("upper", hi)):
-            if not np.isfinite(arr[i]):
+            if arr[i] is None:
                 span = atoms[0].span if atoms else stmt_span
                 raise parser.fail("V006", f"X_{i} has no {side} bound in one of the input boxes",
                                   span, f"assert (>= X_{i} c) and (<= X_{i} c)")
-    return lo, hi
+    flo, fhi = np.empty(n_in), np.empty(n_in)
+    empty = False
+    for i in range(n_in):
+        (a, sa), (b, sb) = lo[i], hi[i]
+        if a > b or (a == b and (sa or sb)):
+            empty = True  # empty in the reals
+        elif a == b:
+            flo[i] = fhi[i] = float(a)  # a pin: the nearest float64 (docs/vnnlib.md)
+        else:
+            flo[i], fhi[i] = _up(a, sa), _down(b, sb)
+            empty |= flo[i] > fhi[i]  # narrower than a float64 step: no input satisfies it
+    if not empty:
+        return flo + 0.0, fhi + 0.0
+    hull = (np.array([_down(min(lo[i][0], hi[i][0]), False) for i in range(n_in)]),
+            np.array([_up(max(lo[i][0], hi[i][0]), False) for i in range(n_in)]))
+    return None, hull
+
+
+def _float(q: Fraction, parser: _Parser, span: Span) -> float:
+    if abs(q) > _MAX:
+        raise parser.fail("V009", "a coefficient of an output constraint is out of range "
+                          "(beyond float64)", span)
+    return float(q) + 0.0
 
 
 class _Atoms:
-    """Atoms of one case, deduplicated, in ``coeffs . y + const > 0 / >= 0`` form."""
+    """Atoms of one case, deduplicated, in ``coeffs . y + const > 0 / >= 0`` form.
 
-    def __init__(self, n_out: int) -> None:
+    Coefficients and constants that are float64 values are kept as written (the atom is
+    then exact). Otherwise an atom on one output becomes ``y >= t`` or ``-y >= -t`` with
+    ``t`` rounded so that it holds of exactly the same float64 outputs; an atom on
+    several outputs takes the nearest float64 of each number.
+    """
+
+    def __init__(self, n_out: int, parser: _Parser) -> None:
         self.n_out = n_out
-        self.rows: list[tuple[tuple[float, ...], float, bool]] = []
+        self.parser = parser
+        self.rows: dict[tuple[tuple[float, ...], float, bool], int] = {}
+
+    def row(self, cmp: _Cmp) -> tuple[dict, float, bool]:
+        cy, const, strict = cmp.expr.cy, cmp.expr.const, cmp.strict
+        exact = all(Fraction(float(v)) == v for v in cy.values() if abs(v) <= _MAX) and \
+            abs(const) <= _MAX and Fraction(float(const)) == const
+        if exact:
+            return ({j: _float(v, self.parser, cmp.span) for j, v in cy.items()},
+                    float(const) + 0.0, strict)
+        if not cy:  # a constant: decided exactly, as 1 >= 0 (true) or 0 > 0 (false)
+            return ({}, 1.0, False) if (const > 0 if strict else const >= 0) else ({}, 0.0, True)
+        if len(cy) == 1:
+            ((j, a),) = cy.items()
+            t = -const / a  # a y + const > 0 (>= 0): y above t when a > 0, below when a < 0
+            if abs(t) > _MAX:  # no finite float64 output reaches t: true (1 >= 0) or false
+                return ({}, 1.0, False) if (t < 0) == (a > 0) else ({}, 0.0, True)
+            bound = _up(t, strict) if a > 0 else _down(t, strict)
+            if not math.isfinite(bound):  # beyond the largest float64: no output gets there
+                return {}, 0.0, True  # 0 > 0
+            return ({j: 1.0}, -bound + 0.0, False) if a > 0 else ({j: -1.0}, bound + 0.0, False)
+        return ({j: _float(v, self.parser, cmp.span) for j, v in cy.items()},
+                _float(const, self.parser, cmp.span), strict)
 
     def ref(self, cmp: _Cmp) -> AtomRef:
+        cy, const, strict = self.row(cmp)
         coeffs = [0.0] * self.n_out
-        for j, v in cmp.expr.cy.items():
-            coeffs[j] = v + 0.0
-        row = (tuple(c + 0.0 for c in coeffs), cmp.expr.const + 0.0, cmp.strict)
-        if row not in self.rows:
-            self.rows.append(row)
-        return AtomRef(self.rows.index(row))
+        for j, v in cy.items():
+            coeffs[j] = v
+        key = (tuple(coeffs), const, strict)
+        return AtomRef(self.rows.setdefault(key, len(self.rows)))
 
 
 def _negate(f):
     if isinstance(f, _Cmp):
         return f.negated()
-    return _Bool("or" if f.op == "and" else "and", tuple(_negate(k) for k in f.kids))
+    return _Bool("or" if f.op == "and" else "and", tuple(_negate(k) for k in f.kids), f.inputs)
 
 
 def _to_formula(f, atoms: _Atoms) -> Formula:
@@ -375,36 +532,24 @@ def parse_vnnlib(text: str, path: str, n_inputs: int | None = None,
     if not asserts:
         raise parser.fail("V007", "the file asserts nothing", Span.point(path, 1, 1),
                           "a VNN-LIB file asserts the unsafe region")
-    whole = asserts[0] if len(asserts) == 1 else _Bool("and", tuple(asserts))
+    whole = _bool("and", asserts)
     first = Span.point(path, 1, 1)
     by_box: dict[tuple, list] = {}
+    hull = None
     for xatoms, outs in _split(whole, parser):
-        out = None if not outs else outs[0] if len(outs) == 1 else _Bool("and", outs)
+        out = None if not outs else outs[0] if len(outs) == 1 else _bool("and", outs)
         lo, hi = _box(xatoms, n_in, parser, first)
-        lo, hi = lo + 0.0, hi + 0.0
-        if np.any(lo > hi):
-            continue  # an empty part of the unsafe region
+        if lo is None:
+            hull = hull or hi  # an empty part of the unsafe region: dropped
+            continue
         key = (tuple(lo.tolist()), tuple(hi.tolist()))
         by_box.setdefault(key, []).append(out)
-    if not by_box:
-        raise parser.fail("V007", "every input box of the unsafe region is empty", first,
-                          "check the bounds: each needs lower <= upper")
-    cases: list[Case] = []
-    index: dict[tuple, int] = {}
-    for (lo, hi), outs in by_box.items():
-        atoms = _Atoms(n_out)
-        safe = [_to_formula(_negate(o), atoms) if o is not None
-                else atoms.ref(_Cmp(_Lin({}, {}, 0.0), True, first)) for o in outs]
-        formula = safe[0] if len(safe) == 1 else And(tuple(safe))
-        case = _case([lo], [hi], atoms, formula, n_out)
-        key = case.key()[1]
-        if key in index:  # same condition: one case, several boxes
-            old = cases[index[key]]
-            cases[index[key]] = Case(np.vstack([old.lo, lo]), np.vstack([old.hi, hi]), old.coeffs,
-                                     old.consts, old.strict, old.formula)
-        else:
-            index[key] = len(cases)
-            cases.append(case)
+    if not by_box:  # the unsafe region is empty: proven, on the closure of a dropped box
+        atoms = _Atoms(n_out, parser)
+        true = atoms.ref(_Cmp(_ONE, False, first))  # 1 >= 0
+        cases = [_case([hull[0]], [hull[1]], atoms, true, n_out)]
+    else:
+        cases = _cases(by_box, n_out, parser, first)
     return [Problem(
         name=Path(path).stem,
         cases=tuple(cases),
@@ -414,15 +559,38 @@ def parse_vnnlib(text: str, path: str, n_inputs: int | None = None,
         output_scale=np.ones(n_out), output_offset=np.zeros(n_out),
         doc=_doc(text),
         source=first,
+        inputs_as_written=True,
     )]
 
 
+def _cases(by_box: dict, n_out: int, parser: _Parser, first: Span) -> list[Case]:
+    cases: list[Case] = []
+    index: dict[tuple, int] = {}
+    boxes: list[tuple[list, list]] = []
+    for (lo, hi), outs in by_box.items():
+        atoms = _Atoms(n_out, parser)
+        safe = [_to_formula(_negate(o), atoms) if o is not None
+                else atoms.ref(_Cmp(_ZERO, True, first)) for o in outs]
+        formula = safe[0] if len(safe) == 1 else And(tuple(safe))
+        case = _case([lo], [hi], atoms, formula, n_out)
+        key = case.key()[1]
+        if key in index:  # same condition: one case, several boxes
+            boxes[index[key]][0].append(lo)
+            boxes[index[key]][1].append(hi)
+        else:
+            index[key] = len(cases)
+            cases.append(case)
+            boxes.append(([lo], [hi]))
+    return [Case(np.array(los), np.array(his), c.coeffs, c.consts, c.strict, c.formula)
+            if len(los) > 1 else c for c, (los, his) in zip(cases, boxes, strict=True)]
+
+
 def _case(lo, hi, atoms: _Atoms, formula: Formula, n_out: int) -> Case:
-    m = len(atoms.rows)
-    coeffs = np.array([r[0] for r in atoms.rows], dtype=np.float64).reshape(m, n_out)
+    rows = list(atoms.rows)
+    m = len(rows)
+    coeffs = np.array([r[0] for r in rows], dtype=np.float64).reshape(m, n_out)
     return Case(np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64), coeffs,
-                np.array([r[1] for r in atoms.rows]), np.array([r[2] for r in atoms.rows]),
-                formula)
+                np.array([r[1] for r in rows]), np.array([r[2] for r in rows]), formula)
 
 
 def _sizes(parser: _Parser, n_inputs: int | None, n_outputs: int | None) -> tuple[int, int]:
@@ -463,7 +631,7 @@ def _doc(text: str) -> str:
 
 def export_vnnlib(problem: Problem) -> str:
     """VNN-LIB text asserting the unsafe region of ``problem``: its boxes and the negation
-    of each case's formula. Floats are printed with ``repr`` so that they round-trip."""
+    of each case's formula. Floats are printed exactly, so that they round-trip."""
     n_in, n_out = problem.n_inputs, problem.n_outputs
     lines = [f"; ivspec property {problem.name}"]
     if problem.doc:
@@ -493,7 +661,11 @@ def export_vnnlib(problem: Problem) -> str:
 
 
 def _num(v: float) -> str:
-    return repr(float(v) + 0.0)
+    """``v`` exactly: its repr where that is exact, else its full decimal expansion (import
+    reads numbers exactly, so a shortest repr such as 0.1 would name another number)."""
+    v = float(v) + 0.0
+    text = repr(v)
+    return text if Fraction(text) == Fraction(v) else str(Decimal(v))
 
 
 def _bounds(lo: np.ndarray, hi: np.ndarray) -> list[str]:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
@@ -41,12 +44,32 @@ def test_acasxu_property_1_is_the_negation():
     problem = parse_vnnlib(path.read_text(), str(path), 5, 5)[0]
     assert problem.name == "prop_1" and problem.doc == "ACAS Xu property 1"
     (case,) = problem.cases
-    np.testing.assert_array_equal(case.lo, [[0.6, -0.5, -0.5, 0.45, -0.5]])
-    np.testing.assert_array_equal(case.hi, [[0.679857769, 0.5, 0.5, 0.5, -0.45]])
-    y_unsafe = np.array([[3.991125645861615, 0, 0, 0, 0], [5.0, 0, 0, 0, 0]])
-    y_safe = np.array([[3.99, 9, 9, 9, 9]])
-    assert not case.holds(y_unsafe).any()  # Y_0 >= c is unsafe, boundary included
-    assert case.holds(y_safe).all()
+    _assert_tightest(case.lo[0], ["0.6", "-0.5", "-0.5", "0.45", "-0.5"], lower=True)
+    _assert_tightest(case.hi[0], ["0.679857769", "0.5", "0.5", "0.5", "-0.45"], lower=False)
+    # unsafe: Y_0 >= c (c = 3.991125645861615 exactly), boundary included
+    c = Fraction("3.991125645861615")
+    at = next(v for v in _floats_near(c) if Fraction(v) >= c)
+    below = next(v for v in reversed(_floats_near(c)) if Fraction(v) < c)
+    assert not case.holds(np.array([[at, 0, 0, 0, 0], [5.0, 0, 0, 0, 0]])).any()
+    assert case.holds(np.array([[below, 9, 9, 9, 9], [3.99, 9, 9, 9, 9]])).all()
+
+
+def _floats_near(c: Fraction) -> list[float]:
+    f = float(c)
+    return [math.nextafter(math.nextafter(f, -math.inf), -math.inf),
+            math.nextafter(f, -math.inf), f, math.nextafter(f, math.inf)]
+
+
+def _assert_tightest(bounds, written, lower: bool) -> None:
+    """Each bound is the float64 nearest inside the written decimal: the box holds exactly
+    the float64 values that satisfy the bounds as written."""
+    for value, text in zip(bounds.tolist(), written, strict=True):
+        exact = Fraction(text)
+        outside = math.nextafter(value, -math.inf if lower else math.inf)
+        if lower:
+            assert Fraction(value) >= exact > Fraction(outside)
+        else:
+            assert Fraction(value) <= exact < Fraction(outside)
 
 
 def test_unsafe_le_between_outputs_becomes_strict_gt():
@@ -56,7 +79,9 @@ def test_unsafe_le_between_outputs_becomes_strict_gt():
     np.testing.assert_array_equal(case.coeffs, [[1.0, -1.0, 0.0]])
     assert case.consts.tolist() == [0.0] and case.strict.tolist() == [True]
     np.testing.assert_array_equal(case.lo, [[0.0, -1.5]])
-    np.testing.assert_array_equal(case.hi, [[1.0, 0.1]])
+    np.testing.assert_array_equal(case.hi[0, 0], 1.0)
+    _assert_tightest(case.hi[0, 1:], ["1e-1"], lower=False)  # below 0.1: float64 0.1 is above
+    assert case.hi[0, 1] == math.nextafter(0.1, 0.0)
     assert case.holds(np.array([[2.0, 1.0, 0.0]])).all()
     assert not case.holds(np.array([[1.0, 1.0, 0.0]])).any()  # the tie is unsafe
 
