@@ -23,6 +23,11 @@ def error_bound(network: Network, x: np.ndarray) -> np.ndarray:
     a = np.atleast_2d(np.asarray(x, dtype=np.float64))
     d_ort = np.zeros_like(a)  # |onnxruntime - exact|
     d_fwd = np.zeros_like(a)  # |forward - exact|
+    with np.errstate(over="ignore", invalid="ignore"):  # an infinite bound is sound
+        return _error_bound(network, a, d_ort, d_fwd)
+
+
+def _error_bound(network: Network, a, d_ort, d_fwd) -> np.ndarray:
     for layer in network.layers:
         w_abs = np.abs(layer.weight)
         a_abs = np.abs(a)
@@ -67,32 +72,43 @@ def check_against_onnxruntime(network: Network, label: str, boundaries: tuple[st
         raise ModelError(Diagnostic(
             "M004", f"{label}: onnxruntime returns {y_ort.size // max(1, x.shape[0])} values per "
             f"input, the network built has {network.n_outputs} outputs"))
-    worst = _compare(network.forward(x), y_ort, error_bound(network, x), label, "the output")
-    if inner is not None:
+    with np.errstate(over="ignore", invalid="ignore"):  # _compare refuses what overflows
+        mine_out = network.forward(x)
+    worst = 0.0
+    if inner is not None:  # layer by layer first: a failure names its layer
         for k, layer in enumerate(network.layers):
             a, z = inner[k], inner[k + 1]
             if a.shape[1] != layer.n_in or z.shape[1] != layer.n_out:
                 raise ModelError(Diagnostic(
                     "M004", f"{label}: layer {k} of the network built does not match the "
                     f"model's tensors '{boundaries[k]}' -> '{boundaries[k + 1]}'"))
-            mine = a @ layer.weight.T + layer.bias
-            a_abs = np.abs(a)
-            own = gamma(layer.n_in + 2, FLOAT64_UNIT) * (a_abs @ np.abs(layer.weight).T
-                                                          + np.abs(layer.bias))
-            bound = (layer.err_rel * (a_abs @ layer.err_weight.T + layer.err_bias)
-                     + layer.err_abs + own) * _GROW
+            with np.errstate(over="ignore", invalid="ignore"):  # checked by _compare
+                mine = a @ layer.weight.T + layer.bias
+                a_abs = np.abs(a)
+                own = gamma(layer.n_in + 2, FLOAT64_UNIT) * (a_abs @ np.abs(layer.weight).T
+                                                              + np.abs(layer.bias))
+                bound = (layer.err_rel * (a_abs @ layer.err_weight.T + layer.err_bias)
+                         + layer.err_abs + own) * _GROW
             if layer.relu:
                 mine = np.maximum(mine, 0.0)
             ratio = _compare(mine, z, bound, label, f"layer {k} ('{boundaries[k + 1]}')")
             worst = max(worst, ratio)
-    return worst
+    return max(worst, _compare(mine_out, y_ort, error_bound(network, x), label, "the output"))
 
 
 def _compare(mine: np.ndarray, theirs: np.ndarray, bound: np.ndarray, label: str,
              what: str) -> float:
-    from ivspec.network.onnx_loader import ModelMismatchError
+    from ivspec.network.onnx_loader import ModelMismatchError, ModelOverflowError
 
-    diff = np.abs(theirs - mine)
+    overflow = ~(np.isfinite(theirs) & np.isfinite(mine))
+    if np.any(overflow):
+        i = np.unravel_index(np.argmax(overflow), overflow.shape)
+        who = "onnxruntime" if not np.isfinite(theirs[i]) else "the exact network"
+        raise ModelOverflowError(
+            f"{label}: {who} overflows on {what}, element {i[1]}, for a sample input in "
+            f"[-1, 1] (onnxruntime gives {theirs[i]:.3g}, the network built {mine[i]:.3g})")
+    with np.errstate(over="ignore", invalid="ignore"):
+        diff = np.abs(theirs - mine)
     allowed = bound * (1.0 + 2.0**-10) + 2.0**-1000
     bad = ~(diff <= allowed)  # catches NaN too
     if np.any(bad):

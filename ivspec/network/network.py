@@ -118,6 +118,9 @@ class Network:
     opset: int | None = None
     ops: tuple[str, ...] = ()
     """The ONNX op types found in the graph, sorted."""
+    load_seconds: float | None = None
+    """Seconds ``load_network`` took (reading, tracing, the onnxruntime check); None when
+    the network was not loaded from ONNX."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "layers", tuple(self.layers))

@@ -12,7 +12,8 @@ The rounding argument behind ``AffineLayer.err_*`` is in docs/network.md.
 from __future__ import annotations
 
 import os
-from pathlib import Path
+import stat
+import time
 
 import numpy as np
 
@@ -35,6 +36,12 @@ SUPPORTED_OPS = (
 """ONNX op types (default domain) the loader understands."""
 MIN_OPSET, MAX_OPSET = 8, 21
 """Default-domain opsets supported (inclusive)."""
+
+MAX_MODEL_BYTES = 2 * 2**30
+"""Largest model file read (2 GiB, protobuf's own limit); ``load_network(max_bytes=...)``."""
+MAX_WEIGHTS = 2**27
+"""Most dense float64 weights the network may hold, all layers together (1 GiB per copy;
+the engine keeps a few copies); ``load_network(max_weights=...)``."""
 
 _ELEM_TYPES = {1: np.dtype(np.float32), 11: np.dtype(np.float64)}  # TensorProto FLOAT, DOUBLE
 _F64_SUBNORMAL = 2.0**-1074
@@ -64,6 +71,28 @@ class ModelMismatchError(ModelError):
             help="this is a bug in ivspec's ONNX loader; please report it with the model"))
 
 
+class ModelTooLargeError(ModelError):
+    """The model (its file, or the dense layers it becomes) is beyond the stated limit."""
+
+    def __init__(self, message: str, needed: int, limit: int, help: str) -> None:
+        self.needed = needed
+        self.limit = limit
+        super().__init__(Diagnostic("M006", message, help=help))
+
+
+class ModelOverflowError(ModelError):
+    """The model's weights, composed, or onnxruntime's values on ordinary inputs, overflow."""
+
+    def __init__(self, message: str) -> None:
+        super().__init__(Diagnostic(
+            "M007", message,
+            help="ivspec's bounds do not cover overflow to infinity; rescale the weights"))
+
+
+def _gib(entries: int) -> str:
+    return f"{entries * 8 / 2**30:.2f} GiB"
+
+
 _SUPPORTED_HELP = (f"supported ops: {', '.join(SUPPORTED_OPS)}; opsets {MIN_OPSET}-{MAX_OPSET}; "
                    "one float32 or float64 input and output")
 
@@ -73,32 +102,83 @@ def _unreadable(label: str, reason: str) -> ModelError:
                                  help="give the path of an .onnx file"))
 
 
-def load_network(source: str | os.PathLike | bytes) -> Network:
+def load_network(source: str | os.PathLike | bytes, *, max_bytes: int = MAX_MODEL_BYTES,
+                 max_weights: int = MAX_WEIGHTS) -> Network:
     """Read an ONNX model (a path or the file's bytes) as a :class:`Network`.
 
-    Raises :class:`~ivspec.errors.ModelError` when the file is missing or not
-    ONNX, :class:`UnsupportedModelError` for anything outside what is supported
-    (naming the op, the node and what is supported), and
-    :class:`ModelMismatchError` when the result disagrees with onnxruntime.
+    Raises :class:`~ivspec.errors.ModelError` when the file is missing, not a
+    regular file or not ONNX (M001), :class:`UnsupportedModelError` for anything
+    outside what is supported (naming the op, the node and what is supported),
+    :class:`ModelTooLargeError` for a file over ``max_bytes`` or a network of more
+    than ``max_weights`` dense weights, :class:`ModelOverflowError` when weights
+    overflow, and :class:`ModelMismatchError` when the result disagrees with
+    onnxruntime. Memory is linear in the model's size. ``Network.load_seconds``
+    records how long all of this took.
     """
+    start = time.perf_counter()
     if isinstance(source, (bytes, bytearray, memoryview)):
         data, path, label = bytes(source), None, "<bytes>"
+        if len(data) > max_bytes:
+            raise _file_too_large(label, len(data), max_bytes)
     else:
         path = os.fspath(source)
         label = path
-        try:
-            data = Path(path).read_bytes()
-        except FileNotFoundError:
-            raise _unreadable(label, "no such file") from None
-        except OSError as exc:
-            raise _unreadable(label, exc.strerror or str(exc)) from None
+        data = _read_model_file(path, max_bytes)
     model = _parse(data, label)
-    builder = _Builder(model, data, label, path)
+    builder = _Builder(model, data, label, path, max_weights)
     network = builder.build()
     from ivspec.network.check import check_against_onnxruntime
 
     check_against_onnxruntime(network, label, tuple(builder.boundaries))
+    object.__setattr__(network, "load_seconds", time.perf_counter() - start)
     return network
+
+
+def _file_too_large(label: str, size: int, limit: int) -> ModelTooLargeError:
+    return ModelTooLargeError(
+        f"model {label} is {size:,} bytes, more than the limit of {limit:,} bytes",
+        needed=size, limit=limit,
+        help="ivspec reads models of up to 2 GiB (load_network(max_bytes=...) sets the limit)")
+
+
+def _read_model_file(path: str, max_bytes: int) -> bytes:
+    """The bytes of a regular file of at most ``max_bytes``, checked before reading.
+
+    Opened without blocking, so a FIFO is refused at once instead of waiting for a
+    writer; a folder, a device (``/dev/zero``) or a socket is refused by its type.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0))
+    except FileNotFoundError:
+        raise _unreadable(path, "no such file") from None
+    except IsADirectoryError:
+        raise _unreadable(path, "it is a folder, not a file") from None
+    except OSError as exc:
+        raise _unreadable(path, exc.strerror or str(exc)) from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            kind = ("a folder" if stat.S_ISDIR(info.st_mode) else
+                    "a FIFO (named pipe)" if stat.S_ISFIFO(info.st_mode) else
+                    "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode)
+                    else "a socket" if stat.S_ISSOCK(info.st_mode) else "a special file")
+            raise _unreadable(path, f"it is {kind}, not a regular file")
+        if info.st_size > max_bytes:
+            raise _file_too_large(path, info.st_size, max_bytes)
+        chunks, total = [], 0
+        while True:
+            chunk = os.read(fd, min(1 << 24, max_bytes + 1 - total))
+            if not chunk:
+                break
+            chunks.append(chunk)
+            total += len(chunk)
+            if total > max_bytes:  # the file grew while read
+                raise _file_too_large(path, total, max_bytes)
+        return b"".join(chunks)
+    except OSError as exc:
+        raise _unreadable(path, exc.strerror or str(exc)) from None
+    finally:
+        os.close(fd)
 
 
 def _parse(data: bytes, label: str):
@@ -124,8 +204,12 @@ def opset_of(model) -> int | None:
 
 
 class _Builder:
-    def __init__(self, model, data: bytes, label: str, path: str | None) -> None:
+    def __init__(self, model, data: bytes, label: str, path: str | None,
+                 max_weights: int = MAX_WEIGHTS) -> None:
         self.model = model
+        self.max_weights = max_weights
+        self.weights = 0
+        """Dense weights of the layers made so far."""
         self.graph = model.graph
         self.data = data
         self.label = label
@@ -192,7 +276,7 @@ class _Builder:
             raise self.fail("the output does not depend on the input")
         self._current(result, None, None)
         if result.touched or not self.layers:
-            self.layers.append(self._layer(result, relu=False))
+            self.layers.append(self._layer(result, relu=False, where=f"'{out.name}'"))
             self.boundaries.append(out.name)
         output_shape = self._shape(out, "output")
         size = int(np.prod(result.shape, dtype=np.int64))
@@ -256,8 +340,26 @@ class _Builder:
             return self.fail(f"node '{name}' ({op}) is not supported: {reason}", op, name)
 
         attrs = {a.name: helper.get_attribute_value(a) for a in node.attribute}
-        ctx = ops.Context(refuse, self.dtype, self.opset, attrs, self.tiny)
         args: list[ops.Traced | None] = []
+
+        def reserve(entries: int) -> None:
+            self._reserve(entries, f"node '{name}' ({op})")
+
+        def split(value: ops.Traced) -> ops.Traced:
+            # close the layer at the operand: composing it would grow the matrix
+            for tensor_name, held in zip(node.input, args, strict=False):
+                if held is value and tensor_name:
+                    break
+            else:
+                return value
+            self.layers.append(self._layer(value, relu=False, where=f"'{tensor_name}'"))
+            self.boundaries.append(tensor_name)
+            self.base += 1
+            fresh = ops.layer_input(value.shape, self.base)
+            values[tensor_name] = fresh
+            return fresh
+
+        ctx = ops.Context(refuse, self.dtype, self.opset, attrs, self.tiny, reserve, split)
         for tensor_name in node.input:
             if not tensor_name:
                 args.append(None)
@@ -270,6 +372,19 @@ class _Builder:
                 self._current(value, op, name)
             args.append(value)
 
+        outputs = [o for o in node.output]
+        with np.errstate(over="ignore", invalid="ignore"):  # overflow is checked below
+            result, outputs = self._apply(op, ctx, attrs, args, outputs, refuse, numpy_helper)
+        if len([o for o in outputs if o]) != 1 or not outputs[0]:
+            raise refuse("only its first output may be used")
+        if not result.is_const and not _finite(result):
+            raise ModelOverflowError(
+                f"{self.label}: node '{name}' ({op}) overflows: the affine map it computes "
+                f"('{outputs[0]}', composed with the ops before it since the last layer) has "
+                "weights beyond the float64 range")
+        values[outputs[0]] = result
+
+    def _apply(self, op, ctx, attrs, args, outputs, refuse, numpy_helper):
         def arg(i: int) -> ops.Traced | None:
             return args[i] if i < len(args) else None
 
@@ -281,7 +396,6 @@ class _Builder:
                 raise refuse(f"its {what} is an integer tensor")
             return value
 
-        outputs = [o for o in node.output]
         if op == "Constant":
             result = self._constant(attrs, refuse, numpy_helper)
         elif op in ("Add", "Sub", "Mul", "Div"):
@@ -297,7 +411,7 @@ class _Builder:
             result = ops.batchnorm(ctx, need(0, "input"), params)
         elif op == "Relu":
             before = len(self.layers)
-            result = self._relu(need(0, "input"), refuse)
+            result = self._relu(need(0, "input"), refuse, outputs[0] if outputs else "")
             if len(self.layers) > before:
                 self.boundaries.append(outputs[0] if outputs else "")
         elif op == "Flatten":
@@ -313,9 +427,7 @@ class _Builder:
         else:  # Dropout
             result = self._dropout(ctx, need(0, "input"), arg(2), outputs, refuse)
             outputs = outputs[:1]
-        if len([o for o in outputs if o]) != 1 or not outputs[0]:
-            raise refuse("only its first output may be used")
-        values[outputs[0]] = result
+        return result, outputs
 
     def _constant(self, attrs: dict, refuse, numpy_helper) -> ops.Traced:
         if "value" in attrs:
@@ -350,26 +462,48 @@ class _Builder:
             raise self.fail(f"the graph branches{where}: a tensor from before a Relu is used "
                             "after it; only a chain of layers is supported", op, node)
 
-    def _relu(self, x: ops.Traced, refuse) -> ops.Traced:
+    def _relu(self, x: ops.Traced, refuse, out: str) -> ops.Traced:
         if x.is_const:
             raise refuse("its input is a constant")
-        if not x.touched and self.layers:
+        if not x.touched and self.layers and self.layers[-1].relu:
             return x  # relu(relu(z)) == relu(z)
-        self.layers.append(self._layer(x, relu=True))
+        self.layers.append(self._layer(x, relu=True, where=f"'{out}'"))
         self.base += 1
         return ops.layer_input(x.shape, self.base)
 
     # -- layers -----------------------------------------------------------------------------
 
-    def _layer(self, x: ops.Traced, relu: bool) -> AffineLayer:
+    def _reserve(self, entries: int, what: str) -> None:
+        if self.weights + entries > self.max_weights:
+            before = (f", on top of the {self.weights:,} of the layers before it"
+                      if self.weights else "")
+            raise ModelTooLargeError(
+                f"{self.label}: {what} needs a dense matrix of {entries:,} weights "
+                f"({_gib(entries)}){before}: more than the limit of {self.max_weights:,} "
+                f"({_gib(self.max_weights)})",
+                needed=self.weights + entries, limit=self.max_weights,
+                help="ivspec's engine holds every layer as a dense matrix, several times "
+                     "over; load_network(max_weights=...) sets the limit")
+
+    def _layer(self, x: ops.Traced, relu: bool, where: str = "") -> AffineLayer:
         n_a = x.n_a
-        weight = np.ascontiguousarray(x.lin.reshape(n_a, -1).T, dtype=np.float64)
+        n_out = int(np.prod(x.shape, dtype=np.int64))
+        self._reserve(n_out * n_a, f"layer {len(self.layers)} (ending at {where}, "
+                                   f"{n_out} x {n_a})")
+        if x.gathered:  # one scaled copy per output: a sparse matrix, written out
+            weight = np.zeros((n_out, n_a))
+            weight[np.arange(n_out), x.lin.src.reshape(-1)] = x.lin.scale.reshape(-1)
+            err_weight = np.abs(weight)
+        else:
+            weight = np.ascontiguousarray(x.lin.reshape(n_a, -1).T, dtype=np.float64)
+            err_weight = np.array(x.abs_lin.reshape(n_a, -1).T, dtype=np.float64)
         bias = np.array(x.const, dtype=np.float64).reshape(-1)
-        err_weight = np.array(x.abs_lin.reshape(n_a, -1).T, dtype=np.float64)
         err_bias = np.array(x.abs_const, dtype=np.float64).reshape(-1)
         if not (np.all(np.isfinite(weight)) and np.all(np.isfinite(bias))
                 and np.all(np.isfinite(err_weight)) and np.all(np.isfinite(err_bias))):
-            raise self.fail("a fused layer has non-finite weights")
+            raise ModelOverflowError(f"{self.label}: layer {len(self.layers)} (ending at "
+                                     f"{where}) has weights beyond the float64 range")
+        self.weights += n_out * n_a
         err_rel, err_abs = 0.0, 0.0
         if x.touched:
             g = gamma(x.rounds, self.unit)
@@ -386,3 +520,9 @@ class _Builder:
             err_abs = ftz * (1.0 + g) * _SLACK
         return AffineLayer(weight=weight, bias=bias, relu=relu, err_weight=err_weight,
                            err_bias=err_bias, err_rel=err_rel, err_abs=err_abs)
+
+
+def _finite(t: ops.Traced) -> bool:
+    parts = [t.const, t.abs_const, t.ftz, t.abs_lin,
+             t.lin.scale if t.gathered else t.lin]
+    return all(p is None or bool(np.all(np.isfinite(p))) for p in parts)

@@ -14,6 +14,12 @@ exact value it carries what the rounding contract of
 
 Each handler below implements one op on these values; a handler refuses
 (``ctx.refuse``) anything it cannot represent exactly.
+
+Memory stays linear in the model's size: until the first ``MatMul``/``Gemm`` of
+a layer, ``lin`` is a :class:`Gather` (every element one scaled copy of one
+input element), never a dense identity; a dense ``lin`` is made only by a
+matrix product, as large as its weight; where composing two products would
+grow the matrix, the loader closes the layer first (``Context.split``).
 """
 
 from __future__ import annotations
@@ -32,6 +38,39 @@ BATCHNORM_ROUNDS64 = 8
 
 
 @dataclass(frozen=True, eq=False)
+class Gather:
+    """A linear map that copies and scales: ``out.flat[i] = scale.flat[i] * a[src.flat[i]]``.
+
+    Its path magnitudes are ``|scale|`` (one path per element), so it needs no ``abs_lin``.
+    """
+
+    src: np.ndarray
+    """int64, the tensor's shape: which element of the layer input each element copies."""
+    scale: np.ndarray
+    """float64, the tensor's shape."""
+    n: int
+    """Size of the layer input."""
+
+    @property
+    def size(self) -> int:
+        return int(self.src.size)
+
+    def reshape(self, shape) -> Gather:
+        return Gather(self.src.reshape(shape), self.scale.reshape(shape), self.n)
+
+    def scaled(self, factor) -> Gather:
+        return Gather(self.src, self.scale * factor, self.n)
+
+    def injective(self) -> bool:
+        return np.unique(self.src).size == self.src.size
+
+
+def dense_entries(t: Traced) -> int:
+    """Entries of ``t``'s linear part written as a dense ``(n_a, *shape)`` matrix."""
+    return t.n_a * int(np.prod(t.shape, dtype=np.int64))
+
+
+@dataclass(frozen=True, eq=False)
 class Traced:
     """One tensor of the graph: ``lin . a + const`` (or a constant) with its error bookkeeping."""
 
@@ -39,10 +78,11 @@ class Traced:
     """Concrete shape (symbolic dimensions traced as 1)."""
     const: np.ndarray
     """``shape``: the constant part, float64 (int64 for integer tensors)."""
-    lin: np.ndarray | None = None
-    """``(n_a, *shape)`` float64: the linear part in the layer input; None for a constant."""
+    lin: np.ndarray | Gather | None = None
+    """``(n_a, *shape)`` float64, or a :class:`Gather`: the linear part in the layer input;
+    None for a constant."""
     abs_lin: np.ndarray | None = None
-    """``(n_a, *shape)`` >= 0: path magnitudes from the layer input."""
+    """``(n_a, *shape)`` >= 0: path magnitudes from the layer input (None for a Gather)."""
     abs_const: np.ndarray | None = None
     """``shape`` >= 0: path magnitudes of the constants (>= ``|const|``)."""
     ftz: np.ndarray | None = None
@@ -64,19 +104,24 @@ class Traced:
 
     @property
     def n_a(self) -> int:
-        return 0 if self.lin is None else self.lin.shape[0]
+        if self.lin is None:
+            return 0
+        return self.lin.n if isinstance(self.lin, Gather) else self.lin.shape[0]
+
+    @property
+    def gathered(self) -> bool:
+        return isinstance(self.lin, Gather)
 
     def mag(self) -> np.ndarray:
         return self.abs_const if self.abs_const is not None else np.abs(self.const)
 
 
-def is_identity(t: Traced) -> bool:
-    """Whether ``t`` is exactly the layer input (so composing with it is exact in float64)."""
-    if t.lin is None or t.rounds64 or np.any(t.const):
+def is_exact_copy(t: Traced) -> bool:
+    """Whether ``t`` is distinct input elements times +-1 and nothing else, so composing
+    with it (scaling it, or a matrix product) is exact in float64."""
+    if not t.gathered or t.rounds64 or np.any(t.const):
         return False
-    n = t.n_a
-    flat = t.lin.reshape(n, -1)
-    return flat.shape[1] == n and np.array_equal(flat, np.eye(n))
+    return bool(np.all(np.abs(t.lin.scale) == 1.0)) and t.lin.injective()
 
 
 def constant(value: np.ndarray) -> Traced:
@@ -92,10 +137,10 @@ def constant(value: np.ndarray) -> Traced:
 
 
 def layer_input(shape: tuple[int, ...], base: int) -> Traced:
-    """The identity function of a fresh layer input of ``shape``."""
+    """The identity function of a fresh layer input of ``shape`` (linear in its size)."""
     n = int(np.prod(shape, dtype=np.int64))
-    eye = np.eye(n).reshape((n, *shape))
-    return Traced(shape, np.zeros(shape), lin=eye, abs_lin=eye.copy(), abs_const=np.zeros(shape),
+    lin = Gather(np.arange(n, dtype=np.int64).reshape(shape), np.ones(shape), n)
+    return Traced(shape, np.zeros(shape), lin=lin, abs_const=np.zeros(shape),
                   ftz=np.zeros(shape), base=base)
 
 
@@ -103,15 +148,29 @@ class Context:
     """What a handler knows about the node and the model; ``refuse`` raises."""
 
     def __init__(self, refuse: Callable[[str], Exception], dtype: np.dtype, opset: int,
-                 attrs: dict, tiny: float) -> None:
+                 attrs: dict, tiny: float,
+                 reserve: Callable[[int], None] | None = None,
+                 split: Callable[[Traced], Traced] | None = None) -> None:
         self._refuse = refuse
         self.dtype = dtype
         self.opset = opset
         self.attrs = attrs
         self.tiny = tiny
+        self._reserve = reserve
+        self._split = split
 
     def refuse(self, reason: str) -> Exception:
         return self._refuse(reason)
+
+    def reserve(self, entries: int) -> None:
+        """Called before a dense array of ``entries`` float64 values is made; may raise."""
+        if self._reserve is not None:
+            self._reserve(int(entries))
+
+    def split(self, t: Traced) -> Traced:
+        """Close the layer at the operand ``t`` (an affine layer, no ReLU) and return the
+        fresh layer input that replaces it; ``t`` itself where the loader cannot."""
+        return t if self._split is None else self._split(t)
 
     def weight(self, t: Traced, what: str) -> Traced:
         """``t`` as a constant float operand in the model's precision, or refuse."""
@@ -147,6 +206,9 @@ def reshape(t: Traced, shape: Sequence[int]) -> Traced:
                        abs_const=None if t.abs_const is None else t.abs_const.reshape(shape),
                        ftz=None if t.ftz is None else t.ftz.reshape(shape))
     n = t.n_a
+    if t.gathered:
+        return replace(t, shape=shape, const=t.const.reshape(shape), lin=t.lin.reshape(shape),
+                       abs_const=t.abs_const.reshape(shape), ftz=t.ftz.reshape(shape))
     return replace(t, shape=shape, const=t.const.reshape(shape), lin=t.lin.reshape((n, *shape)),
                    abs_lin=t.abs_lin.reshape((n, *shape)), abs_const=t.abs_const.reshape(shape),
                    ftz=t.ftz.reshape(shape))
@@ -158,11 +220,18 @@ def _pad_rank(t: Traced, rank: int) -> Traced:
     return reshape(t, (1,) * (rank - len(t.shape)) + t.shape)
 
 
-def _broadcast(t: Traced, shape: tuple[int, ...]) -> Traced:
+def _broadcast(ctx: Context, t: Traced, shape: tuple[int, ...]) -> Traced:
     """``t`` (rank already padded) broadcast to ``shape``; exact copies of elements."""
     if t.shape == shape:
         return t
     n = t.n_a
+    if t.gathered:
+        lin = Gather(np.broadcast_to(t.lin.src, shape), np.broadcast_to(t.lin.scale, shape), n)
+        return replace(t, shape=shape, const=np.broadcast_to(t.const, shape), lin=lin,
+                       abs_const=np.broadcast_to(t.mag(), shape),
+                       ftz=np.broadcast_to(t.ftz, shape))
+    if t.lin is not None:
+        ctx.reserve(n * int(np.prod(shape, dtype=np.int64)))
     return replace(
         t, shape=shape, const=np.broadcast_to(t.const, shape),
         lin=None if t.lin is None else np.broadcast_to(t.lin, (n, *shape)),
@@ -197,7 +266,7 @@ def elementwise(ctx: Context, kind: str, x: Traced, y: Traced) -> Traced:
         shape = tuple(np.broadcast_shapes(x.shape, y.shape))
     except ValueError:
         raise ctx.refuse(f"operand shapes {x.shape} and {y.shape} do not broadcast") from None
-    x, y = _broadcast(x, shape), _broadcast(y, shape)
+    x, y = _broadcast(ctx, x, shape), _broadcast(ctx, y, shape)
     tiny2 = ELEMENTWISE_ROUNDS * ctx.tiny
 
     if x.is_const and y.is_const:
@@ -219,7 +288,7 @@ def elementwise(ctx: Context, kind: str, x: Traced, y: Traced) -> Traced:
     rounds = var.rounds + c.rounds + ELEMENTWISE_ROUNDS
     # float64: adding to a zero constant, or scaling the identity, is exact
     exact = (not np.any(var.const) or not np.any(c.const)) if kind in ("Add", "Sub") \
-        else kind == "Mul" and is_identity(var)
+        else kind == "Mul" and is_exact_copy(var)
     rounds64 = var.rounds64 + c.rounds64 + (0 if exact else 1)
     if kind in ("Add", "Sub"):
         negate = kind == "Sub" and var is y  # c - var
@@ -230,21 +299,37 @@ def elementwise(ctx: Context, kind: str, x: Traced, y: Traced) -> Traced:
             const = c.const - var.const
         else:
             const = var.const - c.const
-        return replace(var, const=const, lin=sign * var.lin, abs_lin=var.abs_lin,
+        lin = var.lin.scaled(sign) if var.gathered else sign * var.lin
+        return replace(var, const=const, lin=lin, abs_lin=var.abs_lin,
                        abs_const=var.abs_const + c.mag(), ftz=var.ftz + tiny2,
                        rounds=rounds, rounds64=rounds64, touched=True)
     if kind == "Mul":
         m = c.mag()
-        return replace(var, const=var.const * c.const, lin=var.lin * c.const,
-                       abs_lin=var.abs_lin * m, abs_const=var.abs_const * m,
+        lin, abs_lin = _scale_lin(var, c.const, m)
+        return replace(var, const=var.const * c.const, lin=lin,
+                       abs_lin=abs_lin, abs_const=var.abs_const * m,
                        ftz=var.ftz * m + tiny2, rounds=rounds, rounds64=rounds64, touched=True)
     if var is y:
         raise ctx.refuse("it divides by a tensor that depends on the network input")
     _check_divisor(ctx, c)
     a = np.abs(c.const)
-    return replace(var, const=var.const / c.const, lin=var.lin / c.const,
-                   abs_lin=var.abs_lin / a, abs_const=var.abs_const / a,
+    lin, abs_lin = _scale_lin(var, None, None, divisor=c.const)
+    return replace(var, const=var.const / c.const, lin=lin,
+                   abs_lin=abs_lin, abs_const=var.abs_const / a,
                    ftz=var.ftz / a + tiny2, rounds=rounds, rounds64=rounds64, touched=True)
+
+
+def _scale_lin(var: Traced, factor: np.ndarray, mag: np.ndarray,
+               divisor: np.ndarray | None = None):
+    """``(lin * factor, abs_lin * mag)``, or with ``divisor``: ``lin / divisor`` (numpy's
+    rounding of the division, as the constant part gets) and ``abs_lin / |divisor|``."""
+    if var.gathered:
+        g = var.lin
+        scale = g.scale / divisor if divisor is not None else g.scale * factor
+        return Gather(g.src, scale, g.n), None
+    if divisor is not None:
+        return var.lin / divisor, var.abs_lin / np.abs(divisor)
+    return var.lin * factor, var.abs_lin * mag
 
 
 def _check_divisor(ctx: Context, c: Traced) -> None:
@@ -276,20 +361,34 @@ def matmul(ctx: Context, x: Traced, y: Traced) -> Traced:
     return _matmul(ctx, y, w, right=False, k=k)
 
 
-def _matmul(ctx: Context, var: Traced, w: Traced, right: bool, k: int) -> Traced:
+def _product_shape(ctx: Context, var_shape, w_shape, right: bool) -> tuple[int, ...]:
     try:
-        dummy_v, dummy_w = np.zeros(var.shape), np.zeros(w.shape)
-        pair = (dummy_v, dummy_w) if right else (dummy_w, dummy_v)
-        out_shape = np.matmul(*pair).shape
+        a = np.lib.stride_tricks.as_strided(np.zeros(1), var_shape, [0] * len(var_shape))
+        m = np.lib.stride_tricks.as_strided(np.zeros(1), w_shape, [0] * len(w_shape))
+        return tuple(np.matmul(a, m).shape if right else np.matmul(m, a).shape)
     except ValueError:
-        raise ctx.refuse(f"shapes {var.shape} and {w.shape} do not multiply") from None
+        raise ctx.refuse(f"shapes {var_shape} and {w_shape} do not multiply") from None
+
+
+def _grows(var: Traced, w: Traced, out_shape) -> bool:
+    """Whether composing a dense ``var`` with ``w`` makes a matrix larger than both."""
+    if var.gathered:
+        return False
+    out = var.n_a * int(np.prod(out_shape, dtype=np.int64))
+    return out > max(var.lin.size, int(np.prod(w.shape, dtype=np.int64)))
+
+
+def _matmul(ctx: Context, var: Traced, w: Traced, right: bool, k: int) -> Traced:
+    out_shape = _product_shape(ctx, var.shape, w.shape, right)
+    if _grows(var, w, out_shape):
+        var = ctx.split(var)
+    ctx.reserve(var.n_a * int(np.prod(out_shape, dtype=np.int64)))
     wv, wm = w.const, w.mag()
-    vshape = var.shape
-    if len(vshape) == 1:  # a vector: as a row (right) or a column (left)
+    if len(var.shape) == 1:  # a vector: as a row (right) or a column (left)
         var = reshape(var, (1, k) if right else (k, 1))
     if wv.ndim == 1:
         wv, wm = (wv[:, None], wm[:, None]) if right else (wv[None, :], wm[None, :])
-    exact = is_identity(var)  # identity @ W is W, exactly
+    exact = is_exact_copy(var)  # +-distinct copies of the input @ W: entries of W, exactly
     var = _pad_rank(var, wv.ndim)
     n = var.n_a
 
@@ -297,14 +396,41 @@ def _matmul(ctx: Context, var: Traced, w: Traced, right: bool, k: int) -> Traced
         out = np.matmul(a, m) if right else np.matmul(m, a)
         return out.reshape(((n,) if stacked else ()) + tuple(out_shape))
 
-    lin = apply(var.lin, wv, True)
-    abs_lin = apply(var.abs_lin, wm, True)
+    if var.gathered:
+        lin = _gather_product(var.lin, wv, right).reshape((n, *out_shape))
+        abs_lin = _gather_product(Gather(var.lin.src, np.abs(var.lin.scale), n), wm,
+                                  right).reshape((n, *out_shape))
+    else:
+        lin = apply(var.lin, wv, True)
+        abs_lin = apply(var.abs_lin, wm, True)
     const = apply(var.const, wv, False)
     abs_const = apply(var.abs_const, wm, False)
     ftz = apply(var.ftz, wm, False) + (2 * k + 2) * ctx.tiny
     return replace(var, shape=tuple(out_shape), const=const, lin=lin, abs_lin=abs_lin,
                    abs_const=abs_const, ftz=ftz, rounds=var.rounds + w.rounds + k + 1,
                    rounds64=var.rounds64 + w.rounds64 + (0 if exact else k + 1), touched=True)
+
+
+def _gather_product(g: Gather, w: np.ndarray, right: bool) -> np.ndarray:
+    """The dense ``(n, *product)`` linear part of ``G @ w`` (or ``w @ G``) for a Gather ``G``
+    of rank >= 2, without writing ``G`` as a dense matrix: every product
+    ``scale * w`` is added into the row of the input element it copies."""
+    if right:  # (..., M, k) @ (..., k, m): contributions (..., M, k, m)
+        terms = g.scale[..., :, :, None] * w[..., None, :, :]
+        src = np.broadcast_to(g.src[..., :, :, None], terms.shape)
+        out_shape = terms.shape[:-3] + (terms.shape[-3], terms.shape[-1])
+        pos = np.arange(int(np.prod(out_shape, dtype=np.int64))).reshape(out_shape)
+        pos = np.broadcast_to(pos[..., :, None, :], terms.shape)
+    else:  # (..., m, k) @ (..., k, M): contributions (..., m, k, M)
+        terms = w[..., :, :, None] * g.scale[..., None, :, :]
+        src = np.broadcast_to(g.src[..., None, :, :], terms.shape)
+        out_shape = terms.shape[:-3] + (terms.shape[-3], terms.shape[-1])
+        pos = np.arange(int(np.prod(out_shape, dtype=np.int64))).reshape(out_shape)
+        pos = np.broadcast_to(pos[..., :, None, :], terms.shape)
+    size = int(np.prod(out_shape, dtype=np.int64))
+    flat = (src * size + pos).reshape(-1)
+    dense = np.bincount(flat, weights=terms.reshape(-1), minlength=g.n * size)
+    return dense.reshape((g.n, *out_shape))
 
 
 def gemm(ctx: Context, a: Traced, b: Traced, c: Traced | None) -> Traced:
@@ -320,6 +446,10 @@ def gemm(ctx: Context, a: Traced, b: Traced, c: Traced | None) -> Traced:
     w = ctx.weight(b, "B input (the weight)")
     if len(a.shape) != 2 or len(w.shape) != 2:
         raise ctx.refuse(f"Gemm needs 2-D inputs, got {a.shape} and {w.shape}")
+    out_rows = a.shape[1] if trans_a else a.shape[0]
+    out_cols = w.shape[0] if trans_b else w.shape[1]
+    if not a.gathered and a.n_a * out_rows * out_cols > max(a.lin.size, w.const.size):
+        a = ctx.split(a)
     if trans_a:
         a = _transpose2(a)
     if trans_b:
@@ -331,7 +461,7 @@ def gemm(ctx: Context, a: Traced, b: Traced, c: Traced | None) -> Traced:
     # k products and the bias: k + 1 terms, each rounded at most k + 2 times; alpha, beta once.
     rounds = out.rounds + 1 + (alpha != 1.0)
     rounds64 = out.rounds64 + (alpha != 1.0)
-    if alpha != 1.0:
+    if alpha != 1.0:  # out.lin is dense: a matrix product made it
         out = replace(out, const=out.const * alpha, lin=out.lin * alpha,
                       abs_lin=out.abs_lin * abs(alpha), abs_const=out.abs_const * abs(alpha),
                       ftz=out.ftz * abs(alpha) + ctx.tiny)
@@ -352,6 +482,10 @@ def gemm(ctx: Context, a: Traced, b: Traced, c: Traced | None) -> Traced:
 
 def _transpose2(t: Traced) -> Traced:
     shape = t.shape[::-1]
+    if t.gathered:
+        return replace(t, shape=shape, const=t.const.T, lin=Gather(t.lin.src.T, t.lin.scale.T,
+                                                                   t.lin.n),
+                       abs_const=t.abs_const.T, ftz=t.ftz.T)
     return replace(t, shape=shape, const=t.const.T, lin=np.swapaxes(t.lin, 1, 2),
                    abs_lin=np.swapaxes(t.abs_lin, 1, 2), abs_const=t.abs_const.T, ftz=t.ftz.T)
 
@@ -390,7 +524,11 @@ def batchnorm(ctx: Context, x: Traced, params: Sequence[Traced]) -> Traced:
     shift_mag = (np.abs(bias) + np.abs(ms)).reshape(view)
     rounds = x.rounds + sum(p.rounds for p in ps) + BATCHNORM_ROUNDS
     rounds64 = x.rounds64 + sum(p.rounds64 for p in ps) + BATCHNORM_ROUNDS64
-    return replace(x, const=x.const * s_ + t_, lin=x.lin * s_, abs_lin=x.abs_lin * sa,
+    lin, abs_lin = _scale_lin(x, s_, sa)
+    if x.gathered:  # s_ broadcasts over the channel axis: keep the tensor's shape
+        lin = Gather(np.broadcast_to(x.lin.src, x.shape), np.broadcast_to(lin.scale, x.shape),
+                     x.n_a)
+    return replace(x, const=x.const * s_ + t_, lin=lin, abs_lin=abs_lin,
                    abs_const=x.abs_const * sa + shift_mag, ftz=x.ftz * sa + 4 * ctx.tiny,
                    rounds=rounds, rounds64=rounds64, touched=True)
 
