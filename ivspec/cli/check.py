@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import fnmatch
 import os
+import stat
 import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, fields, replace
@@ -17,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ivspec.cli import ExitCode, argtypes
+from ivspec.cli import ExitCode, argtypes, specs
 from ivspec.engine.options import CheckOptions
 from ivspec.engine.result import Progress, PropertyResult, Reason, Report, Verdict, Volume
 from ivspec.errors import Diagnostic, IvspecError, ModelError, SpecError
@@ -93,26 +94,41 @@ def _missing(path: str, what: str) -> IvspecError:
     return IvspecError(Diagnostic("E901", f"{what} not found: {path}"))
 
 
-def spec_files(args: Sequence[str]) -> list[Path]:
-    """Each SPEC argument: a .ivs / .vnnlib file, or a folder searched for them (sorted)."""
-    out: list[Path] = []
+def spec_files(args: Sequence[str]) -> list[Path | str]:
+    """Each SPEC argument: a .ivs / .vnnlib file, ``-`` (standard input, kept as ``-``), or
+    a folder searched for them (sorted). A file named twice (or also found in a folder) is
+    kept once. A pipe or a device with a spec suffix is kept here and refused unread by
+    :func:`ivspec.cli.specs.read` (E101)."""
+    specs.once_stdin(args)
+    out: list[Path | str] = []
     for arg in args:
+        if arg == specs.STDIN:
+            out.append(specs.STDIN)
+            continue
         path = Path(arg)
         if path.is_dir():
-            found = sorted(p for p in path.rglob("*") if p.suffix in SPEC_SUFFIXES and p.is_file())
+            found = sorted(p for p in path.rglob("*")
+                           if p.suffix.lower() in SPEC_SUFFIXES and p.is_file())
             if not found:
                 raise IvspecError(Diagnostic(
                     "E902", f"no .ivs or .vnnlib file in folder {arg}",
                     help="pass property files, or a folder that holds some"))
             out.extend(found)
-        elif path.is_file():
-            if path.suffix not in SPEC_SUFFIXES:
+        elif path.exists():
+            if path.suffix.lower() not in SPEC_SUFFIXES:
                 raise IvspecError(Diagnostic(
                     "E902", f"not a property file: {arg}", help="expected a .ivs or .vnnlib file"))
             out.append(path)
         else:
             raise _missing(arg, "spec file")
-    return out
+    seen: set[str] = set()
+    unique = []
+    for item in out:
+        key = item if item == specs.STDIN else os.path.realpath(item)
+        if key not in seen:
+            seen.add(key)
+            unique.append(item)
+    return unique
 
 
 def folder_as_model(path: str) -> ModelError:
@@ -121,13 +137,31 @@ def folder_as_model(path: str) -> ModelError:
                                  help="give the path of an .onnx file"))
 
 
+def check_model_path(path: str, *, missing: bool = True) -> None:
+    """A model path must name a regular file; checked by ``stat``, which never blocks (a FIFO
+    or a device is never opened): E901 when nothing is there (unless ``missing`` is False:
+    the loader's M001 then says so), M001 otherwise."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        if not missing:
+            return
+        raise _missing(path, "model file") from None
+    except OSError as exc:
+        raise ModelError(Diagnostic("M001", f"cannot read model {path}: "
+                                            f"{exc.strerror or exc}")) from None
+    if stat.S_ISDIR(mode):
+        raise folder_as_model(path)
+    if not stat.S_ISREG(mode):
+        raise ModelError(Diagnostic(
+            "M001", f"cannot read model {path}: not a regular file (a pipe, a device or a "
+                    "socket)", help="give the path of an .onnx file"))
+
+
 def load_model(path: str):
     """The model as a Network; a missing or unreadable file is bad input (exit 3): E901 when
     nothing is there, the loader's ModelError (M001...) otherwise, a folder included."""
-    if Path(path).is_dir():
-        raise folder_as_model(path)
-    if not Path(path).exists():
-        raise _missing(path, "model file")
+    check_model_path(path)
     from ivspec.network import load_network
 
     return load_network(path)
@@ -141,50 +175,84 @@ class Selection:
     specs: tuple[SourceFile, ...]
 
 
-def load_file(path: Path, network, warn: Callable[[str], None] | None = None) -> list[Problem]:
-    """The problems of one spec file for ``network``'s sizes; ``warn`` gets each rendered
-    warning of a .ivs file (clipped constraints, dropped boxes)."""
-    from ivspec.spec import load_problems, parse_spec
-
-    source = path
-    if path.suffix == ".ivs":
-        source = parse_spec(path)
-        for warning in source.warnings if warn is not None else ():
-            warn(warning.render(source.source))
-    return list(load_problems(source, network.n_inputs, network.n_outputs))
+QUALIFIER = "::"
+"""Joins a spec file and a property name (``a.ivs::p``) when two files define ``p``."""
 
 
-def select(network, files: Sequence[Path], patterns: Sequence[str] | None,
-           warn: Callable[[str], None] | None = None) -> Selection:
-    """Load every spec file for ``network``'s sizes and keep the properties ``patterns`` match."""
+def load_file(path: Path | str, network, warn: Callable[[str], None] | None = None,
+              args: argparse.Namespace | None = None) -> tuple[specs.SpecText, list[Problem]]:
+    """One spec (a file or ``-``) read with ``args``' --max-spec-size / --stdin-format, and
+    its problems for ``network``'s sizes; ``warn`` gets each rendered warning of a .ivs
+    spec (clipped constraints, dropped boxes)."""
+    spec = specs.read(path, args or argparse.Namespace())
+    loaded = specs.problems(spec, network.n_inputs, network.n_outputs, warn)
+    for problem in loaded:
+        check_fits(problem, network, spec.name)
+    return spec, loaded
+
+
+def short_names(paths: Sequence[str]) -> list[str]:
+    """The shortest tails of the paths that tell them apart: ``a.ivs`` and ``b.ivs`` for
+    ``/ci/specs/a.ivs`` and ``/ci/specs/b.ivs``, ``x/p.ivs`` and ``y/p.ivs`` for two
+    ``p.ivs`` in folders ``x`` and ``y``."""
+    parts = [Path(p).parts or (p,) for p in paths]
+    for k in range(1, max((len(p) for p in parts), default=0) + 1):
+        tails = [str(Path(*p[-k:])) for p in parts]
+        if len(set(tails)) == len(tails):
+            return tails
+    return list(paths)
+
+
+def qualify(loaded: Sequence[tuple[str, Sequence[Problem]]]) -> list[list[Problem]]:
+    """The problems of each (spec name, problems), a name two specs share qualified with
+    its spec's short name (:func:`short_names`) as ``a.ivs::p`` in every one of them;
+    other names stay as they are."""
+    labels = short_names([spec for spec, _ in loaded])
+    loaded = [(label, problems) for label, (_, problems) in zip(labels, loaded, strict=True)]
+    count: dict[str, int] = {}
+    for _, problems in loaded:
+        for name in {p.name for p in problems}:
+            count[name] = count.get(name, 0) + 1
+    return [[replace(p, name=f"{spec}{QUALIFIER}{p.name}") if count[p.name] > 1 else p
+             for p in problems] for spec, problems in loaded]
+
+
+def _matches(problem: Problem, bare: str, pattern: str) -> bool:
+    return fnmatch.fnmatchcase(problem.name, pattern) or fnmatch.fnmatchcase(bare, pattern)
+
+
+def select(network, files: Sequence[Path | str], patterns: Sequence[str] | None,
+           warn: Callable[[str], None] | None = None,
+           args: argparse.Namespace | None = None) -> Selection:
+    """Load every spec for ``network``'s sizes and keep the properties ``patterns`` match
+    (a pattern matches a qualified name ``a.ivs::p`` as a whole or by its bare ``p``)."""
+    read = [load_file(path, network, warn, args) for path in files]
+    qualified = qualify([(spec.name, loaded) for spec, loaded in read])
     problems: list[Problem] = []
-    specs: list[SourceFile] = []
+    sources: list[SourceFile] = []
     names: list[str] = []
     used = {pattern: False for pattern in patterns or ()}
-    for path in files:
-        loaded = load_file(path, network, warn)
-        for problem in loaded:
-            check_fits(problem, network, path)
+    for (spec, loaded), renamed in zip(read, qualified, strict=True):
         kept = []
-        for problem in loaded:
+        for problem, bare in zip(renamed, loaded, strict=True):
             names.append(problem.name)
-            hits = [p for p in used if fnmatch.fnmatchcase(problem.name, p)]
+            hits = [p for p in used if _matches(problem, bare.name, p)]
             for p in hits:
                 used[p] = True
             if patterns is None or hits:
                 kept.append(problem)
         problems.extend(kept)
-        specs.append(SourceFile.read(path, tuple(p.name for p in kept)))
+        sources.append(SourceFile(spec.name, spec.sha256, tuple(p.name for p in kept)))
     unmatched = [p for p, hit in used.items() if not hit]
     if unmatched:
         shown = ", ".join(names[:20]) + (", ..." if len(names) > 20 else "")
         raise IvspecError(Diagnostic(
             "E903", f"no property matches {', '.join(repr(p) for p in unmatched)}",
             help=f"properties in the given specs: {shown or 'none'}"))
-    return Selection(tuple(problems), tuple(specs))
+    return Selection(tuple(problems), tuple(sources))
 
 
-def check_fits(problem: Problem, network, path: Path) -> None:
+def check_fits(problem: Problem, network, path: Path | str) -> None:
     """A spec whose sizes differ from the model's is bad input (exit 3), named clearly."""
     for what, spec_n, model_n in (("inputs", problem.n_inputs, network.n_inputs),
                                   ("outputs", problem.n_outputs, network.n_outputs)):
@@ -281,17 +349,25 @@ def check_report_paths(args: argparse.Namespace) -> None:
                             + ", ".join("--" + f.replace("_", "-") for f in dashes))
     for flag in REPORT_FLAGS:
         path = getattr(args, flag, None)
-        if path is None or path == STDOUT:
-            continue
-        target = Path(path)
-        parent = target.parent
-        if target.is_dir():
-            raise _cannot_write(path, "it is a folder", help="give the report's file name")
-        if not parent.is_dir():
-            raise _cannot_write(path, f"no folder {parent}", help="create the folder first")
-        if not os.access(parent, os.W_OK | os.X_OK) or (target.exists()
-                                                        and not os.access(target, os.W_OK)):
-            raise _cannot_write(path, "permission denied")
+        if path is not None and path != STDOUT:
+            check_output_path("--" + flag.replace("_", "-"), path)
+
+
+def check_output_path(flag: str, path: str) -> None:
+    """An output file's path, before anything runs: not empty, not a folder, in an existing
+    writable folder, not a read-only file. Else E906 (exit 3)."""
+    if not path.strip():
+        raise _cannot_write(repr(path), f"{flag} was given an empty path",
+                            help=f"give {flag} a file name")
+    target = Path(path)
+    parent = target.parent
+    if target.is_dir():
+        raise _cannot_write(path, "it is a folder", help="give the file's name, not a folder")
+    if not parent.is_dir():
+        raise _cannot_write(path, f"no folder {parent}", help="create the folder first")
+    if not os.access(parent, os.W_OK | os.X_OK) or (target.exists()
+                                                    and not os.access(target, os.W_OK)):
+        raise _cannot_write(path, "permission denied")
 
 
 def _write(path: str, make: Callable[[], str | None]) -> None:
@@ -333,9 +409,9 @@ def run(args: argparse.Namespace) -> ExitCode:
     options = options_from_args(args)
     check_report_paths(args)
     network = load_model(args.model)
-    model = SourceFile.read(args.model)
+    model = SourceFile(args.model, network.sha256)  # the bytes loaded, not a second read
     warn = None if args.quiet else (lambda text: print(text, file=sys.stderr))
-    selection = select(network, spec_files(args.specs), args.properties, warn)
+    selection = select(network, spec_files(args.specs), args.properties, warn, args)
     if not selection.problems:
         raise IvspecError(Diagnostic("E903", "the given specs define no property"))
     stderr = sys.stderr
@@ -355,7 +431,7 @@ def run(args: argparse.Namespace) -> ExitCode:
         print(file=human)
     print(summary_line(report, not_run=len(not_run)), file=human)
     if interrupt.is_set:
-        print("interrupted: the verdicts above are what was decided before Ctrl-C",
+        print(f"interrupted: the verdicts above are what was decided before {interrupt.cause}",
               file=stderr)
     write_outputs(args, report, model, selection.specs, not_run)
     return exit_code(report, not_run)
@@ -368,7 +444,8 @@ def register(subparsers) -> None:
     )
     parser.add_argument("model", metavar="MODEL", help="the ONNX model")
     parser.add_argument("specs", metavar="SPEC", nargs="+",
-                        help=".ivs or .vnnlib files, or folders of them")
+                        help=".ivs or .vnnlib files, folders of them, or '-' (standard input)")
+    specs.add_flags(parser)
     parser.add_argument("--property", "-p", dest="properties", action="append", metavar="NAME",
                         help="check only properties matching this glob (repeatable)")
     add_engine_flags(parser)

@@ -60,6 +60,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
+    from ivspec.cli.check import check_model_path, check_output_path
+
+    check_model_path(args.model, missing=False)  # by stat: a pipe or a device is refused
+    if args.json is not None:
+        check_output_path("--json", args.json)  # before the episodes, not after
     from ivspec.train.evaluate import FINE_GOAL, FINE_RADIUS, evaluate
 
     style = _style(sys.stderr, args.quiet)

@@ -7,7 +7,7 @@ import re
 import sys
 from pathlib import Path
 
-from ivspec.cli import ExitCode
+from ivspec.cli import ExitCode, specs
 from ivspec.errors import Diagnostic, IvspecError
 
 
@@ -16,11 +16,13 @@ def register(subparsers) -> None:
         "export", help="write properties as VNN-LIB files",
         description="Write one VNN-LIB file per property of SPEC into OUTDIR: its unsafe "
                     "region, for cross-checking with other verifiers.")
-    parser.add_argument("spec", metavar="SPEC", help="an .ivs or .vnnlib file")
+    parser.add_argument("spec", metavar="SPEC",
+                        help="an .ivs or .vnnlib file, or '-' (standard input)")
     parser.add_argument("--vnnlib", metavar="OUTDIR", required=True,
                         help="folder for the .vnnlib files (created if missing)")
     parser.add_argument("--model", metavar="MODEL",
                         help="an .onnx file whose sizes the spec is lowered for (optional)")
+    specs.add_flags(parser)
     parser.set_defaults(run=run)
 
 
@@ -31,21 +33,22 @@ def file_name(name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
-    from ivspec.spec import load_problems
+    from ivspec.cli.check import load_model
     from ivspec.spec.vnnlib import export_vnnlib
 
+    if not args.vnnlib.strip():
+        raise IvspecError(Diagnostic("E906", "cannot write '': --vnnlib was given an empty path",
+                                     help="give --vnnlib the folder to write into"))
     n_inputs = n_outputs = None
     if args.model:
-        from ivspec.network import load_network
-
-        network = load_network(args.model)
+        network = load_model(args.model)
         n_inputs, n_outputs = network.n_inputs, network.n_outputs
-    problems = load_problems(args.spec, n_inputs, n_outputs)
+    problems = specs.problems(specs.read(args.spec, args), n_inputs, n_outputs)
     outdir = Path(args.vnnlib)
     try:
         outdir.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise IvspecError(Diagnostic("E001", f"cannot create {outdir}: {exc.strerror}")) from None
+        raise IvspecError(Diagnostic("E906", f"cannot create {outdir}: {exc.strerror}")) from None
     used: set[str] = set()
     for problem in problems:
         stem = file_name(problem.name)
@@ -56,7 +59,7 @@ def run(args: argparse.Namespace) -> ExitCode:
         try:
             path.write_text(export_vnnlib(problem))
         except OSError as exc:
-            raise IvspecError(Diagnostic("E001", f"cannot write {path}: {exc.strerror}")) from None
+            raise IvspecError(Diagnostic("E906", f"cannot write {path}: {exc.strerror}")) from None
         print(path)
     print(f"{len(problems)} propert{'y' if len(problems) == 1 else 'ies'} written to {outdir}",
           file=sys.stderr)

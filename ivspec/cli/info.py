@@ -40,13 +40,10 @@ def _shape(shape) -> str:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
-    from pathlib import Path
-
-    from ivspec.cli.check import folder_as_model
+    from ivspec.cli.check import check_model_path
     from ivspec.network import load_network
 
-    if Path(args.model).is_dir():
-        raise folder_as_model(args.model)  # the same M001 as ``ivspec check``
+    check_model_path(args.model, missing=False)  # a folder, a pipe, a device: M001, unopened
     network = load_network(args.model)
     facts = describe(network)
     if args.json:

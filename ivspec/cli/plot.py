@@ -14,9 +14,10 @@ import sys
 
 import numpy as np
 
-from ivspec.cli import ExitCode
+from ivspec.cli import ExitCode, specs
 from ivspec.cli.check import (
     add_engine_flags,
+    check_output_path,
     load_model,
     options_from_args,
     run_engine,
@@ -108,9 +109,11 @@ def run(args: argparse.Namespace) -> ExitCode:
     if args.max_depth is None:
         fixed["max_depth"] = PLOT_MAX_DEPTH
     options = options_from_args(args, **fixed)
+    if not args.output.strip():
+        check_output_path("--output", args.output)  # E906: an empty path
     check_image_path(args.output)  # before the run: a bad suffix or folder fails fast
     network = load_model(args.model)
-    selection = select(network, spec_files(args.specs), [args.property])
+    selection = select(network, spec_files(args.specs), [args.property], None, args)
     if len(selection.problems) != 1:
         names = ", ".join(p.name for p in selection.problems)
         raise IvspecError(Diagnostic(
@@ -139,7 +142,9 @@ def register(subparsers) -> None:
         description="Draw a 2-D slice of a property's region coloured by sub-area verdict.",
     )
     parser.add_argument("model", metavar="MODEL", help="the ONNX model")
-    parser.add_argument("specs", metavar="SPEC", nargs="+", help=".ivs or .vnnlib file(s)")
+    parser.add_argument("specs", metavar="SPEC", nargs="+",
+                        help=".ivs or .vnnlib file(s), or '-' (standard input)")
+    specs.add_flags(parser)
     parser.add_argument("--property", "-p", required=True, metavar="NAME",
                         help="the property to draw (a name or a glob matching one)")
     parser.add_argument("--dims", required=True, metavar="XI,XJ",

@@ -9,7 +9,8 @@ Three renderings of one stream of :class:`~ivspec.engine.result.Progress`:
 - ``quiet``: nothing.
 
 The renderer is the engine's progress callback: it returns False once :class:`Interrupt`
-has been set (by Ctrl-C), so the engine stops cleanly and reports what it decided.
+has been set (by Ctrl-C or SIGTERM), so the engine stops cleanly and reports what it
+decided.
 """
 
 from __future__ import annotations
@@ -49,31 +50,49 @@ def describe(p: Progress) -> str:
     )
 
 
+SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM") if hasattr(signal, name))
+"""The signals that ask for a clean stop: Ctrl-C, and SIGTERM (a CI job cancelled,
+``timeout`` expiring), which acts exactly like it."""
+
+
+def signal_name(signum: int) -> str:
+    return "Ctrl-C" if signum == signal.SIGINT else signal.Signals(signum).name
+
+
 class Interrupt:
-    """Set by the first Ctrl-C (SIGINT); a second one aborts at once (KeyboardInterrupt)."""
+    """Set by the first Ctrl-C (SIGINT) or SIGTERM; a second one aborts at once
+    (KeyboardInterrupt). The previous handlers come back on exit."""
 
     def __init__(self, stream: TextIO = sys.stderr) -> None:
         self.stream = stream
         self.is_set = False
-        self._previous = None
+        self.cause = "Ctrl-C"
+        """What set it: ``Ctrl-C`` or the signal's name (``SIGTERM``)."""
+        self._previous: dict[int, object] = {}
 
     def _handle(self, signum, frame) -> None:
         if self.is_set:
             raise KeyboardInterrupt
         self.is_set = True
-        print("\nstopping: reporting what was decided so far (Ctrl-C again to abort)",
-              file=self.stream, flush=True)
+        self.cause = signal_name(signum)
+        print(f"\n{self._stopping()}: reporting what was decided so far "
+              f"({self.cause} again to abort)", file=self.stream, flush=True)
+
+    def _stopping(self) -> str:
+        return "stopping" if self.cause == "Ctrl-C" else f"stopping on {self.cause}"
 
     def __enter__(self) -> Interrupt:
-        try:
-            self._previous = signal.signal(signal.SIGINT, self._handle)
-        except ValueError:  # not the main thread: no handler, Ctrl-C behaves as usual
-            self._previous = None
+        for signum in SIGNALS:
+            try:
+                self._previous[signum] = signal.signal(signum, self._handle)
+            except ValueError:  # not the main thread: no handler, signals behave as usual
+                break
         return self
 
     def __exit__(self, *exc) -> None:
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous)
+        for signum, previous in self._previous.items():
+            signal.signal(signum, previous)
+        self._previous = {}
 
 
 class ProgressRenderer:

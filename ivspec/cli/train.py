@@ -16,7 +16,7 @@ from typing import TextIO
 
 from ivspec.cli import ExitCode
 from ivspec.cli.argtypes import fraction, non_negative_int, positive_int, real
-from ivspec.cli.progress import Interrupt
+from ivspec.cli.progress import Interrupt, signal_name
 from ivspec.errors import IvspecError
 
 metres = real(positive=True, noun="metres", expected="a positive distance in metres")
@@ -234,7 +234,7 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
     print(line)
     if result.stopped:
         print(
-            f"stopped early (Ctrl-C) after {result.episodes:,} of {config.episodes:,} "
+            f"stopped early ({interrupt.cause}) after {result.episodes:,} of {config.episodes:,} "
             "episodes: the model is what was trained so far"
         )
     return ExitCode.OK
@@ -255,14 +255,17 @@ def run_curves(args: argparse.Namespace) -> ExitCode:
 
 
 class _TrainInterrupt(Interrupt):
-    """The first Ctrl-C stops training cleanly (the model so far is exported); a second aborts."""
+    """The first Ctrl-C (or SIGTERM) stops training cleanly (the model so far is exported);
+    a second aborts."""
 
     def _handle(self, signum, frame) -> None:
         if self.is_set:
             raise KeyboardInterrupt
         self.is_set = True
+        self.cause = signal_name(signum)
         print(
-            "\nstopping: exporting the model trained so far (Ctrl-C again to abort)",
+            f"\n{self._stopping()}: exporting the model trained so far "
+            f"({self.cause} again to abort)",
             file=self.stream,
             flush=True,
         )

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import signal
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,3 +88,30 @@ def model() -> Path:
 @pytest.fixture
 def props() -> Path:
     return QUICK / "props.ivs"
+
+
+@pytest.fixture
+def no_engine(monkeypatch):
+    """Any engine run fails the test: the error must come before it."""
+
+    def boom(*args, **kwargs):
+        raise AssertionError("the engine ran")
+
+    import ivspec.cli.plot  # imported first: it copies check.run_engine when imported
+
+    monkeypatch.setattr(ivspec.cli.plot, "run_engine", boom)
+    monkeypatch.setattr("ivspec.cli.check.run_engine", boom)
+
+
+@pytest.fixture
+def deadline():
+    """Fail a test that blocks (reading a FIFO, say) for over 20 s instead of hanging."""
+
+    def expired(signum, frame):
+        raise TimeoutError("blocked for 20 s")
+
+    previous = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(20)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)

@@ -15,20 +15,6 @@ from ivspec.cli.check import MAX_UNIFORM
 from ivspec.network.mlp import mlp_onnx_bytes
 from tests.conftest import require_shared
 
-
-@pytest.fixture
-def no_engine(monkeypatch):
-    """Any engine run fails the test: the error must come before it."""
-
-    def boom(*args, **kwargs):
-        raise AssertionError("the engine ran")
-
-    import ivspec.cli.plot  # imported first: it copies check.run_engine when imported
-
-    monkeypatch.setattr(ivspec.cli.plot, "run_engine", boom)
-    monkeypatch.setattr("ivspec.cli.check.run_engine", boom)
-
-
 # --- item 1: --uniform has a ceiling -------------------------------------------------------
 
 
