@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 CONSTRAINTS := constraints/dev.txt
 
-.PHONY: demo test lint bench bench-smoke case-study clean
+.PHONY: demo test lint bench bench-smoke fuzz case-study clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,11 @@ bench: $(VENV)/.installed-dev
 
 bench-smoke: $(VENV)/.installed-dev
 	$(BIN)/python -m bench --smoke
+
+# A long fuzz run of lint, fmt and check (tests/fuzz); bench/fuzz.py keeps and shrinks every failure.
+FUZZ_EXAMPLES ?= 5000
+fuzz: $(VENV)/.installed-dev
+	IVSPEC_FUZZ_EXAMPLES=$(FUZZ_EXAMPLES) $(BIN)/python -m pytest tests/fuzz -q
 
 # The Panda case study: verify A and B, shield them, 10,000 episodes each, write docs/case-study.md.
 case-study: $(VENV)/.installed-dev

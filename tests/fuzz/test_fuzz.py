@@ -1,0 +1,87 @@
+"""Fuzz the command line: every input ends in exit 0-3, no traceback, within time and memory.
+
+Each drawn file goes through ``ivspec lint``, ``ivspec fmt`` and ``ivspec check`` (on a small
+3-8-2 ReLU network) in-process (tests/fuzz/harness.py). The suite runs a few examples per
+strategy, reproducibly (``derandomize``); ``IVSPEC_FUZZ_EXAMPLES=N`` (``make fuzz``) runs N per
+strategy with fresh randomness. Each class of failure raises its own exception type, so that
+hypothesis shrinks and reports every class it meets, not only the first.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+
+from tests.fuzz import strategies as S
+from tests.fuzz.harness import build_model, exercise, report, run_cli
+
+EXAMPLES = int(os.environ.get("IVSPEC_FUZZ_EXAMPLES", "0"))
+_QUIET = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
+settings.register_profile("fuzz-suite", max_examples=25, deadline=None, derandomize=True,
+                          database=None, suppress_health_check=_QUIET)
+settings.register_profile("fuzz-long", max_examples=max(EXAMPLES, 1), deadline=None,
+                          suppress_health_check=_QUIET)
+PROFILE = settings.get_profile("fuzz-long" if EXAMPLES else "fuzz-suite")
+
+_CLASSES: dict[str, type[AssertionError]] = {}
+
+
+def failure(signature: str) -> type[AssertionError]:
+    """One exception type per class of failure (hypothesis tells bugs apart by type)."""
+    if signature not in _CLASSES:
+        name = "Fuzz_" + re.sub(r"\W", "_", signature)
+        _CLASSES[signature] = type(name, (AssertionError,), {})
+    return _CLASSES[signature]
+
+
+@pytest.fixture(scope="session")
+def fuzz_model(tmp_path_factory) -> Path:
+    return build_model(tmp_path_factory.mktemp("fuzz") / "model.onnx")
+
+
+@pytest.fixture(scope="session")
+def workdir(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("fuzz-inputs")
+
+
+def _make_test(strategy, suffix: str):
+    @PROFILE
+    @given(data=strategy)
+    def test(data, fuzz_model, workdir):
+        last = exercise(data, suffix, fuzz_model, workdir)[-1]
+        if last.problems:
+            raise failure(last.signature)(f"[{last.signature}] {report(last, data)}")
+
+    return test
+
+
+for _name, (_strategy, _suffix) in S.ALL.items():
+    globals()[f"test_fuzz_{_name}"] = _make_test(_strategy, _suffix)
+
+
+def _codes(text: str) -> list[str]:
+    return sorted(re.findall(r"(?:error|warning)\[([A-Z]\d+)\]", text))
+
+
+@PROFILE
+@given(data=S.IVS_VALID)
+def test_fmt_output_lints_the_same_and_is_a_fixed_point(data, workdir):
+    """A spec that lints clean: fmt's output lints the same (exit, codes) and is canonical."""
+    path = workdir / "source.ivs"
+    path.write_bytes(data)
+    lint = run_cli(["lint", str(path)])
+    if lint.code != 0:
+        return
+    fmt = run_cli(["fmt", str(path)])
+    assert fmt.code == 0 and not fmt.problems, fmt.err
+    formatted = workdir / "formatted.ivs"
+    formatted.write_text(fmt.out, encoding="utf-8")
+    again = run_cli(["lint", str(formatted)])
+    assert (again.code, _codes(again.err)) == (lint.code, _codes(lint.err)), (fmt.out, again.err)
+    check = run_cli(["fmt", "--check", str(formatted)])
+    assert check.code == 0, (fmt.out, check.out, check.err)
+    assert run_cli(["fmt", str(formatted)]).out == fmt.out
