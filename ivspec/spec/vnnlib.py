@@ -151,8 +151,10 @@ class _Lin:
         for part, sign in zip(parts, signs, strict=True):
             for table, terms in ((cx, part.cx), (cy, part.cy)):
                 for k, v in terms.items():
-                    table[k] = table.get(k, 0) + sign * v
-            const += sign * part.const
+                    v = v if sign > 0 else -v
+                    table[k] = table[k] + v if k in table else v
+            if part.const:
+                const += part.const if sign > 0 else -part.const
         return _Lin({k: v for k, v in cx.items() if v}, {k: v for k, v in cy.items() if v}, const)
 
     @property
@@ -202,6 +204,7 @@ class _Parser:
         self.path = path
         self.inputs: dict[int, Span] = {}
         self.outputs: dict[int, Span] = {}
+        self.numbers: dict[str, Fraction | None] = {}
 
     def fail(self, code: str, message: str, span: Span | None, help: str | None = None):
         return _error(code, message, span, self.text, help)
@@ -290,6 +293,11 @@ class _Parser:
     def number(self, node: _Atom) -> Fraction | None:
         """The exact value of a numeral, None when ``node`` is no numeral; V009 when it is
         malformed, not finite, or beyond float64."""
+        if node.text not in self.numbers:
+            self.numbers[node.text] = self._number(node)
+        return self.numbers[node.text]
+
+    def _number(self, node: _Atom) -> Fraction | None:
         text = node.text
         match = _NUMBER.fullmatch(text)
         if match is None or not (match.group(2) or match.group(3)):

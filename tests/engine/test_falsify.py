@@ -141,3 +141,30 @@ def test_confirmed_points_break_the_formula(formula):
     assert f.found
     for ce in f.found:
         assert not p.cases[0].holds(ce.output[None])[0]
+
+
+def test_pins_only_admits_no_point_where_a_wider_interval_holds_no_float32():
+    # [1 + 2^-40, 1 + 2^-39] holds no float32: as written, no model input lies in it
+    lo = np.array([[1.0 + 2**-40, 0.0], [0.1, 0.0]])
+    hi = np.array([[1.0 + 2**-39, 1.0], [0.1, 1.0]])
+    q, ok = to_precision(0.5 * (lo + hi), lo, hi, np.float32, pins_only=True)
+    assert not ok[0]
+    assert not admissible(np.array([[1.0, 0.5]]), lo[:1], hi[:1], np.float32, pins_only=True)[0]
+    # a pin (zero width) is still fed its nearest float32
+    assert ok[1] and q[1, 0] == float(np.float32(0.1))
+    # inside an interval that holds float32 values, the point stays inside either way
+    lo2, hi2 = np.array([[0.7, 0.0]]), np.array([[0.8, 1.0]])
+    q2, ok2 = to_precision(lo2, lo2, hi2, np.float32, pins_only=True)
+    assert ok2[0] and q2[0, 0] >= 0.7 and q2[0, 0] == float(np.nextafter(np.float32(0.7), 1))
+
+
+def test_a_problem_of_inputs_as_written_confirms_only_points_of_its_boxes():
+    net = random_mlp([1, 4, 1], seed=0)
+    lo, hi = np.array([[0.5 + 2**-30]]), np.array([[0.5 + 2**-25]])  # no float32 inside
+    for as_written, found in ((False, 1), (True, 0)):
+        base = _problem(net, lo, hi, [[0.0]], [0.0], [True], AtomRef(0))  # 0 > 0: never holds
+        problem = Problem(base.name, base.cases, base.input_names, base.output_names,
+                          base.input_scale, base.input_offset, base.output_scale,
+                          base.output_offset, inputs_as_written=as_written)
+        falsifier = Falsifier(net, problem, np.random.default_rng(0))
+        assert falsifier.confirm(0, 0.5 * (lo + hi), lo, hi) == found
