@@ -67,8 +67,22 @@ class Range:
 
 
 @dataclass(frozen=True, slots=True)
+class Sum:
+    """``t0 op0 t1 op1 t2 ...`` with each op ``+`` or ``-``: a chain is one node, not a nest.
+
+    ``a + b - c`` is ``Sum((a, b, c), ("+", "-"))``; ``(a + b) + c`` keeps its parentheses as
+    a Sum inside a Sum. Chains are flat so that a sum of thousands of terms stays one level
+    deep for every walker.
+    """
+
+    terms: tuple[Expr, ...]
+    ops: tuple[str, ...]
+    span: Span | None = _span()
+
+
+@dataclass(frozen=True, slots=True)
 class BinOp:
-    """``left op right`` with ``op`` one of ``+ - * /``."""
+    """``left op right`` with ``op`` ``*`` or ``/`` (sums are :class:`Sum`)."""
 
     op: str
     left: Expr
@@ -140,15 +154,17 @@ class Member:
 
 @dataclass(frozen=True, slots=True)
 class And:
-    left: Expr
-    right: Expr
+    """``p0 and p1 and ...``: a chain is one node (two or more parts), as :class:`Sum`."""
+
+    parts: tuple[Expr, ...]
     span: Span | None = _span()
 
 
 @dataclass(frozen=True, slots=True)
 class Or:
-    left: Expr
-    right: Expr
+    """``p0 or p1 or ...``: one node for the chain (two or more parts)."""
+
+    parts: tuple[Expr, ...]
     span: Span | None = _span()
 
 
@@ -159,7 +175,8 @@ class Not:
 
 
 Expr = Union[  # noqa: UP007 - a runtime alias over forward-declared classes
-    Num, Ref, Range, BinOp, Neg, Brace, ListExpr, Quant, Decision, Compare, Member, And, Or, Not
+    Num, Ref, Range, Sum, BinOp, Neg, Brace, ListExpr, Quant, Decision, Compare, Member, And, Or,
+    Not,
 ]
 
 # ---- statements ------------------------------------------------------------

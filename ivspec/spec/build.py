@@ -69,7 +69,13 @@ class _Term:
     def _bin(self, op: str, other, reflected: bool = False) -> _Term:
         o = _term(other)
         left, right = (o, self) if reflected else (self, o)
-        return _Term(ast.BinOp(op, left.node, right.node), self.groups | o.groups)
+        if op in "+-":  # a chain built left to right stays one Sum, as the parser makes it
+            head = left.node
+            terms, ops = (head.terms, head.ops) if isinstance(head, ast.Sum) else ((head,), ())
+            node = ast.Sum((*terms, right.node), (*ops, op))
+        else:
+            node = ast.BinOp(op, left.node, right.node)
+        return _Term(node, self.groups | o.groups)
 
     def __add__(self, other):
         return self._bin("+", other)
@@ -159,11 +165,16 @@ class Cond:
         self.node = node
         self.groups = frozenset(groups)
 
+    def _chain(self, kind: type, other: Cond) -> Cond:
+        """``a & b & c`` is one And of three parts (a chain is one node), as parsed."""
+        parts = self.node.parts if isinstance(self.node, kind) else (self.node,)
+        return Cond(kind((*parts, other.node)), self.groups | other.groups)
+
     def __and__(self, other: Cond) -> Cond:
-        return Cond(ast.And(self.node, other.node), self.groups | other.groups)
+        return self._chain(ast.And, other)
 
     def __or__(self, other: Cond) -> Cond:
-        return Cond(ast.Or(self.node, other.node), self.groups | other.groups)
+        return self._chain(ast.Or, other)
 
     def __invert__(self) -> Cond:
         return Cond(ast.Not(self.node), self.groups)

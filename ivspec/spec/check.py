@@ -486,14 +486,20 @@ class _Checker:
         self.fail("E201", f"unknown name '{text}'", node, help=hint)
 
     def element(self, group: Group, index: float, node, templated: bool) -> int:
-        if not float(index).is_integer() or index < 0 or index >= group.length:
-            where = self._where() if templated else ""
+        where = self._where() if templated else ""
+        if not float(index).is_integer():
+            self.fail("E312", f"an index must be an integer, not {_num(index)}{where}", node)
+        if index < 0 or index >= group.length:
             code = "E205" if templated and self.env else "E203"
-            label = f"{group.name}{_num(index)}" if group.size is not None else group.name
             family = self.inputs if group.kind == "input" else self.outputs
             listed = ", ".join(g.describe() for g in family)
-            self.fail(code, f"unknown {group.kind} '{label}'{where} ({group.kind}s are {listed})",
-                      node)  # fmt: skip
+            if group.size is None:
+                what = f"{group.kind} '{group.name}'"
+            elif abs(index) < 1e15:  # an index a person could have meant: name the element
+                what = f"{group.kind} '{group.name}{int(index)}'"
+            else:
+                what = f"{group.kind} index {_num(index)} of '{group.name}'"
+            self.fail(code, f"unknown {what}{where} ({group.kind}s are {listed})", node)
         return group.offset + int(index)
 
     def ref(self, ref: ast.Ref) -> _Value:
@@ -551,6 +557,8 @@ class _Checker:
             if isinstance(v, _Const):
                 return _Const(-v.value)
             return _Lin(v.kind, {i: -c for i, c in v.terms.items()}, -v.const)
+        if isinstance(e, ast.Sum):
+            return self.sum(e)
         if isinstance(e, ast.BinOp):
             return self.binop(e)
         if isinstance(e, ast.ListExpr):
@@ -587,13 +595,32 @@ class _Checker:
             self.fail("E302", f"{v.kind}(...) must stand alone on one side of a comparison", e)
         self.fail("E313", f"{v.kind} is compared with '==', '!=', 'in' or 'not in' only", e)
 
-    def binop(self, e: ast.BinOp) -> _Const | _Lin:
-        v = self._binop(e)
+    def finite(self, v: _Const | _Lin, e: ast.Expr) -> _Const | _Lin:
         numbers = [v.value] if isinstance(v, _Const) else [v.const, *v.terms.values()]
         if not all(map(math.isfinite, numbers)):
             self.fail("E322", "the arithmetic overflows (the result is not finite)", e,
                       help=f"numbers go up to about {sys.float_info.max:.3g}")
         return v
+
+    def sum(self, e: ast.Sum) -> _Const | _Lin:
+        """The terms added left to right, in one pass (a chain is one node)."""
+        first = self.linear(e.terms[0])
+        kind = "" if isinstance(first, _Const) else first.kind
+        terms = {} if isinstance(first, _Const) else dict(first.terms)
+        const = first.value if isinstance(first, _Const) else first.const
+        for op, node in zip(e.ops, e.terms[1:], strict=True):
+            b = _as_lin(self.linear(node))
+            if kind and b.kind and b.kind != kind:
+                self.fail("E305", "inputs and outputs cannot be mixed in one expression", e)
+            kind = kind or b.kind
+            sign = 1.0 if op == "+" else -1.0
+            for i, c in b.terms.items():
+                terms[i] = terms.get(i, 0.0) + sign * c
+            const += sign * b.const
+        return self.finite(_Lin(kind, terms, const) if kind else _Const(const), e)
+
+    def binop(self, e: ast.BinOp) -> _Const | _Lin:
+        return self.finite(self._binop(e), e)
 
     def _binop(self, e: ast.BinOp) -> _Const | _Lin:
         a, b = self.linear(e.left), self.linear(e.right)
@@ -601,16 +628,7 @@ class _Checker:
             if e.op == "/" and b.value == 0:
                 self.fail("E308", "division by zero", e.right)
             x, y = a.value, b.value
-            return _Const({"+": x + y, "-": x - y, "*": x * y, "/": x / y if y else 0.0}[e.op])
-        if e.op in "+-":
-            la, lb = _as_lin(a), _as_lin(b)
-            if la.kind and lb.kind and la.kind != lb.kind:
-                self.fail("E305", "inputs and outputs cannot be mixed in one expression", e)
-            sign = 1.0 if e.op == "+" else -1.0
-            terms = dict(la.terms)
-            for i, c in lb.terms.items():
-                terms[i] = terms.get(i, 0.0) + sign * c
-            return _Lin(la.kind or lb.kind, terms, la.const + sign * lb.const)
+            return _Const(x * y if e.op == "*" else x / y)
         if e.op == "*":
             if isinstance(a, _Lin) and isinstance(b, _Lin):
                 self.fail("E308", "a product of two elements is not linear", e)
@@ -716,12 +734,12 @@ class _Checker:
     # PRE: a list of boxes, each {index: [lo, hi, span]}
     def pre(self, e: ast.Expr) -> list[dict]:
         if isinstance(e, ast.Or):
-            boxes = self.pre(e.left) + self.pre(e.right)
+            boxes = [box for part in e.parts for box in self.pre(part)]
+            if len(boxes) > MAX_BOXES:
+                self.fail("E314", f"the precondition makes more than {MAX_BOXES} boxes", e,
+                          help="split the property, or write fewer 'or's")
         elif isinstance(e, ast.And):
-            left, right = self.pre(e.left), self.pre(e.right)
-            if len(left) * len(right) > MAX_BOXES:
-                self.fail("E314", f"the precondition makes more than {MAX_BOXES} boxes", e)
-            boxes = [_meet(a, b) for a in left for b in right]
+            boxes = self.product([self.pre(part) for part in e.parts], e)
         elif isinstance(e, ast.Not):
             boxes = self.product([self.complement(b, e) for b in self.pre(e.operand)], e)
         elif isinstance(e, ast.Member):
@@ -878,9 +896,9 @@ class _Checker:
     # POST: a formula in NNF
     def post(self, e: ast.Expr) -> Formula:
         if isinstance(e, ast.And):
-            return FAnd((self.post(e.left), self.post(e.right)))
+            return FAnd(tuple(self.post(part) for part in e.parts))
         if isinstance(e, ast.Or):
-            return FOr((self.post(e.left), self.post(e.right)))
+            return FOr(tuple(self.post(part) for part in e.parts))
         if isinstance(e, ast.Not):
             return negate(self.post(e.operand))
         if isinstance(e, ast.Member):
@@ -1061,6 +1079,8 @@ def _mentions(e, env: dict) -> bool:
         return any(isinstance(p, str) and p in env for p in e.name.parts) or not e.name.is_plain
     if isinstance(e, (ast.Num, ast.Decision)) or e is None:
         return False
+    if isinstance(e, ast.Sum):
+        return any(_mentions(t, env) for t in e.terms)
     return any(
         _mentions(getattr(e, f), env)
         for f in ("left", "right", "operand", "expr", "lo", "hi")

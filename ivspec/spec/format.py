@@ -11,6 +11,9 @@ statement's last line stays there. ``format`` is idempotent and
 
 from __future__ import annotations
 
+import bisect
+import math
+
 from ivspec.spec import ast
 
 INDENT = "    "
@@ -22,6 +25,8 @@ _OR, _AND, _NOT, _PRED, _RANGE, _ADD, _MUL, _UNARY, _ATOM = range(1, 10)
 def number(value: int | float) -> str:
     if isinstance(value, int):
         return str(value)
+    if math.isinf(value):  # a literal past the float range (E322 when checked): keep it one
+        return "1e999"
     return repr(float(value))
 
 
@@ -45,10 +50,11 @@ def name(n: ast.Name) -> str:
 
 
 def _expr(e: ast.Expr) -> tuple[str, int]:
+    # a chain nested in a chain of its kind came from parentheses: its slot keeps them
     if isinstance(e, ast.Or):
-        return f"{expr(e.left, _OR)} or {expr(e.right, _AND)}", _OR
+        return " or ".join(expr(p, _AND) for p in e.parts), _OR
     if isinstance(e, ast.And):
-        return f"{expr(e.left, _AND)} and {expr(e.right, _NOT)}", _AND
+        return " and ".join(expr(p, _NOT) for p in e.parts), _AND
     if isinstance(e, ast.Not):
         return f"not {expr(e.operand, _NOT)}", _NOT
     if isinstance(e, ast.Compare):
@@ -62,9 +68,12 @@ def _expr(e: ast.Expr) -> tuple[str, int]:
         return f"{items} {op} {expr(e.target, _ADD)}", _PRED
     if isinstance(e, ast.Range):
         return f"{expr(e.lo, _ADD)}..{expr(e.hi, _ADD)}", _RANGE
+    if isinstance(e, ast.Sum):
+        parts = [expr(e.terms[0], _MUL)]
+        for op, term in zip(e.ops, e.terms[1:], strict=True):
+            parts += [op, expr(term, _MUL)]
+        return " ".join(parts), _ADD
     if isinstance(e, ast.BinOp):
-        if e.op in "+-":
-            return f"{expr(e.left, _ADD)} {e.op} {expr(e.right, _MUL)}", _ADD
         return f"{expr(e.left, _MUL)}{e.op}{expr(e.right, _UNARY)}", _MUL
     if isinstance(e, ast.Neg):
         return f"-{expr(e.operand, _UNARY)}", _UNARY
@@ -99,23 +108,36 @@ def doc(d: ast.Doc) -> str:
     return '"' + "".join(out) + '"'
 
 
-def group(g: ast.GroupDecl) -> str:
+def group(g: ast.GroupDecl, *, domain: bool = True) -> str:
     text = g.name
     if g.size is not None:
         text += f"[{expr(g.size, _ADD)}]"
-    if g.domain is not None:
+    if domain and g.domain is not None:
         text += f" in {expr(g.domain, _ADD)}"
-    if g.scale is not None:
+    if domain and g.scale is not None:
         text += f" -> {expr(g.scale, _ADD)}"
     return text
+
+
+def groups(gs: tuple[ast.GroupDecl, ...]) -> str:
+    """``a, b in D`` for groups that share a domain: it is written once, after the last, which
+    is how the parser reads it back (a trailing domain belongs to every group before it that
+    has none)."""
+    out = []
+    for k, g in enumerate(gs):
+        later = gs[k + 1] if k + 1 < len(gs) else None
+        shared = g.domain is not None and later is not None and \
+            (later.domain, later.scale) == (g.domain, g.scale)  # fmt: skip
+        out.append(group(g, domain=not shared))
+    return ", ".join(out)
 
 
 def statement(s: ast.Statement, depth: int = 0) -> list[str]:
     pad = INDENT * depth
     if isinstance(s, ast.Inputs):
-        return [pad + "inputs " + ", ".join(group(g) for g in s.groups)]
+        return [pad + "inputs " + groups(s.groups)]
     if isinstance(s, ast.Outputs):
-        return [pad + "outputs " + ", ".join(group(g) for g in s.groups)]
+        return [pad + "outputs " + groups(s.groups)]
     if isinstance(s, ast.Let):
         return [f"{pad}let {s.name} = {expr(s.value, _ADD)}"]
     if isinstance(s, ast.Property):
@@ -155,12 +177,12 @@ def format_spec(spec: ast.SpecFile, source: str | None = None) -> str:
     items: list[tuple[int, int, str, int]] = []  # first, last, kind, index
     for k, s in enumerate(spec.statements):
         items.append((s.span.line, s.span.end_line, "block" if _is_block(s) else "decl", k))
+    starts = [s.span.line for s in spec.statements]  # in source order
     for c in spec.comments:
-        owner = None
-        for k, s in enumerate(spec.statements):
-            if s.span.line <= c.span.line <= s.span.end_line:
-                owner = k
-        if owner is None:
+        owner = bisect.bisect_right(starts, c.span.line) - 1  # the last statement begun by now
+        if owner >= 0 and spec.statements[owner].span.end_line < c.span.line:
+            owner = None
+        if owner is None or owner < 0:
             items.append((c.span.line, c.span.line, "comment", -1 - len(leading.get(-1, []))))
             leading.setdefault(-1, []).append("#" + c.text.rstrip())
             continue

@@ -9,12 +9,14 @@ syntax error of a file is reported at once.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib.resources
 import re
+import unicodedata
 from pathlib import Path
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer, Tree, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
 from ivspec.errors import Diagnostic, Span, SpecError, in_source_order
@@ -29,6 +31,12 @@ def grammar_text() -> str:
     return (Path(__file__).resolve().parents[2] / "grammar" / "ivspec.lark").read_text(
         encoding="utf-8"
     )
+
+
+MAX_NESTING = 100
+"""The deepest an expression may nest (E108): each parenthesis, ``not``, sign, list, product or
+comparison around another counts one level. Chains (``a + b + c``, ``p and q and r``) are one
+level however long, so a sum of thousands of terms is fine; walkers recurse over the rest."""
 
 
 @functools.lru_cache(maxsize=1)
@@ -57,8 +65,25 @@ def _kids(children: list) -> list:
     return [c for c in children if not (isinstance(c, Token) and c.type in _PUNCT)]
 
 
+def share_domains(groups: list[ast.GroupDecl]) -> tuple[ast.GroupDecl, ...]:
+    """A domain (and scaling) written after a group also belongs to every group before it
+    in the list that has none of its own: ``left, stay, right in [0, 1000] -> [0, 1]``
+    scales all three, as ``x1, x2 in D`` bounds both in a precondition."""
+    out = []
+    shared = None  # the (domain, scale) of the nearest later group that has a domain
+    for g in reversed(groups):
+        if g.domain is not None:
+            shared = (g.domain, g.scale)
+        elif g.scale is None and shared is not None:
+            g = dataclasses.replace(g, domain=shared[0], scale=shared[1])
+        else:
+            shared = None  # a scaling without a domain (E315) ends the run
+        out.append(g)
+    return tuple(reversed(out))
+
+
 def _number(text: str) -> int | float:
-    if re.fullmatch(r"\d+", text):
+    if re.fullmatch(r"[0-9]+", text):
         return int(text)
     return float(text)
 
@@ -68,13 +93,15 @@ _ESCAPES = {'"': '"', "\\": "\\", "n": "\n", "t": "\t"}
 
 @v_args(meta=True)
 class _ToAst(Transformer):
-    """Lark tree -> AST. ``line``/``col`` shift positions (for docstring templates)."""
+    """Lark tree -> AST. ``line_offset`` shifts lines (a statement parsed on its own);
+    ``line``/``col`` put a docstring template, parsed apart, on its line."""
 
-    def __init__(self, file: str, line: int = 0, col: int = 0) -> None:
+    def __init__(self, file: str, line: int = 0, col: int = 0, line_offset: int = 0) -> None:
         super().__init__(visit_tokens=False)
         self.file = file
         self.line = line
         self.col = col
+        self.line_offset = line_offset
 
     def _span(self, meta) -> Span | None:
         if getattr(meta, "empty", True):
@@ -87,17 +114,18 @@ class _ToAst(Transformer):
     def _at(self, line: int, col: int, end_line: int, end_col: int) -> Span:
         if self.line:  # a docstring template: one line, shifted
             return Span(self.file, self.line, self.col + col - 1, self.line, self.col + end_col - 1)
-        return Span(self.file, line, col, end_line, end_col)
+        k = self.line_offset
+        return Span(self.file, line + k, col, end_line + k, end_col)
 
     # statements
     def start(self, meta, children):
         return ast.SpecFile(tuple(_kids(children)), span=self._span(meta))
 
     def inputs(self, meta, children):
-        return ast.Inputs(tuple(_kids(children)), span=self._span(meta))
+        return ast.Inputs(share_domains(_kids(children)), span=self._span(meta))
 
     def outputs(self, meta, children):
-        return ast.Outputs(tuple(_kids(children)), span=self._span(meta))
+        return ast.Outputs(share_domains(_kids(children)), span=self._span(meta))
 
     def group(self, meta, children):
         name, *rest = _kids(children)
@@ -142,12 +170,10 @@ class _ToAst(Transformer):
 
     # formulas
     def or_(self, meta, children):
-        left, right = _kids(children)
-        return ast.Or(left, right, span=self._span(meta))
+        return ast.Or(tuple(_kids(children)), span=self._span(meta))
 
     def and_(self, meta, children):
-        left, right = _kids(children)
-        return ast.And(left, right, span=self._span(meta))
+        return ast.And(tuple(_kids(children)), span=self._span(meta))
 
     def not_(self, meta, children):
         return ast.Not(_kids(children)[0], span=self._span(meta))
@@ -194,11 +220,10 @@ class _ToAst(Transformer):
         left, right = _kids(children)
         return ast.BinOp(op, left, right, span=self._span(meta))
 
-    def add(self, meta, children):
-        return self._bin("+", meta, children)
-
-    def sub(self, meta, children):
-        return self._bin("-", meta, children)
+    def sum(self, meta, children):
+        terms = tuple(c for c in children if not isinstance(c, Token))
+        ops = tuple(str(c) for c in children if isinstance(c, Token))
+        return ast.Sum(terms, ops, span=self._span(meta))
 
     def mul(self, meta, children):
         return self._bin("*", meta, children)
@@ -287,50 +312,73 @@ class _ToAst(Transformer):
 
     # docstrings
     def _doc(self, tok: Token) -> ast.Doc:
+        """Literal text and ``{expr}`` parts, in one pass over the docstring (linear)."""
         raw = str(tok)[1:-1]
         parts: list = []
-        text = ""
-        i = 0
-        while i < len(raw):
-            ch = raw[i]
-            if ch == "\\" and i + 1 < len(raw):
-                text += _ESCAPES.get(raw[i + 1], raw[i : i + 2])
-                i += 2
-            elif ch in "{}" and raw[i : i + 2] in ("{{", "}}"):
-                text += ch
-                i += 2
-            elif ch == "{":
-                end = raw.find("}", i)
-                if end < 0:
-                    raise _DocError("unclosed '{' in a docstring", tok, i)
+        text: list[str] = []  # the literal run being read, joined once it ends
+        for m in _DOC_PIECE.finditer(raw):
+            piece = m.group()
+            if piece[0] == "\\":
+                text.append(_ESCAPES.get(piece[1:], piece))
+            elif piece in ("{{", "}}"):
+                text.append(piece[0])
+            elif piece == "{":
+                raise _DocError("unclosed '{' in a docstring", tok, m.start(), self.line_offset)
+            elif piece == "}":
+                raise _DocError("unmatched '}' in a docstring", tok, m.start(), self.line_offset)
+            elif piece[0] == "{":
                 if text:
-                    parts.append(text)
-                    text = ""
-                parts.append(self._doc_expr(raw[i + 1 : end], tok, i + 1))
-                i = end + 1
-            elif ch == "}":
-                raise _DocError("unmatched '}' in a docstring", tok, i)
+                    parts.append("".join(text))
+                    text = []
+                parts.append(self._doc_expr(piece[1:-1], tok, m.start() + 1))
             else:
-                text += ch
-                i += 1
+                text.append(piece)
         if text:
-            parts.append(text)
+            parts.append("".join(text))
         return ast.Doc(tuple(parts), span=self._tok(tok))
 
     def _doc_expr(self, source: str, tok: Token, offset: int) -> ast.Expr:
         col = tok.column + 1 + offset  # the column of source[0]
+        k = self.line_offset
         try:
             tree = _parser().parse(source, start="arith")
         except UnexpectedInput as exc:
-            raise _DocError(f"bad template '{{{source}}}' in a docstring", tok, offset - 1) from exc
-        return _ToAst(self.file, tok.line, col).transform(tree)
+            raise _DocError(f"bad template '{{{source}}}' in a docstring", tok, offset - 1,
+                            k) from exc  # fmt: skip
+        if _too_deep(tree, self.file) is not None:
+            raise _DocError(f"the template nests more than {MAX_NESTING} levels deep", tok,
+                            offset, k)  # fmt: skip
+        return _ToAst(self.file, tok.line + k, col).transform(tree)
+
+
+def _too_deep(tree: Tree, file: str) -> Diagnostic | None:
+    """E108 at the first node nested deeper than MAX_NESTING below its statement, else None.
+
+    Walks with an explicit stack, so any depth of input is measured without recursion."""
+    stack = [(child, 0) for child in reversed(tree.children) if isinstance(child, Tree)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_NESTING:
+            meta = node.meta
+            span = None if getattr(meta, "empty", True) else Span.point(file, meta.line,
+                                                                        meta.column)
+            return Diagnostic("E108", f"the expression nests more than {MAX_NESTING} levels deep",
+                              span, help="each parenthesis, 'not', sign, list, product or "
+                              "comparison inside another counts a level; name parts with "
+                              "'let' or split the property")  # fmt: skip
+        stack.extend((c, depth + 1) for c in node.children if isinstance(c, Tree))
+    return None
+
+
+# A docstring's pieces: an escape, a doubled brace, a template, a lone brace, plain text.
+_DOC_PIECE = re.compile(r"\\.?|\{\{|\}\}|\{[^{}]*\}|[{}]|[^\\{}]+", re.DOTALL)
 
 
 class _DocError(Exception):
-    def __init__(self, message: str, tok: Token, offset: int) -> None:
+    def __init__(self, message: str, tok: Token, offset: int, line_offset: int = 0) -> None:
         super().__init__(message)
         self.message = message
-        self.line = tok.line
+        self.line = tok.line + line_offset
         self.column = tok.column + 1 + offset
 
 
@@ -433,77 +481,146 @@ def _char_diagnostic(exc: UnexpectedCharacters, file: str) -> Diagnostic:
     if exc.char == '"':
         return Diagnostic("E103", "unterminated docstring", span,
                           help='a docstring is "..." on one line')  # fmt: skip
-    return Diagnostic("E103", f"unexpected character '{exc.char}'", span,
-                      help=_CONFUSABLE.get(exc.char))  # fmt: skip
+    return Diagnostic("E103", f"unexpected character {describe_char(exc.char)}", span,
+                      help=_char_help(exc.char))  # fmt: skip
+
+
+def describe_char(ch: str) -> str:
+    """``'%'`` for a visible ASCII character; with its code point and name otherwise, so an
+    invisible one can be found: ``U+200B (ZERO WIDTH SPACE)``, ``'１' (U+FF11 FULLWIDTH
+    DIGIT ONE)``."""
+    if " " < ch < "\x7f":
+        return f"'{ch}'"
+    name = unicodedata.name(ch, "")
+    if not name:
+        name = "a control character" if unicodedata.category(ch)[0] == "C" else "unnamed"
+    code = f"U+{ord(ch):04X}"
+    if ch.isprintable() and not ch.isspace() and unicodedata.category(ch) not in ("Cf", "Mn"):
+        return f"'{ch}' ({code} {name})"
+    return f"{code} ({name})"
+
+
+def _char_help(ch: str) -> str | None:
+    if ch in _CONFUSABLE:
+        return _CONFUSABLE[ch]
+    if ch.isdigit() or unicodedata.category(ch) == "Nd":
+        return "numbers are written with the ASCII digits 0-9"
+    if ch.isspace() or unicodedata.category(ch) in ("Cf", "Cc"):
+        return "an invisible character: delete it (blanks are spaces, tabs and newlines)"
+    return None
 
 
 _STATEMENT_START = re.compile(r"(?m)^[ \t]*(inputs|outputs|let|property|for)\b")
+# A docstring (unrolled, so a long one costs no regex backtracking stack) or a comment.
+_COMMENT_OR_STRING = re.compile(r'"[^"\\\n]*(?:\\.[^"\\\n]*)*"|#[^\n]*')
 
 
-def _skip_statement(text: str, pos: int) -> str | None:
-    """``text`` with the statement around ``pos`` blanked (newlines kept), or None if stuck."""
-    starts = [m.start(1) for m in _STATEMENT_START.finditer(text)]
-    before = [s for s in starts if s <= pos]
-    at_keyword = bool(before) and before[-1] == pos
-    if at_keyword:  # the error is a statement keyword: blame the one before
-        before.pop()
-    begin = before[-1] if before else 0
-    while before and text[:begin].rstrip().endswith(":") and len(before) > 1:
-        before.pop()  # a family header belongs to the statement it heads
-        begin = before[-1]
-    after = [s for s in starts if s > pos]
-    end = pos if at_keyword else (after[0] if after else len(text))
-    if end <= begin:
-        return None
-    blanked = text[:begin] + re.sub(r"[^\n]", " ", text[begin:end]) + text[end:]
-    return None if blanked == text else blanked
+def _statements(text: str) -> list[tuple[int, str]]:
+    """``text`` cut before every statement keyword that opens a line, as (line offset, text)
+    pairs; a family header keeps the statement it heads. A keyword opening a line always
+    starts a statement (keywords are reserved, docstrings are one line), so each piece parses
+    on its own: in time and memory linear in the file, and an error stays in its statement."""
+    starts = [m.start() for m in _STATEMENT_START.finditer(text)]  # line starts
+    if not starts or starts[0]:
+        starts.insert(0, 0)  # what comes before the first statement: comments, or an error
+    pieces: list[tuple[int, str]] = []
+    line = 0
+    heads_next = False  # the piece before was a family header
+    for k, begin in enumerate(starts):
+        chunk = text[begin : starts[k + 1] if k + 1 < len(starts) else len(text)]
+        if heads_next:
+            offset, head = pieces.pop()
+            pieces.append((offset, head + chunk))
+        else:
+            pieces.append((line, chunk))
+        m = _STATEMENT_START.match(chunk)
+        heads_next = m is not None and m.group(1) == "for"
+        line += chunk.count("\n")
+    return pieces
+
+
+def _shift(d: Diagnostic, lines: int) -> Diagnostic:
+    if d.span is None or not lines:
+        return d
+    span = dataclasses.replace(d.span, line=d.span.line + lines, end_line=d.span.end_line + lines)
+    return dataclasses.replace(d, span=span)
+
+
+def _comments(chunk: str, file: str, offset: int) -> list[ast.Comment]:
+    """The ``#`` comments of a statement's text (a ``#`` inside a docstring is not one)."""
+    out = []
+    line, pos = offset + 1, 0
+    for m in _COMMENT_OR_STRING.finditer(chunk):
+        if m.group()[0] != "#":
+            continue
+        line += chunk.count("\n", pos, m.start())
+        pos = m.start()
+        col = m.start() - (chunk.rfind("\n", 0, m.start()) + 1) + 1
+        span = Span(file, line, col, line, col + len(m.group()) - 1)
+        out.append(ast.Comment(m.group()[1:].rstrip(), span=span))
+    return out
+
+
+def _parse_statement(chunk: str, file: str, offset: int, after: tuple[str, int] | None):
+    """One statement's text -> its AST statements, or a Diagnostic (positions in the file).
+    ``after``: the keyword and line of the statement that follows, if one does."""
+    try:
+        tree = _parser().parse(chunk, start="start")
+    except UnexpectedToken as exc:
+        if exc.token.type == "$END" and after is not None:  # cut short by the next statement
+            line, col = _end_before(chunk, len(chunk))
+            return _shift(Diagnostic(
+                "E105", f"the statement ends early (before '{after[0]}' on line {after[1]})",
+                Span.point(file, line, col),
+                help="expected " + expected_in_words(set(exc.accepts or exc.expected)),
+            ), offset)  # fmt: skip
+        return _shift(_token_diagnostic(exc, file, chunk), offset)
+    except UnexpectedCharacters as exc:
+        return _shift(_char_diagnostic(exc, file), offset)
+    except UnexpectedInput as exc:  # pragma: no cover - other lark errors
+        return _shift(Diagnostic("E104", str(exc).splitlines()[0],
+                                 Span.point(file, exc.line, exc.column)), offset)  # fmt: skip
+    deep = _too_deep(tree, file)
+    if deep is not None:
+        return _shift(deep, offset)
+    try:
+        return _ToAst(file, line_offset=offset).transform(tree).statements
+    except Exception as exc:  # lark wraps errors raised inside the transformer
+        inner = getattr(exc, "orig_exc", exc)
+        if not isinstance(inner, _DocError):
+            raise
+        return Diagnostic("E106", inner.message, Span.point(file, inner.line, inner.column),
+                          help="write {expression} with a family variable; {{ and }} for "
+                          "literal braces")  # fmt: skip
 
 
 def parse_ast(text: str, file: str = "<string>") -> ast.SpecFile:
-    """Parse ``.ivs`` text into a :class:`SpecFile`; syntax errors raise one SpecError."""
+    """Parse ``.ivs`` text into a :class:`SpecFile`; syntax errors raise one SpecError.
+
+    Statements are parsed one at a time (:func:`_statements`), so every syntax error of
+    the file is reported at once, and the work is linear in the file's size."""
     diagnostics: list[Diagnostic] = []
-    work = text
-    tree = None
-    for _ in range(200):
-        try:
-            tree = _parser().parse(work, start="start")
-            break
-        except UnexpectedToken as exc:
-            diagnostics.append(_token_diagnostic(exc, file, work))
-            pos = exc.token.start_pos if exc.token.type != "$END" else len(work)
-        except UnexpectedCharacters as exc:
-            diagnostics.append(_char_diagnostic(exc, file))
-            pos = exc.pos_in_stream
-        except UnexpectedInput as exc:  # pragma: no cover - other lark errors
-            diagnostics.append(Diagnostic("E104", str(exc).splitlines()[0],
-                                          Span.point(file, exc.line, exc.column)))  # fmt: skip
-            break
-        nxt = _skip_statement(work, pos or 0)
-        if nxt is None:
-            break
-        work = nxt
-    if not diagnostics:
-        assert tree is not None
-        try:
-            spec = _ToAst(file).transform(tree)
-        except Exception as exc:  # lark wraps errors raised inside the transformer
-            inner = getattr(exc, "orig_exc", exc)
-            if not isinstance(inner, _DocError):
-                raise
-            span = Span.point(file, inner.line, inner.column)
-            raise SpecError(
-                [Diagnostic("E106", inner.message, span, help="write {expression} with a family "
-                            "variable; {{ and }} for literal braces")],  # fmt: skip
-                {file: text},
-            ) from None
-        comments = []
-        for t in _parser().lex(text, dont_ignore=True):
-            if t.type == "COMMENT":
-                span = Span(file, t.line, t.column, t.line, t.end_column - 1)
-                comments.append(ast.Comment(str(t)[1:].rstrip(), span=span))
-        return ast.SpecFile(spec.statements, tuple(comments), span=spec.span)
-    diagnostics = in_source_order(diagnostics)
-    raise SpecError(diagnostics, {file: text})
+    statements: list[ast.Statement] = []
+    comments: list[ast.Comment] = []
+    pieces = _statements(text)
+    for k, (offset, chunk) in enumerate(pieces):
+        after = None
+        if k + 1 < len(pieces):
+            following = _STATEMENT_START.match(pieces[k + 1][1])
+            after = (following.group(1), pieces[k + 1][0] + 1) if following else None
+        parsed = _parse_statement(chunk, file, offset, after)
+        if isinstance(parsed, Diagnostic):
+            diagnostics.append(parsed)
+        elif not diagnostics:  # after an error only errors are kept
+            statements.extend(parsed)
+            comments.extend(_comments(chunk, file, offset))
+    if diagnostics:
+        raise SpecError(in_source_order(diagnostics), {file: text})
+    span = None
+    if statements:
+        first, last = statements[0].span, statements[-1].span
+        span = Span(file, first.line, first.column, last.end_line, last.end_column)
+    return ast.SpecFile(tuple(statements), tuple(comments), span=span)
 
 
 def parse_expr(text: str, file: str = "<string>") -> ast.Expr:
@@ -514,4 +631,7 @@ def parse_expr(text: str, file: str = "<string>") -> ast.Expr:
         raise SpecError([_token_diagnostic(exc, file, text)], {file: text}) from None
     except UnexpectedCharacters as exc:
         raise SpecError([_char_diagnostic(exc, file)], {file: text}) from None
+    deep = _too_deep(tree, file)
+    if deep is not None:
+        raise SpecError([deep], {file: text})
     return _ToAst(file).transform(tree)

@@ -48,32 +48,43 @@ POST = [
     ("seq", "y0, y1..y2 in [0, 1]",
      ast.Member((R("y0"), ast.Range(R("y1"), R("y2"))), ast.ListExpr((N(0), N(1))))),
     ("and", "y0 > 0 and y1 > 0",
-     ast.And(ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))),
+     ast.And((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))))),
     ("and_unicode", "y0 > 0 ∧ y1 > 0",
-     ast.And(ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))),
+     ast.And((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))))),
+    ("and_chain", "y0 > 0 and y1 > 0 and y2 > 0",
+     ast.And(tuple(ast.Compare((R(f"y{i}"), N(0)), (">",)) for i in range(3)))),
     ("or", "y0 > 0 or y1 > 0",
-     ast.Or(ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))),
+     ast.Or((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))))),
     ("or_unicode", "y0 > 0 ∨ y1 > 0",
-     ast.Or(ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))),
+     ast.Or((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))))),
+    ("or_chain", "y0 > 0 or y1 > 0 ∨ y2 > 0",
+     ast.Or(tuple(ast.Compare((R(f"y{i}"), N(0)), (">",)) for i in range(3)))),
     ("not", "not y0 > 0", ast.Not(ast.Compare((R("y0"), N(0)), (">",)))),
     ("not_unicode", "¬(y0 > 0)", ast.Not(ast.Compare((R("y0"), N(0)), (">",)))),
     ("precedence", "y0 > 0 or y1 > 0 and not y2 > 0",
-     ast.Or(ast.Compare((R("y0"), N(0)), (">",)),
-            ast.And(ast.Compare((R("y1"), N(0)), (">",)),
-                    ast.Not(ast.Compare((R("y2"), N(0)), (">",)))))),
+     ast.Or((ast.Compare((R("y0"), N(0)), (">",)),
+             ast.And((ast.Compare((R("y1"), N(0)), (">",)),
+                      ast.Not(ast.Compare((R("y2"), N(0)), (">",)))))))),
     ("paren", "(y0 > 0 or y1 > 0) and y2 > 0",
-     ast.And(ast.Or(ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))),
-             ast.Compare((R("y2"), N(0)), (">",)))),
+     ast.And((ast.Or((ast.Compare((R("y0"), N(0)), (">",)),
+                      ast.Compare((R("y1"), N(0)), (">",)))),
+              ast.Compare((R("y2"), N(0)), (">",))))),
+    ("paren_chain", "(y0 > 0 and y1 > 0) and y2 > 0",
+     ast.And((ast.And((ast.Compare((R("y0"), N(0)), (">",)),
+                       ast.Compare((R("y1"), N(0)), (">",)))),
+              ast.Compare((R("y2"), N(0)), (">",))))),
     ("add_sub", "y0 - y1 + 0.5 > 0",
-     ast.Compare((ast.BinOp("+", ast.BinOp("-", R("y0"), R("y1")), N(0.5)), N(0)), (">",))),
+     ast.Compare((ast.Sum((R("y0"), R("y1"), N(0.5)), ("-", "+")), N(0)), (">",))),
+    ("paren_sum", "(y0 - y1) + y2 > 0",
+     ast.Compare((ast.Sum((ast.Sum((R("y0"), R("y1")), ("-",)), R("y2")), ("+",)), N(0)),
+                 (">",))),
     ("mul_div", "2*y3/4 > 0",
      ast.Compare((ast.BinOp("/", ast.BinOp("*", N(2), R("y3")), N(4)), N(0)), (">",))),
     ("paren_arith", "2*(y3 - y4) > 0",
-     ast.Compare((ast.BinOp("*", N(2), ast.BinOp("-", R("y3"), R("y4"))), N(0)), (">",))),
+     ast.Compare((ast.BinOp("*", N(2), ast.Sum((R("y3"), R("y4")), ("-",))), N(0)), (">",))),
     ("neg_pos", "-y0 > +1", ast.Compare((ast.Neg(R("y0")), N(1)), (">",))),
     ("numbers", "y0 > 1.5e-3 + .5 + 2E2",
-     ast.Compare((R("y0"), ast.BinOp("+", ast.BinOp("+", N(0.0015), N(0.5)), N(200.0))),
-                 (">",))),
+     ast.Compare((R("y0"), ast.Sum((N(0.0015), N(0.5), N(200.0)), ("+", "+"))), (">",))),
     ("list_any", "y0 < [y1..y11]", ast.Compare((R("y0"), ast.ListExpr(
         (ast.Range(R("y1"), R("y11")),))), ("<",))),
     ("list_all", "[y1, y2] <= y0",
@@ -104,14 +115,14 @@ def test_postcondition_productions(text, expected):
 
 
 def test_precondition_forms():
-    assert pre("If x0 ∈ [1, 1] ∧ x1..x8 ∈ D") == ast.And(
+    assert pre("If x0 ∈ [1, 1] ∧ x1..x8 ∈ D") == ast.And((
         ast.Member((R("x0"),), ast.ListExpr((N(1), N(1)))),
         ast.Member((ast.Range(R("x1"), R("x8")),), R("D")),
-    )
-    assert pre("x0 == 1 and 0 <= x1 <= 1") == ast.And(
+    ))
+    assert pre("x0 == 1 and 0 <= x1 <= 1") == ast.And((
         ast.Compare((R("x0"), N(1)), ("==",)),
         ast.Compare((N(0), R("x1"), N(1)), ("<=", "<=")),
-    )
+    ))
     assert pre("x1, x2, x3 in D") == ast.Member((R("x1"), R("x2"), R("x3")), R("D"))
 
 
@@ -135,7 +146,7 @@ def test_declarations():
     ))  # fmt: skip
     assert outputs == ast.Outputs((ast.GroupDecl("q", N(2), R("D")),))
     assert d == ast.Let("D", ast.ListExpr((N(0), N(1))))
-    assert k == ast.Let("K", ast.BinOp("*", ast.BinOp("+", N(1), N(2)), N(3)))
+    assert k == ast.Let("K", ast.BinOp("*", ast.Sum((N(1), N(2)), ("+",)), N(3)))
 
 
 def test_property_with_doc_and_family_templates():
@@ -152,10 +163,11 @@ def test_property_with_doc_and_family_templates():
     assert prop.name == ast.Name(("theta_", j, "L_", R("k")))
     assert prop.doc == ast.Doc(("joint ", j, ', {k} "q"'))
     two_j = ast.BinOp("*", N(2), j)
-    assert prop.pre == ast.And(
+    assert prop.pre == ast.And((
         ast.Member((ast.Ref(ast.Name(("x", j))),), ast.ListExpr((N(1), N(1)))),
-        ast.Member((R("x", ast.Brace(ast.BinOp("+", two_j, N(1)))),), ast.ListExpr((N(0), N(1)))),
-    )
+        ast.Member((R("x", ast.Brace(ast.Sum((two_j, N(1)), ("+",)))),),
+                   ast.ListExpr((N(0), N(1)))),
+    ))
     assert prop.post == ast.Compare(
         (ast.Ref(ast.Name(("y", two_j))),
          ast.ListExpr((R("y"),), (ast.Ref(ast.Name(("y", two_j))),))), ("<",))  # fmt: skip
@@ -192,7 +204,7 @@ def test_keywords_are_reserved_but_left_right_are_names():
 
 
 def test_parse_expr_and_the_cached_parser():
-    assert parse_expr("1 + 2*x") == ast.BinOp("+", N(1), ast.BinOp("*", N(2), R("x")))
+    assert parse_expr("1 + 2*x") == ast.Sum((N(1), ast.BinOp("*", N(2), R("x"))), ("+",))
     assert _parser() is _parser()
     assert grammar_text().startswith("// ivspec property language, version 1")
 

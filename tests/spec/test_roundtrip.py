@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from ivspec.spec import ast
 from ivspec.spec.format import format_spec
-from ivspec.spec.parser import parse_ast
+from ivspec.spec.parser import parse_ast, share_domains
 
 _PIECE = st.text("abcxyz_", min_size=1, max_size=3).map(lambda s: s.replace("__", "_a"))
 _TAIL = st.text("abcxyz_019", min_size=0, max_size=2)
@@ -49,7 +49,10 @@ def _trees(templates: bool):
         name = _names(arith) if templates else _plain_names()
         return st.one_of(
             st.builds(ast.Ref, name, index),
-            st.builds(ast.BinOp, st.sampled_from("+-*/"), arith, arith),
+            st.builds(ast.BinOp, st.sampled_from("*/"), arith, arith),
+            st.builds(lambda terms, ops: ast.Sum(tuple(terms), tuple(ops[:len(terms) - 1])),
+                      st.lists(arith, min_size=2, max_size=4),
+                      st.lists(st.sampled_from("+-"), min_size=3, max_size=3)),
             st.builds(ast.Neg, arith),
             *([st.builds(ast.Brace, arith)] if templates else []),
             st.builds(ast.ListExpr, items, excepts),
@@ -61,8 +64,8 @@ def _trees(templates: bool):
             st.builds(lambda a, b, c, o1, o2: ast.Compare((a, b, c), (o1, o2)), arith, arith,
                       arith, st.sampled_from(["<", "<="]), st.sampled_from([">", ">="])),
             st.builds(ast.Member, items, arith, st.booleans()),
-            st.builds(ast.And, arith, arith),
-            st.builds(ast.Or, arith, arith),
+            st.builds(ast.And, st.lists(arith, min_size=2, max_size=3).map(tuple)),
+            st.builds(ast.Or, st.lists(arith, min_size=2, max_size=3).map(tuple)),
             st.builds(ast.Not, arith),
         )
 
@@ -89,9 +92,11 @@ FAMILIES = st.recursive(
     lambda body: st.builds(ast.Family, NAMES, st.builds(ast.Range, EXPRS, EXPRS), body),
     max_leaves=3,
 )
+# A trailing domain belongs to the groups before it that have none: the tree the parser makes.
+DECLARED = st.lists(GROUPS, min_size=1, max_size=3).map(share_domains)
 STATEMENTS = st.one_of(
-    st.builds(ast.Inputs, st.lists(GROUPS, min_size=1, max_size=3).map(tuple)),
-    st.builds(ast.Outputs, st.lists(GROUPS, min_size=1, max_size=3).map(tuple)),
+    st.builds(ast.Inputs, DECLARED),
+    st.builds(ast.Outputs, DECLARED),
     st.builds(ast.Let, NAMES, EXPRS),
     FAMILIES,
 )
