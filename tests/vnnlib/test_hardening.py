@@ -143,6 +143,7 @@ def test_odd_characters_in_comments_and_strings_are_fine():
     (DECL + BOX + "(assert (<= (* 1e300 1e300 Y_0) 1))", "V009"),
     (DECL + "(assert (<= X_0 (* 1e300 1e300)))(assert (>= X_0 0))(assert (<= Y_0 0))", "V009"),
     (DECL + BOX + "(assert (distinct Y_0 Y_1))", "V004"),
+    (DECL + "(check-sat)", "V007"), (DECL + "(assert (<= X_0 1))(assert (<= Y_0 0))", "V006"),
 ])
 def test_malformed_files_are_clean_errors(text, code):
     assert error(text).code == code
@@ -187,3 +188,16 @@ def test_random_s_expressions_lint_cleanly(forms, declare, noise, capsys):
     code, err = lint(text.encode("utf-8") + noise, capsys)
     assert code in (0, 3) and "Traceback" not in err
     assert code == 0 or "error[" in err
+
+
+def test_every_v_code_is_documented_and_tested():
+    import re as _re
+
+    root = Path(__file__).resolve().parents[2]
+    source = (root / "ivspec" / "spec" / "vnnlib.py").read_text()
+    raised = set(_re.findall(r'"(V\d{3})"', source))
+    table = set(_re.findall(r"^\| (V\d{3}) \|", (root / "docs" / "vnnlib.md").read_text(),
+                            _re.MULTILINE))
+    tests = "".join(p.read_text() for p in Path(__file__).parent.glob("test_*.py"))
+    assert raised == table
+    assert [code for code in sorted(raised) if f'"{code}"' not in tests] == []

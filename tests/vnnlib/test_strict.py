@@ -114,3 +114,13 @@ def test_a_strict_lower_bound_is_never_the_counterexample(tmp_path, identity):
     code, result = check(tmp_path, identity, "(assert (> X_0 0.25))\n(assert (<= X_0 0.75))\n"
                          "(assert (<= Y_0 0.25))\n", *QUICK)
     assert code != 1 and not result.startswith("sat")
+
+
+def test_a_formula_nested_to_the_depth_limit_is_checked(tmp_path, identity):
+    from ivspec.spec.vnnlib import MAX_DEPTH
+
+    depth = MAX_DEPTH - 2  # (assert ...) and the innermost comparison take two levels
+    chain = "".join(f"({'and' if k % 2 else 'or'} (<= Y_0 {-k - 1}) " for k in range(depth))
+    body = f"(assert (>= X_0 0))\n(assert (<= X_0 1))\n(assert {chain}(<= Y_0 -200)" \
+        + ")" * depth + ")\n"
+    assert check(tmp_path, identity, body) == (0, "unsat\n")
