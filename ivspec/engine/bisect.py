@@ -28,6 +28,11 @@ from ivspec.problem import And, AtomRef, Formula
 
 TRUE, UNKNOWN, FALSE = np.int8(1), np.int8(0), np.int8(-1)
 
+
+class DeadlinePassed(Exception):
+    """A bounder's call ran past its deadline (``Bounder.deadline``): none of the boxes it
+    was given is bounded. The run records them undecided and stops (TIMEOUT)."""
+
 LEAF_CAP = 2_000_000
 """Most not-proven-safe sub-areas one property records; past it the run stops (BUDGET)."""
 
@@ -407,7 +412,9 @@ def bisect(
     out = Outcome()
     stacks = []
     for task in tasks:
-        stack = Worklist(n_inputs, capacity=max(1024, 4 * batch))
+        # it grows as needed; wide inputs start small (a 150,528-input box is 1.2 MB)
+        stack = Worklist(n_inputs, capacity=min(max(1024, 4 * batch),
+                                                max(16, 2**22 // max(1, n_inputs))))
         # reversed, so the first root box is on top and is processed first
         stack.push(task.lo[::-1], task.hi[::-1], task.weight[::-1],
                    np.zeros(task.lo.shape[0], dtype=np.int64))
@@ -436,7 +443,13 @@ def bisect(
                 size = max(1, min(size, int((timeout - elapsed) * out.subareas / bounded_s)))
             lo, hi, weight, depth = stack.pop(size)
             t_bound = time.perf_counter()
-            bounds = task.bounder.bound(lo, hi)
+            try:
+                bounds = task.bounder.bound(lo, hi)
+            except DeadlinePassed:
+                out.undecided += float(weight.sum())
+                out.leaves.add(lo, hi, False, task.index)
+                out.stop = Reason.TIMEOUT
+                break
             bounded_s += time.perf_counter() - t_bound
             out.subareas += lo.shape[0]
             atoms = atom_status(bounds.lower, bounds.upper, task.strict)
@@ -524,6 +537,9 @@ def uniform(
                     bounds = task.bounder.bound(lo, hi)
                 except KeyboardInterrupt:
                     out.stop = Reason.INTERRUPTED
+                    break
+                except DeadlinePassed:  # the cells from ``first`` on are recorded below
+                    out.stop = Reason.TIMEOUT
                     break
                 first += lo.shape[0]
                 out.subareas += lo.shape[0]

@@ -13,6 +13,7 @@ bounded directly, keeping the correlation between the outputs it compares.
 from __future__ import annotations
 
 import ctypes
+import time
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -22,6 +23,7 @@ import numpy as np
 
 from ivspec.engine import kernels
 from ivspec.engine import reference as ref
+from ivspec.engine.bisect import DeadlinePassed
 from ivspec.network.network import FLOAT32_UNIT, Network, gamma
 
 U64 = 2.0**-53
@@ -29,6 +31,18 @@ TINY64 = 2.0**-1022
 METHODS = ("symbolic", "interval")
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
+OVERFLOW_MARGIN = 2.0**-8
+"""A box where onnxruntime's values may come within this factor of the largest float of the
+model's precision is left unbounded (docs/soundness.md §7): the rounding contract assumes
+no overflow."""
+_ATOM_RANGE = 2.0**100
+"""Atoms whose largest coefficient is outside [1/_ATOM_RANGE, _ATOM_RANGE] are scaled by a
+power of two (exactly) before folding, so huge coefficients cannot overflow the fold."""
+
+
+def _check(deadline: float | None) -> None:
+    if deadline is not None and time.perf_counter() > deadline:
+        raise DeadlinePassed
 
 
 @dataclass(frozen=True, eq=False)
@@ -67,6 +81,10 @@ class EngineLayer:
     """(n_out,) >= 0: constant network (and folding) error."""
     scale: float | None
     """If set, ``err_w <= scale * abs_weight`` holds exactly, so one GEMM serves both."""
+    peak: float = 0.0
+    """onnxruntime's values inside the network layer this one stands for are at most
+    ``peak * max|a| + peak_bias`` (``AffineLayer.peak``): the overflow guard."""
+    peak_bias: float = 0.0
 
     @property
     def n_in(self) -> int:
@@ -86,21 +104,25 @@ def bump(x: np.ndarray | float, ops: int) -> np.ndarray:
 
 def engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray) -> list[EngineLayer]:
     """The network's layers with the atoms folded into the last one (docs/soundness.md §3)."""
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow leaves inf: boxes unbounded
+        return _engine_layers(network, coeffs, consts)
+
+
+def _engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray):
     layers = list(network.layers)
-    if layers[-1].relu:  # fold into an exact identity layer after the output ReLU
-        n = layers[-1].n_out
-        eye = np.eye(n)
-        out = [_hidden(layer) for layer in layers]
-        last_w, last_b = eye, np.zeros(n)
-        last_ew, last_eb = np.zeros((n, n)), np.zeros(n)
-    else:
-        out = [_hidden(layer) for layer in layers[:-1]]
-        last = layers[-1]
-        last_w, last_b = last.weight, last.bias
-        last_ew = bump(last.err_rel * last.err_weight, 1)
-        last_eb = bump(last.err_rel * last.err_bias + last.err_abs, 2)
     c = np.asarray(coeffs, dtype=np.float64)
     d = np.asarray(consts, dtype=np.float64)
+    if layers[-1].relu:  # the atoms read the ReLU's outputs: C @ I + d is exact
+        out = [_hidden(layer) for layer in layers]
+        weight = c.copy()
+        out.append(EngineLayer(weight, d.copy(), False, np.abs(weight), np.zeros_like(weight),
+                               np.zeros_like(d), scale=None, peak=1.0, peak_bias=0.0))
+        return out
+    out = [_hidden(layer) for layer in layers[:-1]]
+    last = layers[-1]
+    last_w, last_b = last.weight, last.bias
+    last_ew = bump(last.err_rel * last.err_weight, 1)
+    last_eb = bump(last.err_rel * last.err_bias + last.err_abs, 2)
     abs_c = np.abs(c)
     k = last_w.shape[0]
     g = gamma(k + 1, U64)  # rounding of the fold C @ W_L and C @ b_L + d
@@ -108,7 +130,8 @@ def engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray) -> l
     bias = c @ last_b + d
     err_w = bump(abs_c @ bump(last_ew + g * np.abs(last_w), 3), k)
     err_b = bump(abs_c @ bump(last_eb + g * np.abs(last_b), 3) + g * np.abs(d), k + 3)
-    out.append(EngineLayer(weight, bias, False, np.abs(weight), err_w, err_b, scale=None))
+    out.append(EngineLayer(weight, bias, False, np.abs(weight), err_w, err_b, scale=None,
+                           peak=float(last.peak), peak_bias=float(last.peak_bias)))
     return out
 
 
@@ -123,7 +146,38 @@ def _hidden(layer) -> EngineLayer:
         err_w=bump(layer.err_rel * layer.err_weight, 1),
         err_b=bump(layer.err_rel * layer.err_bias + layer.err_abs, 2),
         scale=float(layer.err_rel) if exact else None,
+        peak=float(layer.peak),
+        peak_bias=float(layer.peak_bias),
     )
+
+
+def may_overflow(layer, amax: np.ndarray, limit: float) -> np.ndarray:
+    """(B,) whether onnxruntime's values in ``layer`` may reach ``limit`` on a box whose
+    layer input is at most ``amax`` (B,) in magnitude (NaN counts as yes)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        value = np.asarray(amax, dtype=np.float64) * layer.peak + layer.peak_bias
+    return ~(value <= limit)
+
+
+def overflow_limit(dtype: np.dtype) -> float:
+    """The magnitude past which a box is left unbounded (``OVERFLOW_MARGIN``)."""
+    return float(np.finfo(np.dtype(dtype)).max) * OVERFLOW_MARGIN
+
+
+def _void(lower: np.ndarray, upper: np.ndarray, bad: np.ndarray):
+    """Boxes where a value overflowed, or onnxruntime's may: no bound at all (-inf, +inf)."""
+    bad = bad | ~(np.isfinite(lower).all(axis=1) & np.isfinite(upper).all(axis=1))
+    if bad.any():
+        lower = np.where(bad[:, None], -np.inf, lower)
+        upper = np.where(bad[:, None], np.inf, upper)
+    return lower, upper
+
+
+def _finite_rows(*arrays: np.ndarray) -> np.ndarray:
+    ok = np.ones(arrays[0].shape[0], dtype=bool)
+    for a in arrays:
+        ok &= np.isfinite(a).all(axis=1)
+    return ok
 
 
 @lru_cache(maxsize=1)
@@ -173,6 +227,36 @@ def fed_box(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> tuple[np.ndarray
     return lo32.astype(np.float64), hi32.astype(np.float64)
 
 
+def atom_exponents(coeffs: np.ndarray, consts: np.ndarray) -> np.ndarray:
+    """(m,) int: atom i is bounded as ``2**-e_i`` times itself, which is exact; e_i != 0 only
+    where the atom's largest coefficient is outside ``[1/_ATOM_RANGE, _ATOM_RANGE]`` and the
+    scaling loses nothing (no coefficient underflows)."""
+    both = np.concatenate([np.abs(coeffs), np.abs(consts)[:, None]], axis=1)
+    top = both.max(axis=1)
+    exps = np.where((top > _ATOM_RANGE) | ((top > 0) & (top < 1 / _ATOM_RANGE)),
+                    np.frexp(top)[1], 0).astype(np.int64)
+    for i in np.flatnonzero(exps):
+        row = both[i]
+        if not np.array_equal(np.ldexp(np.ldexp(row, -exps[i]), exps[i]), row):
+            exps[i] = 0
+    return exps
+
+
+def _sensitivity(layers: list[EngineLayer]) -> np.ndarray:
+    """(n_in,) ``|W_L| ... |W_1|`` summed over the rows, up to a power of two (it only ranks
+    inputs): rescaled as it grows, so a deep network does not overflow it."""
+    prod = layers[0].abs_weight
+    with np.errstate(over="ignore", invalid="ignore"):
+        for layer in layers[1:]:
+            prod = layer.abs_weight @ prod
+            top = float(np.max(prod, initial=0.0))
+            if not np.isfinite(top):
+                prod = np.where(np.isfinite(prod), 0.0, 1.0)  # the overflowing ones lead
+            elif top > 2.0**256:
+                prod = np.ldexp(prod, -int(np.frexp(top)[1]))
+    return prod.sum(axis=0)
+
+
 class Bounder:
     """Bounds the atoms ``coeffs @ y + consts`` of ``network`` on batches of boxes."""
 
@@ -200,13 +284,15 @@ class Bounder:
         self.consts = consts
         self.method = method
         self.jobs = jobs
-        self.layers = engine_layers(network, coeffs, consts)
+        self.deadline: float | None = None
+        """A ``time.perf_counter()`` value: a :meth:`bound` call still running then raises
+        :class:`DeadlinePassed` (checked between layers, so a deep network stops in time)."""
+        self._exponent = atom_exponents(coeffs, consts)
+        self.layers = engine_layers(network, np.ldexp(coeffs, -self._exponent[:, None]),
+                                    np.ldexp(consts, -self._exponent))
+        self._limit = overflow_limit(network.dtype)
         self._pool: ThreadPoolExecutor | None = None
-        prod = self.layers[0].abs_weight
-        for layer in self.layers[1:]:
-            prod = layer.abs_weight @ prod
-        sens = prod.sum(axis=0)
-        self._sensitivity = sens  # (n_in,): |W_L'| ... |W_1| summed over the atoms
+        self._sensitivity = _sensitivity(self.layers)  # (n_in,) for the interval split
         self._layers32 = prepare32(self.layers) if network.dtype == np.float32 else None
         if method == "interval":
             self._chunk = CHUNK
@@ -217,6 +303,17 @@ class Bounder:
     @property
     def n_atoms(self) -> int:
         return self.coeffs.shape[0]
+
+    def _unscale(self, lower: np.ndarray, upper: np.ndarray):
+        """Bounds of the scaled atoms -> bounds of the atoms (exact, or rounded away from 0
+        past the float64 range: a lower bound over it is clipped to the largest float)."""
+        if not self._exponent.any():
+            return lower, upper
+        big = np.finfo(np.float64).max
+        with np.errstate(over="ignore"):
+            lower = np.minimum(np.ldexp(lower, self._exponent), big)
+            upper = np.maximum(np.ldexp(upper, self._exponent), -big)
+        return lower, upper
 
     def bound(self, lo: np.ndarray, hi: np.ndarray) -> AtomBounds:
         """Bounds on each box ``[lo[i], hi[i]]`` (float64, network units, ``lo <= hi``)."""
@@ -235,8 +332,12 @@ class Bounder:
         starts = range(0, n, chunk)
 
         def work(start: int) -> None:
+            _check(self.deadline)
             stop = min(start + chunk, n)
-            lw, up, inf = self._bound_chunk(lo[start:stop], hi[start:stop])
+            with np.errstate(over="ignore", invalid="ignore"):  # overflow voids a box
+                lw, up, inf = self._bound_chunk(lo[start:stop], hi[start:stop])
+                lw, up = self._unscale(lw, up)
+                inf = np.where(np.isfinite(inf), inf, np.finfo(np.float64).max)
             lower[start:stop], upper[start:stop], influence[start:stop] = lw, up, inf
 
         if self.jobs == 1 or n <= chunk:
@@ -264,31 +365,44 @@ class Bounder:
 
     def _bound_chunk(self, lo: np.ndarray, hi: np.ndarray):
         width = hi - lo
+        deadline, limit = self.deadline, self._limit
         if self._layers32 is not None:  # float32 models: float32 GEMMs, u = 2^-24 widening
-            lower, upper = interval32(self._layers32, lo, hi, fed32=True)
+            lower, upper = interval32(self._layers32, lo, hi, fed32=True, deadline=deadline)
             if self.method == "interval":
                 return lower, upper, width * self._sensitivity
         flo, fhi = fed_box(lo, hi, self.network.dtype)
         if self._layers32 is None:
-            lower, upper = interval_reference(self.layers, flo, fhi)
+            lower, upper = interval_reference(self.layers, flo, fhi, deadline=deadline,
+                                              limit=limit)
             if self.method == "interval":
                 return lower, upper, width * self._sensitivity
-        sym_lo, sym_hi, lam = symbolic_bounds(self.layers, flo, fhi)
+        sym_lo, sym_hi, lam = symbolic_bounds(self.layers, flo, fhi, deadline=deadline,
+                                              limit=limit)
         return np.maximum(lower, sym_lo), np.minimum(upper, sym_hi), lam * width
 
 
 def interval_reference(
-    layers: list[EngineLayer], lo: np.ndarray, hi: np.ndarray
+    layers: list[EngineLayer], lo: np.ndarray, hi: np.ndarray, deadline: float | None = None,
+    limit: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Sound interval bounds of the last engine layer (float64 numpy, docs/soundness.md §4)."""
-    c, r = ref.enclose_box(lo, hi)
-    for layer in layers:
-        cz, rz = _interval_affine(layer, c, r)
-        chain = layer.n_in + 6 if layer.scale is not None else 2 * layer.n_in + 6
-        widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, U64), np.inf))
-        if layer is layers[-1]:
-            return ref.outward(cz, rz * widen)
-        c, r = ref.relu_centre_radius(cz, rz, widen, layer.relu)
+    """Sound interval bounds of the last engine layer (float64 numpy, docs/soundness.md §4).
+
+    A box where a value overflows, or where onnxruntime's may reach ``limit``, gets
+    ``(-inf, +inf)`` (§7)."""
+    limit = overflow_limit(np.float64) if limit is None else limit
+    with np.errstate(over="ignore", invalid="ignore"):
+        c, r = ref.enclose_box(lo, hi)
+        bad = np.zeros(lo.shape[0], dtype=bool)
+        for layer in layers:
+            _check(deadline)
+            bad |= may_overflow(layer, (np.abs(c) + r).max(axis=1, initial=0.0), limit)
+            cz, rz = _interval_affine(layer, c, r)
+            bad |= ~_finite_rows(cz, rz)  # before a ReLU could hide an overflowed centre
+            chain = layer.n_in + 6 if layer.scale is not None else 2 * layer.n_in + 6
+            widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, U64), np.inf))
+            if layer is layers[-1]:
+                return _void(*ref.outward(cz, rz * widen), bad)
+            c, r = ref.relu_centre_radius(cz, rz, widen, layer.relu)
     raise AssertionError("unreachable")
 
 
@@ -470,21 +584,33 @@ def _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused):
 
 
 def symbolic_bounds(
-    layers: list[EngineLayer], lo: np.ndarray, hi: np.ndarray, fused: bool = True
+    layers: list[EngineLayer], lo: np.ndarray, hi: np.ndarray, fused: bool = True,
+    deadline: float | None = None, limit: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Full-CROWN bounds of the last engine layer on each box (docs/soundness.md §5).
 
     Intermediate bounds come layer by layer from a backward pass of their own
     (intersected with an interval step from the layer before), then the atoms'
     rows are walked back once more. Returns (lower, upper, |Lambda| summed over rows).
+    A box where a bound is not finite (an overflow), or where onnxruntime's values may
+    reach ``limit``, gets ``(-inf, +inf)`` (§7).
     """
+    limit = overflow_limit(np.float64) if limit is None else limit
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _symbolic(layers, lo, hi, fused, deadline, limit)
+
+
+def _symbolic(layers, lo, hi, fused, deadline, limit):
+    bad = np.zeros(lo.shape[0], dtype=bool)
     c0, r0 = ref.enclose_box(lo, hi)
     x_max = np.maximum(np.abs(lo), np.abs(hi))
     relaxed: list[_Relaxed] = []
     a_lo, a_hi, a_max = lo, hi, x_max
     lam_in = None
     for k, layer in enumerate(layers):
+        _check(deadline)  # each layer walks back through all before it: O(depth^2) a bound
         n_out = layer.n_out
+        bad |= may_overflow(layer, a_max.max(axis=1, initial=0.0), limit)
         ilo, ihi = _interval_step(layer, a_lo, a_hi)
         z_max = np.maximum(np.abs(ilo), np.abs(ihi))
         eps, eta = _errors(layer, a_max, z_max)
@@ -496,8 +622,12 @@ def symbolic_bounds(
             zlo, zhi = np.maximum(ilo, clo), np.minimum(ihi, chi)
         else:
             zlo, zhi = _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused)
+        # a bound that is not finite, or a gap hi - lo that overflows (the ReLU slope would
+        # be 0): the box is void; NaN bounds never reach a decision
+        bad |= ~np.isfinite(zhi - zlo).all(axis=1)
         if k == len(layers) - 1:
-            return zlo, zhi, lam_in
+            zlo, zhi = _void(zlo, zhi, bad)
+            return zlo, zhi, np.where(bad[:, None], 1.0, lam_in)
         rel = _relax(layer, zlo, zhi)
         z_max = np.maximum(np.abs(zlo), np.abs(zhi))
         rel.eta = _errors(layer, a_max, z_max)[1]
@@ -537,10 +667,17 @@ class _Layer32:
     scale_form: bool
     g_centre: float  # general form: (r + g |c|, |c| + r) feed gemm_t
     relu: bool
+    peak: float = 0.0  # the overflow guard (EngineLayer.peak)
+    peak_bias: float = 0.0
 
 
 def prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
     """float32 weights and the constants that make float32 interval steps sound."""
+    with np.errstate(over="ignore", invalid="ignore"):  # beyond float32: inf, boxes void
+        return _prepare32(layers)
+
+
+def _prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
     u, tiny = FLOAT32_UNIT, 2.0**-126
     out = []
     for layer in layers:
@@ -579,37 +716,53 @@ def prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
                 scale_form=scale_form,
                 g_centre=float(_up32(gc)),
                 relu=layer.relu,
+                peak=layer.peak,
+                peak_bias=layer.peak_bias,
             )
         )
     return out
 
 
 def interval32(
-    layers: list[_Layer32], lo: np.ndarray, hi: np.ndarray, fed32: bool, fused: bool = True
+    layers: list[_Layer32], lo: np.ndarray, hi: np.ndarray, fed32: bool, fused: bool = True,
+    deadline: float | None = None,
 ):
     """Sound interval bounds of the last layer with float32 GEMMs (lo, hi float64 boxes).
 
     ``fed32``: the model is fed float32 inputs, so the box is first enlarged to hold
     every float32 rounding of its points (docs/soundness.md §1).
     """
-    k = kernels if fused else ref
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow voids a box (§7)
+        return _interval32(layers, lo, hi, fed32, kernels if fused else ref, deadline)
+
+
+def _interval32(layers, lo, hi, fed32, k, deadline):
+    limit = overflow_limit(np.float32)
     first = layers[0]
     c, t = k.enclose32(lo, hi, first.s1, first.s2, fed32)
+    # |a| <= |c| + t: t >= r in the scale form (s1 >= 1), t = [r + g|c|, |c| + r] else
+    amax = np.maximum(np.abs(lo), np.abs(hi)).max(axis=1, initial=0.0) * (1.0 + 2.0**-20)
     if not first.scale_form:  # then t is the radius
         g = np.float32(first.g_centre)
         t = np.concatenate([t + g * np.abs(c), np.abs(c) + t], axis=1)
+    bad = np.zeros(lo.shape[0], dtype=bool)
     last = len(layers) - 1
     for i, layer in enumerate(layers):
+        _check(deadline)
+        bad |= may_overflow(layer, amax, limit)
         cz = c @ layer.weight_t
         rz = t @ layer.gemm_t
+        bad |= ~_finite_rows(cz, rz)  # before a ReLU could hide an overflowed centre
         if i == last:
-            return k.interval_final32(cz, rz, layer.bias, layer.const, layer.widen)
+            return _void(*k.interval_final32(cz, rz, layer.bias, layer.const, layer.widen), bad)
         nxt = layers[i + 1]
         args = (cz, rz, layer.bias, layer.const, layer.widen)
         if nxt.scale_form:
             c, t = k.interval_hidden32(*args, nxt.s1, nxt.s2, layer.relu)
+            amax = (np.abs(c) + t).max(axis=1, initial=0.0).astype(np.float64)
         else:
             c, t = k.interval_hidden32_pair(*args, nxt.g_centre, layer.relu)
+            amax = t.max(axis=1, initial=0.0).astype(np.float64)
     raise AssertionError("unreachable")
 
 
@@ -624,4 +777,5 @@ def make_bounder(
     return Bounder(network, coeffs, consts, method=method, jobs=jobs)
 
 
-__all__ = ["AtomBounds", "Bounder", "EngineLayer", "FLOAT32_UNIT", "make_bounder"]
+__all__ = ["AtomBounds", "Bounder", "DeadlinePassed", "EngineLayer", "FLOAT32_UNIT",
+           "make_bounder"]

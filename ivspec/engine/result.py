@@ -103,6 +103,9 @@ class Report:
     spec_path: str | None = None
     options: dict = field(default_factory=dict)
     """The options the run used, as plain values (for reports)."""
+    load_seconds: float | None = None
+    """Seconds spent loading the model (``Network.load_seconds``), outside every property's
+    budget; None when not known."""
 
 
 @dataclass(frozen=True)

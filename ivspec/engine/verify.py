@@ -1,6 +1,8 @@
 """One Problem x Network -> PropertyResult: bounding, bisection and falsification together.
 
-Order of work for a property (all of it counted as engine time):
+Order of work for a property (all of it counted as engine time, and all of it within
+``CheckOptions.timeout``: the clock starts before the network is prepared for the engine,
+so preparing a deep network, compiling kernels and the first bound count too):
 
 1. a search on the region itself: centres and random points of every root box,
    then a few projected gradient steps from the most promising;
@@ -41,6 +43,9 @@ BATCH_PROBES = 32
 DESCENT_EVERY = 8
 """Every this many batches, gradient steps from the probed boxes."""
 PROGRESS_EVERY_S = 0.25
+MAX_BATCH_VALUES = 2**23
+"""Most box coordinates per batch (sub-areas x inputs): wide inputs get smaller batches, so
+the worklist and the bounds stay a few hundred MB however many inputs there are."""
 
 
 def box_weights(problem: Problem) -> list[np.ndarray]:
@@ -120,7 +125,10 @@ def check_fits(problem: Problem, network: Network) -> None:
         ))
 
 
-def make_tasks(problem: Problem, network: Network, options: CheckOptions) -> list[bs.CaseTask]:
+def make_tasks(problem: Problem, network: Network, options: CheckOptions,
+               deadline: float | None = None) -> list[bs.CaseTask]:
+    """A bounder per case, each warmed up once (kernels compiled) unless ``deadline``
+    (a ``time.perf_counter()`` value, then set on every bounder) has passed."""
     from ivspec.engine.bounds import make_bounder
 
     weights = box_weights(problem)
@@ -128,10 +136,19 @@ def make_tasks(problem: Problem, network: Network, options: CheckOptions) -> lis
     for i, case in enumerate(problem.cases):
         bounder = make_bounder(network, case.coeffs, case.consts, method=options.method,
                                jobs=options.jobs)
-        bounder.bound(case.lo[:1], case.hi[:1])  # warm-up: compilation is not engine time
+        bounder.deadline = deadline
+        if deadline is None or time.perf_counter() < deadline:
+            try:
+                bounder.bound(case.lo[:1], case.hi[:1])  # warm-up: compiles the kernels
+            except bs.DeadlinePassed:
+                pass  # the run then stops at once, TIMEOUT
         tasks.append(bs.CaseTask(i, bounder, case.formula, case.strict, case.lo, case.hi,
                                  weights[i]))
     return tasks
+
+
+FINAL_ROWS = 32
+"""Proven-unsafe sub-areas replayed per step of the last try (the budget is checked between)."""
 
 
 def verify(
@@ -145,18 +162,22 @@ def verify(
 ) -> PropertyResult:
     """Check one property on one network under ``options``."""
     check_fits(problem, network)
-    tasks = make_tasks(problem, network, options)
+    start = time.perf_counter()
+    deadline = start + options.timeout
+    tasks = make_tasks(problem, network, options, deadline)
     mode = options.effective_mode
     decide = mode == "decide"
     batch = options.batch or bs.DEFAULT_BATCH[options.method]
+    batch = max(1, min(batch, MAX_BATCH_VALUES // max(1, problem.n_inputs)))
     rng = np.random.default_rng([options.seed, zlib.crc32(problem.name.encode())])
     falsifier = Falsifier(network, problem, rng, keep=1 if decide else KEEP_COUNTEREXAMPLES)
-    start = time.perf_counter()
     hooks = _Hooks(falsifier, decide, problem, progress, index, total, options.timeout, start)
 
     interrupted = False
     try:
         for task in tasks:
+            if time.perf_counter() >= deadline:
+                break
             falsifier.search_boxes(task.index, task.lo, task.hi, SEARCH_POINTS,
                                    SEARCH_STARTS, SEARCH_STEPS)
     except KeyboardInterrupt:
@@ -175,12 +196,25 @@ def verify(
                         batch=batch, split_rule=options.split, decide=decide, hooks=hooks,
                         start=start)
     if out.false_boxes and not falsifier.found and out.stop is not Reason.INTERRUPTED:
+        # the last try, in steps, while the budget lasts (the first step always runs)
         lo, hi, proven, case = out.leaves.arrays(problem.n_inputs)
+        first = True
         for c in np.unique(case[proven]):
             rows = np.flatnonzero(proven & (case == c))[:256]
-            falsifier.confirm_false_boxes(int(c), lo[rows], hi[rows], tries=8)
+            for part in range(0, rows.size, FINAL_ROWS):
+                if not first and time.perf_counter() >= deadline:
+                    break
+                first = False
+                pick = rows[part:part + FINAL_ROWS]
+                falsifier.confirm_false_boxes(int(c), lo[pick], hi[pick], tries=8)
+                if falsifier.found:
+                    break
             if falsifier.found:
                 break
+    for task in tasks:
+        close = getattr(task.bounder, "close", None)
+        if close is not None:
+            close()
     return _result(problem, options, out, falsifier, time.perf_counter() - start)
 
 

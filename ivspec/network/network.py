@@ -61,6 +61,19 @@ class AffineLayer:
     """Relative error factor of onnxruntime's evaluation (a gamma_n)."""
     err_abs: float
     """Absolute slack per output for underflow (flush-to-zero)."""
+    peak: float | None = None
+    """Every value onnxruntime computes inside this layer (each op's output, each partial
+    sum) is, before rounding, at most ``peak * max|a| + peak_bias`` in magnitude: how the
+    engine tells where onnxruntime might overflow. None: the final paths' own bound (max
+    row sum of ``err_weight``, max ``err_bias``), right for a single Gemm or MatMul + Add."""
+    peak_bias: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.peak is None:
+            rows = self.err_weight.sum(axis=1) if self.err_weight.size else np.zeros(1)
+            object.__setattr__(self, "peak", float(np.max(rows, initial=0.0)))
+        if self.peak_bias is None:
+            object.__setattr__(self, "peak_bias", float(np.max(self.err_bias, initial=0.0)))
 
     @property
     def n_in(self) -> int:

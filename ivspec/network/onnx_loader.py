@@ -382,7 +382,7 @@ class _Builder:
                 f"{self.label}: node '{name}' ({op}) overflows: the affine map it computes "
                 f"('{outputs[0]}', composed with the ops before it since the last layer) has "
                 "weights beyond the float64 range")
-        values[outputs[0]] = result
+        values[outputs[0]] = result if result.is_const else result.with_peak()
 
     def _apply(self, op, ctx, attrs, args, outputs, refuse, numpy_helper):
         def arg(i: int) -> ops.Traced | None:
@@ -518,8 +518,10 @@ class _Builder:
                 err_bias = err_bias + floor
             ftz = float(np.max(x.ftz)) if x.ftz.size else 0.0
             err_abs = ftz * (1.0 + g) * _SLACK
+        x = x.with_peak()
         return AffineLayer(weight=weight, bias=bias, relu=relu, err_weight=err_weight,
-                           err_bias=err_bias, err_rel=err_rel, err_abs=err_abs)
+                           err_bias=err_bias, err_rel=err_rel, err_abs=err_abs,
+                           peak=x.peak, peak_bias=x.peak_bias)
 
 
 def _finite(t: ops.Traced) -> bool:

@@ -97,6 +97,21 @@ class Traced:
     """The ONNX element type of a constant as numpy sees it (float32, float64, int64...)."""
     touched: bool = False
     """Whether an arithmetic op was applied since the layer input (reshapes do not count)."""
+    peak: float = 0.0
+    """Largest path magnitude per unit of ``max|a|`` of any tensor since the layer input."""
+    peak_bias: float = 0.0
+    """Largest constant path magnitude of any tensor since the layer input."""
+
+    def with_peak(self) -> Traced:
+        """``self`` with ``peak``, ``peak_bias`` raised to cover its own elements."""
+        if self.lin is None or not self.abs_const.size:
+            return self
+        if self.gathered:
+            lin = float(np.max(np.abs(self.lin.scale)))
+        else:
+            lin = float(np.max(self.abs_lin.reshape(self.n_a, -1).sum(axis=0)))
+        return replace(self, peak=max(self.peak, lin),
+                       peak_bias=max(self.peak_bias, float(np.max(self.abs_const))))
 
     @property
     def is_const(self) -> bool:
@@ -141,7 +156,7 @@ def layer_input(shape: tuple[int, ...], base: int) -> Traced:
     n = int(np.prod(shape, dtype=np.int64))
     lin = Gather(np.arange(n, dtype=np.int64).reshape(shape), np.ones(shape), n)
     return Traced(shape, np.zeros(shape), lin=lin, abs_const=np.zeros(shape),
-                  ftz=np.zeros(shape), base=base)
+                  ftz=np.zeros(shape), base=base, peak=1.0)
 
 
 class Context:

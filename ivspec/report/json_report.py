@@ -90,10 +90,12 @@ def report_dict(
     counts = {v.value: 0 for v in Verdict}
     for result in report.properties:
         counts[result.verdict.value] += 1
+    extra = {} if report.load_seconds is None else {"load_seconds": float(report.load_seconds)}
     return {
         "report_version": REPORT_VERSION,
         "ivspec_version": __version__,
         "model": {"path": model.path, "sha256": model.sha256},
+        **extra,
         "specs": [{"path": s.path, "sha256": s.sha256} for s in specs],
         "options": _plain(dict(report.options)),
         "summary": {
