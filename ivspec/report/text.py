@@ -85,7 +85,8 @@ def property_line(
 def summary_line(report: Report, not_run: int = 0) -> str:
     """``4 properties: 3 verified, 1 violated, 0 unknown (1 tolerated); model loaded in 0.41s``.
 
-    The load time is shown when the report knows it. ``not_run``: how many of the (UNKNOWN) properties an interrupted run never reached."""
+    The load time is shown when the report knows it. ``not_run``: how many of the
+    (UNKNOWN) properties an interrupted run never reached."""
     counts = {v: 0 for v in Verdict}
     for result in report.properties:
         counts[result.verdict] += 1
