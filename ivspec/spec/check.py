@@ -339,7 +339,13 @@ class _Checker:
                         self.fail("E315", f"the scaling of '{decl.name}' is degenerate",
                                   decl.scale, help="both intervals need two different ends")
                     factor = (target.hi - target.lo) / (hi - lo)
-                    scales.append((factor, target.lo - factor * lo))
+                    shift = target.lo - factor * lo
+                    if not (math.isfinite(factor) and factor != 0 and math.isfinite(shift)):
+                        self.fail("E315", f"the scaling of '{decl.name}' overflows (its factor "
+                                  f"is {factor:g})", decl.scale,
+                                  help="the two intervals' widths must have a finite, non-zero "
+                                  "ratio")  # fmt: skip
+                    scales.append((factor, shift))
                 scales = tuple(scales)
         except _Bail:
             domains = scales = None

@@ -85,12 +85,20 @@ def lower_property(
     coeffs = np.zeros((len(atoms), n_out))
     consts = np.zeros(len(atoms))
     strict = np.zeros(len(atoms), dtype=bool)
-    for atom, row in atoms.items():
-        consts[row] = atom.const
-        strict[row] = atom.strict
-        for j, c in atom.terms:  # raw_j = (y_j - offset_j) / scale_j
-            coeffs[row, j] += c / out_scale[j]
-            consts[row] -= c * out_offset[j] / out_scale[j]
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is E322 just below
+        for atom, row in atoms.items():
+            consts[row] = atom.const
+            strict[row] = atom.strict
+            for j, c in atom.terms:  # raw_j = (y_j - offset_j) / scale_j
+                coeffs[row, j] += c / out_scale[j]
+                consts[row] -= c * out_offset[j] / out_scale[j]
+    if not (np.isfinite(coeffs).all() and np.isfinite(consts).all()):
+        raise SpecError(Diagnostic(
+            "E322", f"property '{prop.name}' overflows in network units (a coefficient of an "
+            "output, scaled to the network, is not finite)", prop.span,
+            help="the property's coefficients and the outputs' scaling multiply beyond "
+            "about 1.8e+308: use smaller coefficients or a milder scaling",
+        ), {spec.file: spec.source} if spec.source else {})  # fmt: skip
     case = pb.Case(lo, hi, coeffs, consts, strict, formula)
     return pb.Problem(
         name=prop.name,
