@@ -10,6 +10,7 @@ import argparse
 import enum
 import importlib
 import os
+import signal
 import sys
 import traceback
 from collections.abc import Sequence
@@ -65,6 +66,7 @@ def main(argv: Sequence[str] | None = None) -> ExitCode:
         return ExitCode.BAD_INPUT
     except SystemExit as exc:  # --help and --version
         return ExitCode.OK if not exc.code else ExitCode.BAD_INPUT
+    previous = _terminate_as_interrupt()
     try:
         return ExitCode(args.run(args))
     except IvspecError as exc:
@@ -80,13 +82,32 @@ def main(argv: Sequence[str] | None = None) -> ExitCode:
     except OSError as exc:  # a full disk, an unreadable or unwritable path: the environment
         print(f"error: {exc}", file=sys.stderr)
         return ExitCode.BAD_INPUT
-    except KeyboardInterrupt:  # Ctrl-C outside the engine's clean stop (or pressed twice)
+    except KeyboardInterrupt:  # Ctrl-C / SIGTERM outside the engine's clean stop (or twice)
         print("\ninterrupted: nothing decided is reported", file=sys.stderr)
         return ExitCode.UNKNOWN
     except Exception:  # noqa: BLE001 - a bug: say so, with the traceback to report
         print("internal error in ivspec (please report it):", file=sys.stderr)
         traceback.print_exc()
         return ExitCode.INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _terminate_as_interrupt():
+    """SIGTERM acts as Ctrl-C does (a KeyboardInterrupt; during ``check``'s engine run, a
+    clean stop, see :class:`ivspec.cli.progress.Interrupt`). Returns the previous handler,
+    or None where none could be set (not the main thread, no SIGTERM)."""
+    if not hasattr(signal, "SIGTERM"):
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, _raise_interrupt)
+    except ValueError:  # not the main thread
+        return None
 
 
 def console_main() -> None:

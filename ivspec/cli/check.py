@@ -447,7 +447,8 @@ def register(subparsers) -> None:
                         help=".ivs or .vnnlib files, folders of them, or '-' (standard input)")
     specs.add_flags(parser)
     parser.add_argument("--property", "-p", dest="properties", action="append", metavar="NAME",
-                        help="check only properties matching this glob (repeatable)")
+                        help="check only properties matching this glob (repeatable); a name "
+                             "two specs share is 'a.ivs::p', matched as that or as 'p'")
     add_engine_flags(parser)
     parser.add_argument("--max-violation-rate", type=argtypes.fraction, metavar="R",
                         help="implies measure: a property failing on at most this fraction of "

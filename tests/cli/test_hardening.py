@@ -132,7 +132,8 @@ def test_byte_count(text, value):
 @pytest.mark.parametrize("text", ["0", "-1", "1.5M", "lots", "", "64T"])
 def test_bad_byte_count_exits_3(cli, text):
     call = cli("lint", "x.ivs", "--max-spec-size", text)
-    assert call.code == ExitCode.BAD_INPUT and "--max-spec-size" in call.err
+    assert call.code == ExitCode.BAD_INPUT
+    assert "argument --max-spec-size: expected a size in bytes >= 1" in call.err
 
 
 class Endless(io.RawIOBase):
@@ -251,6 +252,26 @@ def test_sigterm_stops_cleanly_and_writes_every_report(tmp_path):
     for path in reports.values():
         assert path.exists() and path.stat().st_size > 0
     assert len(list(ET.parse(reports["--junit"]).getroot().iter("testcase"))) == 4
+
+
+def test_sigterm_outside_the_engine_acts_like_ctrl_c(props):
+    """Before the engine starts (or in any other command) SIGTERM is a KeyboardInterrupt:
+    the usual message and exit 2, not a death by signal."""
+    code = ("import signal, sys\n"
+            "import ivspec.cli.lint as lint\n"
+            "from ivspec.cli import main\n"
+            "lint.lint_file = lambda *a: signal.raise_signal(signal.SIGTERM)\n"
+            f"sys.exit(int(main(['lint', {str(props)!r}])))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60, cwd=REPO)
+    assert proc.returncode == ExitCode.UNKNOWN, proc.stderr
+    assert "interrupted: nothing decided is reported" in proc.stderr
+
+
+def test_main_restores_the_sigterm_handler(cli, props):
+    before = signal.getsignal(signal.SIGTERM)
+    assert cli("lint", props).code == ExitCode.OK
+    assert signal.getsignal(signal.SIGTERM) is before
 
 
 def test_interrupt_handles_sigterm_and_restores_handlers():
