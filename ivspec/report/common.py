@@ -40,14 +40,23 @@ def verdict_word(result: PropertyResult) -> str:
     return word
 
 
-def raw_point(problem: Problem, cex: Counterexample) -> str:
-    """A counterexample in the spec's own element names and raw units: ``pos=-1.5 m, vel=0``."""
+POINT_ELEMENTS = 32
+"""Most elements of a counterexample written in a line of text (the JSON has them all)."""
+
+
+def raw_point(problem: Problem, cex: Counterexample, limit: int = POINT_ELEMENTS) -> str:
+    """A counterexample in the spec's own element names and raw units: ``pos=-1.5 m, vel=0``.
+
+    Past ``limit`` elements (an image input), the first ``limit`` and how many are left."""
     units = problem.input_units if len(problem.input_units) == problem.n_inputs else ()
     raw = np.asarray(cex.raw_input, dtype=np.float64).reshape(-1)
+    names = problem.input_names
     parts = []
-    for i, name in enumerate(problem.input_names):
+    for i, name in enumerate(names[:limit]):
         unit = f" {units[i]}" if units and units[i] else ""
         parts.append(f"{name}={number(raw[i])}{unit}")
+    if len(names) > limit:
+        parts.append(f"... ({len(names) - limit:,} more of {len(names):,} inputs)")
     return ", ".join(parts)
 
 
