@@ -277,8 +277,8 @@ def _family(draw, groups: list[dict], out_groups: list[dict]) -> str:
 @st.composite
 def valid_spec(draw) -> str:
     """A spec from the grammar, usually sized for the fuzz model and usually semantically valid."""
-    n_in = draw(st.sampled_from([N_IN] * 8 + [1, 2, 4]))
-    n_out = draw(st.sampled_from([N_OUT] * 8 + [1, 3]))
+    n_in = draw(st.sampled_from([N_IN] * 16 + [1, 2, 4]))
+    n_out = draw(st.sampled_from([N_OUT] * 16 + [1, 3]))
     groups = draw(_groups(IN_NAMES, n_in, True))
     out_groups = draw(_groups(OUT_NAMES, n_out, False))
     let_lines, consts = draw(_lets())
@@ -480,6 +480,12 @@ def _vnn_term(draw, n_out: int, depth: int = 2) -> str:
 def _vnn_out(draw, n_out: int, depth: int = 2) -> str:
     if depth == 0 or draw(st.integers(0, 2)) == 0:
         op = draw(st.sampled_from(["<=", ">=", "<", ">"]))
+        kind = draw(st.integers(0, 9))
+        if kind == 9:
+            return draw(st.sampled_from(["true", "false"]))
+        if kind == 8:  # chained
+            return (f"({op} {draw(_vnn_term(n_out))} {draw(_vnn_term(n_out))} "
+                    f"{draw(_vnn_term(n_out))})")
         return f"({op} {draw(_vnn_term(n_out))} {draw(_vnn_term(n_out))})"
     op = draw(st.sampled_from(["and", "or", "not"]))
     if op == "not":
@@ -501,12 +507,20 @@ def valid_vnnlib(draw) -> str:
         out = []
         for i in range(n_in):
             a, b = sorted([draw(number(-1, 1))[0], draw(number(-1, 1))[0]])
-            out.append(f"(>= X_{i} {_fmt(a)})")
-            out.append(f"(<= X_{i} {_fmt(b)})")
+            form = draw(st.integers(0, 5))
+            if form == 0:  # a pin
+                out.append(f"(= X_{i} {_fmt(a)})")
+            elif form == 1:  # a chain, written backwards
+                out.append(f"(>= {_fmt(b)} X_{i} {_fmt(a)})")
+            else:
+                out.append(f"({draw(st.sampled_from(['>=', '>']))} X_{i} {_fmt(a)})")
+                out.append(f"(<= X_{i} {_fmt(b)})")
+            if draw(st.integers(0, 9)) == 0:
+                out.append("; a comment (with parentheses) ((\n")
         return out
 
     if draw(st.booleans()):
-        lines += [f"(assert {b})" for b in bounds()]
+        lines += [b if b.startswith(";") else f"(assert {b})" for b in bounds()]
         lines.append(f"(assert {draw(_vnn_out(n_out))})")
     else:
         boxes = [f"(and {' '.join(bounds())} {draw(_vnn_out(n_out))})"

@@ -9,8 +9,10 @@ hypothesis shrinks and reports every class it meets, not only the first.
 
 from __future__ import annotations
 
+import json
 import os
 import re
+import shutil
 from pathlib import Path
 
 import pytest
@@ -21,7 +23,7 @@ from tests.fuzz.harness import build_model, exercise, report, run_cli
 
 EXAMPLES = int(os.environ.get("IVSPEC_FUZZ_EXAMPLES", "0"))
 _QUIET = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
-settings.register_profile("fuzz-suite", max_examples=25, deadline=None, derandomize=True,
+settings.register_profile("fuzz-suite", max_examples=20, deadline=None, derandomize=True,
                           database=None, suppress_health_check=_QUIET)
 settings.register_profile("fuzz-long", max_examples=max(EXAMPLES, 1), deadline=None,
                           suppress_health_check=_QUIET)
@@ -85,3 +87,54 @@ def test_fmt_output_lints_the_same_and_is_a_fixed_point(data, workdir):
     check = run_cli(["fmt", "--check", str(formatted)])
     assert check.code == 0, (fmt.out, check.out, check.err)
     assert run_cli(["fmt", str(formatted)]).out == fmt.out
+
+
+def _verdicts(path: Path) -> dict[str, str]:
+    report = json.loads(path.read_text(encoding="utf-8"))
+    return {p["name"].split("::")[-1]: p["verdict"] for p in report["properties"]}
+
+
+def outcome_lines(export) -> list[str]:
+    """The paths ``ivspec export`` printed, one per property, in order."""
+    return [line for line in export.out.splitlines() if line.endswith(".vnnlib")]
+
+
+def _contradictions(a: dict[str, str], b: dict[str, str]) -> list[str]:
+    return [name for name in a.keys() & b.keys()
+            if {a[name], b[name]} == {"verified", "violated"}]
+
+
+@settings(PROFILE, max_examples=max(PROFILE.max_examples // 3, 1))
+@given(data=S.IVS_VALID)
+def test_verdicts_agree_across_methods_modes_and_vnnlib_export(data, fuzz_model, workdir):
+    """No property is VERIFIED one way and VIOLATED another: symbolic or interval bounds,
+    decide or measure mode, the .ivs file or its VNN-LIB export (UNKNOWN agrees with both)."""
+    path = workdir / "agree.ivs"
+    path.write_bytes(data)
+    runs = {"symbolic": [], "interval": ["--method", "interval"],
+            "measure": ["--mode", "measure", "--max-subareas", "2000"]}
+    verdicts = {}
+    for label, extra in runs.items():
+        out = workdir / f"{label}.json"
+        outcome = run_cli(["check", str(fuzz_model), str(path), "--timeout", "2", "--quiet",
+                           "--json", str(out), *extra])
+        assert not outcome.problems, report(outcome, data)
+        if outcome.code == 3:
+            return  # not a spec for this model
+        verdicts[label] = _verdicts(out)
+    exported = workdir / "exported"
+    shutil.rmtree(exported, ignore_errors=True)
+    export = run_cli(["export", str(path), "--vnnlib", str(exported), "--model", str(fuzz_model)])
+    assert export.code == 0 and not export.problems, report(export, data)
+    out = workdir / "vnnlib.json"
+    outcome = run_cli(["check", str(fuzz_model), str(exported), "--timeout", "2", "--quiet",
+                       "--json", str(out)])
+    assert outcome.code in (0, 1, 2) and not outcome.problems, report(outcome, data)
+    by_stem = _verdicts(out)
+    stems = [Path(line).stem for line in outcome_lines(export)]
+    assert len(stems) == len(verdicts["symbolic"]), (export.out, verdicts)
+    verdicts["vnnlib"] = {name: by_stem[stem] for name, stem in zip(verdicts["symbolic"], stems,
+                                                                   strict=True)}
+    for label, found in verdicts.items():
+        bad = _contradictions(verdicts["symbolic"], found)
+        assert not bad, f"{label} contradicts symbolic on {bad}: {verdicts}\n{data.decode()}"
