@@ -78,8 +78,8 @@ def read_file(path: str | os.PathLike, *, max_bytes: int = MAX_SPEC_BYTES) -> by
             raise _unreadable(file, "it is a folder", help="give the path of a spec file")
         if not stat.S_ISREG(mode.st_mode):
             raise _unreadable(file, "not a regular file (a pipe, a device or a socket)",
-                              help="give a regular file; for a pipe, give '-' and redirect "
-                                   "the pipe to standard input")
+                              help="give a regular file (on the command line, '-' reads "
+                                   "standard input)")
         if mode.st_size > max_bytes:
             raise _too_large(file, max_bytes)
         if hasattr(os, "set_blocking"):
@@ -110,9 +110,9 @@ def decode(data: bytes, file: str) -> str:
 
 def read_source(source: str | os.PathLike, *,
                 max_bytes: int = MAX_SPEC_BYTES) -> tuple[str, str]:
-    """(text, file name): a path (or a str naming an existing file) is read, see
-    :func:`read_file`; other text is text."""
-    if isinstance(source, str) and not os.path.isfile(source) and not _looks_like_path(source):
+    """(text, file name): a path (or a str naming something that exists: a pipe or a folder
+    is then refused, not parsed as text) is read, see :func:`read_file`; other text is text."""
+    if isinstance(source, str) and not os.path.exists(source) and not _looks_like_path(source):
         return source, "<string>"
     file = str(source)
     return decode(read_file(source, max_bytes=max_bytes), file), file

@@ -77,6 +77,23 @@ def test_a_device_as_spec_is_refused_unread(cli, deadline, model, command):
     assert "/dev/zero" in call.err and "not a regular file" in call.err
 
 
+def test_the_python_api_refuses_pipes_and_applies_the_cap(deadline, model, fifo, tmp_path):
+    import ivspec
+    from ivspec.errors import SpecError
+    from ivspec.spec import load_problems, parse_spec
+
+    for source in (fifo, str(fifo), "/dev/zero"):  # a str that exists is a path, not text
+        with pytest.raises(SpecError) as info:
+            ivspec.check(model, source)
+        assert info.value.diagnostics[0].code == "E101"
+        assert "not a regular file" in info.value.diagnostics[0].message
+    spec = write(tmp_path / "a.ivs", VERIFIED)
+    for load in (parse_spec, load_problems):
+        with pytest.raises(SpecError, match="larger than 100 bytes"):
+            load(spec, max_bytes=100)
+    assert len(load_problems(spec, max_bytes=len(VERIFIED))) == 1
+
+
 def test_check_refuses_a_device_without_a_spec_suffix(cli, no_engine, deadline, model):
     call = cli("check", model, "/dev/zero")
     assert call.code == ExitCode.BAD_INPUT and "E902" in call.err
