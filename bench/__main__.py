@@ -21,6 +21,7 @@ BENCHMARKS = (
     ("engine_benchmarks.py", ["--write"], ["--family", "rl", "--only", "cartpole_case_safe_5"]),
     ("scaling.py", ["--write"],
      ["--subareas", "200", "--interval-subareas", "2000", "--png", "{tmp}/scaling.png"]),
+    ("parse_scaling.py", ["--write"], ["--sizes", "0.01,0.02", "--stress", "0.01"]),
     ("env_throughput.py", [], ["--quick"]),
     ("controller.py", [], ["--episodes", "20"]),
     ("ik_oracle.py", [], ["--episodes", "20"]),

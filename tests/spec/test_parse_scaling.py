@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import cProfile
 import pstats
+import subprocess
+import sys
 import tracemalloc
+from pathlib import Path
 
 from ivspec.errors import SpecError
 from ivspec.spec import parse_spec
@@ -66,3 +69,12 @@ def test_a_long_docstring_parses_in_linear_memory():
 def test_a_plain_docstring_costs_no_memory_per_character():
     text = H + 'property p "' + "a" * 2_000_000 + '": x0 in [0, 1] => y0 > y1\n'
     assert _peak(text) < 10 * len(text)  # a few copies, no regex stack per character
+
+
+def test_the_benchmark_runs_at_a_tiny_size():
+    bench = Path(__file__).resolve().parents[2] / "bench" / "parse_scaling.py"
+    out = subprocess.run([sys.executable, str(bench), "--sizes", "0.004,0.008", "--stress",
+                          "0.004"], capture_output=True, text=True, check=True).stdout
+    rows = [line.split() for line in out.splitlines()]
+    assert [r[0] for r in rows] == ["properties", "properties", "docstring", "sum"]
+    assert all("s/MB" in line and "peak RSS" in line for line in out.splitlines())
