@@ -73,7 +73,8 @@ def _char_name(ch: str) -> str:
 
 
 def _tokens(text: str, path: str) -> Iterator[tuple[str, Span]]:
-    line, start, i, n = 1, 0, 0, len(text)
+    line, start, n = 1, 0, len(text)
+    i = start = 1 if text.startswith("\ufeff") else 0  # a byte order mark
     while i < n:
         match = _TOKEN.match(text, i)
         col = i - start + 1

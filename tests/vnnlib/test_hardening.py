@@ -160,12 +160,21 @@ def lint(data: bytes, capsys) -> tuple[int, str]:
 
 @pytest.mark.parametrize("data", [
     b"", b"\x00", b"\xff\xfe\x00(", b"(assert \xe9)", "(assert (<= Y_0 １))".encode(),
-    b"\xef\xbb\xbf(declare-const X_0 Real)", b"(" * 10_000, b")" * 10, b"1e999",
+    b"(" * 10_000, b")" * 10, b"1e999",
     (DECL + BOX + "(assert (<= Y_0 1e999))").encode(),
 ])
 def test_lint_of_odd_bytes_is_a_clean_error(data, capsys):
     code, err = lint(data, capsys)
     assert code == 3 and "Traceback" not in err and "error[" in err
+
+
+def test_a_byte_order_mark_is_skipped(capsys):
+    text = DECL + BOX + "(assert (<= Y_0 1))"
+    assert lint(b"\xef\xbb\xbf" + text.encode(), capsys)[0] == 0
+    (problem,) = parse_vnnlib("\ufeff" + text, "f.vnnlib")
+    with pytest.raises(SpecError, match="U\\+FEFF"):
+        parse_vnnlib(text + "\ufeff", "f.vnnlib")
+    assert problem.n_inputs == 1
 
 
 TOKENS = ["assert", "declare-const", "and", "or", "not", "<=", ">=", "<", ">", "=", "+", "-",
