@@ -243,6 +243,11 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
 def run_curves(args: argparse.Namespace) -> ExitCode:
     from ivspec.train.curves import plot_curves, read_run
 
+    for path in args.runs:  # by stat: a pipe or a device given as a log is never opened
+        log = os.path.join(path, "train_log.csv") if os.path.isdir(path) else path
+        if os.path.exists(log) and not os.path.isfile(log):
+            raise IvspecError(f"cannot read training log {log}: not a regular file",
+                              code="T001")
     runs = [read_run(path) for path in args.runs]
     path = plot_curves(
         runs,

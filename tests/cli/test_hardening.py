@@ -111,6 +111,15 @@ def test_a_fifo_as_model_is_refused_unopened(cli, no_engine, deadline, props, tm
     assert "error[M001]: cannot read model" in call.err and "not a regular file" in call.err
 
 
+def test_a_fifo_as_training_log_is_refused_unopened(cli, deadline, tmp_path):
+    pipe = tmp_path / "train_log.csv"
+    os.mkfifo(pipe)
+    for run in (pipe, tmp_path):  # the log, or the run folder holding it
+        call = cli("train", "curves", run, "--out", tmp_path / "c.png")
+        assert call.code == ExitCode.BAD_INPUT
+        assert "T001" in call.err and "not a regular file" in call.err
+
+
 def test_a_folder_of_specs_still_works_and_skips_pipes(cli, model, tmp_path):
     write(tmp_path / "specs" / "a.ivs", VERIFIED)
     os.mkfifo(tmp_path / "specs" / "pipe.ivs")
