@@ -185,15 +185,37 @@ SEXP = st.recursive(st.sampled_from(TOKENS), lambda kids: st.lists(kids, max_siz
                     max_leaves=25)
 
 
+def _applied(heads, kids, max_size):
+    return st.tuples(st.sampled_from(heads), st.lists(kids, max_size=max_size)).map(
+        lambda t: [t[0], *t[1]])
+
+
+# mostly well-formed asserts over X_0, X_1, Y_0, Y_1, so that lowering is reached too
+TERM = st.recursive(st.sampled_from(["X_0", "X_1", "Y_0", "Y_1", "0", "1", "-0.5", "0.1",
+                                     "2.5e-3", "1e308", "1e999", "nan", "Z"]),
+                    lambda kids: _applied(["+", "-", "*", "/"], kids, 3), max_leaves=6)
+COMPARISON = _applied(["<=", ">=", "<", ">", "=", "distinct"], TERM, 3)
+FORMULA = st.recursive(st.one_of(COMPARISON, st.sampled_from(["true", "false"])),
+                       lambda kids: _applied(["and", "or", "not"], kids, 4), max_leaves=12)
+BOUNDS = st.lists(st.sampled_from(["(assert (>= X_0 0))", "(assert (<= X_0 1))",
+                                   "(assert (> X_0 0.5))", "(assert (< X_0 0.5))",
+                                   "(assert (= X_1 0.1))", "(assert (<= X_1 1e-3))",
+                                   "(assert (>= X_1 -1))"]), max_size=5)
+FORM = st.one_of(FORMULA.map(lambda f: ["assert", f]), FORMULA.map(lambda f: ["assert", f]), SEXP)
+
+
 def render(sexp) -> str:
     return "(" + " ".join(render(k) for k in sexp) + ")" if isinstance(sexp, list) else sexp
 
 
 @settings(max_examples=60, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
-@given(forms=st.lists(SEXP, max_size=6), declare=st.booleans(), noise=st.binary(max_size=8))
-def test_random_s_expressions_lint_cleanly(forms, declare, noise, capsys):
-    text = (DECL if declare else "") + "\n".join(render(f) for f in forms)
+@given(forms=st.lists(FORM, max_size=4), bounds=BOUNDS,
+       declare=st.sampled_from([True, True, True, False]),
+       noise=st.one_of(st.just(b""), st.binary(max_size=4)))
+def test_random_s_expressions_lint_cleanly(forms, bounds, declare, noise, capsys):
+    text = (DECL + "(declare-const X_1 Real)\n" if declare else "") + "".join(bounds) \
+        + "\n".join(render(f) for f in forms)
     code, err = lint(text.encode("utf-8") + noise, capsys)
     assert code in (0, 3) and "Traceback" not in err
     assert code == 0 or "error[" in err
