@@ -296,9 +296,11 @@ class Bounder:
         self._layers32 = prepare32(self.layers) if network.dtype == np.float32 else None
         if method == "interval":
             self._chunk = CHUNK
-        else:  # the backward pass holds (chunk, 2 width, width) coefficient arrays
+        else:  # the backward pass holds (chunk, 2 width, width) coefficient arrays, and
+            # (chunk, 2 width, n_in) at the input: a wide input gets fewer boxes a chunk
             width = max(layer.n_out for layer in self.layers)
             self._chunk = max(8, 2**20 // (2 * width * width))
+            self._chunk = max(1, min(self._chunk, 2**24 // (2 * width * network.n_inputs)))
 
     @property
     def n_atoms(self) -> int:
