@@ -356,7 +356,7 @@ def check_report_paths(args: argparse.Namespace) -> None:
 def check_output_path(flag: str, path: str) -> None:
     """An output file's path, before anything runs: not empty, not a folder, in an existing
     writable folder, not a read-only file. Else E906 (exit 3)."""
-    if not path.strip():
+    if path == "":
         raise _cannot_write(repr(path), f"{flag} was given an empty path",
                             help=f"give {flag} a file name")
     target = Path(path)

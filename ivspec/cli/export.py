@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> ExitCode:
     from ivspec.cli.check import load_model
     from ivspec.spec.vnnlib import export_vnnlib
 
-    if not args.vnnlib.strip():
+    if args.vnnlib == "":
         raise IvspecError(Diagnostic("E906", "cannot write '': --vnnlib was given an empty path",
                                      help="give --vnnlib the folder to write into"))
     n_inputs = n_outputs = None

@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> ExitCode:
     if args.max_depth is None:
         fixed["max_depth"] = PLOT_MAX_DEPTH
     options = options_from_args(args, **fixed)
-    if not args.output.strip():
+    if args.output == "":
         check_output_path("--output", args.output)  # E906: an empty path
     check_image_path(args.output)  # before the run: a bad suffix or folder fails fast
     network = load_model(args.model)
