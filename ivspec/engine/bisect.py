@@ -105,8 +105,8 @@ def choose_split(
     bound gap; where every share is 0 it falls back to the widest. Zero-width inputs,
     and inputs whose midpoint would not differ from an end, are never chosen.
     """
-    width = hi - lo
-    mid = lo + 0.5 * width
+    width = _width(lo, hi)
+    mid = midpoint(lo, hi)
     splittable = (width > 0) & (mid > lo) & (mid < hi)
     width_score = np.where(splittable, width, -1.0)
     if rule == "influence" and influence is not None:
@@ -134,10 +134,27 @@ def split_influence(bounds, atoms: np.ndarray, rows: np.ndarray) -> np.ndarray |
     return None if influence is None else influence[rows]
 
 
+def _width(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``hi - lo``, or where that passes the float range, the largest float (it ranks)."""
+    with np.errstate(over="ignore"):
+        width = hi - lo
+    return np.where(np.isfinite(width), width, np.finfo(np.float64).max)
+
+
+def midpoint(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``lo + (hi - lo) / 2``; where ``hi - lo`` passes the float range, ``lo/2 + hi/2``."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        mid = lo + 0.5 * (hi - lo)
+    bad = ~np.isfinite(mid)
+    if np.any(bad):
+        mid = np.where(bad, 0.5 * lo + 0.5 * hi, mid)
+    return mid
+
+
 def split(lo: np.ndarray, hi: np.ndarray, dims: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Children of boxes bisected at the midpoint of ``dims``: (2B, n) corners, pairs adjacent."""
     rows = np.arange(lo.shape[0])
-    mid = lo[rows, dims] + 0.5 * (hi[rows, dims] - lo[rows, dims])
+    mid = midpoint(lo[rows, dims], hi[rows, dims])
     clo = np.repeat(lo, 2, axis=0)
     chi = np.repeat(hi, 2, axis=0)
     chi[0::2][rows, dims] = mid

@@ -58,8 +58,16 @@ def box_weights(problem: Problem) -> list[np.ndarray]:
     free = np.zeros(problem.n_inputs, dtype=bool)
     for case in problem.cases:
         free |= (case.hi > case.lo).any(axis=0)
-    vols = [np.prod((case.hi - case.lo)[:, free], axis=1) for case in problem.cases]
-    total = float(sum(v.sum() for v in vols))
+    with np.errstate(over="ignore", invalid="ignore"):
+        widths = [(case.hi - case.lo)[:, free] for case in problem.cases]
+        if not all(np.isfinite(w).all() for w in widths):  # past the float range: halves
+            widths = [(0.5 * case.hi - 0.5 * case.lo)[:, free] for case in problem.cases]
+        vols = [np.prod(w, axis=1) for w in widths]
+        total = float(sum(v.sum() for v in vols))
+        if not np.isfinite(total) and free.any():  # products past it: relative widths
+            top = np.max([w.max(axis=0) for w in widths], axis=0)
+            vols = [np.prod(w / top, axis=1) for w in widths]
+            total = float(sum(v.sum() for v in vols))
     if not np.isfinite(total) or total <= 0:
         count = sum(v.size for v in vols)
         return [np.full(v.size, 1.0 / count) for v in vols]
@@ -90,8 +98,11 @@ class _Hooks(bs.Hooks):
         if open_.size and not (self.decide and f.found) and not f.full:
             pick = open_[np.argsort(upper[open_], kind="stable")][:BATCH_PROBES]
             plo, phi = lo[pick], hi[pick]
-            centres = 0.5 * (plo + phi)
-            rand = plo + f.rng.random(plo.shape) * (phi - plo)
+            centres = bs.midpoint(plo, phi)
+            r = f.rng.random(plo.shape)
+            with np.errstate(over="ignore", invalid="ignore"):
+                rand = plo + r * (phi - plo)
+            rand = np.where(np.isfinite(rand), rand, plo * (1.0 - r) + phi * r)
             x = np.concatenate([centres, rand])
             blo, bhi = np.concatenate([plo, plo]), np.concatenate([phi, phi])
             f.screen_and_confirm(task.index, x, blo, bhi)

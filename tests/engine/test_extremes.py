@@ -104,3 +104,45 @@ def test_deep_growth_overflows_the_bounds_without_a_wrong_answer(method):
     assert r.verdict in (Verdict.VERIFIED, Verdict.UNKNOWN)
     if r.verdict is Verdict.UNKNOWN:
         assert r.reason in (Reason.BUDGET, Reason.DEPTH, Reason.TIMEOUT)
+
+
+_MINE = ("bisect.py", "bounds.py", "verify.py", "kernels.py", "reference.py", "onnx_loader.py",
+         "ops.py", "check.py", "network.py")
+
+
+@pytest.mark.parametrize("lo, hi", [(-1e308, 1e308), (1e308, 1.7e308), (-1e-300, 1e-300)])
+def test_boxes_at_the_ends_of_the_float_range(lo, hi):
+    # widths, midpoints and volumes past the float range: no warning from the engine, and
+    # never VERIFIED where the network's values overflow (y < 1e9 fails for x ~ 1e308)
+    net = random_mlp([2, 8, 1], seed=0)
+    case = Case(np.full((1, 2), lo), np.full((1, 2), hi), np.array([[-1.0]]), [1e9], [True],
+                AtomRef(0))
+    p = Problem("p", (case,), ("a", "b"), ("y",), np.ones(2), np.zeros(2), np.ones(1),
+                np.zeros(1))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = ivspec.check(net, p, timeout=10, mode="measure", max_subareas=2000).properties[0]
+    ours = [w for w in caught if w.filename.endswith(_MINE)]
+    assert not ours, [str(w.message) + " " + w.filename for w in ours]
+    if hi < 1:
+        assert r.verdict is Verdict.VERIFIED
+    else:
+        assert r.verdict is not Verdict.VERIFIED and r.volume.safe < 1.0
+
+
+def test_volume_weights_of_boxes_past_the_float_range():
+    from ivspec.engine.verify import box_weights
+
+    lo = np.zeros((2, 2))
+    hi = np.array([[1e200, 1e200], [2e200, 2e200]])  # volumes 1e400 and 4e400
+    case = Case(lo, hi, np.array([[1.0]]), [0.0], [True], AtomRef(0))
+    p = Problem("p", (case,), ("a", "b"), ("y",), np.ones(2), np.zeros(2), np.ones(1),
+                np.zeros(1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        (w,) = box_weights(p)
+        case2 = Case(np.full((1, 2), -1.7e308), np.full((1, 2), 1.7e308), np.array([[1.0]]),
+                     [0.0], [True], AtomRef(0))
+        (w2,) = box_weights(Problem("q", (case2,), ("a", "b"), ("y",), np.ones(2),
+                                    np.zeros(2), np.ones(1), np.zeros(1)))
+    assert w == pytest.approx([0.2, 0.8]) and w2 == pytest.approx([1.0])
