@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from tests.fuzz import strategies as S
 from tests.fuzz.harness import build_model, exercise, report, run_cli
@@ -69,17 +70,17 @@ def _codes(text: str) -> list[str]:
     return sorted(re.findall(r"(?:error|warning)\[([A-Z]\d+)\]", text))
 
 
-@PROFILE
-@given(data=S.IVS_VALID)
-def test_fmt_output_lints_the_same_and_is_a_fixed_point(data, workdir):
-    """A spec that lints clean: fmt's output lints the same (exit, codes) and is canonical."""
+def _fmt_keeps_the_meaning(data: bytes, workdir: Path, clean_only: bool) -> None:
     path = workdir / "source.ivs"
     path.write_bytes(data)
     lint = run_cli(["lint", str(path)])
-    if lint.code != 0:
+    if clean_only and lint.code != 0:
         return
     fmt = run_cli(["fmt", str(path)])
-    assert fmt.code == 0 and not fmt.problems, fmt.err
+    assert not fmt.problems, report(fmt, data)
+    if fmt.code != 0:
+        assert not clean_only, report(fmt, data)
+        return
     formatted = workdir / "formatted.ivs"
     formatted.write_text(fmt.out, encoding="utf-8")
     again = run_cli(["lint", str(formatted)])
@@ -87,6 +88,21 @@ def test_fmt_output_lints_the_same_and_is_a_fixed_point(data, workdir):
     check = run_cli(["fmt", "--check", str(formatted)])
     assert check.code == 0, (fmt.out, check.out, check.err)
     assert run_cli(["fmt", str(formatted)]).out == fmt.out
+
+
+@PROFILE
+@given(data=S.IVS_VALID)
+def test_fmt_output_lints_the_same_and_is_a_fixed_point(data, workdir):
+    """A spec that lints clean: fmt's output lints the same (exit, codes) and is canonical."""
+    _fmt_keeps_the_meaning(data, workdir, clean_only=True)
+
+
+@PROFILE
+@given(data=st.one_of(S.IVS_MUTATED, S.IVS_EDGE, S.IVS_DEEP, S.RANDOM_BYTES))
+def test_whatever_fmt_accepts_it_formats_without_changing_the_diagnostics(data, workdir):
+    """Any input fmt accepts (even one lint rejects): the output lints with the same exit and
+    codes, and is a fixed point. Comments with odd line breaks, Unicode and deep nesting."""
+    _fmt_keeps_the_meaning(data, workdir, clean_only=False)
 
 
 def _verdicts(path: Path) -> dict[str, str]:
