@@ -16,6 +16,8 @@ CASES = [
     ('E105', H + 'property p: x0 in [0, 1] =>\n', 3, 28, 1, 'unexpected end of file'),
     ('E106', H + 'property p "a {j+}": x0 in [0, 1] => y0 > y1\n',
      3, 15, 1, "bad template '{j+}' in a docstring"),
+    ('E108', H + 'property p: x0 in [0, 1] => ' + '(' * 150 + 'y0' + ')' * 150 + ' > y1\n',
+     3, 128, 1, 'the expression nests more than 100 levels deep'),
     ('E201', H + 'property p: x0 in [0, 1] => y0 > yy1\n', 3, 34, 3, "unknown name 'yy1'"),
     ('E202', H + 'let x = 3\n', 3, 1, 9, "'x' is already defined"),
     ('E203', H + 'property p: x0 in [0, 1] => y3 > y1\n',
