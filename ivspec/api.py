@@ -61,7 +61,7 @@ def check(
         stopped = result.reason is Reason.INTERRUPTED
     return Report(
         properties=tuple(results), model_sha256=network.sha256, model_path=model_path,
-        spec_path=spec_path, options=options.as_dict(),
+        spec_path=spec_path, options=options.as_dict(), load_seconds=network.load_seconds,
     )
 
 

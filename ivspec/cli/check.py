@@ -308,7 +308,7 @@ def check_each(network, problems: Sequence[Problem], options: CheckOptions, rend
         for result in report.properties:
             renderer.done(result, i, total)
     renderer.finish()
-    base = first or Report((), network.sha256)
+    base = first or Report((), network.sha256, load_seconds=network.load_seconds)
     return replace(base, properties=tuple(results)), not_run
 
 

@@ -60,7 +60,8 @@ def test_violated_exits_1_with_table_and_plain_progress(cli, snapshot, model, pr
                          "never_left_when_left", "centred_stays"}
     assert "VIOLATED" in rows["centred_stays"]
     assert re.search(r"pos=-?[\d.]+(e-?\d+)?, vel=-?[\d.]+", rows["centred_stays"])
-    assert call.out.endswith("4 properties: 3 verified, 1 violated, 0 unknown\n")
+    assert re.search(r"4 properties: 3 verified, 1 violated, 0 unknown; model loaded in \S+\n\Z",
+                     call.out)
     # piped: plain lines, no carriage return, no colour or cursor codes
     assert "\r" not in call.err and "\x1b" not in call.err and "\x1b" not in call.out
     assert "[1/4] far_left_pushes_right: checking" in call.err
@@ -70,7 +71,8 @@ def test_all_verified_exits_0(cli, snapshot, model, props):
     call = cli("check", model, props, "--property", "far_*", "-p", "never_left_when_left")
     assert call.code == ExitCode.OK
     snapshot("check_verified", call)
-    assert call.out.endswith("3 properties: 3 verified, 0 violated, 0 unknown\n")
+    assert re.search(r"3 properties: 3 verified, 0 violated, 0 unknown; model loaded in \S+\n\Z",
+                     call.out)
 
 
 def test_unknown_exits_2(cli, snapshot, model, tmp_path):
@@ -147,7 +149,8 @@ def test_quiet_prints_only_the_summary(cli, snapshot, model, props):
     call = cli("check", model, props, "--quiet")
     assert call.code == ExitCode.VIOLATED
     snapshot("check_quiet", call)
-    assert call.out == "4 properties: 3 verified, 1 violated, 0 unknown\n"
+    assert re.fullmatch(r"4 properties: 3 verified, 1 violated, 0 unknown; model loaded in \S+\n",
+                        call.out)
     assert call.err == ""
 
 
