@@ -174,10 +174,25 @@ def _void(lower: np.ndarray, upper: np.ndarray, bad: np.ndarray):
 
 
 def _finite_rows(*arrays: np.ndarray) -> np.ndarray:
+    """(B,) rows where every value of every array is finite. The max and the min of each
+    array first (fast, and NaN propagates through them): finite means all rows are."""
     ok = np.ones(arrays[0].shape[0], dtype=bool)
     for a in arrays:
-        ok &= np.isfinite(a).all(axis=1)
+        if a.size and not (a.max() < np.inf and a.min() > -np.inf):
+            ok &= np.isfinite(a).all(axis=1)
     return ok
+
+
+def _max_abs_rows(c: np.ndarray, t: np.ndarray, layer, limit: float,
+                  pair: bool) -> np.ndarray | None:
+    """(B,) a bound of ``|a|`` per row (``max |c| + t``, or ``max t`` for the pair form),
+    or None when the bound over all rows already keeps ``layer`` clear of ``limit``."""
+    top = float(t.max(initial=0.0)) if pair else (
+        max(float(c.max(initial=0.0)), -float(c.min(initial=0.0))) + float(t.max(initial=0.0)))
+    if not may_overflow(layer, np.array([top]), limit)[0]:
+        return None
+    rows = t.max(axis=1, initial=0.0) if pair else (np.abs(c) + t).max(axis=1, initial=0.0)
+    return rows.astype(np.float64)
 
 
 @lru_cache(maxsize=1)
@@ -751,7 +766,8 @@ def _interval32(layers, lo, hi, fed32, k, deadline):
     last = len(layers) - 1
     for i, layer in enumerate(layers):
         _check(deadline)
-        bad |= may_overflow(layer, amax, limit)
+        if amax is not None:
+            bad |= may_overflow(layer, amax, limit)
         cz = c @ layer.weight_t
         rz = t @ layer.gemm_t
         bad |= ~_finite_rows(cz, rz)  # before a ReLU could hide an overflowed centre
@@ -761,10 +777,9 @@ def _interval32(layers, lo, hi, fed32, k, deadline):
         args = (cz, rz, layer.bias, layer.const, layer.widen)
         if nxt.scale_form:
             c, t = k.interval_hidden32(*args, nxt.s1, nxt.s2, layer.relu)
-            amax = (np.abs(c) + t).max(axis=1, initial=0.0).astype(np.float64)
         else:
             c, t = k.interval_hidden32_pair(*args, nxt.g_centre, layer.relu)
-            amax = t.max(axis=1, initial=0.0).astype(np.float64)
+        amax = _max_abs_rows(c, t, nxt, limit, pair=not nxt.scale_form)
     raise AssertionError("unreachable")
 
 
