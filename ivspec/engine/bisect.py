@@ -218,6 +218,18 @@ def _balanced_factors(n: int, d: int) -> list[int] | None:
     return factors
 
 
+def _edge(lo: np.ndarray, hi: np.ndarray, grid: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Grid edge ``k`` of ``grid`` cells on ``[lo, hi]``: ``lo + k (hi - lo) / grid``; where
+    that passes the float range, the same point as a convex combination of the ends."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        edge = lo + k * ((hi - lo) / grid)
+    bad = ~np.isfinite(edge)
+    if np.any(bad):
+        f = k / grid
+        edge = np.where(bad, np.clip(lo * (1.0 - f) + hi * f, lo, hi), edge)
+    return edge
+
+
 def grid_cells(
     lo: np.ndarray, hi: np.ndarray, grid: np.ndarray, start: int, stop: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -228,9 +240,8 @@ def grid_cells(
     for j in range(n - 1, -1, -1):
         coords[:, j] = idx % grid[j]
         idx = idx // grid[j]
-    step = (hi - lo) / grid
-    clo = lo + coords * step
-    chi = np.where(coords + 1 == grid, hi, lo + (coords + 1) * step)
+    clo = _edge(lo, hi, grid, coords)
+    chi = np.where(coords + 1 == grid, hi, _edge(lo, hi, grid, coords + 1))
     return clo, chi
 
 
@@ -281,9 +292,8 @@ def grid_range_boxes(
     for k, box in enumerate(ranges):
         for j, (a, b) in zip(active, box, strict=True):
             c0[k, j], c1[k, j] = a, b
-    step = (hi - lo) / full_grid
-    blo = lo + c0 * step
-    bhi = np.where(c1 == full_grid, hi, lo + c1 * step)
+    blo = _edge(lo, hi, full_grid, c0)
+    bhi = np.where(c1 == full_grid, hi, _edge(lo, hi, full_grid, c1))
     return blo, bhi
 
 
@@ -534,7 +544,7 @@ def uniform(
     for task in tasks:
         for b in range(task.lo.shape[0]):
             lo0, hi0 = task.lo[b], task.hi[b]
-            grid = uniform_grid(hi0 - lo0, max(1, int(round(n * task.weight[b]))))
+            grid = uniform_grid(_width(lo0, hi0), max(1, int(round(n * task.weight[b]))))
             total = int(np.prod(grid))
             wb = float(task.weight[b])  # a cell weighs wb / total
             first = 0

@@ -110,8 +110,9 @@ _MINE = ("bisect.py", "bounds.py", "verify.py", "kernels.py", "reference.py", "o
          "ops.py", "check.py", "network.py")
 
 
+@pytest.mark.parametrize("uniform", [None, 64])
 @pytest.mark.parametrize("lo, hi", [(-1e308, 1e308), (1e308, 1.7e308), (-1e-300, 1e-300)])
-def test_boxes_at_the_ends_of_the_float_range(lo, hi):
+def test_boxes_at_the_ends_of_the_float_range(lo, hi, uniform):
     # widths, midpoints and volumes past the float range: no warning from the engine, and
     # never VERIFIED where the network's values overflow (y < 1e9 fails for x ~ 1e308)
     net = random_mlp([2, 8, 1], seed=0)
@@ -121,7 +122,8 @@ def test_boxes_at_the_ends_of_the_float_range(lo, hi):
                 np.zeros(1))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        r = ivspec.check(net, p, timeout=10, mode="measure", max_subareas=2000).properties[0]
+        r = ivspec.check(net, p, timeout=10, mode="measure", max_subareas=2000,
+                         uniform=uniform).properties[0]
     ours = [w for w in caught if w.filename.endswith(_MINE)]
     assert not ours, [str(w.message) + " " + w.filename for w in ours]
     if hi < 1:
