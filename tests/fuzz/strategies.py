@@ -46,7 +46,10 @@ def number(draw, lo: float = -2.0, hi: float = 2.0) -> tuple[float, str]:
 
 def _grid(lo: float, hi: float) -> st.SearchStrategy[float]:
     """Numbers in [lo, hi] with at most three decimals."""
-    return st.integers(math.ceil(lo * 1000), math.floor(hi * 1000)).map(lambda k: k / 1000)
+    a, b = math.ceil(lo * 1000), math.floor(hi * 1000)
+    if a > b:
+        return st.just(lo)
+    return st.integers(a, b).map(lambda k: min(max(k / 1000, lo), hi))
 
 
 def _sym(draw, ascii_text: str, unicode_text: str) -> str:
@@ -106,7 +109,7 @@ def _pre_atom(draw, groups: list[dict], consts: dict) -> str:
     lo, hi = group["domain"] or (-1.0, 1.0)
     k = draw(st.integers(0, group["size"] - 1))
     element = group["elements"][k]
-    kind = draw(st.integers(0, 9))
+    kind = draw(st.integers(0, 10))
     a, b = _interval(draw, lo, hi)
     box = f"[{_fmt(a)}, {_fmt(b)}]"
     intervals = [c for c, v in consts.items() if isinstance(v, tuple)]
@@ -137,6 +140,8 @@ def _pre_atom(draw, groups: list[dict], consts: dict) -> str:
         if clo <= chi:
             a, b = _interval(draw, clo, chi)
             return f"{', '.join(picks)} {is_in} [{_fmt(a)}, {_fmt(b)}]"
+    if kind == 8:  # a hole: not in
+        return f"{element} {_sym(draw, 'not in', '∉')} {box}"
     if kind == 7:  # constants in the bounds
         numbers = [c for c, v in consts.items() if not isinstance(v, tuple)]
         if numbers:
@@ -169,8 +174,9 @@ def _sum(draw, outs: list[str]) -> str:
     for i in range(draw(st.integers(1, 4))):
         y, z = draw(st.sampled_from(outs)), draw(st.sampled_from(outs))
         c = draw(number(0.1, 4))[1]
+        implicit = [f"{c}{y}"] if "[" not in y else []  # `2y0` (NUMBER NAME), not `2y[0]`
         term = draw(st.sampled_from([y, f"{c}*{y}", f"{y}/{c}", f"{c}*({y} - {z})", c,
-                                     f"-{y}", f"({y} + {z})"]))
+                                     f"-{y}", f"({y} + {z})", f"{c} * -{y}", *implicit]))
         sign = "" if i == 0 else draw(st.sampled_from([" + ", " - "]))
         terms.append(sign + term)
     return "".join(terms)
@@ -210,7 +216,9 @@ def _post_atom(draw, out_groups: list[dict]) -> str:
     if kind == 7:
         d = draw(st.sampled_from(["argmax", "argmin"]))
         return draw(st.sampled_from([f"{d} == {y0}", f"{d} {_sym(draw, '!=', '≠')} {y0}",
-                                     f"{d} in [{lst}]", f"{d} not in [{lst}]"]))
+                                     f"{d} in [{lst}]", f"{d} not in [{lst}]",
+                                     f"{d} ∉ [{lst}]", f"{d}({y0}, {lst}) == {y0}",
+                                     f"{d}({lst}, {y0}) != {y0}"]))
     return f"{y0} {lt} {_fmt(draw(number(-5, 5))[0])}"
 
 
@@ -241,6 +249,10 @@ def _lets(draw) -> tuple[list[str], dict]:
             a, b = sorted([draw(number(0, 1))[0], draw(number(0, 1))[0]])
             lines.append(f"let {name} = [{_fmt(a)}, {_fmt(b)}]")
             consts[name] = (a, b)
+        elif kind == 3 and any(not isinstance(v, tuple) for v in consts.values()):
+            other = draw(st.sampled_from([c for c in consts if not isinstance(consts[c], tuple)]))
+            lines.append(f"let {name} = [{other} - 0.25, {other} + 0.25]")
+            consts[name] = (consts[other] - 0.25, consts[other] + 0.25)
         elif kind == 1 and consts:
             other = draw(st.sampled_from([c for c in consts if not isinstance(consts[c], tuple)]
                                          or ["1"]))
@@ -267,8 +279,10 @@ def _family(draw, groups: list[dict], out_groups: list[dict]) -> str:
     other = f"{on}{{{o['size']} - 1 - j}}" if not o["scalar"] else on
     post = draw(st.sampled_from([f"{y} < [{other}]", f"{y} >= {other} - 1",
                                  f"argmax != {y}", f"{y} <= {_fmt(draw(number(0, 3))[0])}"]))
+    pre = draw(st.sampled_from([f"{x} in [{_fmt(lo)}, {_fmt(hi)}]",
+                                f"{x} <= {_fmt(lo)} + (j + 1) * {_fmt((hi - lo) / (k + 2))}"]))
     body = (f"property fam_{{j}} \"family member {{j}} of {{{k} + 1}}\":\n"
-            f"        {x} in [{_fmt(lo)}, {_fmt(hi)}] => {post}")
+            f"        {pre} => {post}")
     if draw(st.integers(0, 4)) == 0:
         body = f"for i in 0..1:\n        {body.replace('fam_{j}', 'fam_{j}_{i}')}"
     return f"for j in 0..{k}:\n    {body}"
