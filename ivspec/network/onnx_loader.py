@@ -264,6 +264,7 @@ class _Builder:
         for tensor in graph.initializer:
             values[tensor.name] = ops.constant(numpy_helper.to_array(tensor))
         concrete = tuple(d or 1 for d in input_shape)
+        self._elements(int(np.prod(concrete, dtype=np.int64)), f"the input '{inp.name}' has")
         values[inp.name] = ops.layer_input(concrete, 0)
         self.boundaries.append(inp.name)
         for index, node in enumerate(graph.node):
@@ -359,7 +360,11 @@ class _Builder:
             values[tensor_name] = fresh
             return fresh
 
-        ctx = ops.Context(refuse, self.dtype, self.opset, attrs, self.tiny, reserve, split)
+        def elements(count: int) -> None:
+            self._elements(count, f"node '{name}' ({op}) makes a tensor of")
+
+        ctx = ops.Context(refuse, self.dtype, self.opset, attrs, self.tiny, reserve, split,
+                          elements)
         for tensor_name in node.input:
             if not tensor_name:
                 args.append(None)
@@ -472,6 +477,15 @@ class _Builder:
         return ops.layer_input(x.shape, self.base)
 
     # -- layers -----------------------------------------------------------------------------
+
+    def _elements(self, count: int, what: str) -> None:
+        limit = max(1, self.max_weights // 4)
+        if count > limit:
+            raise ModelTooLargeError(
+                f"{self.label}: {what} {count:,} elements, more than the limit of {limit:,} "
+                "(a quarter of the weight limit)", needed=count, limit=limit,
+                help="ivspec's engine holds every input box and layer densely; "
+                     "load_network(max_weights=...) sets the limit")
 
     def _reserve(self, entries: int, what: str) -> None:
         if self.weights + entries > self.max_weights:

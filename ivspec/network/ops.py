@@ -165,7 +165,8 @@ class Context:
     def __init__(self, refuse: Callable[[str], Exception], dtype: np.dtype, opset: int,
                  attrs: dict, tiny: float,
                  reserve: Callable[[int], None] | None = None,
-                 split: Callable[[Traced], Traced] | None = None) -> None:
+                 split: Callable[[Traced], Traced] | None = None,
+                 elements: Callable[[int], None] | None = None) -> None:
         self._refuse = refuse
         self.dtype = dtype
         self.opset = opset
@@ -173,6 +174,7 @@ class Context:
         self.tiny = tiny
         self._reserve = reserve
         self._split = split
+        self._elements = elements
 
     def refuse(self, reason: str) -> Exception:
         return self._refuse(reason)
@@ -181,6 +183,11 @@ class Context:
         """Called before a dense array of ``entries`` float64 values is made; may raise."""
         if self._reserve is not None:
             self._reserve(int(entries))
+
+    def elements(self, count: int) -> None:
+        """Called before a tensor of ``count`` elements is made; may raise."""
+        if self._elements is not None:
+            self._elements(int(count))
 
     def split(self, t: Traced) -> Traced:
         """Close the layer at the operand ``t`` (an affine layer, no ReLU) and return the
@@ -239,6 +246,7 @@ def _broadcast(ctx: Context, t: Traced, shape: tuple[int, ...]) -> Traced:
     """``t`` (rank already padded) broadcast to ``shape``; exact copies of elements."""
     if t.shape == shape:
         return t
+    ctx.elements(int(np.prod(shape, dtype=np.int64)))
     n = t.n_a
     if t.gathered:
         lin = Gather(np.broadcast_to(t.lin.src, shape), np.broadcast_to(t.lin.scale, shape), n)

@@ -107,3 +107,27 @@ def test_max_weights_is_a_parameter():
         load_network(data, max_weights=63)
     assert "64 weights" in str(info.value) and "limit of 63" in str(info.value)
     assert load_network(data, max_weights=64).n_inputs == 8
+
+
+def test_huge_declared_input_is_m006_before_anything_is_allocated():
+    # a 10**9-element input and a scalar Mul: nothing in the file is large
+    data = model_bytes([node("Mul", ["x", "k"], ["y"])], {"k": np.float32(2.0)},
+                       [1, 10**9], [1, 10**9])
+    tracemalloc.start()
+    try:
+        with pytest.raises(ModelTooLargeError) as info:
+            load_network(data)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert "the input 'x' has 1,000,000,000 elements" in str(info.value)
+    assert peak < 2**24
+
+
+def test_broadcast_to_a_huge_tensor_is_m006():
+    # x [1, 40000] + c [40000, 1] broadcasts to 1.6e9 elements
+    data = model_bytes([node("Add", ["x", "c"], ["y"], name="wide")],
+                       {"c": np.zeros((40000, 1))}, [1, 40000], [40000, 40000])
+    with pytest.raises(ModelTooLargeError) as info:
+        load_network(data)
+    assert "node 'wide' (Add) makes a tensor of 1,600,000,000 elements" in str(info.value)
