@@ -25,8 +25,12 @@ from tests.fuzz.strategies import N_IN, N_OUT
 from tests.network.graphs import model_bytes, node
 
 TIME_BOUND_S = 20.0  # one command on one input
-HARD_STOP_S = 60.0  # past this a call is interrupted, so that a runaway cannot hang the run
 MEMORY_BOUND_MB = 500.0  # growth of the process's peak resident memory during one command
+# A watchdog interrupts a call past these, so that a runaway can neither hang the run nor take
+# the machine's memory: it looks every WATCH_S at the time and the resident memory.
+HARD_STOP_S = 30.0
+HARD_STOP_MB = 2 * MEMORY_BOUND_MB
+WATCH_S = 0.25
 CODES = frozenset({0, 1, 2, 3})
 
 
@@ -56,17 +60,36 @@ def _peak_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
 
 
-def _alarm(signum, frame):
-    raise HardStop(f"still running after {HARD_STOP_S:.0f}s")
+_PAGE_MB = resource.getpagesize() / 2**20
+
+
+def _resident_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * _PAGE_MB
+
+
+def _watchdog(start: float, base_mb: float):
+    def check(signum, frame):
+        grown = _resident_mb() - base_mb
+        if time.perf_counter() - start > HARD_STOP_S:
+            why = f"time: still running after {HARD_STOP_S:.0f}s"
+        elif grown > HARD_STOP_MB:
+            why = f"memory: resident memory grew {grown:.0f} MB"
+        else:
+            return
+        signal.setitimer(signal.ITIMER_REAL, 0)  # once: the stop must not fire in the cleanup
+        raise HardStop(why)
+
+    return check
 
 
 def run_cli(argv: list[str]) -> Outcome:
     """``ivspec.cli.main(argv)`` with stdout and stderr captured, timed and memory-measured."""
     out, err = io.StringIO(), io.StringIO()
     before = _peak_mb()
-    previous = signal.signal(signal.SIGALRM, _alarm)
-    signal.setitimer(signal.ITIMER_REAL, HARD_STOP_S)
     start = time.perf_counter()
+    previous = signal.signal(signal.SIGALRM, _watchdog(start, _resident_mb()))
+    signal.setitimer(signal.ITIMER_REAL, WATCH_S, WATCH_S)
     code: int | None = None
     caught: list = []
     try:
@@ -90,7 +113,9 @@ def run_cli(argv: list[str]) -> Outcome:
 def judge(outcome: Outcome) -> list[str]:
     """What is wrong with one call's outcome (empty when it is fine)."""
     found = []
-    if outcome.code not in CODES:
+    if outcome.code is None:
+        found.append("interrupted by the watchdog")
+    elif outcome.code not in CODES:
         found.append(f"exit {outcome.code}")
     for marker in ("Traceback", "internal error"):
         if marker in outcome.err or marker in outcome.out:
@@ -117,10 +142,10 @@ def signature(outcome: Outcome) -> str:
         where = f"{Path(frames[-1][0]).name}:{frames[-1][2]}" if frames else "unknown"
         excs = _EXC.findall(text.split("Traceback")[-1])
         return f"{outcome.command}-{excs[-1] if excs else 'exception'}-{where}"
+    if "hard stop: memory" in text or outcome.memory_mb > MEMORY_BOUND_MB:
+        return f"{outcome.command}-memory"
     if "hard stop" in text or outcome.seconds > TIME_BOUND_S:
         return f"{outcome.command}-slow"
-    if outcome.memory_mb > MEMORY_BOUND_MB:
-        return f"{outcome.command}-memory"
     return f"{outcome.command}-exit{outcome.code}"
 
 

@@ -439,7 +439,15 @@ def edge_spec(draw) -> str:
                                 "123456789" * 5]))
     size = draw(st.sampled_from(["0", "1", "3", "1000001", "99999999999999999999", "2.5", "-1",
                                  "1e3", "3.0", "10**3"]))
-    kind = draw(st.integers(0, 8))
+    kind = draw(st.integers(0, 10))
+    if kind in (9, 10):  # limits that multiply: many family members, each with many boxes
+        members = draw(st.sampled_from([10, 100, 1000, 10000, 100000]))
+        ors = " and ".join(["(x0 <= 0.1 or x0 >= 0.2)"] * draw(st.integers(1, 12)))
+        if kind == 10:  # the same through nested families
+            side = int(members ** 0.5)
+            return HEADER + (f"for i in 0..{side - 1}:\n for j in 0..{side - 1}:\n"
+                             f"  property p_{{i}}_{{j}}: {ors} => y0 < y1\n")
+        return HEADER + f"for j in 0..{members - 1}:\n  property p_{{j}}: {ors} => y0 < y1\n"
     if kind == 0:
         return f"inputs x[{size}] in [0, 1]\noutputs y[2]\nproperty p: x0 <= 0.5 => y0 < y1\n"
     if kind == 1:
