@@ -31,10 +31,10 @@ TINY64 = 2.0**-1022
 METHODS = ("symbolic", "interval")
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
-OVERFLOW_MARGIN = 2.0**-8
-"""A box where onnxruntime's values may come within this factor of the largest float of the
-model's precision is left unbounded (docs/soundness.md §7): the rounding contract assumes
-no overflow."""
+OVERFLOW_MARGIN = 2.0**-2
+"""A box where onnxruntime's values (bounded exactly, before rounding) may pass this share
+of the largest float of the model's precision is left unbounded (docs/soundness.md §7): the
+rounding contract assumes no overflow; the factor 4 covers this guard's own rounding."""
 _ATOM_RANGE = 2.0**100
 """Atoms whose largest coefficient is outside [1/_ATOM_RANGE, _ATOM_RANGE] are scaled by a
 power of two (exactly) before folding, so huge coefficients cannot overflow the fold."""
@@ -82,8 +82,9 @@ class EngineLayer:
     scale: float | None
     """If set, ``err_w <= scale * abs_weight`` holds exactly, so one GEMM serves both."""
     peak: float = 0.0
-    """onnxruntime's values inside the network layer this one stands for are at most
-    ``peak * max|a| + peak_bias`` (``AffineLayer.peak``): the overflow guard."""
+    """onnxruntime's computed values inside the network layer this one stands for are at most
+    ``peak * max|a| + peak_bias`` (``AffineLayer.peak`` times ``1 + err_rel``): the overflow
+    guard."""
     peak_bias: float = 0.0
 
     @property
@@ -131,8 +132,13 @@ def _engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray):
     err_w = bump(abs_c @ bump(last_ew + g * np.abs(last_w), 3), k)
     err_b = bump(abs_c @ bump(last_eb + g * np.abs(last_b), 3) + g * np.abs(d), k + 3)
     out.append(EngineLayer(weight, bias, False, np.abs(weight), err_w, err_b, scale=None,
-                           peak=float(last.peak), peak_bias=float(last.peak_bias)))
+                           peak=_grown(last.peak, last), peak_bias=_grown(last.peak_bias, last)))
     return out
+
+
+def _grown(bound: float, layer) -> float:
+    """A bound of exact values, times ``1 + err_rel``: one of onnxruntime's computed ones."""
+    return float(bound) * (1.0 + float(layer.err_rel))
 
 
 def _hidden(layer) -> EngineLayer:
@@ -146,8 +152,8 @@ def _hidden(layer) -> EngineLayer:
         err_w=bump(layer.err_rel * layer.err_weight, 1),
         err_b=bump(layer.err_rel * layer.err_bias + layer.err_abs, 2),
         scale=float(layer.err_rel) if exact else None,
-        peak=float(layer.peak),
-        peak_bias=float(layer.peak_bias),
+        peak=_grown(layer.peak, layer),
+        peak_bias=_grown(layer.peak_bias, layer),
     )
 
 

@@ -148,3 +148,35 @@ def test_volume_weights_of_boxes_past_the_float_range():
         (w2,) = box_weights(Problem("q", (case2,), ("a", "b"), ("y",), np.ones(2),
                                     np.zeros(2), np.ones(1), np.zeros(1)))
     assert w == pytest.approx([0.2, 0.8]) and w2 == pytest.approx([1.0])
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_extreme_scales_never_give_a_wrong_verdict(seed):
+    # weights scaled up to 1e21 a layer (onnxruntime's float32 values pass 3e38 on part of
+    # the box for some seeds), atom coefficients from 1e-300 to 1e300, y < t with t below
+    # or well above the sampled outputs: a VERIFIED property must hold, with finite
+    # outputs, on every point onnxruntime is fed; a VIOLATED one has a finite witness
+    rng = np.random.default_rng(seed)
+    s1, s2 = 10.0 ** rng.uniform(0, 21, size=2)
+    if seed >= 10:  # onnxruntime's outputs overflow on part of the box
+        s1 = s2 = 10.0**18.8
+    w1 = rng.normal(size=(6, 2)) * s1
+    w2 = rng.normal(size=(1, 6)) * s2
+    net = mlp_network([w1, w2], [rng.normal(size=6), np.zeros(1)])
+    x = rng.random((3000, 2)).astype(np.float32).astype(np.float64)
+    with np.errstate(over="ignore", invalid="ignore"):
+        y = net.run_onnx(x)[:, 0]
+    finite = np.isfinite(y)
+    top = float(np.max(np.abs(y[finite]))) if finite.any() else 1.0
+    t = 2.0 * top + 1.0 if seed % 2 else -0.5 * top  # holds (if finite) / fails
+    k = 10.0 ** rng.uniform(-300, 300 - np.log10(abs(t) + 1.0))  # k t stays finite
+    p = _problem([-k], k * t, n_in=2, n_out=1)  # k (t - y) > 0
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = ivspec.check(net, p, timeout=5, max_subareas=3000).properties[0]
+    assert not [w for w in caught if w.filename.endswith(_MINE)]
+    if r.verdict is Verdict.VERIFIED:
+        assert finite.all() and np.all(y < t)
+    if r.verdict is Verdict.VIOLATED:
+        ce = r.counterexamples[0]
+        assert np.isfinite(ce.output).all() and ce.output[0] >= t
