@@ -154,3 +154,68 @@ def test_verdicts_agree_across_methods_modes_and_vnnlib_export(data, fuzz_model,
     for label, found in verdicts.items():
         bad = _contradictions(verdicts["symbolic"], found)
         assert not bad, f"{label} contradicts symbolic on {bad}: {verdicts}\n{data.decode()}"
+
+
+# ---- soundness: a VERIFIED linear property holds on samples through onnxruntime ----------------
+
+_BOUNDS = [(0.0, 1.0), (-1.0, 1.0), (-1e6, 1e6), (0.0, 1e-30), (-1e30, 1e30), (5.0, 5.0 + 1e-9),
+           (-3.4e38, 3.4e38), (1e-300, 2e-300)]
+_COEFFS = [0.0, 1.0, -1.0, 0.5, 1e-300, -1e-300, 1e300, 3.4e38, -7.0, 1e-30]
+
+
+def _raw_to_net(v, dom, img):
+    if img is None:
+        return v
+    return img[0] + (v - dom[0]) * ((img[1] - img[0]) / (dom[1] - dom[0]))
+
+
+@st.composite
+def linear_cases(draw):
+    """(spec text, network-unit input box, output map, atom) with extreme domains and scalings."""
+    dom = draw(st.sampled_from(_BOUNDS))
+    img = draw(st.sampled_from([None, (0.0, 1.0), (-1.0, 1.0), (0.0, 1e-6), (-5.0, 5.0)]))
+    if dom[0] == dom[1] and img is not None:
+        img = None
+    out = draw(st.sampled_from([None, ((0.0, 1.0), (-1.0, 1.0)), ((-1e6, 1e6), (0.0, 1.0)),
+                                ((0.0, 1e-300), (0.0, 1.0)), ((0.0, 1.0), (0.0, 1e-30))]))
+    a, b, c = (draw(st.sampled_from(_COEFFS)) for _ in range(3))
+    op = draw(st.sampled_from(["<", "<=", ">", ">="]))
+    scale = f" -> [{img[0]!r}, {img[1]!r}]" if img else ""
+    outs = f" in [{out[0][0]!r}, {out[0][1]!r}] -> [{out[1][0]!r}, {out[1][1]!r}]" if out else ""
+    text = (f"inputs x[3] in [{dom[0]!r}, {dom[1]!r}]{scale}\noutputs y[2]{outs}\n"
+            f"property p: x0 >= {dom[0]!r} => {a!r}*y0 + {b!r}*y1 + {c!r} {op} 0\n")
+    lo, hi = sorted([_raw_to_net(dom[0], dom, img), _raw_to_net(dom[1], dom, img)])
+    return text, (lo, hi), out, (a, b, c, op)
+
+
+@settings(PROFILE, max_examples=PROFILE.max_examples * 2)
+@given(case=linear_cases())
+def test_verified_linear_property_holds_on_onnxruntime_samples(case, fuzz_model, workdir):
+    """An independent oracle: sample the network-unit box (and its corners) through
+    onnxruntime, map the outputs to raw units, evaluate the atom in float64 here."""
+    import numpy as np
+    import onnxruntime as ort
+
+    text, (lo, hi), out, (a, b, c, op) = case
+    path, result = workdir / "sound.ivs", workdir / "sound.json"
+    path.write_text(text, encoding="utf-8")
+    outcome = run_cli(["check", str(fuzz_model), str(path), "--timeout", "2", "--quiet",
+                       "--json", str(result)])
+    assert not outcome.problems, report(outcome, text.encode())
+    if outcome.code != 0:
+        return
+    rng = np.random.default_rng(0)  # the model's input is [1, 3]: one row per run
+    x = rng.uniform(lo, hi, size=(2000, 3)) if hi > lo else np.full((1, 3), lo)
+    corners = np.array(np.meshgrid(*[[lo, hi]] * 3)).reshape(3, -1).T
+    x = np.vstack([x, corners]).astype(np.float32)
+    session = ort.InferenceSession(str(fuzz_model), providers=["CPUExecutionProvider"])
+    y = np.vstack([session.run(None, {"x": row[None]})[0] for row in x]).astype(np.float64)
+    if out is not None:
+        (r0, r1), (n0, n1) = out
+        y = r0 + (y - n0) * ((r1 - r0) / (n1 - n0))
+    with np.errstate(all="ignore"):
+        value = a * y[:, 0] + b * y[:, 1] + c
+    slack = 1e-9 * (abs(a) * np.abs(y[:, 0]) + abs(b) * np.abs(y[:, 1]) + abs(c))
+    bad = {"<": value >= slack, "<=": value > slack, ">": value <= -slack,
+           ">=": value < -slack}[op] & np.isfinite(value)
+    assert not bad.any(), f"VERIFIED, yet violated at {x[np.argmax(bad)]}\n{text}"
