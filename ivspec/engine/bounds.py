@@ -789,6 +789,28 @@ def _interval32(layers, lo, hi, fed32, k, deadline):
     raise AssertionError("unreachable")
 
 
+@lru_cache(maxsize=1)
+def warm_kernels() -> None:
+    """Load the numba kernels (compiling them if their disk cache is cold) once per process.
+
+    This is the process's start-up, not any property's work: ``verify`` calls it before
+    a property's clock starts. Everything per problem (the bounder, its first bound)
+    counts against the property's timeout. The tiny float32 network here takes every
+    kernel's path: scale-form and general-form hidden steps, the final step, and the
+    symbolic pass's ReLU step on unstable neurons.
+    """
+    from ivspec.network.network import AffineLayer
+
+    mix = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    layers = (AffineLayer.dense(mix, np.zeros(2), True, np.float32),
+              AffineLayer.dense(mix, np.zeros(2), True, np.float32),
+              AffineLayer.dense(np.ones((1, 2)), np.zeros(1), False, np.float32))
+    net = Network(layers, b"", "x", "y", (None, 2), (None, 1), np.float32)
+    for method in METHODS:
+        Bounder(net, np.ones((1, 1)), np.zeros(1), method=method).bound(
+            np.zeros((2, 2)), np.ones((2, 2)))
+
+
 def make_bounder(
     network: Network,
     coeffs: np.ndarray,

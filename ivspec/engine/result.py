@@ -77,8 +77,8 @@ class PropertyResult:
     """Sub-areas whose bounds were computed."""
     time_s: float
     """Engine time for this property, all of it within the timeout: preparing the network
-    for the engine (kernels compiled on first use), falsification, bounding, splitting and
-    the last replay; loading the model is not in it (``Report.load_seconds``)."""
+    for the engine, falsification, bounding, splitting and the last replay; loading the
+    model (``Report.load_seconds``) and the numba kernels (once per process) are not in it."""
     unsafe_lo: np.ndarray
     """(k, n_in) lower corners of the sub-areas not proven safe, network units."""
     unsafe_hi: np.ndarray

@@ -118,3 +118,29 @@ def test_load_seconds_in_the_text_footer_and_the_json():
     report = Report(base.properties, base.model_sha256, load_seconds=1.25)
     assert summary_line(report).endswith("; model loaded in 1.25s")
     assert report_dict(report)["load_seconds"] == 1.25
+
+
+def test_kernels_are_loaded_before_the_clock_starts():
+    # loading the numba kernels is the process's start-up: warm_kernels (called by verify
+    # before a property's clock starts) takes every kernel's path, so no property compiles
+    from ivspec.engine import kernels
+    from ivspec.engine.bounds import warm_kernels
+
+    dispatchers = {name: d for name in dir(kernels)
+                   if hasattr(d := getattr(kernels, name), "signatures")
+                   and d.targetoptions.get("inline") != "always"}  # inlined into the others
+    if not dispatchers:
+        pytest.skip("numba JIT disabled")
+    warm_kernels()
+    before = {name: len(d.signatures) for name, d in dispatchers.items()}
+    assert all(before.values()), before
+    for method in ("symbolic", "interval"):
+        ivspec.check(random_mlp([3, 8, 8, 2], seed=3), _problem_2(), timeout=10, method=method)
+    assert {name: len(d.signatures) for name, d in dispatchers.items()} == before
+
+
+def _problem_2() -> Problem:
+    case = Case(np.zeros((1, 3)), np.ones((1, 3)), np.array([[1.0, -1.0]]), [0.0], [True],
+                AtomRef(0))
+    return Problem("two", (case,), ("a", "b", "c"), ("u", "v"), np.ones(3), np.zeros(3),
+                   np.ones(2), np.zeros(2))
