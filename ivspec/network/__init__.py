@@ -5,6 +5,8 @@ from ivspec.network.network import AffineLayer, Network
 from ivspec.network.onnx_loader import (
     SUPPORTED_OPS,
     ModelMismatchError,
+    ModelOverflowError,
+    ModelTooLargeError,
     UnsupportedModelError,
     load_network,
 )
@@ -13,6 +15,8 @@ __all__ = [
     "SUPPORTED_OPS",
     "AffineLayer",
     "ModelMismatchError",
+    "ModelOverflowError",
+    "ModelTooLargeError",
     "Network",
     "UnsupportedModelError",
     "load_network",
