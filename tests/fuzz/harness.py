@@ -2,7 +2,8 @@
 
 Shared by tests/fuzz/test_fuzz.py and bench/fuzz.py. A call is fine when it exits 0-3, prints no
 traceback and no "internal error", ends within TIME_BOUND_S and grows the process's peak memory
-by at most MEMORY_BOUND_MB. A failure has a *signature* (command, exception type, the frame that
+by at most MEMORY_BOUND_MB; ``check`` writes every report, and its JSON and JUnit XML must
+parse. A failure has a *signature* (command, exception type, the frame that
 raised it, or "slow" / "memory" / "exit N"), which names its class.
 """
 
@@ -10,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import re
 import resource
 import signal
@@ -17,6 +19,7 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -142,6 +145,8 @@ def signature(outcome: Outcome) -> str:
         where = f"{Path(frames[-1][0]).name}:{frames[-1][2]}" if frames else "unknown"
         excs = _EXC.findall(text.split("Traceback")[-1])
         return f"{outcome.command}-{excs[-1] if excs else 'exception'}-{where}"
+    if any("report is malformed" in p for p in outcome.problems):
+        return f"{outcome.command}-malformed-report"
     if "hard stop: memory" in text or outcome.memory_mb > MEMORY_BOUND_MB:
         return f"{outcome.command}-memory"
     if "hard stop" in text or outcome.seconds > TIME_BOUND_S:
@@ -152,10 +157,30 @@ def signature(outcome: Outcome) -> str:
 COMMANDS = ("lint", "fmt", "check")
 
 
+REPORTS = {"json": "report.json", "junit": "report.xml", "counterexamples": "cex.csv",
+           "vnncomp": "vnncomp.txt"}
+
+
 def argv_for(command: str, path: Path, model: Path) -> list[str]:
-    if command == "check":
-        return ["check", str(model), str(path), "--timeout", "2"]
+    if command == "check":  # with every report, so that the writers see the input too
+        reports = [a for kind, name in REPORTS.items()
+                   for a in (f"--{kind}", str(path.parent / name))]
+        return ["check", str(model), str(path), "--timeout", "2", *reports]
     return [command, str(path)]
+
+
+def check_reports(outcome: Outcome, folder: Path) -> None:
+    """A check that ran (exit 0-2) wrote a JSON report that parses and JUnit XML that parses."""
+    if outcome.command != "check" or outcome.code not in (0, 1, 2):
+        return
+    try:
+        json.loads((folder / REPORTS["json"]).read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        outcome.problems.append(f"the JSON report is malformed: {exc}")
+    try:
+        ElementTree.parse(folder / REPORTS["junit"])
+    except (OSError, ElementTree.ParseError) as exc:
+        outcome.problems.append(f"the JUnit report is malformed: {exc}")
 
 
 def exercise(data: bytes, suffix: str, model: Path, folder: Path,
@@ -165,7 +190,10 @@ def exercise(data: bytes, suffix: str, model: Path, folder: Path,
     path.write_bytes(data)
     outcomes = []
     for command in commands:
+        for name in REPORTS.values():
+            (folder / name).unlink(missing_ok=True)
         outcome = run_cli(argv_for(command, path, model))
+        check_reports(outcome, folder)
         outcomes.append(outcome)
         if outcome.problems:
             break
