@@ -26,6 +26,11 @@ MAX_ELEMENTS = 1_000_000
 """The most input (or output) elements a file may declare, all groups together (E321)."""
 MAX_INSTANCES = 100_000
 """The most properties the families of a file may make, all together (E321)."""
+MAX_FILE_BOXES = 250_000
+"""The most boxes all the properties of a file may make together (E321): families times
+the boxes of their preconditions multiply, and checking costs time in proportion."""
+MAX_BOUNDS = 20_000_000
+"""The most box bounds (boxes times inputs) all the properties of a file may make (E321)."""
 
 # ---- the checked model ----------------------------------------------------------
 
@@ -229,6 +234,9 @@ _Value = _Const | _Interval | _Elems | _Lin | _Quant | _Decision
 
 
 def _num(v: float) -> str:
+    if isinstance(v, int) and abs(v) >= 1e15:  # written as digits, maybe past the float range
+        digits = str(abs(v))
+        return f"{'-' if v < 0 else ''}{digits[0]}.{digits[1:6]}e+{len(digits) - 1}"
     if float(v).is_integer() and abs(v) < 1e15:
         return str(int(v))
     return repr(float(v))
@@ -259,7 +267,10 @@ class _Checker:
         self.broken: set[str] = set()
         """Groups whose declaration had an error: uses of them report nothing more."""
         self.instances = 0
-        """Properties the families made so far; -1 once past MAX_INSTANCES (reported)."""
+        """Properties the families made so far; -1 once past MAX_INSTANCES or MAX_BOUNDS
+        (reported): no more properties are made or checked."""
+        self.boxes = 0
+        """Boxes of the properties checked so far (MAX_FILE_BOXES)."""
 
     # -- diagnostics
     def error(self, code: str, message: str, node=None, help: str | None = None) -> None:
@@ -493,7 +504,7 @@ class _Checker:
 
     def element(self, group: Group, index: float, node, templated: bool) -> int:
         where = self._where() if templated else ""
-        if not float(index).is_integer():
+        if not isinstance(index, int) and not float(index).is_integer():
             self.fail("E312", f"an index must be an integer, not {_num(index)}{where}", node)
         if index < 0 or index >= group.length:
             code = "E205" if templated and self.env else "E203"
@@ -550,10 +561,14 @@ class _Checker:
     # -- expressions
     def value(self, e: ast.Expr) -> _Value:
         if isinstance(e, ast.Num):
-            if not math.isfinite(float(e.value)):
+            try:
+                number = float(e.value)
+            except OverflowError:  # an integer written with more than 308 digits
+                number = math.inf
+            if not math.isfinite(number):
                 self.fail("E322", "the number is too large (it is not finite)", e,
                           help=f"numbers go up to about {sys.float_info.max:.3g}")
-            return _Const(float(e.value))
+            return _Const(number)
         if isinstance(e, ast.Ref):
             return self.ref(e)
         if isinstance(e, ast.Brace):
@@ -719,11 +734,24 @@ class _Checker:
                        help="property names must be unique (after family expansion)")
             return
         self.property_names[name] = prop.name.span
+        if self.instances < 0:  # a limit was hit and reported: check nothing more
+            raise _Bail
         boxes = post = None
         try:  # PRE and POST are checked apart, so both report their errors
             boxes = self.pre(prop.pre)
         except _Bail:
             pass
+        if boxes is not None:
+            self.boxes += len(boxes)
+            n = sum(g.length for g in self.inputs)
+            over = f"{MAX_FILE_BOXES:,} boxes" if self.boxes > MAX_FILE_BOXES else \
+                f"{MAX_BOUNDS:,} box bounds (boxes times inputs)" \
+                if self.boxes * n > MAX_BOUNDS else None  # fmt: skip
+            if over:
+                self.instances = -1
+                self.fail("E321", f"the properties of the file make more than {over}",
+                          prop.pre, help="families times the boxes of their preconditions "
+                          "multiply: split the file, or write fewer 'or's")  # fmt: skip
         post = fold(self.post(prop.post))
         if boxes is None:
             raise _Bail
@@ -862,6 +890,7 @@ class _Checker:
         where = prop.name
         out = []
         unbounded: list[str] = []
+        dropped = 0
         for box in boxes:
             lo, hi = [0.0] * n, [0.0] * n
             empty = False
@@ -885,10 +914,14 @@ class _Checker:
                         unbounded.append(g.element(k))
                     lo[i], hi[i] = a, b
             if empty:
-                self.warn("W302", f"a box of property '{name}' is empty and is dropped",
-                          prop.pre, help="its bounds contradict each other or the domain")
+                dropped += 1
                 continue
             out.append((tuple(lo), tuple(hi)))
+        if dropped:  # one warning for the property, however many boxes
+            what = "a box" if dropped == 1 else f"{dropped:,} boxes"
+            verb = "is" if dropped == 1 else "are"
+            self.warn("W302", f"{what} of property '{name}' {verb} empty and {verb} dropped",
+                      prop.pre, help="its bounds contradict each other or the domain")
         if unbounded:
             listed = ", ".join(unbounded[:4]) + (", ..." if len(unbounded) > 4 else "")
             verb = "is" if len(unbounded) == 1 else "are"
