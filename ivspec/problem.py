@@ -103,12 +103,16 @@ class Case:
         m = coeffs.shape[0]
         if self.consts.shape != (m,) or self.strict.shape != (m,):
             raise ValueError("coeffs, consts and strict must describe the same atoms")
+        if not (np.all(np.isfinite(coeffs)) and np.all(np.isfinite(self.consts))):
+            raise ValueError("every atom needs finite coefficients and constant")
         if any(i < 0 or i >= m for i in formula_atoms(self.formula)):
             raise ValueError("formula refers to an atom that does not exist")
 
     def atom_values(self, y: np.ndarray) -> np.ndarray:
-        """(m, B) float64 values ``coeffs . y + consts`` for outputs ``y`` of shape (B, n_out)."""
-        return self.coeffs @ np.atleast_2d(y).T + self.consts[:, None]
+        """(m, B) float64 values ``coeffs . y + consts`` for outputs ``y`` of shape (B, n_out);
+        a value past the float range is ``±inf`` (or NaN where infinities cancel), quietly."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self.coeffs @ np.atleast_2d(y).T + self.consts[:, None]
 
     def holds(self, y: np.ndarray) -> np.ndarray:
         """(B,) bool: the formula on outputs ``y``, evaluated in float64.
@@ -116,7 +120,8 @@ class Case:
         Fine for sampling; confirming a counterexample must use exact arithmetic.
         """
         values = self.atom_values(y)
-        truth = np.where(self.strict[:, None], values > 0, values >= 0)
+        with np.errstate(invalid="ignore"):  # NaN compares False: such a point proves nothing
+            truth = np.where(self.strict[:, None], values > 0, values >= 0)
         return evaluate_formula(self.formula, truth)
 
     def contains(self, x: np.ndarray) -> np.ndarray:

@@ -14,15 +14,19 @@ user replaying it gets.
 
 from __future__ import annotations
 
+import time
 from fractions import Fraction
 
 import numpy as np
 
-from ivspec.engine.bisect import margin
+from ivspec.engine.bisect import margin, midpoint
 from ivspec.engine.result import Counterexample
 from ivspec.network.network import Network
 from ivspec.problem import And, AtomRef, Formula, Problem
 
+SEARCH_VALUES = 1 << 22
+"""The most input coordinates one search screens at once (points times inputs): an image-sized
+input gets fewer random points, not gigabytes."""
 SCREEN_TOL = 1e-5
 """Candidates whose float64 margin is below ``SCREEN_TOL * (1 + max |atom|)`` go to onnxruntime."""
 
@@ -41,20 +45,23 @@ def to_precision(
     """
     dtype = np.dtype(dtype)
     x = np.clip(np.asarray(x, dtype=np.float64), lo, hi)
-    q = x.astype(dtype)
+    with np.errstate(over="ignore"):  # past the dtype's range: inf, then stepped back in
+        q = x.astype(dtype)
+        fed = x.astype(dtype)
     below = q.astype(np.float64) < lo
     q[below] = np.nextafter(q[below], np.asarray(np.inf, dtype=dtype))
     above = q.astype(np.float64) > hi
     q[above] = np.nextafter(q[above], np.asarray(-np.inf, dtype=dtype))
     gap = _fed_nearest(lo, hi, dtype, pins_only)
-    q = np.where(gap, x.astype(dtype), q)
+    q = np.where(gap, fed, q)
     out = q.astype(np.float64)
     return out, admissible(out, lo, hi, dtype, pins_only)
 
 
 def _holds_a_value(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
     """Whether each interval [lo, hi] contains a value of ``dtype``."""
-    up = lo.astype(dtype)
+    with np.errstate(over="ignore"):  # past the dtype's range: ±inf, which compares right
+        up = lo.astype(dtype)
     up = np.where(up.astype(np.float64) < lo, np.nextafter(up, np.asarray(np.inf, dtype=dtype)),
                   up)
     return up.astype(np.float64) <= hi
@@ -79,7 +86,9 @@ def admissible(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype,
     if dtype == np.float64:
         return inside.all(axis=1)
     gap = _fed_nearest(lo, hi, dtype, pins_only)
-    near = (q == lo.astype(dtype).astype(np.float64)) | (q == hi.astype(dtype).astype(np.float64))
+    with np.errstate(over="ignore"):  # an end past the dtype's range is ±inf: never q
+        near = (q == lo.astype(dtype).astype(np.float64)) | \
+            (q == hi.astype(dtype).astype(np.float64))  # fmt: skip
     return (inside | (gap & near)).all(axis=1)
 
 
@@ -124,11 +133,15 @@ def exact_holds(formula: Formula, coeffs: np.ndarray, consts: np.ndarray,
 
 
 def forward_masks(network: Network, x: np.ndarray) -> tuple[np.ndarray, list]:
-    """float64 outputs (B, n_out) and each layer's ReLU pattern (None where it has no ReLU)."""
+    """float64 outputs (B, n_out) and each layer's ReLU pattern (None where it has no ReLU).
+
+    Screening only: a value past the float range is inf or NaN, quietly (confirmation runs
+    onnxruntime, and NaN margins never pass the screen)."""
     a = np.asarray(x, dtype=np.float64)
     masks: list = []
     for layer in network.layers:
-        a = a @ layer.weight.T + layer.bias
+        with np.errstate(over="ignore", invalid="ignore"):
+            a = a @ layer.weight.T + layer.bias
         mask = None
         if layer.relu:
             mask = a > 0
@@ -143,7 +156,8 @@ def input_gradient(network: Network, masks: list, g_out: np.ndarray) -> np.ndarr
     for layer, mask in zip(reversed(network.layers), reversed(masks), strict=False):
         if mask is not None:
             g = g * mask
-        g = g @ layer.weight
+        with np.errstate(over="ignore", invalid="ignore"):
+            g = g @ layer.weight
     return g
 
 
@@ -151,11 +165,13 @@ class Falsifier:
     """Searches for counterexamples of one problem and keeps the confirmed ones."""
 
     def __init__(self, network: Network, problem: Problem, rng: np.random.Generator,
-                 keep: int = 10) -> None:
+                 keep: int = 10, deadline: float | None = None) -> None:
         self.network = network
         self.problem = problem
         self.rng = rng
         self.keep = keep
+        self.deadline = deadline
+        """``time.perf_counter()`` past which the searches stop (the property's budget)."""
         self.found: list[Counterexample] = []
         self._seen: set[bytes] = set()
         self.onnx_points = 0
@@ -164,29 +180,36 @@ class Falsifier:
     def full(self) -> bool:
         return len(self.found) >= self.keep
 
+    def _late(self) -> bool:
+        return self.deadline is not None and time.perf_counter() >= self.deadline
+
     # -- screening in float64 --
 
     def margins(self, case: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
         c = self.problem.cases[case]
         y, masks = forward_masks(self.network, x)
         values = (c.atom_values(y)).T
-        m, atom = margin(c.formula, values)
-        tol = SCREEN_TOL * (1.0 + np.abs(values).max(axis=1))
-        return m - tol, atom, masks
+        with np.errstate(over="ignore", invalid="ignore"):
+            m, atom = margin(c.formula, values)
+            tol = SCREEN_TOL * (1.0 + np.abs(values).max(axis=1))
+            return m - tol, atom, masks
 
     def descend(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                 steps: int, step: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
         """Projected sign-gradient descent on the margin; the best point each row met."""
         c = self.problem.cases[case]
-        width = hi - lo
+        half = 0.5 * hi - 0.5 * lo  # half the width, finite even for boxes near the float limit
         best_x = x.copy()
         best_m = np.full(x.shape[0], np.inf)
         for _ in range(steps + 1):
+            if self._late():
+                break
             m, atom, masks = self.margins(case, x)
             better = m < best_m
             best_m[better], best_x[better] = m[better], x[better]
             g = input_gradient(self.network, masks, c.coeffs[atom])
-            x = np.clip(x - step * width * np.sign(g), lo, hi)
+            with np.errstate(over="ignore", invalid="ignore"):  # clipped back into the box
+                x = np.clip(x - (2.0 * step) * half * np.sign(g), lo, hi)
             step *= 0.6
         return best_x, best_m
 
@@ -254,19 +277,20 @@ class Falsifier:
     def search_boxes(self, case: int, lo: np.ndarray, hi: np.ndarray, n_random: int,
                      starts: int, steps: int) -> int:
         """Centres and random points of boxes (k, n), then descent from the best ``starts``."""
-        if self.full or lo.shape[0] == 0:
+        if self.full or lo.shape[0] == 0 or self._late():
             return 0
         k, n = lo.shape
-        per = max(1, n_random // k)
-        pts = [0.5 * (lo + hi)]
+        # random points per box, at most SEARCH_VALUES coordinates in all (wide inputs)
+        per = max(0, min(max(1, n_random // k), SEARCH_VALUES // max(1, k * n) - 1))
+        pts = [midpoint(lo, hi)]
         blo, bhi = [lo], [hi]
         for _ in range(per):
-            pts.append(lo + self.rng.random((k, n)) * (hi - lo))
+            pts.append(_between(lo, hi, self.rng.random((k, n))))
             blo.append(lo)
             bhi.append(hi)
         x, plo, phi = np.concatenate(pts), np.concatenate(blo), np.concatenate(bhi)
         new = self.screen_and_confirm(case, x, plo, phi)
-        if self.full or steps <= 0:
+        if self.full or steps <= 0 or self._late():
             return new
         m, _, _ = self.margins(case, x)
         best = np.argsort(m, kind="stable")[:starts]
@@ -276,9 +300,15 @@ class Falsifier:
     def confirm_false_boxes(self, case: int, lo: np.ndarray, hi: np.ndarray,
                             tries: int = 4) -> int:
         """Boxes proven unsafe throughout: their centres, then random points in them."""
-        new = self.confirm(case, 0.5 * (lo + hi), lo, hi)
+        new = self.confirm(case, midpoint(lo, hi), lo, hi)
         for _ in range(tries):
             if new or self.full:
                 break
-            new += self.confirm(case, lo + self.rng.random(lo.shape) * (hi - lo), lo, hi)
+            new += self.confirm(case, _between(lo, hi, self.rng.random(lo.shape)), lo, hi)
         return new
+
+
+def _between(lo: np.ndarray, hi: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Points ``(1 - t) lo + t hi`` for t in [0, 1): in the box, without forming ``hi - lo``
+    (which passes the float range for boxes near it)."""
+    return np.clip((1.0 - t) * lo + t * hi, lo, hi)

@@ -185,7 +185,8 @@ def verify(
     batch = options.batch or bs.DEFAULT_BATCH[options.method]
     batch = max(1, min(batch, MAX_BATCH_VALUES // max(1, problem.n_inputs)))
     rng = np.random.default_rng([options.seed, zlib.crc32(problem.name.encode())])
-    falsifier = Falsifier(network, problem, rng, keep=1 if decide else KEEP_COUNTEREXAMPLES)
+    falsifier = Falsifier(network, problem, rng, keep=1 if decide else KEEP_COUNTEREXAMPLES,
+                          deadline=deadline)
     hooks = _Hooks(falsifier, decide, problem, progress, index, total, options.timeout, start)
 
     interrupted = False

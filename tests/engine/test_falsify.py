@@ -168,3 +168,46 @@ def test_a_problem_of_inputs_as_written_confirms_only_points_of_its_boxes():
                           base.output_offset, inputs_as_written=as_written)
         falsifier = Falsifier(net, problem, np.random.default_rng(0))
         assert falsifier.confirm(0, 0.5 * (lo + hi), lo, hi) == found
+
+
+def test_a_search_past_its_deadline_does_nothing():
+    net = random_mlp([3, 8, 2], seed=0)
+    problem = _problem(net, [0, 0, 0], [1, 1, 1], [[1.0, -1.0]], [0.0], [True], AtomRef(0))
+    late = Falsifier(net, problem, np.random.default_rng(0), deadline=0.0)
+    assert late.search_boxes(0, problem.cases[0].lo, problem.cases[0].hi, 512, 8, 8) == 0
+    assert late.onnx_points == 0
+
+
+def test_wide_inputs_get_fewer_random_points_not_gigabytes(monkeypatch):
+    import ivspec.engine.falsify as falsify
+
+    net = random_mlp([3, 8, 2], seed=0)
+    problem = _problem(net, [0, 0, 0], [1, 1, 1], [[1.0, -1.0]], [-1e9], [True], AtomRef(0))
+    monkeypatch.setattr(falsify, "SEARCH_VALUES", 3 * 10)  # room for 10 points of 3 inputs
+    seen = []
+    f = Falsifier(net, problem, np.random.default_rng(0))
+    real = f.screen_and_confirm
+    monkeypatch.setattr(f, "screen_and_confirm", lambda c, x, *a, **k: seen.append(len(x))
+                        or real(c, x, *a, **k))  # fmt: skip
+    f.search_boxes(0, problem.cases[0].lo, problem.cases[0].hi, 512, 0, 0)
+    assert seen == [10]  # the centre and 9 random points, not 513
+
+
+def test_boxes_near_the_float_limit_search_without_warnings():
+    import warnings
+
+    net = random_mlp([3, 8, 2], seed=0)
+    big = np.finfo(np.float64).max
+    problem = _problem(net, [-big] * 3, [big] * 3, [[1.0, -1.0]], [0.0], [True], AtomRef(0))
+    f = Falsifier(net, problem, np.random.default_rng(0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        f.search_boxes(0, problem.cases[0].lo, problem.cases[0].hi, 64, 4, 3)
+        f.confirm_false_boxes(0, problem.cases[0].lo, problem.cases[0].hi)
+
+
+def test_a_case_refuses_non_finite_atoms():
+    with pytest.raises(ValueError, match="finite coefficients"):
+        Case(np.zeros((1, 2)), np.ones((1, 2)), [[np.inf, 0.0]], [0.0], [True], AtomRef(0))
+    with pytest.raises(ValueError, match="finite coefficients"):
+        Case(np.zeros((1, 2)), np.ones((1, 2)), [[1.0, 0.0]], [np.nan], [True], AtomRef(0))
