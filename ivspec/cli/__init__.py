@@ -62,7 +62,7 @@ def main(argv: Sequence[str] | None = None) -> ExitCode:
     try:
         args = parser.parse_args(argv)
     except UsageError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        _tell(f"error: {exc}")
         return ExitCode.BAD_INPUT
     except SystemExit as exc:  # --help and --version
         return ExitCode.OK if not exc.code else ExitCode.BAD_INPUT
@@ -70,28 +70,42 @@ def main(argv: Sequence[str] | None = None) -> ExitCode:
     try:
         return ExitCode(args.run(args))
     except IvspecError as exc:
-        print(exc.render(), file=sys.stderr)
+        _tell(exc.render())
         return ExitCode.BAD_INPUT
     except BrokenPipeError:  # the reader went away (`ivspec ... | head`): stop quietly
-        try:  # keep the interpreter's final flush from failing again
-            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        except (OSError, ValueError):
-            pass
-        print("error: output closed before ivspec finished", file=sys.stderr)
+        _silence(sys.stdout)  # keep the interpreter's final flush from failing again
+        _tell("error: output closed before ivspec finished")
         return ExitCode.BAD_INPUT
     except OSError as exc:  # a full disk, an unreadable or unwritable path: the environment
-        print(f"error: {exc}", file=sys.stderr)
+        _tell(f"error: {exc}")
         return ExitCode.BAD_INPUT
     except KeyboardInterrupt:  # Ctrl-C / SIGTERM outside the engine's clean stop (or twice)
-        print("\ninterrupted: nothing decided is reported", file=sys.stderr)
+        _tell("\ninterrupted: nothing decided is reported")
         return ExitCode.UNKNOWN
     except Exception:  # noqa: BLE001 - a bug: say so, with the traceback to report
-        print("internal error in ivspec (please report it):", file=sys.stderr)
-        traceback.print_exc()
+        _tell("internal error in ivspec (please report it):\n" + traceback.format_exc())
         return ExitCode.INTERNAL
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _tell(text: str) -> None:
+    """``text`` on stderr; where stderr is closed there is nobody to tell, and the exit
+    code says what happened."""
+    try:
+        print(text, file=sys.stderr, flush=True)
+    except (OSError, ValueError):
+        _silence(sys.stderr)
+
+
+def _silence(stream) -> None:
+    """Point a closed stream at /dev/null, so that the interpreter's final flush of what it
+    still buffers cannot fail (and turn the exit code into 120)."""
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), stream.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def _raise_interrupt(signum, frame) -> None:
