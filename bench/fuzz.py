@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             probe = seed(args.seed)(probe)
         began = time.monotonic()
         probe()
-        slowest[:] = sorted(slowest, reverse=True)[:10]
+        slowest[:] = sorted(set(slowest), reverse=True)[:10]  # an example may run twice
         print(f"{name}: {args.examples} examples in {time.monotonic() - began:.0f}s: "
               + ", ".join(f"{k}: {v}" for k, v in sorted(counts[name].items())), flush=True)
 

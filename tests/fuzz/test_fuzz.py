@@ -51,7 +51,7 @@ def workdir(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("fuzz-inputs")
 
 
-def _make_test(strategy, suffix: str):
+def _make_test(name: str, strategy, suffix: str):
     @PROFILE
     @given(data=strategy)
     def test(data, fuzz_model, workdir):
@@ -59,11 +59,12 @@ def _make_test(strategy, suffix: str):
         if last.problems:
             raise failure(last.signature)(f"[{last.signature}] {report(last, data)}")
 
+    test.__name__ = test.__qualname__ = f"test_fuzz_{name}"
     return test
 
 
 for _name, (_strategy, _suffix) in S.ALL.items():
-    globals()[f"test_fuzz_{_name}"] = _make_test(_strategy, _suffix)
+    globals()[f"test_fuzz_{_name}"] = _make_test(_name, _strategy, _suffix)
 
 
 def _codes(text: str) -> list[str]:
