@@ -49,9 +49,10 @@ def to_precision(
         q = x.astype(dtype)
         fed = x.astype(dtype)
     below = q.astype(np.float64) < lo
-    q[below] = np.nextafter(q[below], np.asarray(np.inf, dtype=dtype))
-    above = q.astype(np.float64) > hi
-    q[above] = np.nextafter(q[above], np.asarray(-np.inf, dtype=dtype))
+    with np.errstate(over="ignore"):  # a step from the largest value: inf, not admissible
+        q[below] = np.nextafter(q[below], np.asarray(np.inf, dtype=dtype))
+        above = q.astype(np.float64) > hi
+        q[above] = np.nextafter(q[above], np.asarray(-np.inf, dtype=dtype))
     gap = _fed_nearest(lo, hi, dtype, pins_only)
     q = np.where(gap, fed, q)
     out = q.astype(np.float64)
@@ -62,8 +63,9 @@ def _holds_a_value(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarra
     """Whether each interval [lo, hi] contains a value of ``dtype``."""
     with np.errstate(over="ignore"):  # past the dtype's range: ±inf, which compares right
         up = lo.astype(dtype)
-    up = np.where(up.astype(np.float64) < lo, np.nextafter(up, np.asarray(np.inf, dtype=dtype)),
-                  up)
+    with np.errstate(over="ignore"):
+        up = np.where(up.astype(np.float64) < lo,
+                      np.nextafter(up, np.asarray(np.inf, dtype=dtype)), up)
     return up.astype(np.float64) <= hi
 
 
@@ -137,17 +139,26 @@ def forward_masks(network: Network, x: np.ndarray) -> tuple[np.ndarray, list]:
 
     Screening only: a value past the float range is inf or NaN, quietly (confirmation runs
     onnxruntime, and NaN margins never pass the screen)."""
+    y, masks, _ = forward_peaks(network, x)
+    return y, masks
+
+
+def forward_peaks(network: Network, x: np.ndarray) -> tuple[np.ndarray, list, np.ndarray]:
+    """:func:`forward_masks`, and each row's largest pre-activation magnitude over the layers
+    (past the model's float range, onnxruntime computes inf there)."""
     a = np.asarray(x, dtype=np.float64)
     masks: list = []
+    peak = np.zeros(a.shape[0])
     for layer in network.layers:
         with np.errstate(over="ignore", invalid="ignore"):
             a = a @ layer.weight.T + layer.bias
+            peak = np.fmax(peak, np.abs(a).max(axis=1, initial=0.0))
         mask = None
         if layer.relu:
             mask = a > 0
             a = np.where(mask, a, 0.0)
         masks.append(mask)
-    return a, masks
+    return a, masks, peak
 
 
 def input_gradient(network: Network, masks: list, g_out: np.ndarray) -> np.ndarray:
@@ -187,12 +198,17 @@ class Falsifier:
 
     def margins(self, case: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, list]:
         c = self.problem.cases[case]
-        y, masks = forward_masks(self.network, x)
+        y, masks, peak = forward_peaks(self.network, x)
         values = (c.atom_values(y)).T
         with np.errstate(over="ignore", invalid="ignore"):
             m, atom = margin(c.formula, values)
             tol = SCREEN_TOL * (1.0 + np.abs(values).max(axis=1))
-            return m - tol, atom, masks
+            m = m - tol
+        # values past the model's float range come back from onnxruntime as inf or NaN,
+        # which is never a counterexample: such points are not candidates (margin +inf)
+        top = float(np.finfo(self.network.dtype).max)
+        m[~(peak <= 0.5 * top)] = np.inf
+        return m, atom, masks
 
     def descend(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                 steps: int, step: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
@@ -281,11 +297,16 @@ class Falsifier:
             return 0
         k, n = lo.shape
         # random points per box, at most SEARCH_VALUES coordinates in all (wide inputs)
-        per = max(0, min(max(1, n_random // k), SEARCH_VALUES // max(1, k * n) - 1))
-        pts = [midpoint(lo, hi)]
-        blo, bhi = [lo], [hi]
+        per = max(0, min(max(1, n_random // k), SEARCH_VALUES // max(1, k * n) - 2))
+        # sample where the model's inputs can be: a box past the float32 range has its
+        # candidates in the part inside it, and the point nearest the origin is one of them
+        top = float(np.finfo(self.network.dtype).max)
+        slo, shi = np.maximum(lo, -top), np.minimum(hi, top)
+        slo, shi = np.where(slo <= shi, slo, lo), np.where(slo <= shi, shi, hi)
+        pts = [midpoint(slo, shi), np.clip(np.zeros_like(lo), lo, hi)]
+        blo, bhi = [lo, lo], [hi, hi]
         for _ in range(per):
-            pts.append(_between(lo, hi, self.rng.random((k, n))))
+            pts.append(_between(slo, shi, self.rng.random((k, n))))
             blo.append(lo)
             bhi.append(hi)
         x, plo, phi = np.concatenate(pts), np.concatenate(blo), np.concatenate(bhi)

@@ -211,3 +211,16 @@ def test_a_case_refuses_non_finite_atoms():
         Case(np.zeros((1, 2)), np.ones((1, 2)), [[np.inf, 0.0]], [0.0], [True], AtomRef(0))
     with pytest.raises(ValueError, match="finite coefficients"):
         Case(np.zeros((1, 2)), np.ones((1, 2)), [[1.0, 0.0]], [np.nan], [True], AtomRef(0))
+
+
+def test_a_box_past_the_float32_range_still_finds_its_counterexamples():
+    # points whose outputs overflow float32 come back inf from onnxruntime: they are never
+    # candidates, so the search looks where the model's values are finite (here x = 0)
+    net = random_mlp([3, 8, 2], seed=0)
+    y = net.run_onnx(np.zeros((1, 3)))[0]
+    const = -(y[0] - y[1]) - 1.0  # the atom is false at the origin
+    problem = _problem(net, [-1e39] * 3, [1e39] * 3, [[1.0, -1.0]], [const], [True],
+                       AtomRef(0))  # fmt: skip
+    f = Falsifier(net, problem, np.random.default_rng(0))
+    assert f.search_boxes(0, problem.cases[0].lo, problem.cases[0].hi, 512, 8, 8) >= 1
+    assert np.all(np.isfinite(f.found[0].output))
