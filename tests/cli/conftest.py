@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import re
-import signal
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -103,15 +102,3 @@ def no_engine(monkeypatch):
     monkeypatch.setattr("ivspec.cli.check.run_engine", boom)
 
 
-@pytest.fixture
-def deadline():
-    """Fail a test that blocks (reading a FIFO, say) for over 20 s instead of hanging."""
-
-    def expired(signum, frame):
-        raise TimeoutError("blocked for 20 s")
-
-    previous = signal.signal(signal.SIGALRM, expired)
-    signal.alarm(20)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, previous)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import signal
 
 import numpy as np
 import pytest
@@ -18,21 +17,8 @@ def _code(err: ModelError) -> str:
     return err.diagnostics[0].code
 
 
-@pytest.fixture
-def alarm():
-    """Fail, instead of hanging, if a call blocks for more than 10 seconds."""
-    def ring(signum, frame):
-        raise TimeoutError("load_network blocked")
-
-    old = signal.signal(signal.SIGALRM, ring)
-    signal.alarm(10)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
-
-
 @pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="no FIFOs here")
-def test_fifo_is_refused_without_blocking(tmp_path, alarm):
+def test_fifo_is_refused_without_blocking(tmp_path, deadline):
     fifo = tmp_path / "model.onnx"
     os.mkfifo(fifo)
     with pytest.raises(ModelError) as info:
@@ -41,7 +27,7 @@ def test_fifo_is_refused_without_blocking(tmp_path, alarm):
 
 
 @pytest.mark.skipif(not os.path.exists("/dev/zero"), reason="no /dev/zero")
-def test_device_is_refused(alarm):
+def test_device_is_refused(deadline):
     with pytest.raises(ModelError) as info:
         load_network("/dev/zero")
     assert _code(info.value) == "M001" and "a device" in str(info.value)
