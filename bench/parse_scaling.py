@@ -63,7 +63,9 @@ def child(kind: str, megabytes: float) -> None:
 
 def measure(kind: str, megabytes: float) -> dict:
     out = subprocess.run([sys.executable, __file__, "--child", kind, str(megabytes)],
-                         capture_output=True, text=True, check=True, cwd=REPO)  # fmt: skip
+                         capture_output=True, text=True, cwd=REPO)  # fmt: skip
+    if out.returncode != 0:
+        raise SystemExit(f"{kind} at {megabytes} MB failed:\n{out.stderr[-3000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 

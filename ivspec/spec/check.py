@@ -27,10 +27,14 @@ MAX_ELEMENTS = 1_000_000
 MAX_INSTANCES = 100_000
 """The most properties the families of a file may make, all together (E321)."""
 MAX_FILE_BOXES = 250_000
-"""The most boxes all the properties of a file may make together (E321): families times
-the boxes of their preconditions multiply, and checking costs time in proportion."""
+"""The boxes all the properties of a file may make together (E321), beyond one per
+``BYTES_PER_BOX`` bytes of its text: families times the boxes of their preconditions
+multiply, and checking costs time in proportion, so a short file could otherwise take hours
+while a long one of plain properties (a box takes at least that many bytes to write) is
+always within it. Checking stays linear in the size of the text."""
+BYTES_PER_BOX = 4
 MAX_BOUNDS = 20_000_000
-"""The most box bounds (boxes times inputs) all the properties of a file may make (E321)."""
+"""Box bounds (boxes times inputs) a file may make beyond ``BYTES_PER_BOX`` per byte."""
 
 # ---- the checked model ----------------------------------------------------------
 
@@ -251,8 +255,11 @@ _FAILED = _Const(math.nan)
 
 
 class _Checker:
-    def __init__(self, spec_file: ast.SpecFile, file: str) -> None:
+    def __init__(self, spec_file: ast.SpecFile, file: str, size: int = 0) -> None:
+        """``size``: the length of the file's text, which raises the box budget."""
         self.file = file
+        self.max_boxes = MAX_FILE_BOXES + size // BYTES_PER_BOX
+        self.max_bounds = MAX_BOUNDS + size * BYTES_PER_BOX
         self.ast = spec_file
         self.diagnostics: list[Diagnostic] = []
         self.groups: dict[str, Group] = {}
@@ -270,7 +277,7 @@ class _Checker:
         """Properties the families made so far; -1 once past MAX_INSTANCES or MAX_BOUNDS
         (reported): no more properties are made or checked."""
         self.boxes = 0
-        """Boxes of the properties checked so far (MAX_FILE_BOXES)."""
+        """Boxes of the properties checked so far (at most ``max_boxes``)."""
 
     # -- diagnostics
     def error(self, code: str, message: str, node=None, help: str | None = None) -> None:
@@ -744,9 +751,9 @@ class _Checker:
         if boxes is not None:
             self.boxes += len(boxes)
             n = sum(g.length for g in self.inputs)
-            over = f"{MAX_FILE_BOXES:,} boxes" if self.boxes > MAX_FILE_BOXES else \
-                f"{MAX_BOUNDS:,} box bounds (boxes times inputs)" \
-                if self.boxes * n > MAX_BOUNDS else None  # fmt: skip
+            over = f"{self.max_boxes:,} boxes" if self.boxes > self.max_boxes else \
+                f"{self.max_bounds:,} box bounds (boxes times inputs)" \
+                if self.boxes * n > self.max_bounds else None  # fmt: skip
             if over:
                 self.instances = -1
                 self.fail("E321", f"the properties of the file make more than {over}",
@@ -1155,7 +1162,7 @@ def _bound_box(indices, lo: float, hi: float, span) -> dict:
 
 def check(spec_file: ast.SpecFile, source: str | None = None, file: str = "<string>") -> Spec:
     """Check a parsed file; raise :class:`SpecError` with every error, or return the Spec."""
-    checker = _Checker(spec_file, file)
+    checker = _Checker(spec_file, file, len(source or ""))
     checker.run()
     diagnostics = in_source_order(checker.diagnostics)
     errors = [d for d in diagnostics if d.severity is Severity.ERROR]

@@ -46,3 +46,16 @@ def test_an_element_name_with_a_huge_index_is_e203():
         parse_spec(H + "property p: x0 in [0, 1] => y" + "9" * 400 + " > 0\n")
     (d,) = info.value.diagnostics
     assert d.code == "E203" and "9.99999e+399" in d.message
+
+
+def test_the_box_budget_grows_with_the_file_so_checking_stays_linear():
+    from ivspec.spec.check import check
+    from ivspec.spec.parser import parse_ast
+
+    clause = "(x0 <= 0.1 or x0 >= 0.2)"
+    text = H + "for j in 0..99:\n  property p_{j}: " + " and ".join([clause] * 12) + \
+        " => y0 < y1\n"  # fmt: skip  # 409,600 boxes from 400 bytes
+    with pytest.raises(SpecError):
+        check(parse_ast(text), text)
+    padded = text + "#" * 1_000_000  # a file of 1 MB may make 250,000 more boxes
+    assert len(check(parse_ast(padded), padded).properties) == 100
