@@ -13,13 +13,17 @@ from tests.network.graphs import model_bytes, node
 
 
 def _peak_bytes(data: bytes, **kwargs):
+    """(the network, or the ModelTooLargeError it raised; peak bytes allocated on the way)."""
     tracemalloc.start()
     try:
-        network = load_network(data, **kwargs)
+        try:
+            outcome = load_network(data, **kwargs)
+        except ModelTooLargeError as exc:
+            outcome = exc
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    return network, peak
+    return outcome, peak
 
 
 def test_wide_normalised_input_loads_in_linear_memory():
@@ -86,14 +90,8 @@ def test_model_too_large_for_the_engine_is_m006_with_the_numbers():
     n = 20_000
     data = model_bytes([node("Mul", ["x", "k"], ["y"])], {"k": np.float32(2.0)},
                        ["batch", n], ["batch", n])
-    tracemalloc.start()
-    try:
-        with pytest.raises(ModelTooLargeError) as info:
-            load_network(data)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    err = info.value
+    err, peak = _peak_bytes(data)
+    assert isinstance(err, ModelTooLargeError)
     assert err.diagnostics[0].code == "M006"
     assert err.needed == n * n and err.limit == 2**27
     assert "400,000,000" in str(err) and "134,217,728" in str(err)
@@ -113,14 +111,9 @@ def test_huge_declared_input_is_m006_before_anything_is_allocated():
     # a 10**9-element input and a scalar Mul: nothing in the file is large
     data = model_bytes([node("Mul", ["x", "k"], ["y"])], {"k": np.float32(2.0)},
                        [1, 10**9], [1, 10**9])
-    tracemalloc.start()
-    try:
-        with pytest.raises(ModelTooLargeError) as info:
-            load_network(data)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
-    assert "the input 'x' has 1,000,000,000 elements" in str(info.value)
+    err, peak = _peak_bytes(data)
+    assert isinstance(err, ModelTooLargeError)
+    assert "the input 'x' has 1,000,000,000 elements" in str(err)
     assert peak < 2**24
 
 
