@@ -65,11 +65,6 @@ class Gather:
         return np.unique(self.src).size == self.src.size
 
 
-def dense_entries(t: Traced) -> int:
-    """Entries of ``t``'s linear part written as a dense ``(n_a, *shape)`` matrix."""
-    return t.n_a * int(np.prod(t.shape, dtype=np.int64))
-
-
 @dataclass(frozen=True, eq=False)
 class Traced:
     """One tensor of the graph: ``lin . a + const`` (or a constant) with its error bookkeeping."""
