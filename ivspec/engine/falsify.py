@@ -183,6 +183,8 @@ class Falsifier:
         self.keep = keep
         self.deadline = deadline
         """``time.perf_counter()`` past which the searches stop (the property's budget)."""
+        self.top = float(np.finfo(network.dtype).max)
+        """The model's largest value: past it onnxruntime computes inf."""
         self.found: list[Counterexample] = []
         self._seen: set[bytes] = set()
         self.onnx_points = 0
@@ -206,8 +208,7 @@ class Falsifier:
             m = m - tol
         # values past the model's float range come back from onnxruntime as inf or NaN,
         # which is never a counterexample: such points are not candidates (margin +inf)
-        top = float(np.finfo(self.network.dtype).max)
-        m[~(peak <= 0.5 * top)] = np.inf
+        m[~(peak <= 0.5 * self.top)] = np.inf
         return m, atom, masks
 
     def descend(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
@@ -300,8 +301,7 @@ class Falsifier:
         per = max(0, min(max(1, n_random // k), SEARCH_VALUES // max(1, k * n) - 2))
         # sample where the model's inputs can be: a box past the float32 range has its
         # candidates in the part inside it, and the point nearest the origin is one of them
-        top = float(np.finfo(self.network.dtype).max)
-        slo, shi = np.maximum(lo, -top), np.minimum(hi, top)
+        slo, shi = np.maximum(lo, -self.top), np.minimum(hi, self.top)
         slo, shi = np.where(slo <= shi, slo, lo), np.where(slo <= shi, shi, hi)
         pts = [midpoint(slo, shi), np.clip(np.zeros_like(lo), lo, hi)]
         blo, bhi = [lo, lo], [hi, hi]
