@@ -4,7 +4,7 @@
 
 Each size (in MB) is a file of ordinary properties (a docstring, a two-atom
 precondition, a comparison of outputs, a comment), parsed and checked by
-``ivspec.spec.parse_spec`` in a fresh process, so each row's peak RSS is its
+``ivspec.lang.parse_spec`` in a fresh process, so each row's peak RSS is its
 own. Two more rows stress one construct each: one long docstring, and one sum
 of many terms. The baseline is the smallest size of the same kind: a linear
 parser keeps ``s/MB`` flat, so the ratio column stays near 1.
@@ -46,8 +46,8 @@ def spec_text(kind: str, megabytes: float) -> str:
 
 def child(kind: str, megabytes: float) -> None:
     """Run in a fresh process: build the text, parse and check it, print one JSON row."""
-    from ivspec.spec import parse_spec
-    from ivspec.spec.parser import _parser
+    from ivspec.lang import parse_spec
+    from ivspec.lang.parser import _parser
 
     _parser()  # built once per process; not the file's cost
     text = spec_text(kind, megabytes)

@@ -28,7 +28,7 @@ def check(
     """Check every property of ``spec`` on ``model``; one result per property, in spec order.
 
     ``model``: an ONNX path or a :class:`Network`. ``spec``: a Problem or a list of them,
-    or anything :func:`ivspec.spec.load_problems` reads (a ``.ivs``/``.vnnlib`` path,
+    or anything :func:`ivspec.lang.load_problems` reads (a ``.ivs``/``.vnnlib`` path,
     spec text, a parsed spec, a builder property). ``properties``: glob patterns
     (fnmatch) on property names; only matching properties run. ``overrides``:
     CheckOptions fields, applied over ``options`` (``check(m, s, timeout=5)``).
@@ -80,7 +80,7 @@ def _problems(spec: Any, network: Network) -> tuple[list[Problem], str | None]:
         return list(spec), None
     if isinstance(spec, (list, tuple)) and not spec:
         raise SpecError(Diagnostic("E702", "no property to check"))
-    from ivspec.spec import load_problems
+    from ivspec.lang import load_problems
 
     path = None
     if isinstance(spec, os.PathLike) or (isinstance(spec, str) and "\n" not in spec

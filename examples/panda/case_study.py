@@ -186,7 +186,7 @@ def check_all(run: ModelRun, network, cfg: Config, t0: float, what: str, *, ligh
 
     import ivspec
     from ivspec.engine.result import Report
-    from ivspec.spec import load_problems
+    from ivspec.lang import load_problems
 
     problems = [p for p in load_problems(cfg.spec, network.n_inputs, network.n_outputs)
                 if not cfg.properties

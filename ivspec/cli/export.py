@@ -34,7 +34,7 @@ def file_name(name: str) -> str:
 
 def run(args: argparse.Namespace) -> ExitCode:
     from ivspec.cli.check import load_model
-    from ivspec.spec.vnnlib import export_vnnlib
+    from ivspec.lang.vnnlib import export_vnnlib
 
     if args.vnnlib == "":
         raise IvspecError(Diagnostic("E906", "cannot write '': --vnnlib was given an empty path",

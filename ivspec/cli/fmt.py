@@ -24,8 +24,8 @@ def register(subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
-    from ivspec.spec.format import format_spec
-    from ivspec.spec.parser import parse_ast
+    from ivspec.lang.format import format_spec
+    from ivspec.lang.parser import parse_ast
 
     if specs.is_vnnlib(args.spec):
         raise IvspecError(Diagnostic(

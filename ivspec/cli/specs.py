@@ -41,7 +41,7 @@ def byte_count(text: str) -> int:
 
 def add_flags(parser: argparse.ArgumentParser, *, stdin_format: bool = True) -> None:
     """``--max-spec-size`` and (for commands that read VNN-LIB) ``--stdin-format``."""
-    from ivspec.spec import MAX_SPEC_BYTES
+    from ivspec.lang import MAX_SPEC_BYTES
 
     parser.add_argument("--max-spec-size", type=byte_count, default=MAX_SPEC_BYTES,
                         metavar="BYTES",
@@ -72,7 +72,7 @@ def is_vnnlib(path: str | Path) -> bool:
 def read(arg: str | Path, args: argparse.Namespace, *, stdin=None) -> SpecText:
     """The spec named by ``arg`` (a path, or ``-``), with ``args``' --max-spec-size and
     --stdin-format. E101 for a missing, unreadable, non-regular or too large file."""
-    from ivspec.spec import MAX_SPEC_BYTES, decode, read_file, read_stream
+    from ivspec.lang import MAX_SPEC_BYTES, decode, read_file, read_stream
 
     max_bytes = getattr(args, "max_spec_size", MAX_SPEC_BYTES)
     if str(arg) == STDIN:
@@ -86,9 +86,9 @@ def read(arg: str | Path, args: argparse.Namespace, *, stdin=None) -> SpecText:
 
 
 def parse(spec: SpecText):
-    """The checked :class:`~ivspec.spec.Spec` of a ``.ivs`` text (SpecError on errors)."""
-    from ivspec.spec.check import check
-    from ivspec.spec.parser import parse_ast
+    """The checked :class:`~ivspec.lang.Spec` of a ``.ivs`` text (SpecError on errors)."""
+    from ivspec.lang.check import check
+    from ivspec.lang.parser import parse_ast
 
     return check(parse_ast(spec.text, spec.name), spec.text, spec.name)
 
@@ -96,10 +96,10 @@ def parse(spec: SpecText):
 def problems(spec: SpecText, n_inputs: int | None, n_outputs: int | None,
              warn: Callable[[str], None] | None = None) -> list[Problem]:
     """Its problems for these sizes; ``warn`` gets each rendered warning of a .ivs spec."""
-    from ivspec.spec import lower
+    from ivspec.lang import lower
 
     if spec.vnnlib:
-        from ivspec.spec.vnnlib import parse_vnnlib
+        from ivspec.lang.vnnlib import parse_vnnlib
 
         try:
             return list(parse_vnnlib(spec.text, spec.name, n_inputs, n_outputs))

@@ -17,7 +17,7 @@ import pytest
 
 from ivspec.cli import ExitCode
 from ivspec.network import load_network
-from ivspec.spec import load_problems
+from ivspec.lang import load_problems
 from tests.cli.conftest import REPO
 
 SCHEMA = json.loads((REPO / "docs" / "report.schema.json").read_text())

@@ -21,7 +21,7 @@ import pytest
 from ivspec.cli import ExitCode
 from ivspec.cli.check import short_names
 from ivspec.cli.specs import byte_count
-from ivspec.spec import MAX_SPEC_BYTES
+from ivspec.lang import MAX_SPEC_BYTES
 from tests.cli.conftest import QUICK, REPO
 
 SCHEMA = json.loads((REPO / "docs" / "report.schema.json").read_text())
@@ -80,7 +80,7 @@ def test_a_device_as_spec_is_refused_unread(cli, deadline, model, command):
 def test_the_python_api_refuses_pipes_and_applies_the_cap(deadline, model, fifo, tmp_path):
     import ivspec
     from ivspec.errors import SpecError
-    from ivspec.spec import load_problems, parse_spec
+    from ivspec.lang import load_problems, parse_spec
 
     for source in (fifo, str(fifo), "/dev/zero"):  # a str that exists is a path, not text
         with pytest.raises(SpecError) as info:

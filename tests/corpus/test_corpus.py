@@ -94,7 +94,7 @@ def test_valid_parse_spec(path: Path):
 
 @pytest.mark.parametrize("path", VALID, ids=lambda p: p.stem)
 def test_valid_fmt_round_trip(path: Path, capsys, tmp_path: Path):
-    from ivspec.spec.parser import parse_ast
+    from ivspec.lang.parser import parse_ast
 
     code, formatted, err = _run(capsys, "fmt", str(path))
     assert code == ExitCode.OK, err

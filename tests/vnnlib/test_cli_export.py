@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from ivspec.cli import ExitCode, main
-from ivspec.spec.vnnlib import parse_vnnlib
+from ivspec.lang.vnnlib import parse_vnnlib
 from tests.conftest import require_shared
 
 IVS = """inputs x[3] in [0, 1]
@@ -15,7 +15,7 @@ property split: x1 in [0, 0.5] or x2 in [0.5, 1] => y2 >= 0.5 and argmax != y1
 
 
 def test_export_ivs_round_trips(tmp_path, capsys):
-    from ivspec.spec import load_problems
+    from ivspec.lang import load_problems
 
     spec = tmp_path / "p.ivs"
     spec.write_text(IVS)

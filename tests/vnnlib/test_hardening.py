@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from ivspec.cli import main
 from ivspec.errors import SpecError
-from ivspec.spec.vnnlib import MAX_DEPTH, MAX_NUMBER_CHARS, parse_vnnlib
+from ivspec.lang.vnnlib import MAX_DEPTH, MAX_NUMBER_CHARS, parse_vnnlib
 
 DECL = "(declare-const X_0 Real)\n(declare-const Y_0 Real)\n(declare-const Y_1 Real)\n"
 BOX = "(assert (>= X_0 0))\n(assert (<= X_0 1))\n"
@@ -225,7 +225,7 @@ def test_every_v_code_is_documented_and_tested():
     import re as _re
 
     root = Path(__file__).resolve().parents[2]
-    source = (root / "ivspec" / "spec" / "vnnlib.py").read_text()
+    source = (root / "ivspec" / "lang" / "vnnlib.py").read_text()
     raised = set(_re.findall(r'"(V\d{3})"', source))
     table = set(_re.findall(r"^\| (V\d{3}) \|", (root / "docs" / "vnnlib.md").read_text(),
                             _re.MULTILINE))

@@ -117,7 +117,7 @@ def test_a_strict_lower_bound_is_never_the_counterexample(tmp_path, identity):
 
 
 def test_a_formula_nested_to_the_depth_limit_is_checked(tmp_path, identity):
-    from ivspec.spec.vnnlib import MAX_DEPTH
+    from ivspec.lang.vnnlib import MAX_DEPTH
 
     depth = MAX_DEPTH - 2  # (assert ...) and the innermost comparison take two levels
     chain = "".join(f"({'and' if k % 2 else 'or'} (<= Y_0 {-k - 1}) " for k in range(depth))

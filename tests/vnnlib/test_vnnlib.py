@@ -10,7 +10,7 @@ import pytest
 
 from ivspec.errors import SpecError
 from ivspec.problem import And, AtomRef, Case, Or, Problem
-from ivspec.spec.vnnlib import export_vnnlib, parse_vnnlib
+from ivspec.lang.vnnlib import export_vnnlib, parse_vnnlib
 from tests.conftest import require_shared
 
 HEADER = """; a test (with parentheses) in a comment

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.spec import load_problems, lower, parse_spec
+from ivspec.lang import load_problems, lower, parse_spec
 
 H = "inputs x[3] in [0, 1]\noutputs y[4]\n"
 
@@ -157,14 +157,14 @@ def test_load_problems_hands_vnnlib_to_its_parser(tmp_path, monkeypatch):
     import types
 
     seen = {}
-    fake = types.ModuleType("ivspec.spec.vnnlib")
+    fake = types.ModuleType("ivspec.lang.vnnlib")
 
     def parse_vnnlib(text, path, n_inputs, n_outputs):
         seen.update(text=text, path=path, n=(n_inputs, n_outputs))
         return ["problem"]
 
     fake.parse_vnnlib = parse_vnnlib
-    monkeypatch.setitem(sys.modules, "ivspec.spec.vnnlib", fake)
+    monkeypatch.setitem(sys.modules, "ivspec.lang.vnnlib", fake)
     path = tmp_path / "p.vnnlib"
     path.write_text("(declare-const X_0 Real)\n", encoding="utf-8")
     assert load_problems(path, 5, 2) == ["problem"]

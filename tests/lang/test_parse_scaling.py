@@ -13,7 +13,7 @@ import tracemalloc
 from pathlib import Path
 
 from ivspec.errors import SpecError
-from ivspec.spec import parse_spec
+from ivspec.lang import parse_spec
 
 H = "inputs x[2] in [0, 1]\noutputs y[2]\n"
 LINE = 'property p{i} "doc {i}": x0 in [0, 0.5] and x1 <= 0.3 => y0 > y1 + 0.5  # c\n'

@@ -9,7 +9,7 @@ import zipfile
 
 import pytest
 
-from tests.spec.helpers import REPO
+from tests.lang.helpers import REPO
 
 
 def test_the_wheel_contains_a_loadable_grammar(tmp_path):
@@ -35,7 +35,7 @@ def test_the_wheel_contains_a_loadable_grammar(tmp_path):
     assert grammar == (REPO / "grammar" / "ivspec.lark").read_text(encoding="utf-8")
     # import the unpacked wheel (not the checkout) and parse with its packaged grammar
     code = (
-        "import ivspec.spec.parser as p, pathlib;"
+        "import ivspec.lang.parser as p, pathlib;"
         "assert 'site' in p.__file__, p.__file__;"
         "print(p.parse_ast('inputs x[2] in [0, 1]').statements[0].groups[0].name)"
     )

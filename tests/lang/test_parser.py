@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import Span, SpecError
-from ivspec.spec import ast
-from ivspec.spec.parser import _parser, grammar_text, parse_ast, parse_expr
+from ivspec.lang import ast
+from ivspec.lang.parser import _parser, grammar_text, parse_ast, parse_expr
 
 H = "inputs x[9] in [0, 1]\noutputs y[12]\n"
 

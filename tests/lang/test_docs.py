@@ -5,10 +5,10 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.spec import parse_spec
-from ivspec.spec.format import format_spec
-from ivspec.spec.parser import parse_ast
-from tests.spec.helpers import REPO, doc_examples
+from ivspec.lang import parse_spec
+from ivspec.lang.format import format_spec
+from ivspec.lang.parser import parse_ast
+from tests.lang.helpers import REPO, doc_examples
 
 EXAMPLES = doc_examples()
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.spec import lower, parse_spec
+from ivspec.lang import lower, parse_spec
 
 H = "inputs x[2] in [0, 1]\noutputs y[3]\n"
 
@@ -103,7 +103,7 @@ def test_code_is_rendered(code, source, line, col, width, message):
 
 
 def test_every_code_is_documented_and_tested():
-    from tests.spec.helpers import DOCS
+    from tests.lang.helpers import DOCS
 
     text = DOCS.read_text(encoding="utf-8")
     documented = set(__import__("re").findall(r"^\| ([EW]\d{3}) \|", text, __import__("re").M))

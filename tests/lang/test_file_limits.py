@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.spec import parse_spec
-from ivspec.spec.check import MAX_FILE_BOXES
+from ivspec.lang import parse_spec
+from ivspec.lang.check import MAX_FILE_BOXES
 
 H = "inputs x[3] in [0, 1]\noutputs y[2]\n"
 
@@ -49,8 +49,8 @@ def test_an_element_name_with_a_huge_index_is_e203():
 
 
 def test_the_box_budget_grows_with_the_file_so_checking_stays_linear():
-    from ivspec.spec.check import check
-    from ivspec.spec.parser import parse_ast
+    from ivspec.lang.check import check
+    from ivspec.lang.parser import parse_ast
 
     clause = "(x0 <= 0.1 or x0 >= 0.2)"
     text = H + "for j in 0..99:\n  property p_{j}: " + " and ".join([clause] * 12) + \

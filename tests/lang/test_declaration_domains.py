@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.spec import lower, parse_spec
-from ivspec.spec.format import format_spec
-from ivspec.spec.parser import parse_ast
+from ivspec.lang import lower, parse_spec
+from ivspec.lang.format import format_spec
+from ivspec.lang.parser import parse_ast
 
 PROP = "property p: x0 in [0, 1] => left < 500\n"
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ivspec.spec import load_problems, parse_spec
-from tests.spec.helpers import REPO
+from ivspec.lang import load_problems, parse_spec
+from tests.lang.helpers import REPO
 
 SPEC = REPO / "specs" / "panda_workspace.ivs"
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.spec import parse_spec
-from ivspec.spec.parser import describe_char
+from ivspec.lang import parse_spec
+from ivspec.lang.parser import describe_char
 
 H = "inputs x[2] in [0, 1]\noutputs y[2]\n"
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.spec import lower, parse_spec
+from ivspec.lang import lower, parse_spec
 
 H = "inputs x[3] in [0, 1]\noutputs y[4]\n"
 

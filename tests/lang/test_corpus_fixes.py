@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from ivspec.cli import ExitCode, main
-from ivspec.spec import lower, parse_spec
-from ivspec.spec.check import MAX_ELEMENTS, MAX_INSTANCES
-from tests.spec.helpers import spec_errors
+from ivspec.lang import lower, parse_spec
+from ivspec.lang.check import MAX_ELEMENTS, MAX_INSTANCES
+from tests.lang.helpers import spec_errors
 
 H = "inputs x[3] in [0, 1]\noutputs y[3]\n"
 SAMPLES = np.random.default_rng(1).integers(-2, 3, size=(300, 3)).astype(float)  # many ties

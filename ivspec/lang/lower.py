@@ -13,7 +13,7 @@ import numpy as np
 
 from ivspec import problem as pb
 from ivspec.errors import Diagnostic, SpecError
-from ivspec.spec.check import CheckedProperty, FAnd, FOr, Formula, Group, LinAtom, Spec
+from ivspec.lang.check import CheckedProperty, FAnd, FOr, Formula, Group, LinAtom, Spec
 
 
 def _maps(groups: tuple[Group, ...]) -> tuple[np.ndarray, np.ndarray]:

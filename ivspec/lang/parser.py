@@ -1,4 +1,4 @@
-"""Text -> :class:`~ivspec.spec.ast.SpecFile`: the lark parser and its error facade.
+"""Text -> :class:`~ivspec.lang.ast.SpecFile`: the lark parser and its error facade.
 
 The grammar is ``grammar/ivspec.lark``; the parser is built once, lazily
 (:func:`_parser`). Lark's exceptions become :class:`SpecError` diagnostics
@@ -20,7 +20,7 @@ from lark import Lark, Token, Transformer, Tree, v_args
 from lark.exceptions import UnexpectedCharacters, UnexpectedInput, UnexpectedToken
 
 from ivspec.errors import Diagnostic, Span, SpecError, in_source_order
-from ivspec.spec import ast
+from ivspec.lang import ast
 
 
 def grammar_text() -> str:

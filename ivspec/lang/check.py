@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Union
 
 from ivspec.errors import Diagnostic, Severity, Span, SpecError, in_source_order
-from ivspec.spec import ast
+from ivspec.lang import ast
 
 MAX_BOXES = 4096
 """A precondition whose ``or``s distribute into more boxes than this is an error (E314)."""
@@ -185,7 +185,7 @@ class Spec:
         return tuple(g.element(i) for g in self.outputs for i in range(g.length))
 
     def __str__(self) -> str:
-        from ivspec.spec.format import format_spec
+        from ivspec.lang.format import format_spec
 
         return format_spec(self.ast, self.source)
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 import bisect
 import math
 
-from ivspec.spec import ast
+from ivspec.lang import ast
 
 INDENT = "    "
 

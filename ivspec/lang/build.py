@@ -19,8 +19,8 @@ import itertools
 import re
 from collections.abc import Iterable
 
-from ivspec.spec import ast
-from ivspec.spec.format import format_spec
+from ivspec.lang import ast
+from ivspec.lang.format import format_spec
 
 _KEYWORDS = {"inputs", "outputs", "let", "property", "for", "in", "and", "or", "not", "any",
              "all", "argmax", "argmin", "If", "if", "except"}  # fmt: skip
@@ -350,8 +350,8 @@ def _file(properties: list[Property]) -> ast.SpecFile:
 
 def build_spec(*properties: Property):
     """A checked Spec from builder properties (its text is ``str()`` of the result)."""
-    from ivspec.spec.check import check
-    from ivspec.spec.parser import parse_ast
+    from ivspec.lang.check import check
+    from ivspec.lang.parser import parse_ast
 
     flat: list[Property] = []
     for p in properties:

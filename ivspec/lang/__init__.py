@@ -13,9 +13,9 @@ from collections.abc import Sequence
 from typing import BinaryIO
 
 from ivspec.errors import Diagnostic, Span, SpecError
-from ivspec.spec.check import Spec, check
-from ivspec.spec.lower import lower
-from ivspec.spec.parser import parse_ast
+from ivspec.lang.check import Spec, check
+from ivspec.lang.lower import lower
+from ivspec.lang.parser import parse_ast
 
 __all__ = ["Spec", "parse_spec", "lower", "load_problems", "read_source", "parse_ast",
            "MAX_SPEC_BYTES"]
@@ -128,7 +128,7 @@ def load_problems(source, n_inputs: int | None = None, n_outputs: int | None = N
                   max_bytes: int = MAX_SPEC_BYTES) -> list:
     """Problems from a path (.ivs or .vnnlib), spec text, a Spec, or builder properties;
     a file over ``max_bytes`` is E101."""
-    from ivspec.spec.build import Property, build_spec
+    from ivspec.lang.build import Property, build_spec
 
     if isinstance(source, Spec):
         return lower(source, n_inputs, n_outputs)
@@ -138,7 +138,7 @@ def load_problems(source, n_inputs: int | None = None, n_outputs: int | None = N
         return lower(build_spec(*source), n_inputs, n_outputs)
     text, file = read_source(source, max_bytes=max_bytes)
     if file.endswith(".vnnlib"):
-        from ivspec.spec.vnnlib import parse_vnnlib
+        from ivspec.lang.vnnlib import parse_vnnlib
 
         return parse_vnnlib(text, file, n_inputs, n_outputs)
     return lower(check(parse_ast(text, file), text, file), n_inputs, n_outputs)

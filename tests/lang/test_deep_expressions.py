@@ -6,9 +6,9 @@ import pytest
 
 from ivspec.cli import main
 from ivspec.errors import SpecError
-from ivspec.spec import lower, parse_spec
-from ivspec.spec.format import format_spec
-from ivspec.spec.parser import MAX_NESTING, parse_ast
+from ivspec.lang import lower, parse_spec
+from ivspec.lang.format import format_spec
+from ivspec.lang.parser import MAX_NESTING, parse_ast
 
 H = "inputs x[4] in [0, 1]\noutputs y[4]\n"
 N = 2000  # thousands of terms: well within realistic sizes

@@ -5,9 +5,9 @@ from __future__ import annotations
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ivspec.spec import ast
-from ivspec.spec.format import format_spec
-from ivspec.spec.parser import parse_ast, share_domains
+from ivspec.lang import ast
+from ivspec.lang.format import format_spec
+from ivspec.lang.parser import parse_ast, share_domains
 
 _PIECE = st.text("abcxyz_", min_size=1, max_size=3).map(lambda s: s.replace("__", "_a"))
 _TAIL = st.text("abcxyz_019", min_size=0, max_size=2)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import ivspec
-from ivspec.spec.parser import parse_ast
+from ivspec.lang.parser import parse_ast
 
 
 def _groups():

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.spec import parse_spec
+from ivspec.lang import parse_spec
 
 REPO = Path(__file__).resolve().parents[2]
 DOCS = REPO / "docs" / "language.md"
