@@ -1,6 +1,6 @@
 """The problem the engine solves: one property, lowered.
 
-``spec/`` (the .ivs language and .vnnlib import) produces :class:`Problem`;
+``lang/`` (the .ivs language and .vnnlib import) produces :class:`Problem`;
 ``engine/`` consumes it. Neither side sees the other: this module is the
 contract between them.
 
@@ -10,23 +10,54 @@ network units) paired with an output formula over linear atoms::
     atom i:   coeffs[i] . y + consts[i]  > 0    (strict[i])
               coeffs[i] . y + consts[i] >= 0    (not strict[i])
 
-The formula is in negation normal form (``And`` / ``Or`` over atoms): lowering
-pushes every ``not`` into the atoms by flipping them. The property holds when,
+The formula is in negation normal form (``And`` / ``Or`` over atoms): the
+language pushes every ``not`` into the atoms by flipping them. It is defined
+once, here, for both sides: the language and VNN-LIB import build it over
+:class:`Atom` (a linear comparison, as written), lowering numbers the atoms of
+a case (:class:`AtomRef`), and :func:`evaluate` reads it with a pluggable
+:class:`Logic` (truth, three-valued truth, margins). The property holds when,
 in every case, for every x in its boxes, the formula is true of f(x).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Generic, TypeVar
 
 import numpy as np
 
 from ivspec.errors import Span
 
+T = TypeVar("T")
+
+
+@dataclass(frozen=True, slots=True)
+class Atom:
+    """``sum(c * y[j] for j, c in terms) + const > 0`` (``>= 0`` when not strict).
+
+    The linear comparison of outputs that the language and VNN-LIB import build, in the
+    units they were written in; lowering numbers the atoms of a case (:class:`AtomRef`).
+    """
+
+    terms: tuple[tuple[int, float], ...]
+    const: float
+    strict: bool
+
+    def negate(self) -> Atom:
+        return Atom(tuple((j, -c) for j, c in self.terms), -self.const, not self.strict)
+
+    @property
+    def constant(self) -> bool | None:
+        """The atom's truth when it involves no output (``terms`` empty), else None."""
+        if self.terms:
+            return None
+        return self.const > 0 if self.strict else self.const >= 0
+
 
 @dataclass(frozen=True, slots=True)
 class AtomRef:
-    """Leaf of a formula: atom ``index`` of its case."""
+    """Leaf of a lowered formula: atom ``index`` of its case."""
 
     index: int
 
@@ -41,33 +72,111 @@ class Or:
     children: tuple[Formula, ...]
 
 
-Formula = AtomRef | And | Or
+Formula = Atom | AtomRef | And | Or
+Leaf = Atom | AtomRef
+
+TRUE = Atom((), 1.0, True)
+"""The constant-true atom (``1 > 0``): what a formula folds to when it always holds."""
+FALSE = Atom((), 0.0, True)
+"""The constant-false atom (``0 > 0``)."""
 
 
-def formula_atoms(formula: Formula) -> list[int]:
-    """Indices of the atoms a formula uses, in first-use order."""
-    out: list[int] = []
+def conj(parts: Sequence[Formula]) -> Formula:
+    """``And`` of ``parts``; the part itself when there is one."""
+    return parts[0] if len(parts) == 1 else And(tuple(parts))
 
-    def walk(f: Formula) -> None:
-        if isinstance(f, AtomRef):
-            if f.index not in out:
-                out.append(f.index)
+
+def disj(parts: Sequence[Formula]) -> Formula:
+    """``Or`` of ``parts``; the part itself when there is one."""
+    return parts[0] if len(parts) == 1 else Or(tuple(parts))
+
+
+def negate(f: Formula) -> Formula:
+    """The negation, kept in negation normal form (atoms flip, ``And`` and ``Or`` swap)."""
+    if isinstance(f, Atom):
+        return f.negate()
+    if isinstance(f, AtomRef):
+        raise TypeError("a lowered formula cannot be negated: negate before lowering")
+    kids = tuple(negate(c) for c in f.children)
+    return Or(kids) if isinstance(f, And) else And(kids)
+
+
+def fold(f: Formula) -> Formula:
+    """``f`` with its constant atoms folded away: :data:`TRUE`, :data:`FALSE`, or a formula
+    in which no atom is constant. The meaning is unchanged."""
+    if isinstance(f, Atom):
+        truth = f.constant
+        return f if truth is None else (TRUE if truth else FALSE)
+    if isinstance(f, AtomRef):
+        return f
+    is_and = isinstance(f, And)
+    absorbing, neutral = (FALSE, TRUE) if is_and else (TRUE, FALSE)
+    kids = []
+    for child in f.children:
+        c = fold(child)
+        if c == absorbing:
+            return absorbing
+        if c != neutral:
+            kids.append(c)
+    if not kids:
+        return neutral
+    return conj(kids) if is_and else disj(kids)
+
+
+def flatten(f: Formula) -> Formula:
+    """``f`` with nested ``And``-in-``And`` and ``Or``-in-``Or`` merged and one-child
+    nodes replaced by their child. The meaning is unchanged."""
+    if isinstance(f, Atom | AtomRef):
+        return f
+    kind = type(f)
+    kids: list[Formula] = []
+    for child in f.children:
+        c = flatten(child)
+        kids += c.children if isinstance(c, kind) else [c]
+    return kids[0] if len(kids) == 1 else kind(tuple(kids))
+
+
+def leaves(f: Formula) -> list[Leaf]:
+    """The distinct leaves of a formula, in first-use order."""
+    out: dict[Leaf, None] = {}
+
+    def walk(g: Formula) -> None:
+        if isinstance(g, Atom | AtomRef):
+            out.setdefault(g, None)
         else:
-            for child in f.children:
+            for child in g.children:
                 walk(child)
 
-    walk(formula)
-    return out
+    walk(f)
+    return list(out)
 
 
-def evaluate_formula(formula: Formula, atom_values: np.ndarray) -> np.ndarray:
-    """Boolean value of ``formula`` given ``atom_values`` of shape (m, B): one row per atom."""
-    if isinstance(formula, AtomRef):
-        return atom_values[formula.index].astype(bool)
-    parts = [evaluate_formula(child, atom_values) for child in formula.children]
-    if isinstance(formula, And):
-        return np.logical_and.reduce(parts)
-    return np.logical_or.reduce(parts)
+@dataclass(frozen=True)
+class Logic(Generic[T]):
+    """How :func:`evaluate` combines the values of the children of ``And`` and ``Or``."""
+
+    all: Callable[[list[T]], T]
+    any: Callable[[list[T]], T]
+
+
+def evaluate(f: Formula, leaf: Callable[[Leaf], T], logic: Logic[T]) -> T:
+    """The value of ``f``: ``leaf`` gives each leaf's value, ``logic`` combines them.
+
+    One evaluator for every reading of a formula: truth on points (:data:`BOOLEAN`),
+    three-valued truth on boxes (:data:`KLEENE`, over TRUE > UNKNOWN > FALSE codes), and
+    robustness margins (:data:`MINMAX`; And is the least value, Or the greatest).
+    """
+    if isinstance(f, Atom | AtomRef):
+        return leaf(f)
+    parts = [evaluate(child, leaf, logic) for child in f.children]
+    return logic.all(parts) if isinstance(f, And) else logic.any(parts)
+
+
+BOOLEAN: Logic = Logic(np.logical_and.reduce, np.logical_or.reduce)
+"""Element-wise truth of boolean arrays (or plain bools)."""
+MINMAX: Logic = Logic(np.minimum.reduce, np.maximum.reduce)
+"""Element-wise least / greatest: Kleene truth over ordered codes, and margins."""
+KLEENE = MINMAX
 
 
 @dataclass(frozen=True, eq=False)
@@ -105,8 +214,9 @@ class Case:
             raise ValueError("coeffs, consts and strict must describe the same atoms")
         if not (np.all(np.isfinite(coeffs)) and np.all(np.isfinite(self.consts))):
             raise ValueError("every atom needs finite coefficients and constant")
-        if any(i < 0 or i >= m for i in formula_atoms(self.formula)):
-            raise ValueError("formula refers to an atom that does not exist")
+        refs = leaves(self.formula)
+        if not all(isinstance(r, AtomRef) and 0 <= r.index < m for r in refs):
+            raise ValueError("the formula's leaves must be AtomRef(0..m-1) of this case")
 
     def atom_values(self, y: np.ndarray) -> np.ndarray:
         """(m, B) float64 values ``coeffs . y + consts`` for outputs ``y`` of shape (B, n_out);
@@ -122,7 +232,7 @@ class Case:
         values = self.atom_values(y)
         with np.errstate(invalid="ignore"):  # NaN compares False: such a point proves nothing
             truth = np.where(self.strict[:, None], values > 0, values >= 0)
-        return evaluate_formula(self.formula, truth)
+        return evaluate(self.formula, lambda ref: truth[ref.index], BOOLEAN)
 
     def contains(self, x: np.ndarray) -> np.ndarray:
         """(B,) bool: which inputs (B, n_in) lie in at least one box of the case."""
