@@ -25,6 +25,7 @@ import numpy as np
 
 from ivspec.engine.result import PropertyResult, Report
 from ivspec.errors import Diagnostic, IvspecError
+from ivspec.floats import widen_float32
 from ivspec.shield_kernels import BoxIndex
 
 DEGRADED_DUPLICATION = 2.0
@@ -594,19 +595,6 @@ def _boxes(values: Any, n_in: int, what: str) -> np.ndarray:
     if boxes.ndim != 2 or boxes.shape[1] != n_in:
         raise ValueError(f"{what} must be (k, {n_in}), got {boxes.shape}")
     return boxes
-
-
-def widen_float32(lo: np.ndarray, hi: np.ndarray, ulps: int = 0) -> tuple[np.ndarray, np.ndarray]:
-    """Boxes widened to float32 corners (``lo`` down, ``hi`` up), then ``ulps`` float32
-    steps further outward; returned as float64. They contain the boxes given."""
-    lo32 = np.asarray(lo, dtype=np.float64).astype(np.float32)
-    hi32 = np.asarray(hi, dtype=np.float64).astype(np.float32)
-    down, up = np.float32(-np.inf), np.float32(np.inf)
-    lo32 = np.where(lo32.astype(np.float64) > lo, np.nextafter(lo32, down), lo32)
-    hi32 = np.where(hi32.astype(np.float64) < hi, np.nextafter(hi32, up), hi32)
-    for _ in range(ulps):
-        lo32, hi32 = np.nextafter(lo32, down), np.nextafter(hi32, up)
-    return lo32.astype(np.float64), hi32.astype(np.float64)
 
 
 def _volume(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -24,10 +24,17 @@ import numpy as np
 from ivspec.engine import kernels
 from ivspec.engine import reference as ref
 from ivspec.engine.bisect import DeadlinePassed
-from ivspec.network.network import FLOAT32_UNIT, Network, gamma
+from ivspec.floats import (
+    FLOAT32_TINY,
+    FLOAT32_UNIT,
+    FLOAT64_TINY,
+    FLOAT64_UNIT,
+    fed_box,
+    gamma,
+    up32,
+)
+from ivspec.network.network import Network
 
-U64 = 2.0**-53
-TINY64 = 2.0**-1022
 METHODS = ("symbolic", "interval")
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
@@ -99,7 +106,7 @@ class EngineLayer:
 def bump(x: np.ndarray | float, ops: int) -> np.ndarray:
     """An upper bound of the exact value of a nonnegative quantity computed with ``ops``
     chained roundings in float64: ``x * (1 + 2 gamma)`` then one ulp up."""
-    factor = np.nextafter(1.0 + 2.0 * gamma(ops + 2, U64), np.inf)
+    factor = np.nextafter(1.0 + 2.0 * gamma(ops + 2, FLOAT64_UNIT), np.inf)
     return np.nextafter(np.asarray(x, dtype=np.float64) * factor, np.inf)
 
 
@@ -126,7 +133,7 @@ def _engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray):
     last_eb = bump(last.err_rel * last.err_bias + last.err_abs, 2)
     abs_c = np.abs(c)
     k = last_w.shape[0]
-    g = gamma(k + 1, U64)  # rounding of the fold C @ W_L and C @ b_L + d
+    g = gamma(k + 1, FLOAT64_UNIT)  # rounding of the fold C @ W_L and C @ b_L + d
     weight = c @ last_w
     bias = c @ last_b + d
     err_w = bump(abs_c @ bump(last_ew + g * np.abs(last_w), 3), k)
@@ -234,18 +241,6 @@ def _single_threaded_blas():
     finally:
         if previous is not None and previous > 0:
             _blas_threads(previous)
-
-
-def fed_box(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
-    """The smallest box of ``dtype`` values holding ``[lo, hi]``: what the model may be fed
-    when a point of the box is rounded to the model's precision (docs/soundness.md §1)."""
-    if np.dtype(dtype) == np.float64:
-        return lo, hi
-    lo32 = lo.astype(np.float32)
-    hi32 = hi.astype(np.float32)
-    lo32 = np.where(lo32.astype(np.float64) > lo, np.nextafter(lo32, np.float32(-np.inf)), lo32)
-    hi32 = np.where(hi32.astype(np.float64) < hi, np.nextafter(hi32, np.float32(np.inf)), hi32)
-    return lo32.astype(np.float64), hi32.astype(np.float64)
 
 
 def atom_exponents(coeffs: np.ndarray, consts: np.ndarray) -> np.ndarray:
@@ -422,7 +417,7 @@ def interval_reference(
             cz, rz = _interval_affine(layer, c, r)
             bad |= ~_finite_rows(cz, rz)  # before a ReLU could hide an overflowed centre
             chain = layer.n_in + 6 if layer.scale is not None else 2 * layer.n_in + 6
-            widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, U64), np.inf))
+            widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, FLOAT64_UNIT), np.inf))
             if layer is layers[-1]:
                 return _void(*ref.outward(cz, rz * widen), bad)
             c, r = ref.relu_centre_radius(cz, rz, widen, layer.relu)
@@ -432,9 +427,9 @@ def interval_reference(
 def _interval_affine(layer: EngineLayer, c: np.ndarray, r: np.ndarray):
     """Centre and computed radius of one perturbed affine map (before the final widening)."""
     n = layer.n_in
-    gc = gamma(n + 1, U64)  # engine rounding of the centre c' = W c + b
+    gc = gamma(n + 1, FLOAT64_UNIT)  # engine rounding of the centre c' = W c + b
     cz = c @ layer.weight.T + layer.bias
-    const = bump(layer.err_b + gc * np.abs(layer.bias) + (2 * n + 4) * TINY64, 4)
+    const = bump(layer.err_b + gc * np.abs(layer.bias) + (2 * n + 4) * FLOAT64_TINY, 4)
     if layer.scale is not None:
         s1 = float(np.nextafter(1.0 + layer.scale, np.inf))
         s2 = float(np.nextafter(layer.scale + gc, np.inf))
@@ -451,7 +446,7 @@ def _interval_step(layer: EngineLayer, alo: np.ndarray, ahi: np.ndarray):
     c, r = ref.enclose_box(alo, ahi)
     cz, rz = _interval_affine(layer, c, r)
     chain = layer.n_in + 6 if layer.scale is not None else 2 * layer.n_in + 6
-    widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, U64), np.inf))
+    widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, FLOAT64_UNIT), np.inf))
     return ref.outward(cz, rz * widen)
 
 
@@ -492,7 +487,8 @@ def _relax(layer: EngineLayer, lo: np.ndarray, hi: np.ndarray) -> _Relaxed:
     unstable = (lo < 0.0) & (hi > 0.0)
     safe_gap = np.where(unstable, hi - lo, 1.0)
     s = np.where(unstable, hi / safe_gap, 0.0)
-    s = np.nextafter(np.nextafter(s * (1.0 + 4.0 * U64), np.inf), np.inf)  # s >= hi / (hi - lo)
+    # s >= hi / (hi - lo)
+    s = np.nextafter(np.nextafter(s * (1.0 + 4.0 * FLOAT64_UNIT), np.inf), np.inf)
     upper_slope = np.where(active, 1.0, np.where(unstable, s, 0.0))
     offset = np.where(unstable, s * -lo, 0.0)
     lower_slope = np.where(active | (unstable & (hi > -lo)), 1.0, 0.0)
@@ -514,10 +510,10 @@ def _errors(layer: EngineLayer, a_max: np.ndarray, z_max: np.ndarray):
         eps = bump(bump(a_max @ layer.err_w.T, n_in) + layer.err_b, 1)
     eta = bump(
         eps
-        + gamma(n_in + n_out + 2, U64) * wa  # Lambda @ W sums n_out terms; |W| @ a n_in
-        + gamma(n_out + 2, U64) * np.abs(layer.bias)
-        + 2.0 * U64 * z_max
-        + (2 * n_in + 4) * TINY64,
+        + gamma(n_in + n_out + 2, FLOAT64_UNIT) * wa  # Lambda @ W sums n_out terms; |W| @ a n_in
+        + gamma(n_out + 2, FLOAT64_UNIT) * np.abs(layer.bias)
+        + 2.0 * FLOAT64_UNIT * z_max
+        + (2 * n_in + 4) * FLOAT64_TINY,
         8,
     )
     return eps, eta
@@ -562,7 +558,7 @@ def _backward(
     relax = kernels.relax_rows if fused else ref.relax_rows
     for j in range(k - 1, -1, -1):
         rel = relaxed[j]
-        g_off = 2.0 * gamma(rel.offset.shape[1] + 3, U64)
+        g_off = 2.0 * gamma(rel.offset.shape[1] + 3, FLOAT64_UNIT)
         lam, d_kappa, d_abs, d_err = relax(m, *rel.compact_arrays, layers[j].bias[rel.live], g_off)
         kappa = kappa + d_kappa
         k_abs = k_abs + d_abs
@@ -576,9 +572,9 @@ def _backward(
     mag = np.einsum("brn,bn->br", abs_m, np.abs(c0) + r0)
     total = bump(
         bump(err, 4 * steps + max(lay.n_in for lay in layers))
-        + gamma(n0 + 3, U64) * mag
-        + ((2 * n0 + 4) * TINY64 * (1.0 + (np.abs(c0) + r0).sum(axis=1)))[:, None]
-        + gamma(2 * steps + 4, U64) * (k_abs + np.abs(lin) + np.abs(kappa)),
+        + gamma(n0 + 3, FLOAT64_UNIT) * mag
+        + ((2 * n0 + 4) * FLOAT64_TINY * (1.0 + (np.abs(c0) + r0).sum(axis=1)))[:, None]
+        + gamma(2 * steps + 4, FLOAT64_UNIT) * (k_abs + np.abs(lin) + np.abs(kappa)),
         4,
     )
     low = np.nextafter(kappa + lin - total, -np.inf)
@@ -654,10 +650,10 @@ def _symbolic(layers, lo, hi, fused, deadline, limit):
         rel = _relax(layer, zlo, zhi)
         z_max = np.maximum(np.abs(zlo), np.abs(zhi))
         rel.eta = _errors(layer, a_max, z_max)[1]
-        # products that underflow (or flush to zero) lose up to TINY64 each, whatever
+        # products that underflow (or flush to zero) lose up to FLOAT64_TINY each, whatever
         # |Lambda| is: an absolute allowance per row, scaled by what they multiply
         spread = 1.0 + a_max.sum(axis=1) + z_max.sum(axis=1)
-        rel.tiny = bump((layer.n_in + layer.n_out + 4) * TINY64 * spread, 4)
+        rel.tiny = bump((layer.n_in + layer.n_out + 4) * FLOAT64_TINY * spread, 4)
         rel.live = np.flatnonzero(np.any(zhi > 0.0, axis=0)) if layer.relu else np.arange(n_out)
         before = relaxed[-1].live if relaxed else np.arange(layer.n_in)
         rel.weight = np.ascontiguousarray(layer.weight[np.ix_(rel.live, before)])
@@ -667,13 +663,6 @@ def _symbolic(layers, lo, hi, fused, deadline, limit):
         a_lo = np.maximum(zlo, 0.0) if layer.relu else zlo
         a_hi = np.maximum(zhi, 0.0) if layer.relu else zhi
     raise AssertionError("unreachable")
-
-
-def _up32(x) -> np.ndarray:
-    """The smallest float32 values >= ``x`` (float64)."""
-    x = np.asarray(x, dtype=np.float64)
-    x32 = x.astype(np.float32)
-    return np.where(x32.astype(np.float64) < x, np.nextafter(x32, np.float32(np.inf)), x32)
 
 
 @dataclass(frozen=True, eq=False)
@@ -701,7 +690,7 @@ def prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
 
 
 def _prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
-    u, tiny = FLOAT32_UNIT, 2.0**-126
+    u, tiny = FLOAT32_UNIT, FLOAT32_TINY
     out = []
     for layer in layers:
         n = layer.n_in
@@ -711,22 +700,22 @@ def _prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
         db = np.abs(layer.bias - b32.astype(np.float64))
         aw32 = np.abs(w32).astype(np.float64)
         gc = gamma(n + 1, u)
-        const = _up32(
+        const = up32(
             bump(layer.err_b + db + gc * np.abs(b32.astype(np.float64)) + (2 * n + 4) * tiny, 4)
         ).astype(np.float32)
         scale_form = layer.scale is not None and bool(np.all(dw <= u * aw32))
         if scale_form:
             sc = float(bump(layer.scale * (1.0 + u) + u, 3))
-            s1 = float(_up32(bump(1.0 + sc, 1)))
-            s2 = float(_up32(bump(sc + gc, 1)))
+            s1 = float(up32(bump(1.0 + sc, 1)))
+            s2 = float(up32(bump(sc + gc, 1)))
             gemm_t = np.ascontiguousarray(np.abs(w32).T)
             chain = n + 6
         else:
             s1, s2 = 1.0, 0.0
-            e32 = _up32(bump(layer.err_w + dw, 1)).astype(np.float32)
+            e32 = up32(bump(layer.err_w + dw, 1)).astype(np.float32)
             gemm_t = np.ascontiguousarray(np.concatenate([np.abs(w32), e32], axis=1).T)
             chain = 2 * n + 6
-        widen = float(_up32(np.nextafter(1.0 + 2.0 * gamma(chain, u), np.inf)))
+        widen = float(up32(np.nextafter(1.0 + 2.0 * gamma(chain, u), np.inf)))
         out.append(
             _Layer32(
                 weight_t=np.ascontiguousarray(w32.T),
@@ -737,7 +726,7 @@ def _prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
                 s1=s1,
                 s2=s2,
                 scale_form=scale_form,
-                g_centre=float(_up32(gc)),
+                g_centre=float(up32(gc)),
                 relu=layer.relu,
                 peak=layer.peak,
                 peak_bias=layer.peak_bias,

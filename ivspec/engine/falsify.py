@@ -21,6 +21,7 @@ import numpy as np
 
 from ivspec.engine.bisect import margin, midpoint
 from ivspec.engine.result import Counterexample
+from ivspec.floats import holds_a_value
 from ivspec.network.network import Network
 from ivspec.problem import And, AtomRef, Formula, Problem
 
@@ -59,19 +60,9 @@ def to_precision(
     return out, admissible(out, lo, hi, dtype, pins_only)
 
 
-def _holds_a_value(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
-    """Whether each interval [lo, hi] contains a value of ``dtype``."""
-    with np.errstate(over="ignore"):  # past the dtype's range: ±inf, which compares right
-        up = lo.astype(dtype)
-    with np.errstate(over="ignore"):
-        up = np.where(up.astype(np.float64) < lo,
-                      np.nextafter(up, np.asarray(np.inf, dtype=dtype)), up)
-    return up.astype(np.float64) <= hi
-
-
 def _fed_nearest(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype, pins_only: bool) -> np.ndarray:
     """Where an interval holds no value of ``dtype`` and its point is fed as the nearest one."""
-    gap = ~_holds_a_value(lo, hi, dtype)
+    gap = ~holds_a_value(lo, hi, dtype)
     return gap & (lo == hi) if pins_only else gap
 
 

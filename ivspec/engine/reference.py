@@ -10,8 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-F64_UNIT = 2.0**-53
-TINY64 = 2.0**-1022
+from ivspec.floats import FLOAT64_TINY, FLOAT64_UNIT
 
 
 def enclose_box(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -40,7 +39,7 @@ def relu_centre_radius(
         return cz, rad
     pos = cz >= rad
     neg = cz <= -rad
-    half = ((cz + rad) * (1.0 + 4.0 * F64_UNIT) + TINY64) * 0.5
+    half = ((cz + rad) * (1.0 + 4.0 * FLOAT64_UNIT) + FLOAT64_TINY) * 0.5
     c = np.where(pos, cz, np.where(neg, 0.0, half))
     r = np.where(pos, rad, np.where(neg, 0.0, half))
     return c, r

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ivspec.network.network import FLOAT64_UNIT, Network, gamma
+from ivspec.floats import FLOAT64_UNIT, gamma
+from ivspec.network.network import Network
 
 CHECK_SAMPLES = 8
 """Random inputs (uniform in [-1, 1], plus the origin) replayed at load time."""

@@ -15,20 +15,7 @@ from functools import lru_cache
 
 import numpy as np
 
-FLOAT32_UNIT = 2.0**-24
-"""Unit roundoff of float32 (round to nearest)."""
-FLOAT64_UNIT = 2.0**-53
-FLOAT32_TINY = 2.0**-126
-"""Smallest normal float32: the most a flush-to-zero of one product or sum can lose."""
-FLOAT64_TINY = 2.0**-1022
-
-
-def gamma(n: int, unit: float) -> float:
-    """Higham's gamma_n = n u / (1 - n u): the relative error bound of n chained roundings."""
-    nu = n * unit
-    if nu >= 1.0:
-        raise ValueError("too many roundings for a meaningful error bound")
-    return nu / (1.0 - nu)
+from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT, FLOAT64_TINY, FLOAT64_UNIT, gamma
 
 
 @dataclass(frozen=True, eq=False)

@@ -18,16 +18,9 @@ import time
 import numpy as np
 
 from ivspec.errors import Diagnostic, ModelError
+from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT, FLOAT64_TINY, FLOAT64_UNIT, gamma
 from ivspec.network import ops
-from ivspec.network.network import (
-    FLOAT32_TINY,
-    FLOAT32_UNIT,
-    FLOAT64_TINY,
-    FLOAT64_UNIT,
-    AffineLayer,
-    Network,
-    gamma,
-)
+from ivspec.network.network import AffineLayer, Network
 
 SUPPORTED_OPS = (
     "Add", "BatchNormalization", "Constant", "Div", "Dropout", "Flatten", "Gemm", "Identity",

@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 import ivspec
+from ivspec.floats import widen_float32
 from ivspec.network.mlp import random_mlp
-from ivspec.shield import Kind, Shield, widen_float32
+from ivspec.shield import Kind, Shield
 
 SPEC = "specs/panda_workspace.ivs"
 

@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 from ivspec.cli import ExitCode
-from ivspec.network import load_network
 from ivspec.lang import load_problems
+from ivspec.network import load_network
 from tests.cli.conftest import REPO
 
 SCHEMA = json.loads((REPO / "docs" / "report.schema.json").read_text())

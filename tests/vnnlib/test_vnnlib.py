@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.problem import And, AtomRef, Case, Or, Problem
 from ivspec.lang.vnnlib import export_vnnlib, parse_vnnlib
+from ivspec.problem import And, AtomRef, Case, Or, Problem
 from tests.conftest import require_shared
 
 HEADER = """; a test (with parentheses) in a comment
