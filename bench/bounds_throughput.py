@@ -22,8 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.engine_benchmarks import machine  # noqa: E402
-from bench.results import replace_section  # noqa: E402
+from bench.results import machine, replace_section  # noqa: E402
 from bench.scaling import problem  # noqa: E402
 from ivspec.api import check  # noqa: E402
 from ivspec.engine.bounds import Bounder  # noqa: E402

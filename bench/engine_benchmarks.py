@@ -15,10 +15,8 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import platform
 import re
 import resource
-import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -27,7 +25,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from bench.results import replace_section  # noqa: E402
+from bench.results import machine, replace_section  # noqa: E402
 from ivspec.api import check  # noqa: E402
 from ivspec.engine.result import Verdict  # noqa: E402
 
@@ -93,16 +91,6 @@ def run(family: str, method: str, jobs: int, timeout: float | None, only: str | 
         log(f"{family:7s} {method:9s} {name:45s} {expected:6s} {verdict:9s} {reason:12s} "
             f"{row.time_s:7.2f}s {row.subareas:10d}  {row.outcome}")
     return rows
-
-
-def machine() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        model = re.search(r"Model name:\s*(.+)", out).group(1).strip()
-        cpus = re.search(r"^CPU\(s\):\s*(\d+)", out, re.M).group(1)
-    except (OSError, subprocess.CalledProcessError, AttributeError):
-        model, cpus = platform.processor() or "unknown", "?"
-    return f"{model}, {cpus} CPUs, Python {platform.python_version()}"
 
 
 def table(rows: list[Row], method: str) -> list[str]:

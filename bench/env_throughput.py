@@ -12,24 +12,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
-import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
-from ivspec.envs.panda import BatchedPandaReach, PandaReachEnv
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-
-def machine() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        fields = dict(line.split(":", 1) for line in out.splitlines() if ":" in line)
-        model = fields.get("Model name", "?").strip()
-        cpus = fields.get("CPU(s)", "?").strip()
-        return f"{model}, {cpus} CPUs ({platform.machine()})"
-    except (OSError, subprocess.CalledProcessError):
-        return platform.processor() or platform.machine()
+from bench.results import machine  # noqa: E402
+from ivspec.envs.panda import BatchedPandaReach, PandaReachEnv  # noqa: E402
 
 
 def _rates(steps: int, wall: float, cpu: float) -> dict[str, float]:

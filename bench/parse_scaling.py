@@ -23,8 +23,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from bench.engine_benchmarks import machine  # noqa: E402
-from bench.results import replace_section  # noqa: E402
+from bench.results import machine, replace_section  # noqa: E402
 
 HEAD = "inputs x[2] in [0, 1]\noutputs y[2]\n"
 LINE = 'property p{i} "doc {i}": x0 in [0, 0.5] and x1 <= 0.3 => y0 > y1 + 0.5  # c\n'

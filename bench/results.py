@@ -2,9 +2,24 @@
 
 from __future__ import annotations
 
+import os
+import platform
+import subprocess
 from pathlib import Path
 
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
+
+
+def machine() -> str:
+    """The machine a result was measured on: CPU model, logical CPUs, OS; for every table."""
+    try:
+        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
+        model = next((line.split(":", 1)[1].strip() for line in out.splitlines()
+                      if line.startswith("Model name")), "")
+    except (OSError, subprocess.SubprocessError):
+        model = ""
+    model = model or platform.processor() or "unknown CPU"
+    return f"{model}, {os.cpu_count()} logical CPUs ({platform.system()} {platform.release()})"
 
 
 def replace_section(name: str, body: str, path: Path = RESULTS) -> None:

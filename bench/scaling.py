@@ -21,7 +21,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from bench.results import replace_section  # noqa: E402
+from bench.results import machine, replace_section  # noqa: E402
 from ivspec.api import check  # noqa: E402
 from ivspec.network import random_mlp  # noqa: E402
 from ivspec.problem import AtomRef, Case, Or, Problem  # noqa: E402
@@ -80,7 +80,6 @@ def plot(rows, path: Path) -> None:
 
 
 def write(rows, subareas: dict[str, int], jobs: int, png: Path) -> None:
-    from bench.engine_benchmarks import machine
 
     lines = ["## Engine: time per sub-area against network size", "",
              f"Machine: {machine()}, shared with other jobs while measured. "

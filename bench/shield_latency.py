@@ -19,7 +19,6 @@ import argparse
 import functools
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -27,8 +26,11 @@ from pathlib import Path
 import numba
 import numpy as np
 
-from ivspec.shield import Shield, bisect_leaves
-from ivspec.shield_kernels import hits_reference
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from bench.results import machine  # noqa: E402
+from ivspec.shield import Shield, bisect_leaves  # noqa: E402
+from ivspec.shield_kernels import hits_reference  # noqa: E402
 
 D = 9
 ACTIONS = 12
@@ -58,16 +60,6 @@ def per_call_us(fn, points: np.ndarray, repeats: int, chunk: int = 25) -> float:
                 fn(x)
             times.append((time.perf_counter() - start) / chunk)
     return float(np.median(times)) * 1e6
-
-
-def machine() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        model = next(line.split(":", 1)[1].strip() for line in out.splitlines()
-                     if line.startswith("Model name"))
-    except (OSError, subprocess.CalledProcessError, StopIteration):
-        model = platform.processor() or "unknown CPU"
-    return f"{model}, {os.cpu_count()} logical CPUs"
 
 
 def run(sizes: list[int], queries: int, repeats: int, seed: int) -> list[dict]:

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -26,7 +25,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.results import replace_section  # noqa: E402
+from bench.results import machine, replace_section  # noqa: E402
 from ivspec.envs.panda.batched import BatchedPandaReach  # noqa: E402
 from ivspec.train.ddqn import (  # noqa: E402
     QNetwork,
@@ -38,17 +37,6 @@ from ivspec.train.ddqn import (  # noqa: E402
 from ivspec.train.replay import ReplayBuffer  # noqa: E402
 
 RESULTS = Path(__file__).with_name("results_train.md")
-
-
-def cpu_model() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout
-        for line in out.splitlines():
-            if line.startswith("Model name:"):
-                return line.split(":", 1)[1].strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def env_only(n_envs: int, steps: int, seed: int) -> float:
@@ -113,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
         "## Training throughput (`bench/train_throughput.py`)",
         "",
         f"Command: `.venv/bin/python {command}`  ",
-        f"Machine: {cpu_model()}, {os.cpu_count()} logical CPUs; Python "
+        f"Machine: {machine()}; Python "
         f"{platform.python_version()}, torch {torch.__version__} "
         f"({config.torch_threads} thread); {stamp}.  ",
         f"Load average {load_before:.1f} before, {load_after:.1f} after (the machine is "

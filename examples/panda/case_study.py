@@ -24,9 +24,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import os
-import platform
 import shlex
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
@@ -36,6 +34,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from bench.results import machine  # noqa: E402
+
 HERE = Path(__file__).resolve().parent
 PAPER_TOTALS = {"A": 0.1233, "B": 0.0012}
 """The paper's Table I totals (Corsi et al., IRC 2020): Model A 12.33 %, Model B 0.12 %."""
@@ -143,16 +145,6 @@ class CaseStudy:
 
 def say(message: str, t0: float) -> None:
     print(f"[case-study {time.monotonic() - t0:7.1f} s] {message}", flush=True)
-
-
-def machine() -> str:
-    try:
-        out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-        model = next((line.split(":", 1)[1].strip() for line in out.splitlines()
-                      if line.startswith("Model name")), platform.processor())
-    except (OSError, subprocess.SubprocessError):
-        model = platform.processor() or "unknown CPU"
-    return f"{model}, {os.cpu_count()} logical CPUs ({platform.system()} {platform.release()})"
 
 
 def pct(x: float) -> str:

@@ -1,4 +1,4 @@
-"""Acceptance corpus for the ``.ivs`` language, written from DESIGN.md's language core.
+"""Acceptance corpus for the ``.ivs`` language, written from docs/language.md.
 
 ``valid/*.ivs`` must lint clean (warnings allowed in ``*warning*`` files, which must
 print one) and survive ``ivspec fmt`` (lints clean, fixed point, same AST, comments
@@ -154,7 +154,7 @@ BARE_LIST = [p for p in INVALID if _expectation(p)[1] == "E304" or "bare_list" i
 
 @pytest.mark.parametrize("path", BARE_LIST, ids=lambda p: p.stem)
 def test_bare_list_help_names_any_and_all(path: Path, capsys):
-    """DESIGN: a bare list elsewhere is an error whose help says any(...) or all(...)."""
+    """A bare list elsewhere is an error whose help says any(...) or all(...)."""
     _, _, err = _run(capsys, "lint", str(path))
     help_lines = [ln for ln in err.splitlines() if ln.strip().startswith("help:")]
     assert any("any(" in ln and "all(" in ln for ln in help_lines), err

@@ -1,4 +1,5 @@
-"""Specs written only from DESIGN.md: valid ones lint clean, invalid ones fail on the right line."""
+"""Specs written only from docs/language.md: valid ones lint clean, invalid ones fail on the
+right line."""
 
 from __future__ import annotations
 
@@ -105,7 +106,7 @@ INVALID = {
 
 @pytest.mark.parametrize("source", VALID.values(), ids=VALID.keys())
 def test_valid_specs_lint_clean(source):
-    """Each is written as DESIGN.md allows; none may warn."""
+    """Each is written as docs/language.md allows; none may warn."""
     spec = parse_spec(source)
     assert spec.warnings == ()
     assert len(lower(spec)) == len(spec.properties) >= 1

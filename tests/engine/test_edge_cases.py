@@ -1,4 +1,4 @@
-"""Regressions found in review: volumes of mixed pinned/free regions, inf outputs, options."""
+"""Engine edge cases: volumes of mixed pinned/free regions, inf outputs, options, argmax lists."""
 
 from __future__ import annotations
 
