@@ -172,11 +172,30 @@ def evaluate(f: Formula, leaf: Callable[[Leaf], T], logic: Logic[T]) -> T:
     return logic.all(parts) if isinstance(f, And) else logic.any(parts)
 
 
+def _deciding(least: bool) -> Callable[[list], tuple[np.ndarray, np.ndarray]]:
+    def combine(parts: list) -> tuple[np.ndarray, np.ndarray]:
+        values = np.stack([p[0] for p in parts])
+        atoms = np.stack([p[1] for p in parts])
+        pick = values.argmin(axis=0) if least else values.argmax(axis=0)
+        cols = np.arange(values.shape[1])
+        return values[pick, cols], atoms[pick, cols]
+
+    return combine
+
+
 BOOLEAN: Logic = Logic(np.logical_and.reduce, np.logical_or.reduce)
 """Element-wise truth of boolean arrays (or plain bools)."""
 MINMAX: Logic = Logic(np.minimum.reduce, np.maximum.reduce)
 """Element-wise least / greatest: Kleene truth over ordered codes, and margins."""
 KLEENE = MINMAX
+MARGIN: Logic = Logic(_deciding(True), _deciding(False))
+"""Margins with the atom that decides each: leaves give ``(values, atom indices)`` pairs of
+(B,) arrays, And keeps the least value, Or the greatest (for gradients toward failure)."""
+
+
+def columns(values: np.ndarray) -> Callable[[AtomRef], np.ndarray]:
+    """A leaf function for :func:`evaluate`: column ``ref.index`` of (B, m) ``values``."""
+    return lambda ref: values[:, ref.index]
 
 
 @dataclass(frozen=True, eq=False)

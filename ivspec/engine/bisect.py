@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ivspec.engine.result import Reason
-from ivspec.problem import And, AtomRef, Formula
+from ivspec.problem import KLEENE, MINMAX, Formula, columns, evaluate
 
 TRUE, UNKNOWN, FALSE = np.int8(1), np.int8(0), np.int8(-1)
 
@@ -56,41 +56,6 @@ def atom_status(lower: np.ndarray, upper: np.ndarray, strict: np.ndarray) -> np.
     out[true] = TRUE
     out[false & ~true] = FALSE
     return out
-
-
-def kleene(formula: Formula, status: np.ndarray) -> np.ndarray:
-    """(B,) int8 value of an NNF formula from (B, m) atom values: And is min, Or is max."""
-    if isinstance(formula, AtomRef):
-        return status[:, formula.index]
-    parts = np.stack([kleene(child, status) for child in formula.children])
-    return parts.min(axis=0) if isinstance(formula, And) else parts.max(axis=0)
-
-
-def margin(formula: Formula, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Robustness of a formula: (B,) min/max of atom values (B, m), and the deciding atom.
-
-    The formula is false where the margin is negative (and may be where it is 0);
-    the deciding atom is the one whose value the margin is, for gradients.
-    """
-    if isinstance(formula, AtomRef):
-        return values[:, formula.index], np.full(values.shape[0], formula.index)
-    parts = [margin(child, values) for child in formula.children]
-    vals = np.stack([p[0] for p in parts])
-    atoms = np.stack([p[1] for p in parts])
-    pick = vals.argmin(axis=0) if isinstance(formula, And) else vals.argmax(axis=0)
-    cols = np.arange(values.shape[0])
-    return vals[pick, cols], atoms[pick, cols]
-
-
-def upper_margin(formula: Formula, upper: np.ndarray) -> np.ndarray:
-    """(B,) an upper bound of the margin on each box: ranks boxes by how likely they fail.
-
-    The same value as ``margin(formula, upper)[0]``, without tracking the deciding atom.
-    """
-    if isinstance(formula, AtomRef):
-        return upper[:, formula.index]
-    values = [upper_margin(child, upper) for child in formula.children]
-    return (np.minimum if isinstance(formula, And) else np.maximum).reduce(values)
 
 
 # --- splitting ---------------------------------------------------------------------------
@@ -480,7 +445,7 @@ def bisect(
             bounded_s += time.perf_counter() - t_bound
             out.subareas += lo.shape[0]
             atoms = atom_status(bounds.lower, bounds.upper, task.strict)
-            status = kleene(task.formula, atoms)
+            status = evaluate(task.formula, columns(atoms), KLEENE)
             safe, unsafe = status == TRUE, status == FALSE
             out.safe += float(weight[safe].sum())
             out.unsafe += float(weight[unsafe].sum())
@@ -502,7 +467,7 @@ def bisect(
                 # push in reverse so the first child of the first box is on top
                 stack.push(clo[::-1], chi[::-1], np.repeat(weight[go] * 0.5, 2)[::-1],
                            np.repeat(depth[go] + 1, 2)[::-1])
-            upper = upper_margin(task.formula, bounds.upper)
+            upper = evaluate(task.formula, columns(bounds.upper), MINMAX)
             if hooks.on_batch(task, lo, hi, status, upper, batch_no):
                 out.found = True
                 if decide:
@@ -570,7 +535,8 @@ def uniform(
                     break
                 first += lo.shape[0]
                 out.subareas += lo.shape[0]
-                status = kleene(task.formula, atom_status(bounds.lower, bounds.upper, task.strict))
+                atoms = atom_status(bounds.lower, bounds.upper, task.strict)
+                status = evaluate(task.formula, columns(atoms), KLEENE)
                 safe, unsafe, open_ = status == TRUE, status == FALSE, status == UNKNOWN
                 out.safe += wb * (int(safe.sum()) / total)
                 out.unsafe += wb * (int(unsafe.sum()) / total)
@@ -579,7 +545,7 @@ def uniform(
                 out.depth_limited += int(open_.sum())
                 out.leaves.add(lo[unsafe], hi[unsafe], True, task.index)
                 out.leaves.add(lo[open_], hi[open_], False, task.index)
-                upper = upper_margin(task.formula, bounds.upper)
+                upper = evaluate(task.formula, columns(bounds.upper), MINMAX)
                 if hooks.on_batch(task, lo, hi, status, upper, batch_no):
                     out.found = True
                 batch_no += 1

@@ -19,11 +19,11 @@ from fractions import Fraction
 
 import numpy as np
 
-from ivspec.engine.bisect import margin, midpoint
+from ivspec.engine.bisect import midpoint
 from ivspec.engine.result import Counterexample
 from ivspec.floats import holds_a_value
 from ivspec.network.network import Network
-from ivspec.problem import And, AtomRef, Formula, Problem
+from ivspec.problem import BOOLEAN, MARGIN, MINMAX, AtomRef, Formula, Problem, columns, evaluate
 
 SEARCH_VALUES = 1 << 22
 """The most input coordinates one search screens at once (points times inputs): an image-sized
@@ -106,23 +106,19 @@ def exact_holds(formula: Formula, coeffs: np.ndarray, consts: np.ndarray,
     if not np.all(np.isfinite(np.asarray(y, dtype=np.float64)[used])):
         return True
     ys = [Fraction(float(v)) if u else Fraction(0) for v, u in zip(y, used, strict=True)]
-    cache: dict[int, bool] = {}
 
-    def atom(i: int) -> bool:
-        if i not in cache:
-            terms = (Fraction(float(c)) * v for c, v in zip(coeffs[i], ys, strict=True) if c)
-            value = Fraction(float(consts[i])) + sum(terms, Fraction(0))
-            cache[i] = value > 0 if strict[i] else value >= 0
-        return cache[i]
+    def atom(ref: AtomRef) -> bool:
+        i = ref.index
+        terms = (Fraction(float(c)) * v for c, v in zip(coeffs[i], ys, strict=True) if c)
+        value = Fraction(float(consts[i])) + sum(terms, Fraction(0))
+        return value > 0 if strict[i] else value >= 0
 
-    def walk(f: Formula) -> bool:
-        if isinstance(f, AtomRef):
-            return atom(f.index)
-        if isinstance(f, And):
-            return all(walk(c) for c in f.children)
-        return any(walk(c) for c in f.children)
+    return bool(evaluate(formula, atom, BOOLEAN))
 
-    return walk(formula)
+
+def _deciding_atoms(values: np.ndarray):
+    """Leaf function for :data:`MARGIN`: each atom's (B,) values with its index."""
+    return lambda ref: (values[:, ref.index], np.full(values.shape[0], ref.index))
 
 
 def forward_masks(network: Network, x: np.ndarray) -> tuple[np.ndarray, list]:
@@ -194,7 +190,7 @@ class Falsifier:
         y, masks, peak = forward_peaks(self.network, x)
         values = (c.atom_values(y)).T
         with np.errstate(over="ignore", invalid="ignore"):
-            m, atom = margin(c.formula, values)
+            m, atom = evaluate(c.formula, _deciding_atoms(values), MARGIN)
             tol = SCREEN_TOL * (1.0 + np.abs(values).max(axis=1))
             m = m - tol
         # values past the model's float range come back from onnxruntime as inf or NaN,
@@ -247,7 +243,7 @@ class Falsifier:
         self.onnx_points += q.shape[0]
         y = self.network.run_onnx(q)
         values = c.atom_values(y).T
-        m, _ = margin(c.formula, values)
+        m = evaluate(c.formula, columns(values), MINMAX)
         near = np.flatnonzero(m <= 1e-7 * (1.0 + np.abs(values).max(axis=1)))
         new = 0
         for i in near[np.argsort(m[near], kind="stable")]:

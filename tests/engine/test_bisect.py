@@ -1,4 +1,4 @@
-"""The worklist, three-valued logic, splitting and the uniform grid (engine/bisect.py)."""
+"""The worklist, atom status, splitting and the uniform grid (engine/bisect.py)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 from ivspec.engine import bisect as bs
 from ivspec.engine.result import Reason
-from ivspec.problem import And, AtomRef, Or
+from ivspec.problem import AtomRef, Or
 
 T, U, F = 1, 0, -1
 
@@ -22,31 +22,6 @@ def test_atom_status_strict_and_non_strict_edges():
     # strict v>0 on [0,0]: false (upper <= 0); non-strict v>=0 on [0,0]: true (lower >= 0)
     # [-1,0]: strict false; non-strict unknown
     assert bs.atom_status(lower, upper, strict).tolist() == [[F, T, F, U, T, F]]
-
-
-@pytest.mark.parametrize("a", [T, U, F])
-@pytest.mark.parametrize("b", [T, U, F])
-def test_kleene_and_or_tables(a, b):
-    status = np.array([[a, b]], dtype=np.int8)
-    conj = bs.kleene(And((AtomRef(0), AtomRef(1))), status)[0]
-    disj = bs.kleene(Or((AtomRef(0), AtomRef(1))), status)[0]
-    rank = {F: 0, U: 1, T: 2}
-    assert rank[int(conj)] == min(rank[a], rank[b])
-    assert rank[int(disj)] == max(rank[a], rank[b])
-
-
-def test_kleene_nested():
-    f = And((Or((AtomRef(0), AtomRef(1))), AtomRef(2)))
-    status = np.array([[F, T, T], [F, U, T], [T, F, F], [U, U, U]], dtype=np.int8)
-    assert bs.kleene(f, status).tolist() == [T, U, F, U]
-
-
-def test_margin_picks_the_deciding_atom():
-    f = Or((AtomRef(0), And((AtomRef(1), AtomRef(2)))))
-    values = np.array([[-3.0, 2.0, 1.0], [1.0, -5.0, 4.0]])
-    m, atom = bs.margin(f, values)
-    assert m.tolist() == [1.0, 1.0]
-    assert atom.tolist() == [2, 0]
 
 
 def test_choose_split_never_picks_pinned_inputs():

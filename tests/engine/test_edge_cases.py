@@ -84,13 +84,3 @@ def test_argmax_in_a_list_is_decided_across_boundaries_inside_the_list():
     assert verdicts == [Verdict.VERIFIED, Verdict.VERIFIED, Verdict.VIOLATED]
     x = np.random.default_rng(0).random((20000, 2)).astype(np.float32)
     assert not np.any(net.run_onnx(x).argmax(axis=1) == 2)
-
-
-def test_upper_margin_is_the_margin_value():
-    from ivspec.engine.bisect import margin, upper_margin
-    from ivspec.problem import And, Or
-
-    rng = np.random.default_rng(3)
-    values = rng.normal(size=(50, 4))
-    formula = And((Or((AtomRef(0), AtomRef(1))), Or((AtomRef(2), And((AtomRef(3), AtomRef(0)))))))
-    np.testing.assert_array_equal(upper_margin(formula, values), margin(formula, values)[0])
