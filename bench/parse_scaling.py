@@ -52,7 +52,7 @@ def child(kind: str, megabytes: float) -> None:
     text = spec_text(kind, megabytes)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     start = time.perf_counter()
-    spec = parse_spec(text, max_bytes=len(text.encode()) + 1)
+    spec = parse_spec(text)
     seconds = time.perf_counter() - start
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     print(json.dumps({"kind": kind, "mb": len(text) / 1e6, "seconds": seconds,

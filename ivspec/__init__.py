@@ -20,8 +20,10 @@ _API = {
     "Problem": "ivspec.problem",
     # the language
     "parse_spec": "ivspec.lang",
+    "open_spec": "ivspec.lang",
     "lower": "ivspec.lang",
     "load_problems": "ivspec.lang",
+    "open_problems": "ivspec.lang",
     "Spec": "ivspec.lang",
     "inputs": "ivspec.lang.build",
     "outputs": "ivspec.lang.build",
@@ -36,6 +38,7 @@ _API = {
     "Network": "ivspec.network",
     # the engine
     "check": "ivspec.api",
+    "iter_check": "ivspec.api",
     "CheckOptions": "ivspec.engine.options",
     "Verdict": "ivspec.engine.result",
     "Reason": "ivspec.engine.result",

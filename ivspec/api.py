@@ -1,19 +1,67 @@
-"""``ivspec.check``: a model and a spec in, a Report out."""
+"""The Python API: ``iter_check`` streams a model's property results, ``check`` collects them.
+
+``iter_check(model, spec)`` yields each property's :class:`PropertyResult` as it ends, in
+spec order; ``check(model, spec)`` is the same stream collected into a :class:`Report`.
+The command line renders that stream (``ivspec check``).
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import fnmatch
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 from ivspec.engine.options import CheckOptions
-from ivspec.engine.result import Reason, Report
+from ivspec.engine.result import PropertyResult, Reason, Report
 from ivspec.engine.verify import ProgressCallback, interrupted_result, verify
 from ivspec.errors import Diagnostic, SpecError
 from ivspec.network.network import Network
 from ivspec.problem import Problem
+
+StopCallback = Callable[[], bool]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Run:
+    """What a check is about, loaded: the network, the selected problems, the options."""
+
+    network: Network
+    problems: tuple[Problem, ...]
+    options: CheckOptions
+    model_path: str | None
+    spec_path: str | None
+
+
+def iter_check(
+    model: str | os.PathLike | Network,
+    spec: Any,
+    *,
+    options: CheckOptions | None = None,
+    progress: ProgressCallback | None = None,
+    properties: str | Sequence[str] | None = None,
+    stop: StopCallback | None = None,
+    **overrides: Any,
+) -> Iterator[PropertyResult]:
+    """Check every property of ``spec`` on ``model``, yielding each result as its property
+    ends, in spec order.
+
+    ``model``: an ONNX path or a :class:`Network`. ``spec``: a spec file's path (``.ivs``
+    or ``.vnnlib``, see :func:`ivspec.lang.open_problems`), a Problem or a list of them, a
+    parsed Spec, or builder properties (see :func:`ivspec.lang.load_problems`; spec text:
+    ``ivspec.parse_spec(text)``). ``properties``: fnmatch patterns on property names, only
+    matching properties run (see :func:`ivspec.selection.select`; E903 when one matches
+    nothing). ``overrides``: CheckOptions fields, applied over ``options``
+    (``iter_check(m, s, timeout=5)``).
+
+    The run stops when ``progress`` (called with a :class:`Progress` now and then) returns
+    False, or when ``stop`` (asked before each property) returns True: the property being
+    checked ends UNKNOWN (INTERRUPTED) with what was decided, and every later one is
+    yielded not run (:func:`ivspec.engine.verify.interrupted_result`). The model and the
+    spec are loaded by the call itself, so their errors come before the first result.
+    """
+    run = _prepare(model, spec, options, overrides, properties)
+    return _results(run, progress, stop)
 
 
 def check(
@@ -22,19 +70,43 @@ def check(
     *,
     options: CheckOptions | None = None,
     progress: ProgressCallback | None = None,
-    properties: Sequence[str] | None = None,
+    properties: str | Sequence[str] | None = None,
+    stop: StopCallback | None = None,
     **overrides: Any,
 ) -> Report:
-    """Check every property of ``spec`` on ``model``; one result per property, in spec order.
+    """:func:`iter_check`'s results collected into a Report: one result per property, in
+    spec order."""
+    run = _prepare(model, spec, options, overrides, properties)
+    return collect(_results(run, progress, stop), run.network, run.options,
+                   model_path=run.model_path, spec_path=run.spec_path)
 
-    ``model``: an ONNX path or a :class:`Network`. ``spec``: a Problem or a list of them,
-    or anything :func:`ivspec.lang.load_problems` reads (a ``.ivs``/``.vnnlib`` path,
-    spec text, a parsed spec, a builder property). ``properties``: glob patterns
-    (fnmatch) on property names; only matching properties run. ``overrides``:
-    CheckOptions fields, applied over ``options`` (``check(m, s, timeout=5)``).
-    ``progress`` gets a :class:`Progress` now and then; returning False stops the run,
-    the current property and every later one then end UNKNOWN (INTERRUPTED).
-    """
+
+def collect(results: Iterable[PropertyResult], network: Network, options: CheckOptions, *,
+            model_path: str | None = None, spec_path: str | None = None) -> Report:
+    """A stream's results (checked on ``network`` under ``options``) as a Report."""
+    return Report(
+        properties=tuple(results), model_sha256=network.sha256, model_path=model_path,
+        spec_path=spec_path, options=options.as_dict(), load_seconds=network.load_seconds,
+    )
+
+
+def _results(run: _Run, progress: ProgressCallback | None,
+             stop: StopCallback | None) -> Iterator[PropertyResult]:
+    stopped = False
+    total = len(run.problems)
+    for i, problem in enumerate(run.problems):
+        stopped = stopped or (stop is not None and bool(stop()))
+        if stopped:
+            yield interrupted_result(problem)
+            continue
+        result = verify(problem, run.network, run.options, progress=progress, index=i,
+                        total=total)
+        stopped = result.reason is Reason.INTERRUPTED
+        yield result
+
+
+def _prepare(model: Any, spec: Any, options: CheckOptions | None, overrides: dict,
+             properties: str | Sequence[str] | None) -> _Run:
     options = options or CheckOptions()
     if overrides:
         names = {f.name for f in dataclasses.fields(CheckOptions)}
@@ -46,23 +118,10 @@ def check(
     network, model_path = _network(model)
     problems, spec_path = _problems(spec, network)
     if properties is not None:
-        patterns = [properties] if isinstance(properties, str) else list(properties)
-        problems = [p for p in problems if any(fnmatch.fnmatchcase(p.name, pat)
-                                               for pat in patterns)]
-    results = []
-    stopped = False
-    for i, problem in enumerate(problems):
-        if stopped:
-            results.append(interrupted_result(problem))
-            continue
-        result = verify(problem, network, options, progress=progress, index=i,
-                        total=len(problems))
-        results.append(result)
-        stopped = result.reason is Reason.INTERRUPTED
-    return Report(
-        properties=tuple(results), model_sha256=network.sha256, model_path=model_path,
-        spec_path=spec_path, options=options.as_dict(), load_seconds=network.load_seconds,
-    )
+        from ivspec.selection import select
+
+        (problems,) = select([(spec_path or "<spec>", problems)], properties)
+    return _Run(network, tuple(problems), options, model_path, spec_path)
 
 
 def _network(model: Any) -> tuple[Network, str | None]:
@@ -74,16 +133,17 @@ def _network(model: Any) -> tuple[Network, str | None]:
 
 
 def _problems(spec: Any, network: Network) -> tuple[list[Problem], str | None]:
-    if isinstance(spec, Problem):
-        return [spec], None
-    if isinstance(spec, (list, tuple)) and spec and all(isinstance(p, Problem) for p in spec):
-        return list(spec), None
-    if isinstance(spec, (list, tuple)) and not spec:
-        raise SpecError(Diagnostic("E702", "no property to check"))
-    from ivspec.lang import load_problems
+    """The problems of ``spec`` for the network's sizes, and the spec's path if a file."""
+    from ivspec.lang import load_problems, open_problems
 
-    path = None
-    if isinstance(spec, os.PathLike) or (isinstance(spec, str) and "\n" not in spec
-                                         and os.path.exists(spec)):
-        path = os.fspath(spec)
-    return list(load_problems(spec, network.n_inputs, network.n_outputs)), path
+    match spec:
+        case Problem():
+            return [spec], None
+        case str() | os.PathLike():
+            path = os.fspath(spec)
+            return list(open_problems(path, network.n_inputs, network.n_outputs)), path
+        case []:
+            raise SpecError(Diagnostic("E702", "no property to check"))
+        case [Problem(), *_] if all(isinstance(p, Problem) for p in spec):
+            return list(spec), None
+    return list(load_problems(spec, network.n_inputs, network.n_outputs)), None

@@ -178,9 +178,9 @@ def check_all(run: ModelRun, network, cfg: Config, t0: float, what: str, *, ligh
 
     import ivspec
     from ivspec.engine.result import Report
-    from ivspec.lang import load_problems
+    from ivspec.lang import open_problems
 
-    problems = [p for p in load_problems(cfg.spec, network.n_inputs, network.n_outputs)
+    problems = [p for p in open_problems(cfg.spec, network.n_inputs, network.n_outputs)
                 if not cfg.properties
                 or any(fnmatch.fnmatchcase(p.name, pat) for pat in cfg.properties)]
     shown = ", ".join(f"{k}={v}" for k, v in options.items())

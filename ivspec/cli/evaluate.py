@@ -60,7 +60,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
-    from ivspec.cli.check import check_model_path, check_output_path
+    from ivspec.cli.common import check_model_path, check_output_path
 
     check_model_path(args.model, missing=False)  # by stat: a pipe or a device is refused
     if args.json is not None:

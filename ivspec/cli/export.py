@@ -33,7 +33,7 @@ def file_name(name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
-    from ivspec.cli.check import load_model
+    from ivspec.cli.common import load_model
     from ivspec.lang.vnnlib import export_vnnlib
 
     if args.vnnlib == "":

@@ -40,7 +40,7 @@ def _shape(shape) -> str:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
-    from ivspec.cli.check import check_model_path
+    from ivspec.cli.common import check_model_path
     from ivspec.network import load_network
 
     check_model_path(args.model, missing=False)  # a folder, a pipe, a device: M001, unopened

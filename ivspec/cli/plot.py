@@ -15,13 +15,12 @@ import sys
 import numpy as np
 
 from ivspec.cli import ExitCode, specs
-from ivspec.cli.check import (
+from ivspec.cli.common import (
     add_engine_flags,
     check_output_path,
     load_model,
+    load_specs,
     options_from_args,
-    run_engine,
-    select,
     spec_files,
 )
 from ivspec.errors import Diagnostic, IvspecError
@@ -101,6 +100,7 @@ def _at(problem: Problem, d: int, value: float) -> np.ndarray:
 
 
 def run(args: argparse.Namespace) -> ExitCode:
+    from ivspec import api
     from ivspec.report.plot import check_image_path, plot_verdict_map
 
     fixed = {"mode": "measure"}
@@ -113,7 +113,7 @@ def run(args: argparse.Namespace) -> ExitCode:
         check_output_path("--output", args.output)  # E906: an empty path
     check_image_path(args.output)  # before the run: a bad suffix or folder fails fast
     network = load_model(args.model)
-    selection = select(network, spec_files(args.specs), [args.property], None, args)
+    selection = load_specs(network, spec_files(args.specs), [args.property], None, args)
     if len(selection.problems) != 1:
         names = ", ".join(p.name for p in selection.problems)
         raise IvspecError(Diagnostic(
@@ -122,8 +122,7 @@ def run(args: argparse.Namespace) -> ExitCode:
     problem = selection.problems[0]
     dims = parse_dims(problem, args.dims)
     at = parse_at(problem, args.at or [], dims)
-    report = run_engine(network, [problem], options, None)
-    result = report.properties[0]
+    (result,) = api.iter_check(network, problem, options=options)
     try:
         shown = plot_verdict_map(result, dims, args.output, at=at)
     except OSError as exc:

@@ -87,10 +87,9 @@ def read(arg: str | Path, args: argparse.Namespace, *, stdin=None) -> SpecText:
 
 def parse(spec: SpecText):
     """The checked :class:`~ivspec.lang.Spec` of a ``.ivs`` text (SpecError on errors)."""
-    from ivspec.lang.check import check
-    from ivspec.lang.parser import parse_ast
+    from ivspec.lang import parse_spec
 
-    return check(parse_ast(spec.text, spec.name), spec.text, spec.name)
+    return parse_spec(spec.text, spec.name)
 
 
 def problems(spec: SpecText, n_inputs: int | None, n_outputs: int | None,

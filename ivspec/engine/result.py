@@ -89,6 +89,9 @@ class PropertyResult:
     problem: Problem
     tolerated: bool = False
     """Failure rate within the tolerated violation rate: passes the exit code."""
+    ran: bool = True
+    """False for a property the run was stopped before it began (Ctrl-C, a progress
+    callback): UNKNOWN (INTERRUPTED), its whole region undecided, nothing computed."""
 
     @property
     def passed(self) -> bool:

@@ -270,7 +270,10 @@ def _result(problem: Problem, options: CheckOptions, out: bs.Outcome, falsifier:
 
 
 def interrupted_result(problem: Problem) -> PropertyResult:
-    """A property that never ran because the run was stopped before it."""
+    """A property the run was stopped before: UNKNOWN (INTERRUPTED), nothing decided, so
+    its root boxes are its undecided areas. They cover its failure rate of 1, as the areas
+    of a property stopped during its first search do, so a shield built from the report
+    guards the whole region."""
     n = problem.n_inputs
     lo = np.concatenate([c.lo for c in problem.cases])
     hi = np.concatenate([c.hi for c in problem.cases])
@@ -280,5 +283,5 @@ def interrupted_result(problem: Problem) -> PropertyResult:
         counterexamples=(), volume=Volume(0.0, 0.0, 1.0), failure_rate=1.0, subareas=0,
         time_s=0.0, unsafe_lo=lo.reshape(-1, n), unsafe_hi=hi.reshape(-1, n),
         unsafe_proven=np.zeros(lo.shape[0], bool), unsafe_case=case.astype(np.int64),
-        problem=problem,
+        problem=problem, ran=False,
     )

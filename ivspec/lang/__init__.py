@@ -1,8 +1,10 @@
 """The ``.ivs`` property language: text -> AST -> checked Spec -> Problem.
 
-``parse_spec`` parses and checks, ``lower`` makes one Problem per property,
-``load_problems`` does both for any source (``.ivs``, ``.vnnlib``, text,
-a Spec, builder properties).
+A spec comes as text or as a file, and each has its own function (as lark's ``Lark(text)``
+and ``Lark.open(path)``): ``parse_spec(text)`` / ``open_spec(path)`` parse and check,
+``load_problems(source)`` / ``open_problems(path)`` also lower, one Problem per property.
+``load_problems`` takes spec text, a Spec or builder properties; ``open_problems`` a
+``.ivs`` or ``.vnnlib`` file.
 """
 
 from __future__ import annotations
@@ -17,15 +19,11 @@ from ivspec.lang.check import Spec, check
 from ivspec.lang.lower import lower
 from ivspec.lang.parser import parse_ast
 
-__all__ = ["Spec", "parse_spec", "lower", "load_problems", "read_source", "parse_ast",
-           "MAX_SPEC_BYTES"]
+__all__ = ["Spec", "parse_spec", "open_spec", "lower", "load_problems", "open_problems",
+           "parse_ast", "MAX_SPEC_BYTES"]
 
-_SUFFIXES = (".ivs", ".vnnlib")
-
-
-def _looks_like_path(text: str) -> bool:
-    return "\n" not in text and text.strip().endswith(_SUFFIXES) and ":" not in text.strip()[:-7]
-
+TEXT_NAME = "<string>"
+"""The file name of diagnostics in spec text given as a string."""
 
 MAX_SPEC_BYTES = 64 * 1024 * 1024
 """The default cap on a spec's size, 64 MiB: a larger file is refused (E101), unread."""
@@ -108,37 +106,52 @@ def decode(data: bytes, file: str) -> str:
         )) from None  # fmt: skip
 
 
-def read_source(source: str | os.PathLike, *,
-                max_bytes: int = MAX_SPEC_BYTES) -> tuple[str, str]:
-    """(text, file name): a path (or a str naming something that exists: a pipe or a folder
-    is then refused, not parsed as text) is read, see :func:`read_file`; other text is text."""
-    if isinstance(source, str) and not os.path.exists(source) and not _looks_like_path(source):
-        return source, "<string>"
-    file = str(source)
-    return decode(read_file(source, max_bytes=max_bytes), file), file
+def _read_text(path: str | os.PathLike, max_bytes: int) -> tuple[str, str]:
+    """(text, file name) of a spec file, see :func:`read_file`."""
+    file = os.fspath(path)
+    return decode(read_file(file, max_bytes=max_bytes), file), file
 
 
-def parse_spec(source: str | os.PathLike, *, max_bytes: int = MAX_SPEC_BYTES) -> Spec:
-    """Parse and check a spec: a path, a str naming an existing file, or spec text."""
-    text, file = read_source(source, max_bytes=max_bytes)
+def parse_spec(text: str, file: str = TEXT_NAME) -> Spec:
+    """Parse and check spec text; ``file`` names it in diagnostics."""
+    if not isinstance(text, str):
+        raise TypeError(f"parse_spec takes spec text, not {type(text).__name__}; "
+                        "open_spec(path) reads a file")
     return check(parse_ast(text, file), text, file)
 
 
-def load_problems(source, n_inputs: int | None = None, n_outputs: int | None = None, *,
-                  max_bytes: int = MAX_SPEC_BYTES) -> list:
-    """Problems from a path (.ivs or .vnnlib), spec text, a Spec, or builder properties;
-    a file over ``max_bytes`` is E101."""
+def open_spec(path: str | os.PathLike, *, max_bytes: int = MAX_SPEC_BYTES) -> Spec:
+    """Parse and check a ``.ivs`` file (at most ``max_bytes`` of it, see :func:`read_file`)."""
+    return parse_spec(*_read_text(path, max_bytes))
+
+
+def load_problems(source, n_inputs: int | None = None, n_outputs: int | None = None) -> list:
+    """Problems for these sizes from ``.ivs`` text, a Spec, or builder properties (one, or
+    a sequence of them)."""
     from ivspec.lang.build import Property, build_spec
 
-    if isinstance(source, Spec):
-        return lower(source, n_inputs, n_outputs)
-    if isinstance(source, Property):
-        return lower(build_spec(source), n_inputs, n_outputs)
-    if isinstance(source, Sequence) and not isinstance(source, str):
-        return lower(build_spec(*source), n_inputs, n_outputs)
-    text, file = read_source(source, max_bytes=max_bytes)
+    match source:
+        case Spec():
+            spec = source
+        case Property():
+            spec = build_spec(source)
+        case str():
+            spec = parse_spec(source)
+        case Sequence():
+            spec = build_spec(*source)
+        case _:
+            raise TypeError(f"load_problems takes spec text, a Spec or builder properties, "
+                            f"not {type(source).__name__}; open_problems(path) reads a file")
+    return lower(spec, n_inputs, n_outputs)
+
+
+def open_problems(path: str | os.PathLike, n_inputs: int | None = None,
+                  n_outputs: int | None = None, *, max_bytes: int = MAX_SPEC_BYTES) -> list:
+    """Problems for these sizes from a spec file: VNN-LIB if its name ends in ``.vnnlib``,
+    else ``.ivs``; a file over ``max_bytes`` is E101."""
+    text, file = _read_text(path, max_bytes)
     if file.endswith(".vnnlib"):
         from ivspec.lang.vnnlib import parse_vnnlib
 
         return parse_vnnlib(text, file, n_inputs, n_outputs)
-    return lower(check(parse_ast(text, file), text, file), n_inputs, n_outputs)
+    return lower(parse_spec(text, file), n_inputs, n_outputs)

@@ -96,9 +96,6 @@ def no_engine(monkeypatch):
     def boom(*args, **kwargs):
         raise AssertionError("the engine ran")
 
-    import ivspec.cli.plot  # imported first: it copies check.run_engine when imported
-
-    monkeypatch.setattr(ivspec.cli.plot, "run_engine", boom)
-    monkeypatch.setattr("ivspec.cli.check.run_engine", boom)
+    monkeypatch.setattr("ivspec.api.verify", boom)  # every command's engine run is api's
 
 

@@ -16,7 +16,8 @@ import numpy as np
 import pytest
 
 from ivspec.cli import ExitCode
-from ivspec.lang import load_problems
+from ivspec.cli.common import MAX_UNIFORM
+from ivspec.lang import open_problems
 from ivspec.network import load_network
 from tests.cli.conftest import REPO
 
@@ -41,7 +42,7 @@ def write(tmp_path: Path, name: str, text: str) -> Path:
 def replay_violates(model: Path, spec: Path, name: str, x, y, case: int) -> None:
     """The point replays in onnxruntime to the recorded output and breaks the property."""
     net = load_network(model)
-    problem = {p.name: p for p in load_problems(spec, net.n_inputs, net.n_outputs)}[name]
+    problem = {p.name: p for p in open_problems(spec, net.n_inputs, net.n_outputs)}[name]
     out = net.run_onnx(np.asarray(x, dtype=np.float64))
     assert np.array_equal(out[0], np.asarray(y, dtype=np.float64))
     assert problem.cases[case].contains(np.asarray(x))[0]
@@ -173,7 +174,7 @@ def test_internal_error_exits_4(cli, monkeypatch, model, props):
     def broken(*args, **kwargs):
         raise RuntimeError("engine fell over")
 
-    monkeypatch.setattr("ivspec.cli.check.run_engine", broken)
+    monkeypatch.setattr("ivspec.api.verify", broken)
     call = cli("check", model, props)
     assert call.code == ExitCode.INTERNAL
     assert call.out == ""
@@ -200,6 +201,20 @@ def test_ctrl_c_stops_cleanly_and_reports(cli, monkeypatch, model, props, tmp_pa
     jsonschema.validate(data, SCHEMA)
     assert [p["reason"] for p in data["properties"]] == ["interrupted"] * 4
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_uniform_with_a_timeout_reports_exact_undecided(cli, model, props, tmp_path):
+    out = tmp_path / "r.json"
+    call = cli("check", model, props, "-p", "far_left_pushes_right", "--uniform",
+               str(MAX_UNIFORM), "--timeout", "0.5", "--quiet", "--json", out,
+               "--unsafe-areas", tmp_path / "a.npz")
+    assert call.code == ExitCode.UNKNOWN, call.err
+    prop = json.loads(out.read_text())["properties"][0]
+    volume = prop["volume"]
+    assert volume["safe"] + volume["unsafe"] + volume["undecided"] == pytest.approx(1.0)
+    assert volume["undecided"] > 0.99 and prop["reason"] == "timeout"
+    areas = np.load(tmp_path / "a.npz")
+    assert areas["lo"].shape[0] < 200_000  # slabs, not a billion cells
 
 
 # --- bad input: exit 3 with a clear message -----------------------------------------------
@@ -327,7 +342,7 @@ def test_every_report_and_every_counterexample_replays(cli, model, props, tmp_pa
     assert areas["input_names"].tolist() == ["pos", "vel"]
     # every listed sub-area lies in the property's region
     net = load_network(model)
-    problem = [p for p in load_problems(props, 2, 3) if p.name == "centred_stays"][0]
+    problem = [p for p in open_problems(props, 2, 3) if p.name == "centred_stays"][0]
     case = problem.cases[0]
     assert (areas["lo"] >= case.lo.min(axis=0) - 1e-12).all()
     assert (areas["hi"] <= case.hi.max(axis=0) + 1e-12).all()
@@ -373,7 +388,7 @@ def test_vnncomp_file_matches_ground_truth(cli, tmp_path, onnx_name, vnnlib_name
         values = dict(re.findall(r"\(([XY]_\d+) ([^()\s]+)\)", text))
         x = [float(values[f"X_{i}"]) for i in range(net.n_inputs)]
         y = [float(values[f"Y_{j}"]) for j in range(net.n_outputs)]
-        (problem,) = load_problems(spec, net.n_inputs, net.n_outputs)
+        (problem,) = open_problems(spec, net.n_inputs, net.n_outputs)
         out_y = net.run_onnx(np.asarray(x))
         assert np.array_equal(out_y[0], y)
         assert any(case.contains(np.asarray(x))[0] and not case.holds(out_y)[0]

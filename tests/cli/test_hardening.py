@@ -19,9 +19,9 @@ import jsonschema
 import pytest
 
 from ivspec.cli import ExitCode
-from ivspec.cli.check import short_names
 from ivspec.cli.specs import byte_count
 from ivspec.lang import MAX_SPEC_BYTES
+from ivspec.selection import short_names
 from tests.cli.conftest import QUICK, REPO
 
 SCHEMA = json.loads((REPO / "docs" / "report.schema.json").read_text())
@@ -80,18 +80,18 @@ def test_a_device_as_spec_is_refused_unread(cli, deadline, model, command):
 def test_the_python_api_refuses_pipes_and_applies_the_cap(deadline, model, fifo, tmp_path):
     import ivspec
     from ivspec.errors import SpecError
-    from ivspec.lang import load_problems, parse_spec
+    from ivspec.lang import open_problems, open_spec
 
-    for source in (fifo, str(fifo), "/dev/zero"):  # a str that exists is a path, not text
+    for source in (fifo, str(fifo), "/dev/zero"):  # a str spec is a path, never text
         with pytest.raises(SpecError) as info:
             ivspec.check(model, source)
         assert info.value.diagnostics[0].code == "E101"
         assert "not a regular file" in info.value.diagnostics[0].message
     spec = write(tmp_path / "a.ivs", VERIFIED)
-    for load in (parse_spec, load_problems):
+    for load in (open_spec, open_problems):
         with pytest.raises(SpecError, match="larger than 100 bytes"):
             load(spec, max_bytes=100)
-    assert len(load_problems(spec, max_bytes=len(VERIFIED))) == 1
+    assert len(open_problems(spec, max_bytes=len(VERIFIED))) == 1
 
 
 def test_check_refuses_a_device_without_a_spec_suffix(cli, no_engine, deadline, model):

@@ -86,7 +86,7 @@ def test_valid_lints_clean(path: Path, capsys):
 
 @pytest.mark.parametrize("path", VALID, ids=lambda p: p.stem)
 def test_valid_parse_spec(path: Path):
-    spec = ivspec.parse_spec(path)
+    spec = ivspec.open_spec(path)
     assert spec is not None
     text = path.read_text(encoding="utf-8")
     assert ivspec.parse_spec(text) is not None  # spec text, not a path
@@ -145,7 +145,7 @@ def test_invalid_code(path: Path, capsys):
 def test_invalid_parse_spec_raises_spec_error(path: Path):
     line, _ = _expectation(path)
     with pytest.raises(ivspec.SpecError) as info:
-        ivspec.parse_spec(path)
+        ivspec.open_spec(path)
     assert any(d.span is not None and d.span.line == line for d in info.value.diagnostics)
 
 
@@ -163,7 +163,7 @@ def test_bare_list_help_names_any_and_all(path: Path, capsys):
 def test_missing_file_is_a_spec_error(tmp_path: Path, capsys):
     missing = tmp_path / "nowhere.ivs"
     with pytest.raises(ivspec.SpecError):
-        ivspec.parse_spec(missing)
+        ivspec.open_spec(missing)
     code, _, err = _run(capsys, "lint", str(missing))
     assert code == ExitCode.BAD_INPUT
     assert "Traceback" not in err and str(missing) in err
@@ -171,7 +171,7 @@ def test_missing_file_is_a_spec_error(tmp_path: Path, capsys):
 
 def test_missing_file_named_by_str(tmp_path: Path):
     with pytest.raises(ivspec.SpecError):
-        ivspec.parse_spec(str(tmp_path / "nowhere.ivs"))
+        ivspec.open_spec(str(tmp_path / "nowhere.ivs"))
 
 
 def test_not_utf8_is_a_spec_error(tmp_path: Path, capsys):
@@ -179,9 +179,9 @@ def test_not_utf8_is_a_spec_error(tmp_path: Path, capsys):
     bad.write_bytes(b"inputs x[2] in [0, 1]\noutputs y[2]\n# caf\xe9\n"
                     b"property p: x0 <= 0.5 => y0 < y1\n")  # fmt: skip
     with pytest.raises(ivspec.SpecError):
-        ivspec.parse_spec(bad)
+        ivspec.open_spec(bad)
     with pytest.raises(ivspec.SpecError):
-        ivspec.parse_spec(str(bad))
+        ivspec.open_spec(str(bad))
     code, _, err = _run(capsys, "lint", str(bad))
     assert code == ExitCode.BAD_INPUT
     assert "Traceback" not in err

@@ -147,6 +147,7 @@ def test_spec_text_and_property_patterns():
         f"property wide_too: x0 in [1, 1] => y0 - y1 < {HIGH + 1.0}\n"
         f"property narrow: x0 in [0, 1] => y0 - y1 > {0.5 * (LOW + HIGH)}\n"
     )
+    spec = ivspec.parse_spec(spec)
     report = ivspec.check(NET, spec, timeout=20)
     assert [p.verdict for p in report.properties] == [
         Verdict.VERIFIED, Verdict.VERIFIED, Verdict.VIOLATED]

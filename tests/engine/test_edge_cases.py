@@ -80,7 +80,8 @@ def test_argmax_in_a_list_is_decided_across_boundaries_inside_the_list():
         "property all_of_them: x0 in [0, 1] => argmax in [y0..y2]\n"
         "property none_of_them: x0 in [0, 1] => argmax not in [y0..y2]\n"
     )
-    verdicts = [r.verdict for r in ivspec.check(net, spec, timeout=20).properties]
+    report = ivspec.check(net, ivspec.parse_spec(spec), timeout=20)
+    verdicts = [r.verdict for r in report.properties]
     assert verdicts == [Verdict.VERIFIED, Verdict.VERIFIED, Verdict.VIOLATED]
     x = np.random.default_rng(0).random((20000, 2)).astype(np.float32)
     assert not np.any(net.run_onnx(x).argmax(axis=1) == 2)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.lang import parse_spec
+from ivspec.lang import open_spec, parse_spec
 from ivspec.lang.format import format_spec
 from ivspec.lang.parser import parse_ast
 from tests.lang.helpers import REPO, doc_examples
@@ -40,7 +40,7 @@ def test_doc_example(attrs, text):
 
 @pytest.mark.parametrize("path", sorted((REPO / "specs").glob("*.ivs")), ids=lambda p: p.name)
 def test_shipped_specs_lint_clean_and_are_canonical(path):
-    spec = parse_spec(path)
+    spec = open_spec(path)
     assert spec.warnings == ()
     text = path.read_text(encoding="utf-8")
     assert format_spec(parse_ast(text, str(path)), text) == text

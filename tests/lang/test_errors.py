@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.lang import lower, parse_spec
+from ivspec.lang import lower, open_spec, parse_spec
 
 H = "inputs x[2] in [0, 1]\noutputs y[3]\n"
 
@@ -134,10 +134,10 @@ def test_syntax_errors_are_all_reported_at_once():
 def test_e101_missing_file(tmp_path):
     path = tmp_path / "nope.ivs"
     with pytest.raises(SpecError) as info:
-        parse_spec(path)
+        open_spec(path)
     assert info.value.render().startswith(f"{path}:1:1: error[E101]: no such file: {path}")
-    with pytest.raises(SpecError) as info:  # a str that looks like a path, too
-        parse_spec(str(path))
+    with pytest.raises(SpecError) as info:  # a path given as a str, too
+        open_spec(str(path))
     assert info.value.diagnostics[0].code == "E101"
 
 
@@ -145,7 +145,7 @@ def test_e102_not_utf8(tmp_path):
     path = tmp_path / "latin1.ivs"
     path.write_bytes(b"inputs x[2] in [0, 1]\n# caf\xe9\n")
     with pytest.raises(SpecError) as info:
-        parse_spec(path)
+        open_spec(path)
     assert info.value.render() == (
         f"{path}:2:6: error[E102]: {path} is not UTF-8 text (byte 0xe9)\n"
         "  help: save the file as UTF-8"

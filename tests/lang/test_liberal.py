@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.lang import lower, parse_spec
+from ivspec.lang import lower, open_spec, parse_spec
 
 H = "inputs x[3] in [0, 1]\noutputs y[4]\n"
 
@@ -133,4 +133,4 @@ def test_a_negative_template_index_names_the_family_value():
 def test_a_utf8_file_with_a_bom_reads(tmp_path):
     path = tmp_path / "bom.ivs"
     path.write_bytes(b"\xef\xbb\xbf" + (H + "property p: x0 in [0, 1] => y0 > y1\n").encode())
-    assert [p.name for p in parse_spec(path).properties] == ["p"]
+    assert [p.name for p in open_spec(path).properties] == ["p"]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from ivspec.errors import SpecError
-from ivspec.lang import load_problems, lower, parse_spec
+from ivspec.lang import load_problems, lower, open_problems, open_spec, parse_spec
 
 H = "inputs x[3] in [0, 1]\noutputs y[4]\n"
 
@@ -140,16 +140,20 @@ def test_unbounded_and_sizes():
     assert lower(spec) == [] and lower(spec, 3, 4) == []
 
 
-def test_load_problems_accepts_every_source(tmp_path):
+def test_text_a_file_and_a_spec_lower_alike(tmp_path):
     text = H + "property p: x0 in [0, 1] => y0 > y1\n"
     path = tmp_path / "p.ivs"
     path.write_text(text, encoding="utf-8")
-    spec = parse_spec(path)
-    sources = [text, path, str(path), spec]
-    keys = [[q.key() for q in load_problems(s, 3, 4)] for s in sources]
+    spec = open_spec(path)
+    loaded = [load_problems(text, 3, 4), load_problems(spec, 3, 4), open_problems(path, 3, 4),
+              open_problems(str(path), 3, 4)]
+    keys = [[q.key() for q in problems] for problems in loaded]
     assert all(k == keys[0] for k in keys)
     with pytest.raises(SpecError, match="E311|network has 5"):
         load_problems(text, 5, 4)
+    for text_only in (parse_spec, load_problems):  # a path goes to open_spec / open_problems
+        with pytest.raises(TypeError, match="open_"):
+            text_only(path)
 
 
 def test_load_problems_hands_vnnlib_to_its_parser(tmp_path, monkeypatch):
@@ -167,5 +171,5 @@ def test_load_problems_hands_vnnlib_to_its_parser(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ivspec.lang.vnnlib", fake)
     path = tmp_path / "p.vnnlib"
     path.write_text("(declare-const X_0 Real)\n", encoding="utf-8")
-    assert load_problems(path, 5, 2) == ["problem"]
+    assert open_problems(path, 5, 2) == ["problem"]
     assert seen == {"text": "(declare-const X_0 Real)\n", "path": str(path), "n": (5, 2)}

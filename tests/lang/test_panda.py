@@ -4,20 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 
-from ivspec.lang import load_problems, parse_spec
+from ivspec.lang import open_problems, open_spec
 from tests.lang.helpers import REPO
 
 SPEC = REPO / "specs" / "panda_workspace.ivs"
 
 
 def test_it_lints_clean():
-    spec = parse_spec(SPEC)
+    spec = open_spec(SPEC)
     assert spec.warnings == ()
     assert spec.n_inputs == 9 and spec.n_outputs == 12
 
 
 def test_the_twelve_limit_properties():
-    problems = load_problems(SPEC, n_inputs=9, n_outputs=12)
+    problems = open_problems(SPEC, n_inputs=9, n_outputs=12)
     names = [p.name for p in problems]
     limits = [f"theta_{j}{side}" for side in "LR" for j in range(6)]
     assert names[:12] == limits
@@ -44,7 +44,7 @@ def test_the_twelve_limit_properties():
 
 
 def test_raw_units_and_names():
-    p = load_problems(SPEC)[0]
+    p = open_problems(SPEC)[0]
     assert p.input_names[:7] == ("joint0", "joint1", "joint2", "joint3", "joint4", "joint5",
                                  "target0")  # fmt: skip
     np.testing.assert_allclose(p.raw_inputs(np.ones(9)), [120] * 6 + [0.8523, 0.8523, 1.1853])

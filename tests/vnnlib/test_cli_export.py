@@ -15,7 +15,7 @@ property split: x1 in [0, 0.5] or x2 in [0.5, 1] => y2 >= 0.5 and argmax != y1
 
 
 def test_export_ivs_round_trips(tmp_path, capsys):
-    from ivspec.lang import load_problems
+    from ivspec.lang import open_problems
 
     spec = tmp_path / "p.ivs"
     spec.write_text(IVS)
@@ -24,7 +24,7 @@ def test_export_ivs_round_trips(tmp_path, capsys):
     stdout, stderr = capsys.readouterr()
     assert stdout.splitlines() == [str(out / "top.vnnlib"), str(out / "split.vnnlib")]
     assert stderr == f"2 properties written to {out}\n"
-    for problem in load_problems(spec):
+    for problem in open_problems(spec):
         path = out / f"{problem.name}.vnnlib"
         back = parse_vnnlib(path.read_text(), str(path), 3, 4)[0]
         assert problem.equivalent(back)

@@ -1,8 +1,7 @@
-"""Regressions from the CLI review: fail fast on bad paths and values, before the engine."""
+"""Bad paths and values fail fast (exit 3, a clear message), before the engine runs."""
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from pathlib import Path
@@ -11,11 +10,10 @@ import numpy as np
 import pytest
 
 from ivspec.cli import ExitCode, argtypes
-from ivspec.cli.check import MAX_UNIFORM
+from ivspec.cli.common import MAX_UNIFORM
 from ivspec.network.mlp import mlp_onnx_bytes
-from tests.conftest import require_shared
 
-# --- item 1: --uniform has a ceiling -------------------------------------------------------
+# --- --uniform has a ceiling --------------------------------------------------------------
 
 
 def test_uniform_above_the_maximum_exits_3(cli, no_engine, model, props):
@@ -24,21 +22,7 @@ def test_uniform_above_the_maximum_exits_3(cli, no_engine, model, props):
     assert f"argument --uniform: expected a number in [1, {MAX_UNIFORM:,}]" in call.err
 
 
-def test_uniform_with_a_timeout_reports_exact_undecided(cli, model, props, tmp_path):
-    out = tmp_path / "r.json"
-    call = cli("check", model, props, "-p", "far_left_pushes_right", "--uniform",
-               str(MAX_UNIFORM), "--timeout", "0.5", "--quiet", "--json", out,
-               "--unsafe-areas", tmp_path / "a.npz")
-    assert call.code == ExitCode.UNKNOWN, call.err
-    prop = json.loads(out.read_text())["properties"][0]
-    volume = prop["volume"]
-    assert volume["safe"] + volume["unsafe"] + volume["undecided"] == pytest.approx(1.0)
-    assert volume["undecided"] > 0.99 and prop["reason"] == "timeout"
-    areas = np.load(tmp_path / "a.npz")
-    assert areas["lo"].shape[0] < 200_000  # slabs, not a billion cells
-
-
-# --- item 2: plot checks -o and --at before the run ----------------------------------------
+# --- plot checks -o and --at before the run -----------------------------------------------
 
 
 PLOT = ["--property", "centred_stays", "--dims", "pos,vel", "--timeout", "1"]
@@ -109,54 +93,7 @@ def test_plot_at_inside_the_region_draws(cli, model3, tmp_path):
     assert (tmp_path / "m.svg").read_text().lstrip().startswith("<?xml")
 
 
-# --- item 3: lint reads .vnnlib as VNN-LIB -------------------------------------------------
-
-
-def test_lint_accepts_vnnlib(cli, props):
-    folder = require_shared("benchmarks", "rl")
-    vnnlib = sorted((folder / "vnnlib").glob("*.vnnlib"))[0]
-    call = cli("lint", vnnlib, props)
-    assert call.code == ExitCode.OK, call.err
-    assert "E103" not in call.err
-
-
-def test_lint_reports_vnnlib_errors_as_vnnlib(cli, tmp_path):
-    bad = tmp_path / "bad.vnnlib"
-    bad.write_text("(declare-const X_0 Real)\n(declare-const Y_0 Real)\n(assert (<= X_0 1.0)\n")
-    call = cli("lint", bad)
-    assert call.code == ExitCode.BAD_INPUT
-    assert "bad.vnnlib:3:" in call.err and "V0" in call.err and "E103" not in call.err
-
-
-# --- item 4: '-' is stdout -----------------------------------------------------------------
-
-
-def test_json_to_stdout_moves_the_table_to_stderr(cli, model, props, tmp_path):
-    call = cli("check", model, props, "--json", "-")
-    assert call.code == ExitCode.VIOLATED, call.err
-    data = json.loads(call.out)  # stdout holds the report alone
-    assert [p["name"] for p in data["properties"]][0] == "far_left_pushes_right"
-    assert "4 properties: 3 verified, 1 violated" in call.err
-    assert not Path("-").exists()
-
-
-def test_junit_to_stdout(cli, model, props):
-    call = cli("check", model, props, "-p", "far_left_*", "--quiet", "--junit", "-")
-    assert call.code == ExitCode.OK, call.err
-    assert call.out.startswith("<?xml") and "far_left_pushes_right" in call.out
-    assert "1 properties" in call.err or "1 property" in call.err
-
-
-@pytest.mark.parametrize("argv, message", [
-    (["--json", "-", "--junit", "-"], "only one report can go to stdout"),
-    (["--unsafe-areas", "-"], "binary .npz"),
-])
-def test_stdout_misuse_exits_3(cli, no_engine, model, props, argv, message):
-    call = cli("check", model, props, *argv)
-    assert call.code == ExitCode.BAD_INPUT and "E906" in call.err and message in call.err
-
-
-# --- item 5: a folder as the model ---------------------------------------------------------
+# --- a folder as the model ----------------------------------------------------------------
 
 
 @pytest.mark.parametrize("command", ["check", "info"])
@@ -168,7 +105,7 @@ def test_folder_as_model_is_m001(cli, no_engine, props, tmp_path, command):
     assert "E901" not in call.err
 
 
-# --- item 6: report paths checked before the run -------------------------------------------
+# --- report paths checked before the run --------------------------------------------------
 
 
 @pytest.mark.parametrize("flag", ["--json", "--junit", "--counterexamples", "--unsafe-areas",
@@ -205,18 +142,18 @@ def test_report_in_an_unwritable_folder_fails_before_the_run_as_any_user(
         cli, no_engine, model, props, tmp_path, monkeypatch):
     """The same check where the OS would let root write anyway: the folder is reported
     unwritable by ``os.access``, as a read-only mount or a locked folder would be."""
-    import ivspec.cli.check as check
+    import ivspec.cli.common as common
 
     locked = tmp_path / "locked"
     locked.mkdir()
     real = os.access
-    monkeypatch.setattr(check.os, "access", lambda p, mode: Path(p) != locked and real(p, mode))
+    monkeypatch.setattr(common.os, "access", lambda p, mode: Path(p) != locked and real(p, mode))
     call = cli("check", model, props, "--vnncomp", locked / "r.txt")
     assert call.code == ExitCode.BAD_INPUT and "E906" in call.err
     assert "permission denied" in call.err and not (locked / "r.txt").exists()
 
 
-# --- item 7: shared argument types; --seed >= 0 --------------------------------------------
+# --- shared argument types; --seed >= 0 ---------------------------------------------------
 
 
 @pytest.mark.parametrize("argv, message", [
