@@ -24,8 +24,6 @@ BENCHMARKS = (
     ("parse_scaling.py", ["--write"], ["--sizes", "0.01,0.02", "--stress", "0.01"]),
     ("env_throughput.py", [], ["--quick"]),
     ("controller.py", [], ["--episodes", "20"]),
-    ("ik_oracle.py", [], ["--episodes", "20"]),
-    ("learnability.py", [], ["--steps", "40", "--eval-every", "40"]),
     ("shield_latency.py", [], ["--small", "--out", "{tmp}/shield.md"]),
     ("train_throughput.py", [], ["--small", "--out", "{tmp}/train.md"]),
 )

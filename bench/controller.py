@@ -7,22 +7,19 @@ Episode ``k`` is the first episode of ``PandaReachEnv(...).reset(seed=k)``: rand
 random target, 300 steps. The success rates come from the batched twin (sub-env ``k``
 seeded ``k``, which follows the single env exactly); the fine approach runs on the single
 env with ``tolerance=0.001``: the directional controller until the flange is within 2 cm,
-then shrinking single-joint steps, all within the same 300-step limit. Beside them, a
-one-step distance oracle: the ceiling of a myopic policy (see docs/training.md).
+then shrinking single-joint steps, all within the same 300-step limit. (The one-step
+distance oracle, the ceiling of a myopic policy, is a probe: ``research/probes.py``.)
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 
 import numpy as np
 
 from ivspec.envs.panda import BatchedPandaReach, PandaReachEnv, run_controller_episode
-from ivspec.envs.panda.constants import N_ACTIONS
-from ivspec.envs.panda.env import EnvParams
-from ivspec.envs.panda.kinematics import forward_kinematics
 
 
 def first_episodes(
@@ -43,30 +40,6 @@ def first_episodes(
     return success, lengths
 
 
-def one_step_moves(
-    q: np.ndarray, params: EnvParams
-) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
-    """For each action: (action, blocked, moved): ``q`` (n, 7) degrees after one step of it,
-    clipped to the limits, and where the step would have passed a limit."""
-    for action in range(N_ACTIONS):
-        joint = action // 2
-        raw = q[:, joint] + (params.step_deg if action % 2 == 0 else -params.step_deg)
-        moved = q.copy()
-        moved[:, joint] = np.clip(raw, params.lo[joint], params.hi[joint])
-        yield action, (raw < params.lo[joint]) | (raw > params.hi[joint]), moved
-
-
-def flange_potential(distance_m: np.ndarray, softness: float = 0.0) -> np.ndarray:
-    """The progress term's potential of a flange-target distance ``d`` (metres): ``d``
-    itself, or with ``softness`` c > 0 the smooth ``sqrt(d^2 + c^2) - c`` (``d - c`` far
-    from the target, ``d^2 / 2c`` near it), whose gradient turns smoothly through 0 at
-    the target instead of being a unit vector that flips direction across it."""
-    d = np.asarray(distance_m, dtype=np.float64)
-    if softness > 0:
-        return np.hypot(d, softness) - softness
-    return d
-
-
 def controller_episodes(episodes: int, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     """Directional controller alone, first episode of each sub-env: (success, lengths)."""
     batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
@@ -79,38 +52,6 @@ def success_rate(episodes: int, tolerance: float) -> dict[str, float]:
     return {
         "success_rate": float(success.mean()),
         "mean_steps_successful": float(lengths[success].mean()) if success.any() else 0.0,
-    }
-
-
-def one_step_oracle(episodes: int, tolerance: float) -> dict[str, float]:
-    """A reference, not a policy the network can copy: the action whose next flange position
-    is closest to the target (exact kinematics), on the same episodes. It is the best a
-    myopic policy can do; its failures show where reaching needs more than one step of
-    foresight. ``either_oracle_or_controller`` counts episodes won by this or by the
-    directional controller."""
-    batch = BatchedPandaReach(episodes, seed=0, tolerance=tolerance)
-    batch.reset()
-    done = np.zeros(episodes, dtype=bool)
-    success = np.zeros(episodes, dtype=bool)
-    stuck = np.zeros(episodes, dtype=bool)  # no action came closer, before the episode ended
-    while not done.all():
-        q, target = batch.q_deg, batch.target_position
-        here = np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1)
-        after = np.empty((episodes, N_ACTIONS))
-        for action, _, moved in one_step_moves(q, batch.params):
-            after[:, action] = np.linalg.norm(
-                forward_kinematics(np.radians(moved))[0] - target, axis=1
-            )
-        stuck |= (after.min(axis=1) >= here) & ~done
-        _, _, terminated, truncated, info = batch.step(after.argmin(axis=1))
-        ended = (terminated | truncated) & ~done
-        success[ended] = info.is_success[ended]
-        done |= ended
-    won, _ = controller_episodes(episodes, tolerance)
-    return {
-        "success_rate": float(success.mean()),
-        "failed_at_a_local_minimum": float((stuck & ~success).mean()),
-        "either_oracle_or_controller": float((success | won).mean()),
     }
 
 
@@ -138,9 +79,6 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
         "directional, tolerance 5 cm": success_rate(args.episodes, 0.05),
         "directional, tolerance 2 cm": success_rate(args.episodes, 0.02),
         "directional + fine approach, tolerance 1 mm": fine_precision(args.episodes),
-        "one-step distance oracle (exact kinematics), tolerance 5 cm": one_step_oracle(
-            args.episodes, 0.05
-        ),
     }
     print(f"episodes: {args.episodes} (seeds 0..{args.episodes - 1}), random starts")
     for name, values in results.items():

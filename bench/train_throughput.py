@@ -17,7 +17,6 @@ import os
 import platform
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -28,12 +27,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from bench.results import machine, replace_section  # noqa: E402
 from ivspec.envs.panda.batched import BatchedPandaReach  # noqa: E402
 from ivspec.train.ddqn import (  # noqa: E402
+    DDQNConfig,
     QNetwork,
-    TrainConfig,
     gradient_step,
     make_optimizer,
-    train,
 )
+from ivspec.train.panda import TrainConfig, train_panda  # noqa: E402
 from ivspec.train.replay import ReplayBuffer  # noqa: E402
 
 RESULTS = Path(__file__).with_name("results_train.md")
@@ -52,10 +51,10 @@ def env_only(n_envs: int, steps: int, seed: int) -> float:
     return steps * n_envs / (time.perf_counter() - start)
 
 
-def gradient_only(config: TrainConfig, steps: int) -> float:
+def gradient_only(config: DDQNConfig, steps: int) -> float:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    online, target = QNetwork.for_config(config), QNetwork.for_config(config)
+    online, target = QNetwork.for_config(config, 9, 12), QNetwork.for_config(config, 9, 12)
     optimizer = make_optimizer(online, config)
     buffer = ReplayBuffer(50_000, 9)
     n = 50_000
@@ -81,13 +80,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
-    config = TrainConfig.for_variant("B", episodes=args.episodes, n_envs=args.n_envs,
-                                     seed=args.seed, learning_starts=1_000, eval_every=0)
+    run = TrainConfig.for_variant("B", episodes=args.episodes, n_envs=args.n_envs,
+                                  seed=args.seed, learning_starts=1_000, eval_every=0)
     if args.small:
-        config = replace(config, episodes=20, max_steps=60, learning_starts=200)
+        run = run.with_fields(episodes=20, max_steps=60, learning_starts=200)
     load_before = os.getloadavg()[0]
-    train(replace(config, episodes=4, max_steps=20, learning_starts=32, batch_size=32))  # warm-up
-    result = train(config)
+    train_panda(run.with_fields(episodes=4, max_steps=20, learning_starts=32,
+                                batch_size=32))  # warm-up
+    result = train_panda(run)
+    config = run.ddqn
     env_rate = env_only(config.n_envs, 300 if args.small else 3_000, args.seed)
     grad_rate = gradient_only(config, 200 if args.small else 2_000)
     load_after = os.getloadavg()[0]

@@ -23,28 +23,42 @@ metres = real(positive=True, noun="metres", expected="a positive distance in met
 """A finite distance > 0 in metres (success radii)."""
 
 
-def _settings(items: list[str], config_type: type) -> dict[str, object]:
-    """``FIELD=VALUE`` pairs of ``--set``, each VALUE parsed as its field's default's type."""
-    from dataclasses import MISSING, fields
+def hidden_widths(text: str) -> tuple[int, ...]:
+    """``--hidden``: comma-separated layer widths, each a whole number >= 1 (``128,128``)."""
+    parts = [part.strip() for part in text.split(",")]
+    try:
+        widths = tuple(int(part) for part in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected layer widths like 64,64 (whole numbers >= 1, comma-separated), got {text!r}"
+        ) from None
+    if not widths or min(widths) < 1:
+        raise argparse.ArgumentTypeError(
+            f"expected layer widths like 64,64 (whole numbers >= 1, comma-separated), got {text!r}"
+        )
+    return widths
 
-    known = {f.name: f for f in fields(config_type)}
+
+def _settings(items: list[str], known: dict[str, object]) -> dict[str, object]:
+    """``FIELD=VALUE`` pairs of ``--set``, each VALUE parsed as the type of its field's
+    default in ``known`` (names to defaults: ``TrainConfig.field_defaults()``)."""
     out: dict[str, object] = {}
     for item in items:
         name, sep, text = item.partition("=")
         name = name.strip().replace("-", "_")
         if not sep or name not in known or name in ("out_dir", "label", "hidden"):
             raise IvspecError(
-                f"--set {item!r}: expected FIELD=VALUE with FIELD a TrainConfig "
+                f"--set {item!r}: expected FIELD=VALUE with FIELD a DDQNConfig or PandaRecipe "
                 "field (see docs/training.md)",
                 code="T009",
             )
-        default = known[name].default
+        default = known[name]
         try:
             if isinstance(default, bool):
                 if text.lower() not in ("true", "false", "1", "0", "on", "off"):
                     raise ValueError(text)
                 value: object = text.lower() in ("true", "1", "on")
-            elif default is not MISSING and default is not None:
+            elif default is not None:
                 value = type(default)(float(text) if isinstance(default, int) else text)
                 if isinstance(default, int) and value != float(text):
                     raise ValueError(text)
@@ -71,8 +85,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     panda = tasks.add_parser(
         "panda",
         help="train on the Panda reaching task",
-        description="Train a 9-64-64-12 Double-DQN policy on "
-        "ivspec/PandaReach-v0 and export it to DIR/model.onnx.",
+        description="Train a Double-DQN policy (9-64-64-12 unless --hidden says otherwise) "
+        "on ivspec/PandaReach-v0 and export it to DIR/model.onnx.",
     )
     panda.add_argument(
         "--variant",
@@ -85,7 +99,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--out",
         required=True,
         metavar="DIR",
-        help="where model.onnx, train_log.csv, checkpoint.pt, config.json, "
+        help="where model.onnx, train_log.csv, checkpoint.pt, config.json, panda.json, "
         "result.json and curve.png go",
     )
     panda.add_argument(
@@ -131,12 +145,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="n-step returns (an addition beyond the paper; see docs/training.md for the default)",
     )
     panda.add_argument(
+        "--hidden",
+        type=hidden_widths,
+        metavar="W,W",
+        help="hidden layer widths of the Q network (default 64,64: the shipped 9-64-64-12)",
+    )
+    panda.add_argument(
         "--set",
         action="append",
         default=[],
         metavar="FIELD=VALUE",
         dest="settings",
-        help="any other TrainConfig field, e.g. --set learning_rate=1e-3 (repeatable)",
+        help="any other DDQNConfig or PandaRecipe field, e.g. --set learning_rate=1e-3 "
+        "(repeatable)",
     )
     panda.add_argument(
         "--threads", type=positive_int, metavar="N", help="torch threads (default 1)"
@@ -178,7 +199,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_panda(args: argparse.Namespace) -> ExitCode:
     try:
-        from ivspec.train.ddqn import TrainConfig, train
+        from ivspec.train.panda import TrainConfig, train_panda
     except ImportError as exc:
         raise IvspecError(
             f"training needs torch ({exc}): pip install 'ivspec[rl]'", code="T010"
@@ -194,17 +215,19 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
         ("threads", "torch_threads"),
         ("controller_share", "controller_share"),
         ("n_step", "n_step"),
+        ("hidden", "hidden"),
     ):
         if getattr(args, flag) is not None:
             overrides[name] = getattr(args, flag)
-    overrides.update(_settings(args.settings, TrainConfig))
-    config = TrainConfig.for_variant(args.variant, **overrides)
-    config.validate()
+    overrides.update(_settings(args.settings, TrainConfig.field_defaults()))
+    run = TrainConfig.for_variant(args.variant, **overrides)
+    run.validate()
+    config = run.ddqn
     with _TrainInterrupt(sys.stderr) as interrupt:
         renderer = TrainRenderer(
             sys.stderr, _style(sys.stderr, args.quiet), config.log_every, interrupt=interrupt
         )
-        result = train(config, renderer)
+        result = train_panda(run, renderer)
         renderer.finish()
 
     curve = None

@@ -1,6 +1,10 @@
-"""The DDQN trainer of the Panda case study and its ONNX export (needs the ``rl`` extra).
+"""A Double-DQN trainer for batched environments, the Panda case study's recipe on top of it,
+and the ONNX export (needs the ``rl`` extra).
 
-Names are imported on first use: ``evaluate`` needs onnxruntime only, not torch.
+``ddqn`` is the algorithm (environment-agnostic), ``shaping`` the Panda task's dense rewards
+as an environment wrapper, ``panda`` the recipe (``TrainConfig.for_variant``,
+``train_panda``). Names are imported on first use: ``evaluate`` needs onnxruntime only, not
+torch.
 """
 
 from __future__ import annotations
@@ -9,7 +13,11 @@ import importlib
 from typing import Any
 
 _API = {
-    "TrainConfig": "ivspec.train.ddqn",
+    "DDQNConfig": "ivspec.train.ddqn",
+    "PandaRecipe": "ivspec.train.panda",
+    "TrainConfig": "ivspec.train.panda",
+    "train_panda": "ivspec.train.panda",
+    "ShapedRewards": "ivspec.train.shaping",
     "TrainProgress": "ivspec.train.ddqn",
     "TrainResult": "ivspec.train.ddqn",
     "QNetwork": "ivspec.train.ddqn",

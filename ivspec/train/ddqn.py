@@ -1,9 +1,13 @@
-"""Double DQN for the Panda reaching task, stepping the batched twin of the environment.
+"""Double DQN on a batched environment, in one loop that reads top to bottom.
 
-Model A is plain Double DQN; model B adds the paper's two optimisations: a
-discount factor that decreases linearly over training (delayed rewards first,
-short-term ones at the end) and mixed exploration (a share of the random
-actions replaced by the directional controller's action).
+The loop is CleanRL's single-file DQN (act epsilon-greedily, step, store, learn, update
+the target network, log) for an environment that steps ``n_envs`` episodes at once and
+resets finished ones itself, with Double-DQN targets and two options of the paper's
+model B: a discount factor that decreases linearly over training and mixed
+exploration (a share of the random actions replaced by the environment's guide, the
+Panda task's directional controller). Nothing here knows the Panda task: the sizes come
+from the environment's spaces, and reward shaping is a wrapper of the environment
+(:mod:`ivspec.train.shaping`); :mod:`ivspec.train.panda` is the case study's recipe.
 """
 
 from __future__ import annotations
@@ -27,71 +31,33 @@ from torch.nn import functional as F
 from ivspec.errors import IvspecError
 from ivspec.train.log import LogRow, LogWriter
 from ivspec.train.nstep import NStepWriter
-from ivspec.train.redo import recycle_dormant
 from ivspec.train.replay import Batch, ReplayBuffer
-
-N_ACTIONS = 12
-"""Actions of the Panda task: ``2j`` turns joint j by +omega, ``2j+1`` by -omega."""
-OBS_DIM = 9
-"""Observations of the Panda task: 6 normalised joint angles, then the normalised target."""
-
-VARIANT_RECIPE: dict[str, Any] = {
-    "progress_reward": 50.0,
-    "reference_reward": 1.0,
-    "reference_softness": 30.0,
-    "reference_rule": "nearer",
-    "limit_penalty": 1.0,
-    "n_step": 1,
-    "gamma": 0.5,
-    "gamma_end": 0.1,
-    "learning_rate_end": 1e-4,
-    "centred_inputs": True,
-    "tolerance": 0.02,
-    "eval_tolerance": 0.05,
-}
-"""What :meth:`TrainConfig.for_variant` sets beyond the two optimisations (both variants)."""
-
-RECYCLE_BATCH = 4096
-"""Replay states a check for dormant units scores the hidden units on (``recycle_tau``)."""
 
 # Action sources reported by `select_actions`.
 GREEDY, RANDOM, CONTROLLER = 0, 1, 2
 
 
 @dataclass(frozen=True)
-class TrainConfig:
-    """Everything a training run depends on; two runs with equal configs are identical."""
+class DDQNConfig:
+    """Everything the algorithm depends on; two runs with equal configs and equal
+    environments are identical."""
 
     episodes: int = 20_000
     """Training stops once this many episodes have finished (all environments together)."""
     seed: int = 0
-    """Seeds torch, numpy (exploration, replay sampling) and the environments."""
+    """Seeds torch and numpy (network initialisation, exploration, replay sampling); the
+    environments are seeded by whoever builds them."""
     label: str = ""
     """A name for the run in logs and plots (the CLI sets ``A`` or ``B``)."""
     n_envs: int = 16
-    """Environments stepped at once by the batched twin."""
-    tolerance: float = 0.05
-    """Metres: an episode succeeds (and ends) when the flange is this close to the target."""
-    step_deg: float = 2.0
-    """Degrees a joint turns per action (the paper's omega)."""
-    max_steps: int = 300
-    """Steps before an episode is truncated (with reward -1)."""
-    start: str = "random"
-    """Starting joint configuration: ``random`` or ``zero``."""
-    limits: str = "paper"
-    """Joint ranges: ``paper`` (+-120 degrees on joints 1-6) or ``franka``."""
+    """Environments stepped at once (the batched environment's size)."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden layer widths of the Q network (ReLU); the paper's is 9-64-64-12."""
     centred_inputs: bool = False
-    """The network's first layer sees ``2 * obs - 1`` (the observations, in [0, 1], centred
-    on 0: an addition beyond the paper that makes Adam fit the same network faster); the
+    """The network's first layer sees ``2 * obs - 1`` (observations in [0, 1] centred on 0:
+    an addition beyond the paper that makes Adam fit the same network faster); the
     exported model folds it into the first layer's weights, so it still takes the
     environment's observation."""
-    dueling: bool = False
-    """The last layer learnt as a state value plus action advantages, ``Q = V + A -
-    mean(A)`` (Wang et al. 2016; an addition beyond the paper): every sample's gradient
-    moves the shared ``V``, where a plain head moves only the taken action's output.
-    Exported folded into one 64 -> 12 layer, the same 9-64-64-12 network."""
     learning_rate: float = 1e-3
     """Adam's step size."""
     learning_rate_end: float = 0.0
@@ -130,52 +96,10 @@ class TrainConfig:
     gamma_schedule: bool = False
     """Model B: gamma decreases linearly from ``gamma`` to ``gamma_end`` over training."""
     mixed_exploration: bool = False
-    """Model B: a share of the epsilon-random actions is the directional controller's action."""
+    """Model B: a share of the epsilon-random actions is the environment's guide action
+    (``env.controller_actions()``; the Panda task's directional controller)."""
     controller_share: float = 0.25
     """Share of the epsilon-random actions replaced under mixed exploration (paper: 25%)."""
-    progress_reward: float = 0.0
-    """A dense progress term (an addition beyond the paper, :mod:`ivspec.train.shaping`):
-    each step's reward gains ``progress_reward * (d - d')``, the metres the flange came
-    closer to the target, read from Panda observations (a ``make_env`` with other
-    observations needs it 0); 0 turns it off (the log's returns stay the environment's)."""
-    reference_reward: float = 0.0
-    """A joint-space progress term (an addition beyond the paper,
-    :class:`ivspec.train.shaping.ReferenceReward`): each step's reward gains
-    ``reference_reward`` for a step towards the target's reference configuration (one
-    inverse-kinematics solution chosen by the target alone) and loses it for a step
-    away; Panda observations only; 0 turns it off."""
-    reference_softness: float = 0.0
-    """Degrees over which the reference term fades out near the reference configuration:
-    a step's worth is ``tanh(e / s)`` of a full one at joint error ``e`` (the change of
-    ``s log cosh(e / s)``, :func:`ivspec.train.shaping.joint_distance`) instead of +-1 up to
-    the reference; 0 is the plain ``|e|``."""
-    reference_rule: str = "target"
-    """Which configuration the reference term pulls towards: "target", the reference
-    configuration (a posture chosen by the target alone); "nearer", whichever of the
-    target's facing and mirrored solutions is nearer the arm
-    (:func:`ivspec.train.shaping.nearer_posture_distance`), so the posture follows the
-    state instead of jumping where the target's rule switches."""
-    reference_miss_penalty: float = 3000.0
-    """With ``reference_rule="nearer"``: degrees of joint distance charged per metre a
-    posture's solution misses the target by."""
-    limit_penalty: float = 0.0
-    """Subtracted from the reward the agent learns from on every step flagged
-    ``limit_violation`` (an addition beyond the paper): pushing a joint against its
-    limit leaves the state unchanged, so a greedy policy that overrates it is stuck
-    there for good; 0 turns it off."""
-    replay_focus: float = 0.0
-    """Focused replay (an addition beyond the paper): a transition is sampled in proportion
-    to ``1 + replay_focus * exp(-d / replay_focus_radius)``, ``d`` the flange's distance to
-    the target in the state it starts from (Panda observations, one-step transitions), so
-    the states of the final approach are replayed more often; 0 samples uniformly."""
-    replay_focus_radius: float = 0.1
-    """Metres over which focused replay's extra weight fades with the distance."""
-    recycle_tau: float = 0.0
-    """ReDo (:mod:`ivspec.train.redo`, an addition beyond the paper): every
-    ``recycle_every`` gradient steps, hidden units whose mean activation on a replay batch
-    is at most this share of their layer's mean are re-initialised; 0 turns it off."""
-    recycle_every: int = 10_000
-    """Gradient steps between two checks for dormant units (with ``recycle_tau``)."""
     huber_delta: float = 1.0
     """Where the Huber loss turns from quadratic to linear."""
     max_grad_norm: float = 10.0
@@ -186,13 +110,8 @@ class TrainConfig:
     """The progress callback is called each time this many more episodes have finished (and
     after every log row)."""
     eval_every: int = 0
-    """Every this many episodes (a multiple of ``log_every``), measure the greedy policy on
-    ``eval_episodes`` fresh episodes; 0 turns it off."""
-    eval_episodes: int = 100
-    """Episodes per greedy measurement."""
-    eval_tolerance: float = 0.0
-    """Metres: the greedy measurement's tolerance; 0 uses ``tolerance``. (Training to 2 cm
-    and measuring at 5 cm logs the criterion the models are judged by.)"""
+    """Every this many episodes (a multiple of ``log_every``), run one greedy episode in
+    each environment of the ``eval_env`` given to :func:`train`; 0 turns it off."""
     checkpoint_every: int = 1_000
     """Episodes between two checkpoints (one is always written at the end)."""
     torch_threads: int = 1
@@ -200,56 +119,12 @@ class TrainConfig:
     out_dir: str | None = None
     """Where the log, checkpoint and ONNX model go; None keeps everything in memory."""
 
-    @classmethod
-    def for_variant(cls, variant: str, **overrides: Any) -> TrainConfig:
-        """The case study's recipes: model ``A`` (Double DQN) or ``B`` (the same with the
-        paper's scaling gamma and mixed exploration).
-
-        Both learn from two dense terms, progress towards the target
-        (``progress_reward=50``) and joint steps towards its reference configuration
-        (``reference_reward=1``), and a penalty for pushing against a joint limit
-        (``limit_penalty=1``), with one-step targets, gamma 0.5 (B: 0.5 -> 0.1), Adam's
-        step size falling from 1e-3 to 1e-4 over the second half (``learning_rate_end``)
-        and centred inputs (``centred_inputs``: the same 9-64-64-12 network once
-        exported); episodes end at 2 cm (``tolerance``, where the controller's fine
-        approach takes over) while the greedy measurements count 5 cm
-        (``eval_tolerance``): the settings that learned fastest in
-        ``docs/training.md``; the plain ``TrainConfig()`` defaults are the sparse reward
-        alone. ``overrides`` win over both."""
-        key = variant.upper()
-        if key not in ("A", "B"):
-            raise IvspecError(f"unknown variant {variant!r} (expected A or B)", code="T002")
-        on = key == "B"
-        base = {
-            "label": key,
-            "gamma_schedule": on,
-            "mixed_exploration": on,
-            **VARIANT_RECIPE,
-        }
-        return cls(**{**base, **overrides})
-
-    def env_kwargs(self) -> dict[str, Any]:
-        """The environment's constructor arguments."""
-        return {
-            "tolerance": self.tolerance,
-            "step_deg": self.step_deg,
-            "max_steps": self.max_steps,
-            "start": self.start,
-            "limits": self.limits,
-        }
-
-    @property
-    def eval_tolerance_m(self) -> float:
-        """The greedy measurement's tolerance in metres."""
-        return self.eval_tolerance or self.tolerance
-
-    def validate(self) -> None:
-        """Raise an :class:`IvspecError` naming every value out of range."""
+    def problems(self) -> list[str]:
+        """Every value out of range, described."""
         problems = []
         positive = (
             "episodes",
             "n_envs",
-            "max_steps",
             "batch_size",
             "buffer_size",
             "train_every",
@@ -257,11 +132,9 @@ class TrainConfig:
             "target_update_every",
             "log_every",
             "progress_every",
-            "eval_episodes",
             "checkpoint_every",
             "torch_threads",
             "n_step",
-            "recycle_every",
         )
         problems += [f"{name} must be at least 1" for name in positive if getattr(self, name) < 1]
         for name in ("epsilon_start", "epsilon_end", "controller_share", "target_tau"):
@@ -272,27 +145,28 @@ class TrainConfig:
                 problems.append(f"{name} must be in [0, 1)")
         if not 0.0 < self.epsilon_decay <= 1.0:
             problems.append("epsilon_decay must be in (0, 1]")
-        for name in ("tolerance", "step_deg", "learning_rate", "huber_delta", "max_grad_norm",
-                     "replay_focus_radius"):
+        for name in ("learning_rate", "huber_delta", "max_grad_norm"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
-        for name in ("progress_reward", "reference_reward", "reference_softness",
-                     "reference_miss_penalty", "limit_penalty", "learning_rate_end",
-                     "eval_tolerance", "recycle_tau", "replay_focus"):
-            if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
-                problems.append(f"{name} must not be negative")
+        if not (math.isfinite(self.learning_rate_end) and self.learning_rate_end >= 0):
+            problems.append("learning_rate_end must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
             problems.append("learning_starts and eval_every must not be negative")
-        if self.reference_rule not in ("target", "nearer"):  # shaping.REFERENCE_RULES
-            problems.append('reference_rule must be "target" or "nearer"')
-        if self.replay_focus > 0 and self.n_step > 1:
-            problems.append("replay_focus needs one-step transitions (n_step 1)")
         if self.eval_every and self.eval_every % self.log_every:
             problems.append("eval_every must be a multiple of log_every")
         if not self.hidden or min(self.hidden) < 1:
             problems.append("hidden needs at least one layer, each of width at least 1")
-        if problems:
-            raise IvspecError("invalid training configuration: " + "; ".join(problems), code="T003")
+        return problems
+
+    def validate(self) -> None:
+        """Raise an :class:`IvspecError` naming every value out of range."""
+        invalid(self.problems())
+
+
+def invalid(problems: list[str]) -> None:
+    """Raise the T003 error listing ``problems``, if there are any."""
+    if problems:
+        raise IvspecError("invalid training configuration: " + "; ".join(problems), code="T003")
 
 
 @dataclass(frozen=True)
@@ -302,7 +176,7 @@ class TrainProgress:
     episodes: int
     """Episodes finished so far."""
     total_episodes: int
-    """``TrainConfig.episodes``."""
+    """``DDQNConfig.episodes``."""
     env_steps: int
     """Environment steps so far."""
     wall_s: float
@@ -321,7 +195,7 @@ class TrainProgress:
 class TrainResult:
     """A finished run."""
 
-    config: TrainConfig
+    config: DDQNConfig
     """The configuration it ran with."""
     policy: nn.Module
     """The trained online Q network (CPU, eval mode)."""
@@ -331,8 +205,6 @@ class TrainResult:
     """Environment steps taken."""
     gradient_steps: int
     """Gradient steps taken."""
-    recycled_units: int
-    """Hidden units re-initialised as dormant, summed over the checks (``recycle_tau``)."""
     wall_s: float
     """Seconds the run took."""
     log: tuple[LogRow, ...]
@@ -359,7 +231,20 @@ class TrainResult:
 
 
 class BatchedEnv(Protocol):
-    """What the trainer needs of the batched twin (``BatchedPandaReach``)."""
+    """What the trainer needs of a batched environment (``BatchedPandaReach``, or one
+    wrapped by :class:`ivspec.train.shaping.ShapedRewards`).
+
+    ``step`` returns ``(obs, reward, terminated, truncated, info)`` for all environments
+    at once and resets the finished ones itself; ``info`` (attributes or a mapping of
+    arrays) has ``is_success``, ``final_obs`` (the finished episodes' last observations)
+    and ``limit_violation``, and may have ``env_reward``: the environment's own reward
+    where a wrapper changed the one returned (the log's returns are of that one).
+    ``controller_actions()`` is needed under mixed exploration only."""
+
+    single_observation_space: Any
+    """A ``gymnasium.spaces.Box`` of shape ``(obs_dim,)``."""
+    single_action_space: Any
+    """A ``gymnasium.spaces.Discrete``: the network has ``n`` outputs."""
 
     def reset(self) -> np.ndarray: ...
 
@@ -370,28 +255,17 @@ class BatchedEnv(Protocol):
     def controller_actions(self) -> np.ndarray: ...
 
 
-MakeEnv = Callable[..., BatchedEnv]
-"""``make_env(n_envs, seed, **TrainConfig.env_kwargs())`` -> a batched environment."""
-
-
 class QNetwork(nn.Module):
     """The Q network: ``obs_dim`` -> hidden ReLU layers -> ``n_actions`` action values; with
-    ``centred``, the first layer is applied to ``2 * obs - 1``; with ``dueling``, the last
-    layer is split into a state value and action advantages (Wang et al. 2016),
-    ``Q = V + A - mean(A)``. Both are parametrisations of the same Linear/ReLU network
-    (:meth:`as_mlp`)."""
+    ``centred``, the first layer is applied to ``2 * obs - 1``, a parametrisation of the
+    same Linear/ReLU network (:meth:`as_mlp`)."""
 
     def __init__(
-        self,
-        obs_dim: int = OBS_DIM,
-        n_actions: int = N_ACTIONS,
-        hidden: tuple[int, ...] = (64, 64),
+        self, obs_dim: int, n_actions: int, hidden: tuple[int, ...] = (64, 64),
         centred: bool = False,
-        dueling: bool = False,
     ) -> None:
         super().__init__()
         self.centred = centred
-        self.value = nn.Linear(hidden[-1], 1) if dueling else None
         sizes = (obs_dim, *hidden, n_actions)
         layers: list[nn.Module] = []
         for k, (n_in, n_out) in enumerate(itertools.pairwise(sizes)):
@@ -401,50 +275,22 @@ class QNetwork(nn.Module):
         self.layers = nn.Sequential(*layers)
 
     @classmethod
-    def for_config(
-        cls, config: TrainConfig, obs_dim: int = OBS_DIM, n_actions: int = N_ACTIONS
-    ) -> QNetwork:
-        """The network ``config`` describes: its hidden widths, centring and dueling head."""
-        return cls(obs_dim, n_actions, tuple(config.hidden), config.centred_inputs, config.dueling)
-
-    def _layer_input(self, x: torch.Tensor) -> torch.Tensor:
-        """What the first layer sees: the observations, centred with ``centred``."""
-        return 2.0 * x - 1.0 if self.centred else x
-
-    def hidden_activations(self, x: torch.Tensor) -> list[torch.Tensor]:
-        """The output of each hidden ReLU layer for observations ``x``."""
-        h = self._layer_input(x)
-        outputs = []
-        for layer in self.layers[:-1]:
-            h = layer(h)
-            if isinstance(layer, nn.ReLU):
-                outputs.append(h)
-        return outputs
+    def for_config(cls, config: DDQNConfig, obs_dim: int, n_actions: int) -> QNetwork:
+        """The network ``config`` describes for these sizes: its hidden widths and centring."""
+        return cls(obs_dim, n_actions, tuple(config.hidden), config.centred_inputs)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        x = self._layer_input(x)
-        if self.value is None:
-            return self.layers(x)
-        features = self.layers[:-1](x)
-        advantage = self.layers[-1](features)
-        return self.value(features) + advantage - advantage.mean(dim=1, keepdim=True)
+        return self.layers(2.0 * x - 1.0 if self.centred else x)
 
     def as_mlp(self) -> nn.Sequential:
         """The same function as a plain Linear/ReLU stack on the observation (a copy): the
-        centring folded into the first layer, ``W (2x - 1) + b = (2W) x + (b - W 1)``, and
-        the dueling head into the last, ``W = W_A - mean_rows(W_A) + w_V``, likewise ``b``."""
+        centring folded into the first layer, ``W (2x - 1) + b = (2W) x + (b - W 1)``."""
         layers = copy.deepcopy(self.layers)
-        with torch.no_grad():
-            if self.centred:
+        if self.centred:
+            with torch.no_grad():
                 first = layers[0]
                 first.bias -= first.weight.sum(dim=1)
                 first.weight *= 2.0
-            if self.value is not None:
-                last = layers[-1]
-                last.weight -= last.weight.mean(dim=0, keepdim=True)
-                last.weight += self.value.weight
-                last.bias -= last.bias.mean()
-                last.bias += self.value.bias
         return layers
 
 
@@ -472,13 +318,13 @@ def double_dqn_targets(
         return rewards + discount * (1.0 - terminated) * next_values
 
 
-def epsilon_at(config: TrainConfig, fraction: float) -> float:
+def epsilon_at(config: DDQNConfig, fraction: float) -> float:
     """Exploration rate after ``fraction`` (0..1) of the training episodes."""
     t = min(1.0, max(0.0, fraction) / config.epsilon_decay)
     return config.epsilon_start + (config.epsilon_end - config.epsilon_start) * t
 
 
-def gamma_at(config: TrainConfig, fraction: float) -> float:
+def gamma_at(config: DDQNConfig, fraction: float) -> float:
     """Discount factor after ``fraction`` (0..1) of the training episodes."""
     if not config.gamma_schedule:
         return config.gamma
@@ -486,7 +332,7 @@ def gamma_at(config: TrainConfig, fraction: float) -> float:
     return config.gamma + (config.gamma_end - config.gamma) * t
 
 
-def learning_rate_at(config: TrainConfig, fraction: float) -> float:
+def learning_rate_at(config: DDQNConfig, fraction: float) -> float:
     """Adam's step size after ``fraction`` (0..1) of the training episodes."""
     if config.learning_rate_end <= 0:
         return config.learning_rate
@@ -544,14 +390,12 @@ def store_step(
     terminated: np.ndarray,
     truncated: np.ndarray,
     info: Any,
-    weights: np.ndarray | None = None,
 ) -> None:
     """Add one batched step to the buffer: truncation bootstraps from the final observation,
-    termination does not bootstrap at all. ``weights``: sampling weights (focused replay)."""
+    termination does not bootstrap at all."""
     done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
     real_next = final_observations(next_obs, done, info)
-    buffer.add(obs, actions, rewards, real_next, np.asarray(terminated, dtype=np.float32),
-               weights=weights)
+    buffer.add(obs, actions, rewards, real_next, np.asarray(terminated, dtype=np.float32))
 
 
 def gradient_step(
@@ -560,7 +404,7 @@ def gradient_step(
     optimizer: torch.optim.Optimizer,
     batch: Batch,
     gamma: float,
-    config: TrainConfig,
+    config: DDQNConfig,
 ) -> float:
     """One Double-DQN step on ``batch``: Huber loss, clipped gradients. Returns the loss."""
     obs = torch.from_numpy(batch.obs)
@@ -590,7 +434,7 @@ def polyak_update(target: nn.Module, online: nn.Module, tau: float) -> None:
             t.lerp_(o, tau)
 
 
-def make_optimizer(policy: nn.Module, config: TrainConfig) -> torch.optim.Optimizer:
+def make_optimizer(policy: nn.Module, config: DDQNConfig) -> torch.optim.Optimizer:
     """Adam, fused where this torch has a fused CPU kernel (fewer small ops per step)."""
     try:
         return torch.optim.Adam(policy.parameters(), lr=config.learning_rate, fused=True)
@@ -603,26 +447,19 @@ def greedy_q(policy: nn.Module, obs: np.ndarray) -> np.ndarray:
         return policy(torch.from_numpy(np.asarray(obs, dtype=np.float32))).numpy()
 
 
-def greedy_success_rate(policy: nn.Module, env: BatchedEnv, max_steps: int) -> float:
-    """Run one greedy episode in each of ``env``'s environments; the share that succeeded."""
+def greedy_success_rate(policy: nn.Module, env: BatchedEnv) -> float:
+    """Run one greedy episode in each of ``env``'s environments (until every one has ended:
+    the environment's time limit bounds it); the share that succeeded."""
     obs = env.reset()
     n = obs.shape[0]
     finished = np.zeros(n, dtype=bool)
     success = np.zeros(n, dtype=bool)
-    for _ in range(max_steps + 1):
+    while not finished.all():
         obs, _, terminated, truncated, info = env.step(greedy_q(policy, obs).argmax(axis=1))
         newly = (np.asarray(terminated) | np.asarray(truncated)) & ~finished
         success[newly] = info_field(info, "is_success").astype(bool)[newly]
         finished |= newly
-        if finished.all():
-            break
     return float(success.mean())
-
-
-def default_make_env(n_envs: int, seed: int, **kwargs: Any) -> BatchedEnv:
-    from ivspec.envs.panda.batched import BatchedPandaReach
-
-    return BatchedPandaReach(n_envs, seed=seed, **kwargs)
 
 
 @dataclass
@@ -663,56 +500,40 @@ class _Episodes:
 
 
 def train(
-    config: TrainConfig,
+    config: DDQNConfig,
+    env: BatchedEnv,
     progress: Callable[[TrainProgress], bool | None] | None = None,
     *,
-    make_env: MakeEnv | None = None,
+    eval_env: BatchedEnv | None = None,
 ) -> TrainResult:
-    """Train a Double-DQN policy; write its log, checkpoints and ONNX model to ``out_dir``.
+    """Train a Double-DQN policy on ``env``; write its log, checkpoints and ONNX model to
+    ``config.out_dir``.
 
-    ``progress`` gets a :class:`TrainProgress` every ``progress_every`` episodes;
-    returning False stops training early (the model trained so far is still
+    ``env`` steps ``config.n_envs`` environments at once (:class:`BatchedEnv`); the Q
+    network's input and output sizes are its spaces'. ``eval_env`` (needed when
+    ``config.eval_every`` is set) runs the greedy measurements, one episode per
+    environment. ``progress`` gets a :class:`TrainProgress` every ``progress_every``
+    episodes; returning False stops training early (the model trained so far is still
     checkpointed and exported, and ``TrainResult.stopped`` is set).
-
-    ``make_env(n_envs, seed, **config.env_kwargs())`` builds the batched
-    environment (default: ``BatchedPandaReach``); tests pass a small fake.
     """
     config.validate()
-    make_env = make_env or default_make_env
+    if config.eval_every and eval_env is None:
+        raise IvspecError("eval_every needs an eval_env to measure the greedy policy on",
+                          code="T003")
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    env = make_env(config.n_envs, seed=config.seed, **config.env_kwargs())
-    eval_env = None
-    if config.eval_every:
-        eval_env = make_env(config.eval_episodes, seed=config.seed + 10_007,
-                            **{**config.env_kwargs(), "tolerance": config.eval_tolerance_m})
 
     obs = np.asarray(env.reset(), dtype=np.float32)
-    obs_dim = obs.shape[1]
-    online = QNetwork.for_config(config, obs_dim)
-    target = QNetwork.for_config(config, obs_dim)
+    obs_dim = env.single_observation_space.shape[0]
+    n_actions = int(env.single_action_space.n)
+    online = QNetwork.for_config(config, obs_dim, n_actions)
+    target = QNetwork.for_config(config, obs_dim, n_actions)
     target.load_state_dict(online.state_dict())
     target.eval()
     optimizer = make_optimizer(online, config)
-    buffer = ReplayBuffer(config.buffer_size, obs_dim,
-                          1.0 + config.replay_focus if config.replay_focus > 0 else None)
+    buffer = ReplayBuffer(config.buffer_size, obs_dim)
     nstep = NStepWriter(buffer, config.n_step) if config.n_step > 1 else None
-    shaping = []  # dense terms added to the reward the agent learns from (Panda only)
-    focus_distance = None  # the flange-target distance of observations, for focused replay
-    if config.progress_reward > 0 or config.reference_reward > 0 or config.replay_focus > 0:
-        from ivspec.envs.panda.env import EnvParams
-        from ivspec.train.shaping import ProgressReward, ReferenceReward
-
-        params = EnvParams(**config.env_kwargs())
-        if config.replay_focus > 0:
-            focus_distance = ProgressReward(0.0, params).distance
-        if config.progress_reward > 0:
-            shaping.append(ProgressReward(config.progress_reward, params))
-        if config.reference_reward > 0:
-            shaping.append(ReferenceReward(
-                config.reference_reward, params, config.reference_softness,
-                config.reference_rule, config.reference_miss_penalty))
 
     out = Path(config.out_dir) if config.out_dir is not None else None
     writer = None
@@ -724,7 +545,7 @@ def train(
     episodes = _Episodes(config.n_envs)
     rows: list[LogRow] = []
     losses: list[float] = []
-    env_steps = grad_steps = batched_steps = recycled = 0
+    env_steps = grad_steps = batched_steps = 0
     greedy_rate = math.nan
     wall_to_95: float | None = None
     next_progress = config.progress_every
@@ -734,6 +555,7 @@ def train(
     start = time.perf_counter()
     try:
         while episodes.finished < config.episodes:
+            # Act: epsilon-greedy, some random actions the environment's guide's.
             fraction = episodes.finished / config.episodes
             epsilon, gamma = epsilon_at(config, fraction), gamma_at(config, fraction)
             for group in optimizer.param_groups:
@@ -745,34 +567,16 @@ def train(
             next_obs, rewards, terminated, truncated, info = env.step(actions)
             next_obs = np.asarray(next_obs, dtype=np.float32)
             done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
-            real_next = final_observations(next_obs, done, info)
             violation = info_field(info, "limit_violation").astype(np.int64)
-            learn_rewards = rewards  # what the agent learns from; the log keeps the env's
-            for term in shaping:
-                learn_rewards = learn_rewards + term(obs, real_next)
-            if config.limit_penalty > 0:
-                learn_rewards = learn_rewards - np.float32(config.limit_penalty) * violation
+
+            # Store: one-step transitions, or n-step ones once a window is full.
             if nstep is None:
-                weights = None
-                if focus_distance is not None:
-                    nearness = np.exp(-focus_distance(obs) / config.replay_focus_radius)
-                    weights = (1.0 + config.replay_focus * nearness).astype(np.float32)
-                store_step(
-                    buffer, obs, actions, learn_rewards, next_obs, terminated, truncated, info,
-                    weights,
-                )
+                store_step(buffer, obs, actions, rewards, next_obs, terminated, truncated, info)
             else:
-                nstep.add(
-                    obs,
-                    actions,
-                    learn_rewards,
-                    real_next,
-                    terminated,
-                    done,
-                    gamma,
-                )
+                real_next = final_observations(next_obs, done, info)
+                nstep.add(obs, actions, rewards, real_next, terminated, done, gamma)
             episodes.record(
-                np.asarray(rewards, dtype=np.float64),
+                np.asarray(env_rewards(rewards, info), dtype=np.float64),
                 done,
                 info_field(info, "is_success").astype(bool),
                 violation,
@@ -781,6 +585,7 @@ def train(
             env_steps += len(actions)
             batched_steps += 1
 
+            # Learn: Double-DQN gradient steps, then the target network follows.
             if len(buffer) >= max(config.learning_starts, config.batch_size) and (
                 batched_steps % config.train_every == 0
             ):
@@ -788,30 +593,27 @@ def train(
                     batch = buffer.sample(config.batch_size, rng)
                     losses.append(gradient_step(online, target, optimizer, batch, gamma, config))
                     grad_steps += 1
-                    if config.recycle_tau > 0 and grad_steps % config.recycle_every == 0:
-                        states = torch.from_numpy(buffer.sample(RECYCLE_BATCH, rng).obs)
-                        recycled += sum(recycle_dormant(online, optimizer, states,
-                                                        config.recycle_tau))
                     if config.target_tau > 0:
                         polyak_update(target, online, config.target_tau)
                     elif grad_steps % config.target_update_every == 0:
                         target.load_state_dict(online.state_dict())
 
+            # Log: a row per log_every finished episodes, with a greedy measurement.
             logged_rows = len(rows)
             while len(episodes.pending) >= config.log_every:
                 window = episodes.pending[: config.log_every]
                 del episodes.pending[: config.log_every]
                 logged = (len(rows) + 1) * config.log_every
                 greedy = math.nan
-                if eval_env is not None and logged % config.eval_every == 0:
-                    greedy = greedy_rate = greedy_success_rate(online, eval_env, config.max_steps)
+                if eval_env is not None and config.eval_every and logged % config.eval_every == 0:
+                    greedy = greedy_rate = greedy_success_rate(online, eval_env)
                 wall_s = time.perf_counter() - start
                 row = _row(window, logged, env_steps, wall_s, epsilon, gamma, losses, greedy)
                 losses = []
                 rows.append(row)
                 if writer is not None:
                     writer.write(row)
-                measured = row.greedy_success_rate if eval_env is not None else row.success_rate
+                measured = row.greedy_success_rate if config.eval_every else row.success_rate
                 if wall_to_95 is None and measured >= 0.95:
                     wall_to_95 = row.wall_s
 
@@ -872,7 +674,6 @@ def train(
         episodes=episodes.finished,
         env_steps=env_steps,
         gradient_steps=grad_steps,
-        recycled_units=recycled,
         wall_s=wall,
         log=tuple(rows),
         success_rate=rows[-1].success_rate if rows else math.nan,
@@ -886,6 +687,13 @@ def train(
     if out is not None:
         (out / "result.json").write_text(json.dumps(_summary(result), indent=2) + "\n")
     return result
+
+
+def env_rewards(rewards: np.ndarray, info: Any) -> np.ndarray:
+    """The environment's own rewards of a step: ``info``'s ``env_reward`` where a wrapper put
+    it there (:class:`ivspec.train.shaping.ShapedRewards`), else ``rewards``."""
+    has = "env_reward" in info if isinstance(info, Mapping) else hasattr(info, "env_reward")
+    return info_field(info, "env_reward") if has else rewards
 
 
 def _row(window, episodes, env_steps, wall_s, epsilon, gamma, losses, greedy) -> LogRow:
@@ -915,7 +723,6 @@ def _summary(result: TrainResult) -> dict[str, Any]:
         "episodes": result.episodes,
         "env_steps": result.env_steps,
         "gradient_steps": result.gradient_steps,
-        "recycled_units": result.recycled_units,
         "wall_s": number(result.wall_s),
         "env_steps_per_s": number(result.env_steps_per_s),
         "success_rate": number(result.success_rate),
@@ -931,7 +738,7 @@ def save_checkpoint(
     online: nn.Module,
     target: nn.Module,
     optimizer: torch.optim.Optimizer,
-    config: TrainConfig,
+    config: DDQNConfig,
     episodes: int,
     env_steps: int,
 ) -> Path:
@@ -952,14 +759,14 @@ def save_checkpoint(
     return Path(path)
 
 
-def load_checkpoint(path: str | Path) -> tuple[QNetwork, TrainConfig, dict[str, Any]]:
+def load_checkpoint(path: str | Path) -> tuple[QNetwork, DDQNConfig, dict[str, Any]]:
     """The online network of a checkpoint (eval mode), its config, and the raw checkpoint."""
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-        known = {f.name for f in fields(TrainConfig)}
+        known = {f.name for f in fields(DDQNConfig)}
         values = {k: v for k, v in data["config"].items() if k in known}
         values["hidden"] = tuple(values.get("hidden", (64, 64)))
-        config = replace(TrainConfig(), **values)
+        config = replace(DDQNConfig(), **values)
         online = data["online"]
         weights = [v for k, v in online.items() if k.startswith("layers.") and k.endswith("weight")]
         policy = QNetwork.for_config(config, weights[0].shape[1], weights[-1].shape[0])

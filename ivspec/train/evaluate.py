@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from ivspec.envs.panda.constants import FINE_GOAL, FINE_RADIUS
+from ivspec.envs.panda.constants import FINE_GOAL, FINE_RADIUS, N_ACTIONS, OBS_DIM
 from ivspec.errors import Diagnostic, ModelError
 
 __all__ = ["FINE_GOAL", "FINE_RADIUS", "EvalResult", "OnnxPolicy", "evaluate", "evaluate_policy"]
@@ -51,7 +51,7 @@ class EvalResult:
 
 
 class OnnxPolicy:
-    """A greedy policy read from an ONNX file: ``argmax`` of its 12 outputs (ties to the lowest).
+    """A greedy policy read from an ONNX file: ``argmax`` of its outputs (ties to the lowest).
 
     The model goes through ``load_network`` (so an unreadable or unsupported file is the
     same clear error as in ``ivspec check``) and runs in onnxruntime on the file's bytes.
@@ -62,11 +62,12 @@ class OnnxPolicy:
 
         self.path = Path(path)
         self.network = load_network(self.path)
-        if (self.network.n_inputs, self.network.n_outputs) != (9, 12):
+        if (self.network.n_inputs, self.network.n_outputs) != (OBS_DIM, N_ACTIONS):
             raise ModelError(
                 Diagnostic(
                     "M002",
-                    f"{self.path}: the Panda task needs one input of 9 and one output of 12 values",
+                    f"{self.path}: the Panda task needs one input of {OBS_DIM} and one output "
+                    f"of {N_ACTIONS} values",
                     help=f"the model has {self.network.n_inputs} inputs and "
                     f"{self.network.n_outputs} outputs",
                 )

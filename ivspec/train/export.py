@@ -1,4 +1,5 @@
-"""Export a trained Q network to ONNX: input ``(batch, 9)``, output ``(batch, 12)``."""
+"""Export a trained Q network to ONNX: input ``(batch, obs_dim)``, output ``(batch, n_actions)``
+(``(batch, 9)`` and ``(batch, 12)`` for the Panda task)."""
 
 from __future__ import annotations
 
@@ -18,8 +19,8 @@ def export_onnx(policy: nn.Module, path: str | Path) -> Path:
     """Write ``policy`` (a float32 ReLU MLP) to ``path`` as ONNX with a dynamic batch dimension.
 
     A policy with an ``as_mlp()`` method (the trainer's ``QNetwork``, which folds its input
-    centring and dueling head into its first and last layers) is exported as the plain
-    Linear/ReLU stack that method returns.
+    centring into its first layer) is exported as the plain Linear/ReLU stack that method
+    returns.
 
     Uses torch's TorchScript exporter (``dynamo=False``: the dynamo exporter
     needs onnxscript); where a torch without it is installed, the weights are

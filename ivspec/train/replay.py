@@ -29,21 +29,13 @@ class Batch:
 
 
 class ReplayBuffer:
-    """A fixed-capacity ring buffer; the oldest transitions are overwritten first.
+    """A fixed-capacity ring buffer, sampled uniformly; the oldest transitions are
+    overwritten first."""
 
-    Sampling is uniform unless ``max_weight`` is given: then each transition carries a
-    weight in ``[1, max_weight]`` (``add(..., weights=...)``) and is drawn with probability
-    proportional to it (rejection sampling: uniform candidates, each kept with probability
-    ``weight / max_weight``)."""
-
-    def __init__(self, capacity: int, obs_dim: int, max_weight: float | None = None) -> None:
+    def __init__(self, capacity: int, obs_dim: int) -> None:
         if capacity < 1:
             raise ValueError("a replay buffer needs a capacity of at least 1")
-        if max_weight is not None and not max_weight >= 1.0:
-            raise ValueError("max_weight must be at least 1")
         self.capacity = int(capacity)
-        self.max_weight = max_weight
-        self.weights = None if max_weight is None else np.ones(capacity, dtype=np.float32)
         self.obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.next_obs = np.zeros((capacity, obs_dim), dtype=np.float32)
         self.actions = np.zeros(capacity, dtype=np.int64)
@@ -64,31 +56,19 @@ class ReplayBuffer:
         next_obs: np.ndarray,
         terminated: np.ndarray,
         n_steps: np.ndarray | None = None,
-        weights: np.ndarray | None = None,
     ) -> None:
         """Append a batch of ``n`` transitions (``n`` may exceed the capacity: the last win).
 
-        ``n_steps`` (default 1 each) is how many environment steps each transition spans;
-        ``weights`` (default 1 each; only for a buffer with ``max_weight``) how likely each
-        is to be sampled."""
+        ``n_steps`` (default 1 each) is how many environment steps each transition spans."""
         obs = np.atleast_2d(obs)
         n = obs.shape[0]
         n_steps = np.ones(n, dtype=np.float32) if n_steps is None else np.asarray(n_steps)
-        if weights is not None:
-            if self.max_weight is None:
-                raise ValueError("weights need a buffer with a max_weight")
-            weights = np.asarray(weights)
-            if not (np.all(weights >= 1.0) and np.all(weights <= self.max_weight)):
-                raise ValueError(f"replay weights must lie in [1, {self.max_weight}]")
-        elif self.max_weight is not None:
-            weights = np.ones(n, dtype=np.float32)
         if n > self.capacity:  # only the newest `capacity` survive a wrap-around
             keep = slice(n - self.capacity, n)
             self._next = (self._next + n - self.capacity) % self.capacity
             obs, next_obs = obs[keep], np.atleast_2d(next_obs)[keep]
             actions, rewards = np.asarray(actions)[keep], np.asarray(rewards)[keep]
             terminated, n_steps = np.asarray(terminated)[keep], n_steps[keep]
-            weights = None if weights is None else weights[keep]
             n = self.capacity
         idx = (self._next + np.arange(n)) % self.capacity
         self.obs[idx] = obs
@@ -97,20 +77,14 @@ class ReplayBuffer:
         self.rewards[idx] = rewards
         self.terminated[idx] = terminated
         self.n_steps[idx] = n_steps
-        if self.weights is not None:
-            self.weights[idx] = weights
         self._next = int((self._next + n) % self.capacity)
         self._size = min(self.capacity, self._size + n)
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
-        """``batch_size`` transitions drawn with replacement: uniformly, or in proportion to
-        their weights when the buffer has a ``max_weight``."""
+        """``batch_size`` transitions drawn uniformly with replacement."""
         if self._size == 0:
             raise ValueError("cannot sample from an empty replay buffer")
-        if self.max_weight is None:
-            idx = rng.integers(0, self._size, size=batch_size)
-        else:
-            idx = self._weighted_indices(batch_size, rng)
+        idx = rng.integers(0, self._size, size=batch_size)
         return Batch(
             obs=self.obs[idx],
             actions=self.actions[idx],
@@ -119,13 +93,3 @@ class ReplayBuffer:
             terminated=self.terminated[idx],
             n_steps=self.n_steps[idx],
         )
-
-    def _weighted_indices(self, batch_size: int, rng: np.random.Generator) -> np.ndarray:
-        chosen: list[np.ndarray] = []
-        wanted = batch_size
-        while wanted > 0:
-            candidates = rng.integers(0, self._size, size=2 * wanted)
-            keep = rng.random(candidates.size) * self.max_weight < self.weights[candidates]
-            chosen.append(candidates[keep][:wanted])
-            wanted -= chosen[-1].size
-        return np.concatenate(chosen)

@@ -1,5 +1,5 @@
-"""The reference configuration: an IK solution chosen by the target alone, checked against
-the forward kinematics and against a plain numpy re-implementation of the same solver."""
+"""The posture solutions: two IK solutions chosen by the target alone, checked against the
+forward kinematics and against a plain numpy re-implementation of the same solver."""
 
 from __future__ import annotations
 
@@ -8,13 +8,7 @@ import pytest
 
 from ivspec.envs.panda import BatchedPandaReach
 from ivspec.envs.panda.constants import N_ACTIVE, joint_limits_deg
-from ivspec.envs.panda.ik import (
-    ELBOW_DEG,
-    ITERATIONS,
-    posture_configurations,
-    reference_configuration,
-    solve_ik,
-)
+from ivspec.envs.panda.ik import ELBOW_DEG, ITERATIONS, posture_configurations
 from ivspec.envs.panda.kinematics import forward_kinematics_numpy
 
 
@@ -22,8 +16,9 @@ def _flange(q_deg: np.ndarray) -> np.ndarray:
     return forward_kinematics_numpy(np.radians(q_deg))[0]
 
 
-def _numpy_reference(target: np.ndarray) -> np.ndarray:
-    """The documented algorithm, vectorised over targets with numpy and its own Jacobian."""
+def _numpy_postures(target: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The documented algorithm, vectorised over targets with numpy and its own Jacobian:
+    ``(q, miss)`` of the facing posture, then of the mirrored one."""
     lo, hi = (np.asarray(v) for v in joint_limits_deg("paper"))
     n = len(target)
     azimuth = np.degrees(np.arctan2(target[:, 1], target[:, 0]))
@@ -52,9 +47,7 @@ def _numpy_reference(target: np.ndarray) -> np.ndarray:
                 q[:, :N_ACTIVE] + np.clip(np.degrees(step), -10, 10), lo[:N_ACTIVE], hi[:N_ACTIVE]
             )
         results.append((q, np.linalg.norm(_flange(q) - target, axis=1)))
-    (q, miss), (q_mirror, miss_mirror) = results
-    use = (miss > 0.002) & (miss_mirror < miss)
-    return np.where(use[:, None], q_mirror, q)
+    return results
 
 
 def _targets(n: int, seed: int) -> np.ndarray:
@@ -63,66 +56,49 @@ def _targets(n: int, seed: int) -> np.ndarray:
     return env.target_position
 
 
-def test_reference_configurations_reach_the_environments_targets():
+def test_posture_solutions_reach_the_environments_targets():
     target = _targets(300, seed=11)
-    q, miss = reference_configuration(target)
+    q_f, miss_f, q_m, miss_m = posture_configurations(target)
     lo, hi = joint_limits_deg("paper")
-    assert np.all((q >= np.array(lo) - 1e-9) & (q <= np.array(hi) + 1e-9))
-    np.testing.assert_allclose(np.linalg.norm(_flange(q) - target, axis=1), miss, atol=1e-9)
-    assert (miss <= 0.002).mean() >= 0.9
-    assert (miss <= 0.05).mean() >= 0.99
+    for q, miss in ((q_f, miss_f), (q_m, miss_m)):
+        assert np.all((q >= np.array(lo) - 1e-9) & (q <= np.array(hi) + 1e-9))
+        np.testing.assert_allclose(np.linalg.norm(_flange(q) - target, axis=1), miss, atol=1e-9)
+    nearer = np.minimum(miss_f, miss_m)
+    assert (nearer <= 0.002).mean() >= 0.9
+    assert (nearer <= 0.05).mean() >= 0.99
 
 
-def test_the_reference_depends_on_the_target_alone():
+def test_the_postures_depend_on_the_target_alone():
     target = _targets(8, seed=2)
-    batch, _ = reference_configuration(target)
-    one_by_one = np.concatenate([reference_configuration(t[None])[0] for t in target[::-1]])
-    np.testing.assert_array_equal(batch, one_by_one[::-1])
+    batch = posture_configurations(target)
+    one_by_one = [posture_configurations(t[None]) for t in target[::-1]]
+    for k in range(4):
+        np.testing.assert_array_equal(batch[k], np.concatenate([o[k] for o in one_by_one])[::-1])
 
 
 def test_the_kernel_agrees_with_a_numpy_reimplementation():
     target = _targets(40, seed=7)
-    q, _ = reference_configuration(target)
-    np.testing.assert_allclose(q, _numpy_reference(target), atol=1e-6)
+    q_f, _, q_m, _ = posture_configurations(target)
+    (np_f, _), (np_m, _) = _numpy_postures(target)
+    np.testing.assert_allclose(q_f, np_f, atol=1e-6)
+    np.testing.assert_allclose(q_m, np_m, atol=1e-6)
 
 
 def test_one_target_and_bad_shapes():
     target = _targets(1, seed=4)
-    one, _ = reference_configuration(target[0])
-    np.testing.assert_array_equal(one, reference_configuration(target)[0])
+    one = posture_configurations(target[0])
+    for k in range(4):
+        np.testing.assert_array_equal(one[k], posture_configurations(target)[k])
     for bad in (np.zeros((3, 2)), np.zeros(6), np.zeros((2, 3, 1))):
         with pytest.raises(ValueError, match="shape"):
-            reference_configuration(bad)
+            posture_configurations(bad)
 
 
-def test_local_solver_converges_from_a_nearby_seed_and_checks_shapes():
-    rng = np.random.default_rng(8)
-    drawn = np.zeros((16, 7))
-    drawn[:, :N_ACTIVE] = rng.uniform(-100.0, 100.0, size=(16, N_ACTIVE))
-    target = _flange(drawn)
-    seed = drawn.copy()
-    seed[:, :N_ACTIVE] += rng.uniform(-10.0, 10.0, size=(16, N_ACTIVE))
-    q, miss = solve_ik(target, seed)
-    assert np.all(miss < 1e-3)
-    np.testing.assert_allclose(np.linalg.norm(_flange(q) - target, axis=1), miss, atol=1e-9)
-    assert np.all(q[:, N_ACTIVE:] == 0.0) and np.all(np.abs(q) <= 120.0)
-    with pytest.raises(ValueError, match="seeds must have shape"):
-        solve_ik(target, seed[:, :N_ACTIVE])
-
-
-def test_posture_solutions_are_the_two_the_reference_chooses_between():
-    """reference_configuration takes the facing solution unless it misses by more than
-    2 mm and the mirrored one lands closer: posture_configurations gives both."""
+def test_the_mirrored_solutions_turn_joint_1_away_from_the_target():
     env = BatchedPandaReach(200, seed=5)
     env.reset()
     targets = env.target_position
-    q, miss = reference_configuration(targets)
-    q_f, miss_f, q_m, miss_m = posture_configurations(targets)
-    facing = (miss_f <= 0.002) | ~(miss_m < miss_f)
-    np.testing.assert_array_equal(q, np.where(facing[:, None], q_f, q_m))
-    np.testing.assert_array_equal(miss, np.where(facing, miss_f, miss_m))
-    assert facing.any() and (~facing).any()
-    # the mirrored solutions turn joint 1 away from the target's azimuth
+    _, _, q_m, _ = posture_configurations(targets)
     azimuth = np.degrees(np.arctan2(targets[:, 1], targets[:, 0]))
     turned = np.abs((q_m[:, 0] - azimuth + 180) % 360 - 180)
     assert np.median(turned) > 90

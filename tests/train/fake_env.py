@@ -4,16 +4,20 @@ Three "joints" p in [0, 1]^3 chase a target t in [0, 1]^3; action 2j raises p_j 
 ``step``, 2j+1 lowers it; actions 6..11 do nothing. The observation is
 ``(p0, p1, p2, 0.5, 0.5, 0.5, t0, t1, t2)``. +1 and termination within ``tolerance``
 (max norm), -1 and truncation at ``max_steps``. Auto-resets, reporting ``final_obs``.
+``n_actions`` (default 12, at least 6) sizes the action space: the network's outputs.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from gymnasium import spaces
 
 
 class FakeBatchedReach:
-    def __init__(self, n_envs, seed=0, tolerance=0.05, step_deg=2.0, max_steps=30, **_):
+    def __init__(self, n_envs, seed=0, tolerance=0.05, step_deg=2.0, max_steps=30, n_actions=12):
         self.n = n_envs
+        self.single_observation_space = spaces.Box(0.0, 1.0, shape=(9,), dtype=np.float32)
+        self.single_action_space = spaces.Discrete(n_actions)
         self.rng = np.random.default_rng(seed)
         self.tolerance = tolerance
         self.step_size = step_deg / 20.0
@@ -68,7 +72,3 @@ class FakeBatchedReach:
             "final_obs": final,
         }
         return self._obs(), reward, terminated, truncated, info
-
-
-def make_fake(n_envs, seed=0, **kwargs):
-    return FakeBatchedReach(n_envs, seed=seed, **kwargs)

@@ -53,6 +53,8 @@ def test_train_then_evaluate_then_curves(cli, run_dir, tmp_path):
         assert (run_dir / name).is_file(), name
     config = json.loads((run_dir / "config.json").read_text())
     assert config["gamma_schedule"] is True and config["controller_share"] == 0.5
+    assert config["hidden"] == [64, 64]  # the shipped 9-64-64-12 by default
+    assert json.loads((run_dir / "panda.json").read_text())["max_steps"] == 30
 
     report = tmp_path / "eval.json"
     code, out, err = cli("evaluate", run_dir / "model.onnx", "--episodes", "3", "--max-steps",
@@ -75,11 +77,31 @@ def test_train_then_evaluate_then_curves(cli, run_dir, tmp_path):
     ("train", "panda", "--variant", "A", "--episodes", "0", "--out", "x"),
     ("evaluate", "m.onnx", "--tolerance", "-1"),
     ("train", "panda", "--variant", "B", "--controller-share", "2", "--out", "x"),
+    ("train", "panda", "--variant", "A", "--hidden", "0,x", "--out", "x"),
+    ("train", "panda", "--variant", "A", "--hidden", "64,0", "--out", "x"),
+    ("train", "panda", "--variant", "A", "--hidden", "", "--out", "x"),
+    ("train", "panda", "--variant", "A", "--hidden", "64,,64", "--out", "x"),
 ])
 def test_bad_flags_exit_3(cli, argv):
     code, out, err = cli(*argv)
     assert code == ExitCode.BAD_INPUT
     assert err.startswith("error: ") and out == ""
+
+
+def test_hidden_sets_the_network_widths(cli, tmp_path):
+    import onnx
+
+    out = tmp_path / "wide"
+    code, _, err = cli("train", "panda", "--variant", "a", "--hidden", "128, 32", "--episodes",
+                       "8", "--n-envs", "8", "--max-steps", "10", "--log-every", "8",
+                       "--quiet", "--out", out)
+    assert code == ExitCode.OK, err
+    assert json.loads((out / "config.json").read_text())["hidden"] == [128, 32]
+    weights = [t for t in onnx.load(str(out / "model.onnx")).graph.initializer if len(t.dims) == 2]
+    assert [tuple(w.dims) for w in weights] == [(128, 9), (32, 128), (12, 32)]  # 9-128-32-12
+    code, _, err = cli("train", "panda", "--variant", "a", "--hidden", "0,x", "--out", out)
+    assert code == ExitCode.BAD_INPUT
+    assert "--hidden" in err and "expected layer widths like 64,64" in err and "'0,x'" in err
 
 
 def test_missing_model_exit_3(cli, tmp_path):
@@ -138,16 +160,18 @@ def test_renderer_tty_rewrites_one_line():
 def test_set_parses_fields_by_their_type():
     from ivspec.cli.train import _settings
     from ivspec.errors import IvspecError
-    from ivspec.train.ddqn import TrainConfig
+    from ivspec.train.panda import TrainConfig
 
+    known = TrainConfig.field_defaults()
     got = _settings(["learning_rate=1e-3", "n_step=5", "gamma-end=0.97",
-                     "mixed_exploration=off", "batch_size=512"], TrainConfig)
+                     "mixed_exploration=off", "batch_size=512", "limit_penalty=2"], known)
     assert got == {"learning_rate": 1e-3, "n_step": 5, "gamma_end": 0.97,
-                   "mixed_exploration": False, "batch_size": 512}
+                   "mixed_exploration": False, "batch_size": 512, "limit_penalty": 2.0}
     assert isinstance(got["n_step"], int)
-    for bad in ("nope=1", "n_step=2.5", "n_step", "gamma=x", "out_dir=/tmp"):
+    for bad in ("nope=1", "n_step=2.5", "n_step", "gamma=x", "out_dir=/tmp", "hidden=8",
+                "dueling=on", "recycle_tau=0.1", "replay_focus=3", "reference_rule=target"):
         with pytest.raises(IvspecError):
-            _settings([bad], TrainConfig)
+            _settings([bad], known)
 
 
 def test_negative_seeds_are_usage_errors(capsys):

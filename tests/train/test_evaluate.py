@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import torch
 
+from ivspec.envs.panda.constants import N_ACTIONS, OBS_DIM
 from ivspec.errors import ModelError
 from ivspec.train.ddqn import QNetwork
 from ivspec.train.evaluate import FINE_GOAL, evaluate, evaluate_policy
@@ -15,7 +16,7 @@ from ivspec.train.export import export_onnx
 @pytest.fixture(scope="module")
 def model(tmp_path_factory):
     torch.manual_seed(0)
-    return export_onnx(QNetwork(), tmp_path_factory.mktemp("eval") / "model.onnx")
+    return export_onnx(QNetwork(OBS_DIM, N_ACTIONS), tmp_path_factory.mktemp("eval") / "model.onnx")
 
 
 def test_evaluate_exported_model(model):
@@ -37,7 +38,7 @@ def test_greedy_actions_follow_the_model(model, monkeypatch):
     obs = np.random.default_rng(3).random(9, dtype=np.float32)
     torch.manual_seed(0)
     with torch.no_grad():
-        expected = int(QNetwork()(torch.from_numpy(obs)[None]).argmax())
+        expected = int(QNetwork(OBS_DIM, N_ACTIONS)(torch.from_numpy(obs)[None]).argmax())
     assert policy(obs) == expected
 
 

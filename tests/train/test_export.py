@@ -12,9 +12,9 @@ from ivspec.train.ddqn import QNetwork
 from ivspec.train.export import _export_weights, export_onnx
 
 
-def _policy(seed: int = 0, centred: bool = False, dueling: bool = False) -> QNetwork:
+def _policy(seed: int = 0, centred: bool = False) -> QNetwork:
     torch.manual_seed(seed)
-    return QNetwork(9, 12, (64, 64), centred, dueling)
+    return QNetwork(9, 12, (64, 64), centred)
 
 
 def _run(path, x):
@@ -26,10 +26,10 @@ def _dims(value_info):
     return [d.dim_param or d.dim_value for d in value_info.type.tensor_type.shape.dim]
 
 
-@pytest.mark.parametrize(("centred", "dueling"), [(False, False), (True, False), (True, True)])
+@pytest.mark.parametrize("centred", [False, True])
 @pytest.mark.parametrize("writer", ["torch", "weights"])
-def test_outputs_equal_torch(tmp_path, writer, centred, dueling):
-    policy = _policy(centred=centred, dueling=dueling)
+def test_outputs_equal_torch(tmp_path, writer, centred):
+    policy = _policy(centred=centred)
     path = tmp_path / "model.onnx"
     if writer == "torch":
         assert export_onnx(policy, path) == path
@@ -62,23 +62,6 @@ def test_centring_is_folded_into_the_first_layer(tmp_path):
     np.testing.assert_allclose(_run(path, x), shifted, rtol=1e-5, atol=1e-5)
     # exporting folds a copy: the network being trained keeps its own weights
     assert all(torch.equal(a, b) for a, b in zip(before, centred.parameters(), strict=True))
-
-
-def test_dueling_head_is_folded_into_the_last_layer(tmp_path):
-    """Q = V + A - mean(A): the export is one 64 -> 12 Gemm, and it keeps the dueling
-    network's values (so its greedy actions), not the advantage head's alone."""
-    policy = _policy(6, dueling=True)
-    with torch.no_grad():
-        policy.value.bias.fill_(3.0)  # a value the advantages alone would not have
-    x = np.random.default_rng(7).random((64, 9), dtype=np.float32)
-    with torch.no_grad():
-        expected = policy(torch.from_numpy(x)).numpy()
-        advantages = policy.layers(torch.from_numpy(x)).numpy()
-    path = export_onnx(policy, tmp_path / "dueling.onnx")
-    got = _run(path, x)
-    np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-5)
-    assert not np.allclose(got, advantages, atol=1e-2)
-    assert _dims(onnx.load(str(path)).graph.output[0]) == ["batch", 12]
 
 
 def test_rejects_non_mlp(tmp_path):

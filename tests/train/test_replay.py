@@ -61,38 +61,3 @@ def test_store_step_truncation_bootstraps_from_final_obs():
     assert buffer.next_obs[:3].tolist() == [[1, 1], [8, 8], [9, 9]]
     assert buffer.terminated[:3].tolist() == [0.0, 1.0, 0.0]  # truncation bootstraps
     assert buffer.rewards[:3].tolist() == [0.0, 1.0, -1.0]
-
-
-def test_weighted_sampling_follows_the_weights():
-    buffer = ReplayBuffer(100, 2, max_weight=5.0)
-    obs, actions, rewards, next_obs, terminated = _step(0, 4)
-    buffer.add(obs, actions, rewards, next_obs, terminated,
-               weights=np.array([1.0, 1.0, 3.0, 5.0], dtype=np.float32))
-    drawn = np.concatenate([buffer.sample(512, np.random.default_rng(k)).actions
-                            for k in range(40)])
-    assert drawn.size == 40 * 512
-    share = np.bincount(drawn, minlength=4) / drawn.size
-    np.testing.assert_allclose(share, [0.1, 0.1, 0.3, 0.5], atol=0.01)
-    # The same generator state gives the same batch, rows together.
-    a, b = (buffer.sample(64, np.random.default_rng(9)) for _ in range(2))
-    assert (a.actions == b.actions).all() and (a.obs[:, 0] == a.actions).all()
-
-
-def test_weights_survive_the_ring_and_are_checked():
-    buffer = ReplayBuffer(3, 2, max_weight=2.0)
-    obs, actions, rewards, next_obs, terminated = _step(0, 5)
-    buffer.add(obs, actions, rewards, next_obs, terminated,
-               weights=np.array([1.0, 1.5, 2.0, 1.25, 1.75], dtype=np.float32))
-    by_action = dict(zip(buffer.actions.tolist(), buffer.weights.tolist(), strict=True))
-    assert by_action == {2: 2.0, 3: 1.25, 4: 1.75}
-    with pytest.raises(ValueError, match="weights"):
-        buffer.add(*_step(5, 1), weights=np.array([2.5], dtype=np.float32))
-    with pytest.raises(ValueError, match="max_weight"):
-        ReplayBuffer(3, 2, max_weight=0.5)
-    uniform = ReplayBuffer(3, 2)  # weights mean nothing without a max_weight: refused
-    with pytest.raises(ValueError, match="max_weight"):
-        uniform.add(*_step(0, 3), weights=np.array([1.0, 9.0, 1.0], dtype=np.float32))
-    assert uniform.weights is None
-    weighted = ReplayBuffer(3, 2, max_weight=2.0)  # no weights given: each counts 1
-    weighted.add(*_step(0, 2))
-    assert weighted.weights[:2].tolist() == [1.0, 1.0]

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import csv
+import json
 from pathlib import Path
 
 import numpy as np
 import onnxruntime as ort
 import pytest
 
-from ivspec.train.ddqn import TrainConfig, train
+from ivspec.train.panda import TrainConfig, train_panda
 
 REPO = Path(__file__).resolve().parents[2]
 SPEC = REPO / "specs" / "panda_workspace.ivs"
@@ -23,7 +24,7 @@ TINY = dict(
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("panda_run")
-    return train(TrainConfig.for_variant("B", seed=3, out_dir=str(out), **TINY))
+    return train_panda(TrainConfig.for_variant("B", seed=3, out_dir=str(out), **TINY))
 
 
 def test_smoke_run_trains_logs_and_exports(tiny_run):
@@ -35,6 +36,8 @@ def test_smoke_run_trains_logs_and_exports(tiny_run):
     assert [int(r["episodes"]) for r in rows] == [8, 16, 24]
     assert all(0 <= float(r["mean_length"]) <= 40 for r in rows)
     assert result.checkpoint_path.is_file()
+    recipe = json.loads((result.model_path.parent / "panda.json").read_text())
+    assert recipe["max_steps"] == 40 and recipe["reference_softness"] == 30.0
     session = ort.InferenceSession(str(result.model_path), providers=["CPUExecutionProvider"])
     x = np.random.default_rng(0).random((4, 9), dtype=np.float32)
     assert session.run(None, {"input": x})[0].shape == (4, 12)
@@ -57,40 +60,3 @@ def test_smoke_model_is_checked(tiny_run):
                 assert not case.holds(network.run_onnx(cex.input[None]))[0]
         else:
             assert not result.counterexamples
-
-
-def test_focused_replay_weights_the_final_approach():
-    """With ``replay_focus``, transitions near the target carry up to ``1 + k`` times the
-    weight, and a run with it still trains; the validation names its limits."""
-    from ivspec.errors import IvspecError
-    from ivspec.train import ddqn
-
-    seen = {}
-    original = ddqn.ReplayBuffer
-
-    class Recording(original):
-        def __init__(self, *args, **kwargs):
-            super().__init__(*args, **kwargs)
-            seen["buffer"] = self
-
-    config = TrainConfig.for_variant("B", seed=3, replay_focus=4.0, replay_focus_radius=0.1,
-                                     **{**TINY, "eval_every": 0})
-    ddqn.ReplayBuffer = Recording
-    try:
-        result = train(config)
-    finally:
-        ddqn.ReplayBuffer = original
-    buffer = seen["buffer"]
-    assert result.gradient_steps > 0 and buffer.max_weight == 5.0
-    weights = buffer.weights[: len(buffer)]
-    assert weights.min() >= 1.0 and weights.max() <= 5.0 and weights.std() > 0
-    # The weight is 1 + 4 exp(-d / 0.1) of the transition's starting state.
-    from ivspec.envs.panda.env import EnvParams
-    from ivspec.train.shaping import ProgressReward
-
-    d = ProgressReward(0.0, EnvParams(**config.env_kwargs())).distance(buffer.obs[:50])
-    np.testing.assert_allclose(weights[:50], 1.0 + 4.0 * np.exp(-d / 0.1), rtol=1e-5)
-    with pytest.raises(IvspecError, match="replay_focus needs one-step"):
-        TrainConfig(replay_focus=1.0, n_step=3).validate()
-    with pytest.raises(IvspecError, match="replay_focus_radius"):
-        TrainConfig(replay_focus=1.0, n_step=1, replay_focus_radius=0.0).validate()

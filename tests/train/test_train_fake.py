@@ -11,22 +11,35 @@ import onnxruntime as ort
 import pytest
 import torch
 
-from ivspec.train.ddqn import TrainConfig, load_checkpoint, train
+from ivspec.errors import IvspecError
+from ivspec.train.ddqn import DDQNConfig, load_checkpoint, train
 from ivspec.train.log import FIELDS, read_log
-from tests.train.fake_env import FakeBatchedReach, make_fake
+from ivspec.train.panda import TrainConfig
+from tests.train.fake_env import FakeBatchedReach
 
 TINY = dict(
-    episodes=60, n_envs=8, max_steps=30, batch_size=32, buffer_size=5_000, learning_starts=200,
+    episodes=60, n_envs=8, batch_size=32, buffer_size=5_000, learning_starts=200,
     target_update_every=50, log_every=20, progress_every=10, checkpoint_every=40,
-    eval_every=20, eval_episodes=16,
-    progress_reward=0.0,  # the fake env has no Panda kinematics to measure progress with
+    eval_every=20,
 )
+
+
+def _variant(variant: str, **overrides) -> DDQNConfig:
+    """The algorithm's part of the Panda recipe, at the tiny size."""
+    return TrainConfig.for_variant(variant, **{**TINY, **overrides}).ddqn
+
+
+def _envs(config: DDQNConfig, tolerance: float = 0.05, eval_tolerance: float = 0.05, **kwargs):
+    env = FakeBatchedReach(config.n_envs, seed=config.seed, tolerance=tolerance, **kwargs)
+    eval_env = FakeBatchedReach(16, seed=config.seed + 1, tolerance=eval_tolerance, **kwargs)
+    return env, eval_env
 
 
 def test_tiny_run_writes_log_checkpoint_and_model(tmp_path):
     seen = []
-    config = TrainConfig.for_variant("B", seed=4, out_dir=str(tmp_path), **TINY)
-    result = train(config, seen.append, make_env=make_fake)
+    config = _variant("B", seed=4, out_dir=str(tmp_path))
+    env, eval_env = _envs(config)
+    result = train(config, env, seen.append, eval_env=eval_env)
 
     assert result.episodes >= 60 and result.gradient_steps > 0
     assert result.env_steps % 8 == 0 and result.env_steps >= 60 * 1
@@ -65,48 +78,48 @@ def _log_without_time(result):
     return [(r.episodes, r.env_steps, r.success_rate, r.loss, r.mean_length) for r in result.log]
 
 
-def test_dueling_run_round_trips_through_checkpoint_and_onnx(tmp_path):
-    config = TrainConfig.for_variant("A", seed=2, out_dir=str(tmp_path), dueling=True, **TINY)
-    result = train(config, make_env=make_fake)
-    policy, loaded_config, _ = load_checkpoint(result.checkpoint_path)
-    assert loaded_config.dueling and policy.value is not None
+def test_network_sizes_come_from_the_environment(tmp_path):
+    """The network's inputs and outputs are the env's spaces', its hidden widths the
+    config's; the checkpoint and the ONNX model keep both."""
+    config = _variant("A", seed=2, out_dir=str(tmp_path), hidden=(16, 8, 4), eval_every=0)
+    result = train(config, FakeBatchedReach(8, seed=2, n_actions=7))
+    widths = [m.out_features for m in result.policy.layers if isinstance(m, torch.nn.Linear)]
+    assert widths == [16, 8, 4, 7] and result.policy.layers[0].in_features == 9
+    policy, loaded, _ = load_checkpoint(result.checkpoint_path)
+    assert loaded.hidden == (16, 8, 4)
     _assert_same_values(result, policy)
 
 
 def test_same_seed_same_run_other_seed_other_run():
-    config = TrainConfig.for_variant("A", seed=1, **{**TINY, "eval_every": 0})
-    first, second = train(config, make_env=make_fake), train(config, make_env=make_fake)
+    config = _variant("A", seed=1, eval_every=0)
+    first = train(config, FakeBatchedReach(8, seed=1))
+    second = train(config, FakeBatchedReach(8, seed=1))
     assert _log_without_time(first) == _log_without_time(second)
     for a, b in zip(first.policy.parameters(), second.policy.parameters(), strict=True):
         assert torch.equal(a, b)
-    other = train(TrainConfig.for_variant("A", seed=2, **TINY), make_env=make_fake)
+    other = train(_variant("A", seed=2, eval_every=0), FakeBatchedReach(8, seed=2))
     assert _log_without_time(other) != _log_without_time(first)
     assert math.isnan(first.greedy_success_rate)
 
 
 @pytest.mark.parametrize("variant, calls", [("A", False), ("B", True)])
 def test_controller_consulted_only_under_mixed_exploration(variant, calls):
-    envs = []
-
-    def make_env(n, seed=0, **kwargs):
-        envs.append(FakeBatchedReach(n, seed=seed, **kwargs))
-        return envs[-1]
-
-    train(TrainConfig.for_variant(variant, **{**TINY, "episodes": 20}), make_env=make_env)
-    assert (envs[0].controller_calls > 0) is calls
+    config = _variant(variant, episodes=20)
+    env, eval_env = _envs(config)
+    train(config, env, eval_env=eval_env)
+    assert (env.controller_calls > 0) is calls
 
 
 def test_progress_returning_false_stops_and_still_exports(tmp_path):
-    config = TrainConfig.for_variant("A", out_dir=str(tmp_path), **{**TINY, "episodes": 400})
-    result = train(config, lambda p: p.episodes < 30, make_env=make_fake)
+    config = _variant("A", out_dir=str(tmp_path), episodes=400)
+    env, eval_env = _envs(config)
+    result = train(config, env, lambda p: p.episodes < 30, eval_env=eval_env)
     assert result.stopped and 30 <= result.episodes < 400
     assert result.model_path.is_file() and result.checkpoint_path.is_file()
     assert json.loads((tmp_path / "result.json").read_text())["stopped"] is True
 
 
 def test_bad_checkpoint_is_a_user_error(tmp_path):
-    from ivspec.errors import IvspecError
-
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(IvspecError, match="cannot read checkpoint"):
         load_checkpoint(tmp_path / "junk.pt")
@@ -114,22 +127,34 @@ def test_bad_checkpoint_is_a_user_error(tmp_path):
         load_checkpoint(tmp_path / "missing.pt")
 
 
-def test_greedy_measurement_uses_eval_tolerance_and_leaves_training_alone():
-    made = []
+def test_greedy_measurements_need_an_eval_env():
+    config = _variant("A")
+    with pytest.raises(IvspecError, match="eval_every needs an eval_env"):
+        train(config, FakeBatchedReach(8))
 
-    def recording(n_envs, seed=0, **kwargs):
-        made.append((n_envs, kwargs["tolerance"]))
-        return make_fake(n_envs, seed=seed, **kwargs)
 
-    base = TrainConfig.for_variant("B", seed=3, **{**TINY, "tolerance": 0.3, "eval_tolerance": 0})
-    plain = train(base, make_env=recording)
-    assert made == [(8, 0.3), (16, 0.3)]
-    made.clear()
-    wider = train(TrainConfig.for_variant("B", seed=3, **{**TINY, "tolerance": 0.3,
-                                                          "eval_tolerance": 0.6}),
-                  make_env=recording)
-    assert made == [(8, 0.3), (16, 0.6)]
-    # the same training: only the greedy column of the log may differ
+def test_the_greedy_measurement_leaves_training_alone():
+    """Another eval env (here: another tolerance) changes only the log's greedy column."""
+    config = _variant("B", seed=3)
+    plain_env, plain_eval = _envs(config, 0.3, 0.3)
+    plain = train(config, plain_env, eval_env=plain_eval)
+    wider_env, wider_eval = _envs(config, 0.3, 0.6)
+    wider = train(config, wider_env, eval_env=wider_eval)
     assert _log_without_time(plain) == _log_without_time(wider)
     for a, b in zip(plain.policy.parameters(), wider.policy.parameters(), strict=True):
         assert torch.equal(a, b)
+
+
+def test_the_panda_recipe_measures_at_eval_tolerance():
+    """``PandaRecipe.make_eval_env``: ``eval_episodes`` plain environments at
+    ``eval_tolerance`` (0: the training tolerance), seeded apart from training's."""
+    from ivspec.envs.panda.batched import BatchedPandaReach
+
+    recipe = TrainConfig.for_variant("B", tolerance=0.3, eval_tolerance=0.0,
+                                     eval_episodes=16).panda
+    plain = recipe.make_eval_env(seed=3)
+    assert isinstance(plain, BatchedPandaReach)
+    assert (plain.n_envs, plain.params.tolerance, plain.seed) == (16, 0.3, 3 + 10_007)
+    wider = TrainConfig.for_variant("B", tolerance=0.3, eval_tolerance=0.6).panda
+    assert wider.make_eval_env(seed=3).params.tolerance == 0.6
+    assert wider.make_env(8, seed=3).env.params.tolerance == 0.3

@@ -448,28 +448,6 @@ def _posture(target, lo, hi, elbow_deg, mirror, home, seed):
 
 
 @numba.njit(cache=True)
-def _reference_ik(targets, lo, hi, elbow_deg, iterations, q_out, miss_out):
-    """The reference configuration of each target (n, 3): IK from a posture facing the
-    target (joint 1 at its azimuth, the elbow bent by ``elbow_deg``), or from the mirrored
-    posture reaching over the shoulder when that one lands closer and the first misses by
-    more than 2 mm. ``q_out`` (n, 7) degrees, ``miss_out`` (n,) metres."""
-    home = np.zeros(N_JOINTS)
-    seed = np.zeros(N_JOINTS)
-    second = np.empty(N_JOINTS)
-    for k in range(targets.shape[0]):
-        best = np.inf
-        for mirror in range(2):
-            _posture(targets[k], lo, hi, elbow_deg, mirror, home, seed)
-            miss = _dls_ik(targets[k], seed, home, 0.05, lo, hi, iterations, second)
-            if mirror == 0 or (best > 0.002 and miss < best):
-                best = miss
-                q_out[k, :] = second
-            if best <= 0.002:
-                break
-        miss_out[k] = best
-
-
-@numba.njit(cache=True)
 def _posture_ik(targets, lo, hi, elbow_deg, iterations, mirror, q_out, miss_out):
     """IK from one posture (``mirror`` 0 facing, 1 mirrored; see :func:`_posture`) for each
     target (n, 3), pulled towards that posture in the null space: ``q_out`` (n, 7)
@@ -479,10 +457,3 @@ def _posture_ik(targets, lo, hi, elbow_deg, iterations, mirror, q_out, miss_out)
     for k in range(targets.shape[0]):
         _posture(targets[k], lo, hi, elbow_deg, mirror, home, seed)
         miss_out[k] = _dls_ik(targets[k], seed, home, 0.05, lo, hi, iterations, q_out[k])
-
-
-@numba.njit(cache=True)
-def _solve_ik(targets, seeds, homes, pull, lo, hi, iterations, q_out, miss_out):
-    """:func:`_dls_ik` row by row: targets (n, 3), seeds and homes (n, 7) degrees."""
-    for k in range(targets.shape[0]):
-        miss_out[k] = _dls_ik(targets[k], seeds[k], homes[k], pull, lo, hi, iterations, q_out[k])

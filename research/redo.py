@@ -1,14 +1,16 @@
 """Recycling dormant units (ReDo: Sokar et al., "The Dormant Neuron Phenomenon in Deep
-Reinforcement Learning", ICML 2023).
+Reinforcement Learning", ICML 2023), tried on the Panda trainer and not kept.
 
 Over a DQN's training, hidden ReLU units go quiet: their mean activation on the states
 it learns from falls to a small share of their layer's, and the network's capacity with
 them (the shipped model B had 14 of its second layer's 64 units dormant by this test,
-``docs/training.md``). ReDo gives them back: a unit whose score (its mean activation over
-a batch of states, divided by the mean over its layer) is at most ``tau`` gets fresh
-incoming weights and a zero outgoing weight, so the network's outputs are unchanged at
-that moment and the unit can learn again. Adam's moments of the weights touched are
-cleared too.
+``research/training-log.md``). ReDo gives them back: a unit whose score (its mean
+activation over a batch of states, divided by the mean over its layer) is at most ``tau``
+gets fresh incoming weights and a zero outgoing weight, so the network's outputs are
+unchanged at that moment and the unit can learn again. Adam's moments of the weights
+touched are cleared too. In the trainer (``recycle_tau=0.1``) it moved the greedy success
+by -0.5 and +0.4 points (``bench/results_train.md``, seventh session), so it was dropped
+from ``ivspec.train``; the learnability probe still offers it (``--recycle``).
 """
 
 from __future__ import annotations
@@ -17,11 +19,23 @@ import torch
 from torch import nn
 
 
+def hidden_activations(net: nn.Module, states: torch.Tensor) -> list[torch.Tensor]:
+    """The output of each hidden ReLU layer of the :class:`~ivspec.train.ddqn.QNetwork`
+    ``net`` for observations ``states``."""
+    h = 2.0 * states - 1.0 if net.centred else states
+    outputs = []
+    for layer in net.layers[:-1]:
+        h = layer(h)
+        if isinstance(layer, nn.ReLU):
+            outputs.append(h)
+    return outputs
+
+
 def dormant_units(net: nn.Module, states: torch.Tensor, tau: float) -> list[torch.Tensor]:
-    """Boolean masks, one per hidden layer of the :class:`~ivspec.train.ddqn.QNetwork`
-    ``net``, of the units whose score on ``states`` is at most ``tau``."""
+    """Boolean masks, one per hidden layer of ``net``, of the units whose score on
+    ``states`` is at most ``tau``."""
     with torch.no_grad():
-        scores = [h.mean(dim=0) for h in net.hidden_activations(states)]
+        scores = [h.mean(dim=0) for h in hidden_activations(net, states)]
     return [score <= tau * score.mean() for score in scores]
 
 
@@ -40,12 +54,9 @@ def recycle_dormant(
             layer.bias[dormant] = fresh.bias[dormant]
             _clear_moments(optimizer, layer.weight, (dormant,))
             _clear_moments(optimizer, layer.bias, (dormant,))
-            readers = [linears[k + 1]]
-            if k == len(masks) - 1 and getattr(net, "value", None) is not None:
-                readers.append(net.value)  # the dueling head reads the last hidden layer too
-            for reader in readers:
-                reader.weight[:, dormant] = 0.0
-                _clear_moments(optimizer, reader.weight, (slice(None), dormant))
+            reader = linears[k + 1]
+            reader.weight[:, dormant] = 0.0
+            _clear_moments(optimizer, reader.weight, (slice(None), dormant))
     return [int(m.sum()) for m in masks]
 
 
@@ -54,6 +65,3 @@ def _clear_moments(optimizer: torch.optim.Optimizer, param: torch.Tensor, index)
     for moment in ("exp_avg", "exp_avg_sq"):
         if moment in state:
             state[moment][index] = 0.0
-
-
-__all__ = ["dormant_units", "recycle_dormant"]

@@ -1,10 +1,10 @@
 """Can a Q network learn a reward's one-step values well enough to act on them greedily?
 
-    .venv/bin/python bench/learnability.py --labels distance --steps 60000
-    .venv/bin/python bench/learnability.py --labels reference --steps 60000
-    .venv/bin/python bench/learnability.py --labels distance --width 256 --steps 100000
-    .venv/bin/python bench/learnability.py --labels recipe --steps 300000 [--centred]
-    .venv/bin/python bench/learnability.py --labels recipe --centred --softness 0
+    .venv/bin/python research/learnability.py --labels distance --steps 60000
+    .venv/bin/python research/learnability.py --labels reference --steps 60000
+    .venv/bin/python research/learnability.py --labels distance --width 256 --steps 100000
+    .venv/bin/python research/learnability.py --labels recipe --steps 300000 [--centred]
+    .venv/bin/python research/learnability.py --labels recipe --centred --softness 0
 
 A probe of the function-approximation side of issue 7, without the bootstrap: the
 network (9-W-W-12, ReLU) is fitted *supervised* to the exact one-step rewards of all 12
@@ -27,13 +27,13 @@ The network is the trainer's ``QNetwork`` (``--centred``: ``centred_inputs``, th
 layer sees ``2 obs - 1``). Adam 1e-3 (3e-4 for the second half, or falling linearly to
 ``--lr-end``), batch 512 (``--batch``), Huber loss. Every ``--eval-every`` steps the greedy
 policy runs the 1,000 episodes of ``bench/controller.py`` (tolerance 5 cm). The ceiling of
-each, greedy on the exact labels, is in ``bench/ik_oracle.py``.
+each, greedy on the exact labels, is in ``research/ik_oracle.py``.
 
 Ways to fit the same labels differently (the seventh session's table in
-``bench/results_train.md``): ``--rank`` adds a loss on the actions' ranking
+``research/results.md``): ``--rank`` adds a loss on the actions' ranking
 (:func:`rank_loss`), ``--focus`` samples the states unevenly (by regret, by the fit's
-error, or by nearness to the target, the trainer's ``replay_focus``), ``--recycle``
-re-initialises dormant units (ReDo, the trainer's ``recycle_tau``), ``--ema`` also measures
+error, or by nearness to the target, the trainer's former ``replay_focus``), ``--recycle``
+re-initialises dormant units (ReDo, ``research/redo.py``), ``--ema`` also measures
 an exponential moving average of the weights (Polyak averaging of the iterates).
 Diagnostics that are not the issue's network: ``--width``, and ``--relative-target`` (the
 target given in joint 1's frame, :class:`RelativeTarget`).
@@ -55,14 +55,15 @@ from torch.nn import functional as F
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.controller import flange_potential, one_step_moves  # noqa: E402
 from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
-from ivspec.envs.panda.constants import DEFAULT_MAX_STEPS, N_ACTIONS, N_ACTIVE  # noqa: E402
+from ivspec.envs.panda.constants import N_ACTIONS, N_ACTIVE  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
-from ivspec.train.ddqn import VARIANT_RECIPE, QNetwork, greedy_success_rate  # noqa: E402
+from ivspec.train.ddqn import QNetwork, greedy_success_rate  # noqa: E402
 from ivspec.train.export import export_onnx  # noqa: E402
-from ivspec.train.redo import recycle_dormant  # noqa: E402
-from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
+from ivspec.train.panda import VARIANT_RECIPE  # noqa: E402
+from research.panda_ik import reference_potential, solve_references  # noqa: E402
+from research.probes import flange_potential, one_step_moves  # noqa: E402
+from research.redo import recycle_dormant  # noqa: E402
 
 N_ENVS = 256
 
@@ -73,10 +74,10 @@ class Labels:
 
     kind: str = "recipe"
     """``distance``, ``reference`` or ``recipe`` (the two summed)."""
-    softness: float = VARIANT_RECIPE.get("reference_softness", 0.0)
-    """The reference term's softness, degrees (``TrainConfig.reference_softness``)."""
-    rule: str = VARIANT_RECIPE.get("reference_rule", "target")
-    """``target`` or ``nearer`` (``TrainConfig.reference_rule``)."""
+    softness: float = VARIANT_RECIPE["reference_softness"]
+    """The reference term's softness, degrees (``PandaRecipe.reference_softness``)."""
+    rule: str = "nearer"
+    """``target`` (``research/panda_ik.py``) or ``nearer`` (the trainer's rule)."""
     miss_penalty: float = 3000.0
     """Degrees per metre a posture misses the target by (``nearer`` only)."""
     progress_weight: float = VARIANT_RECIPE["progress_reward"]
@@ -177,7 +178,7 @@ class RelativeTarget(nn.Module):
 
 def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
     """Greedy success at 5 cm on the episodes of ``bench/controller.py``."""
-    return greedy_success_rate(net, BatchedPandaReach(episodes, seed=0), DEFAULT_MAX_STEPS)
+    return greedy_success_rate(net, BatchedPandaReach(episodes, seed=0))
 
 
 def run(
@@ -300,7 +301,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--seed", type=int, default=0, help="torch, exploration and states")
     parser.add_argument(
         "--softness", type=float, default=Labels.softness,
-        help="the reference term's softness in degrees (TrainConfig.reference_softness; "
+        help="the reference term's softness in degrees (PandaRecipe.reference_softness; "
         "default: the recipe's)",
     )
     parser.add_argument(
@@ -321,7 +322,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument(
         "--tolerance", type=float, default=0.05,
         help="metres: where the episodes that collect training states end (the trainer's "
-        "TrainConfig.tolerance); the greedy measurement stays at 5 cm",
+        "PandaRecipe.tolerance); the greedy measurement stays at 5 cm",
     )
     parser.add_argument(
         "--progress-softness", type=float, default=Labels.progress_softness,

@@ -1,7 +1,7 @@
 """Planners that know the Panda's kinematics: how far a policy could get, and with what reward.
 
-    .venv/bin/python bench/ik_oracle.py              # the recorded run: 1,000 episodes
-    .venv/bin/python bench/ik_oracle.py --episodes 20
+    .venv/bin/python research/ik_oracle.py              # the recorded run: 1,000 episodes
+    .venv/bin/python research/ik_oracle.py --episodes 20
 
 Episodes as in ``bench/controller.py`` (``BatchedPandaReach(episodes, seed=0)``,
 sub-env ``k`` seeded ``k``), tolerance 5 cm:
@@ -17,7 +17,7 @@ sub-env ``k`` seeded ``k``), tolerance 5 cm:
   the trainer adds (``ReferenceReward`` weight ``reference``, ``ProgressReward`` weight
   ``progress``; first action on ties): the ceiling of a policy that has learned that
   reward's one-step values exactly. ``reference=0, progress=50`` is the one-step
-  distance oracle of ``bench/controller.py``.
+  distance oracle of ``research/probes.py``.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from bench.controller import first_episodes, flange_potential, one_step_moves  # noqa: E402
+from bench.controller import first_episodes  # noqa: E402
 from ivspec.envs.panda import BatchedPandaReach  # noqa: E402
 from ivspec.envs.panda.constants import (  # noqa: E402
     N_ACTIONS,
@@ -39,9 +39,14 @@ from ivspec.envs.panda.constants import (  # noqa: E402
     N_JOINTS,
     joint_limits_deg,
 )
-from ivspec.envs.panda.ik import reference_configuration, solve_ik  # noqa: E402
 from ivspec.envs.panda.kinematics import forward_kinematics  # noqa: E402
-from ivspec.train.shaping import reference_potential, solve_references  # noqa: E402
+from research.panda_ik import (  # noqa: E402
+    reference_configuration,
+    reference_potential,
+    solve_ik,
+    solve_references,
+)
+from research.probes import flange_potential, one_step_moves  # noqa: E402
 
 DENSE_WEIGHTS = ((1.0, 0.0, 0.0), (1.0, 50.0, 0.0), (0.0, 50.0, 0.0), (1.0, 50.0, 30.0))
 """(reference weight, progress weight, reference softness in degrees) of the dense rows."""
