@@ -27,7 +27,7 @@ from typing import Generic, TypeVar
 
 import numpy as np
 
-from ivspec.errors import Span
+from ivspec.errors import Diagnostic, Span, SpecError
 
 T = TypeVar("T")
 
@@ -151,6 +151,13 @@ def leaves(f: Formula) -> list[Leaf]:
     return list(out)
 
 
+def map_leaves(f: Formula, leaf: Callable[[Leaf], Formula]) -> Formula:
+    """``f`` with each leaf replaced by ``leaf(leaf)``; ``And`` and ``Or`` are kept."""
+    if isinstance(f, Atom | AtomRef):
+        return leaf(f)
+    return type(f)(tuple(map_leaves(child, leaf) for child in f.children))
+
+
 @dataclass(frozen=True)
 class Logic(Generic[T]):
     """How :func:`evaluate` combines the values of the children of ``And`` and ``Or``."""
@@ -188,6 +195,79 @@ BOOLEAN: Logic = Logic(np.logical_and.reduce, np.logical_or.reduce)
 MINMAX: Logic = Logic(np.minimum.reduce, np.maximum.reduce)
 """Element-wise least / greatest: Kleene truth over ordered codes, and margins."""
 KLEENE = MINMAX
+
+
+def check_sizes(subject: str, declared: tuple[int, int], network: tuple[int | None, int | None],
+                described: tuple[str, str], spans: tuple[Span | None, Span | None],
+                sources: dict[str, str] | None = None) -> None:
+    """E311 when a property's input or output count is not the network's (a network size of
+    None is not checked). The one size check: lowering runs it on what a spec declares
+    (``described``, at ``spans``), the engine on every Problem (:meth:`Problem.check_fits`)."""
+    diagnostics = []
+    for kind, mine, given, names, span in zip(("inputs", "outputs"), declared, network,
+                                              described, spans, strict=True):
+        if given is not None and given != mine:
+            diagnostics.append(Diagnostic(
+                "E311", f"{subject} declares {mine} {kind} ({names}) but the network has {given}",
+                span, help=f"declare {given} {kind} in the order the network takes them"))
+    if diagnostics:
+        raise SpecError(diagnostics, sources or {})
+
+
+def describe_names(names: Sequence[str]) -> str:
+    """A short list of element names: ``a, b, c``, or ``x0..x8`` when there are more."""
+    if not names:
+        return "none"
+    return ", ".join(names) if len(names) <= 3 else f"{names[0]}..{names[-1]}"
+
+
+def never_chosen(case: Case) -> int | None:
+    """k when the case's formula says "output k is not the argmax" (ties to the lowest index)
+    in one of the two shapes it lowers to, else None:
+
+    - ``or`` over every other output j of an atom "y_j beats y_k" (``y_k < [y except y_k]``,
+      ``argmax != y_k``), or
+    - ``or`` over every other output m of "argmax == y_m" (``argmax not in [y_k]``).
+
+    An atom "y_j beats y_k" is ``c * (y_j - y_k) > 0`` with c > 0 (``>= 0`` when j < k, as
+    a tie goes to j): it alone keeps k from being chosen. Read in network units, so an
+    output scaling that is not the same for every output leaves it unrecognised.
+    """
+    n = case.coeffs.shape[1]
+    f = flatten(case.formula)
+    disjuncts = f.children if isinstance(f, Or) else (f,)
+
+    def beats(g: Formula) -> tuple[int, int] | None:
+        """(winner, loser) when atom ``g`` alone keeps its loser from being chosen."""
+        if not isinstance(g, AtomRef) or case.consts[g.index] != 0:
+            return None
+        row = case.coeffs[g.index]
+        nonzero = np.flatnonzero(row)
+        if len(nonzero) != 2:
+            return None
+        j, k = nonzero if row[nonzero[0]] > 0 else nonzero[::-1]
+        if row[j] != -row[k] or not (case.strict[g.index] or j < k):
+            return None
+        return int(j), int(k)
+
+    pairs = [beats(d) for d in disjuncts]
+    losers = {p[1] for p in pairs if p is not None}
+    if None not in pairs and len(losers) == 1:
+        (k,) = losers
+        if {p[0] for p in pairs} == set(range(n)) - {k}:
+            return k
+    chosen = []
+    for d in disjuncts:  # each "argmax == y_m": y_m beats every other output
+        wins = [beats(g) for g in (d.children if isinstance(d, And) else (d,))]
+        winners = {w[0] for w in wins if w is not None}
+        if None in wins or len(winners) != 1:
+            return None
+        (m,) = winners
+        if {w[1] for w in wins} != set(range(n)) - {m}:
+            return None
+        chosen.append(m)
+    rest = set(range(n)) - set(chosen)
+    return rest.pop() if len(rest) == 1 and len(chosen) == n - 1 else None
 MARGIN: Logic = Logic(_deciding(True), _deciding(False))
 """Margins with the atom that decides each: leaves give ``(values, atom indices)`` pairs of
 (B,) arrays, And keeps the least value, Or the greatest (for gradients toward failure)."""
@@ -260,7 +340,8 @@ class Case:
         return inside.all(axis=2).any(axis=1)
 
     def key(self) -> tuple:
-        """A canonical, hashable form: equal keys mean equal cases up to the order of parts."""
+        """A canonical, hashable form: equal keys mean equal cases up to the order and the
+        nesting (``and`` in ``and``, ``or`` in ``or``) of parts."""
         # "+ 0.0" turns -0.0 into 0.0: equal numbers must give equal keys (children sort by repr)
         lo, hi = (self.lo + 0.0).tolist(), (self.hi + 0.0).tolist()
         boxes = tuple(sorted(zip(map(tuple, lo), map(tuple, hi), strict=True)))
@@ -273,7 +354,7 @@ class Case:
             kids = tuple(sorted((canon(c) for c in f.children), key=repr))
             return ("and" if isinstance(f, And) else "or", kids)
 
-        return boxes, canon(self.formula)
+        return boxes, canon(flatten(self.formula))
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,6 +408,13 @@ class Problem:
     def n_outputs(self) -> int:
         return len(self.output_names)
 
+    def check_fits(self, n_inputs: int, n_outputs: int) -> None:
+        """E311 unless the network has this problem's input and output counts."""
+        check_sizes(f"property {self.name!r}", (self.n_inputs, self.n_outputs),
+                    (n_inputs, n_outputs),
+                    (describe_names(self.input_names), describe_names(self.output_names)),
+                    (self.source, self.source))
+
     def raw_inputs(self, x: np.ndarray) -> np.ndarray:
         """Network-unit inputs (..., n_in) back to the spec's raw units."""
         return (np.asarray(x, dtype=np.float64) - self.input_offset) / self.input_scale
@@ -345,65 +433,3 @@ class Problem:
             and self.key() == other.key()
         )
 
-@dataclass(frozen=True, eq=False)
-class Measure:
-    """Volume in a region, defined once: the engine's box weights and the shield's coverage
-    check both measure boxes with it.
-
-    A box's volume is the product of its widths over the region's *free* inputs (of
-    positive width in some box of the region), so a box pinned where another box is free
-    has volume 0, and a region of points alone gives each point volume 1. Where a width
-    of the region passes the float range, every width is taken halved; where the region's
-    total then still does, relative to the region's greatest width per input. Every box
-    measured gets the same unit, so ratios of volumes are what they would be in exact
-    arithmetic, up to rounding.
-    """
-
-    free: np.ndarray
-    """(n_inputs,) bool: the inputs of positive width in some box of the region."""
-    halved: bool
-    """Widths are taken as ``0.5 * hi - 0.5 * lo`` (a width of the region is past the range)."""
-    unit: np.ndarray | None
-    """(free inputs,) what widths are divided by (None: 1), when the total is past the range."""
-    total: float
-    """The region's volume: the sum of its boxes' (boxes that overlap count twice). Not
-    positive (a region of lower dimension in each box, free in different inputs) or not
-    finite: the region has no usable volume, and the engine weighs its boxes equally."""
-
-    @classmethod
-    def of_region(cls, boxes: Sequence[tuple[np.ndarray, np.ndarray]]) -> Measure:
-        """The measure of the union of groups of boxes ``(lo, hi)``, each (k, n_inputs)."""
-        free = np.zeros(boxes[0][0].shape[1], dtype=bool)
-        for lo, hi in boxes:
-            free |= (hi > lo).any(axis=0)
-        with np.errstate(over="ignore", invalid="ignore"):
-            halved = not all(np.isfinite((hi - lo)[:, free]).all() for lo, hi in boxes)
-            measure = cls(free, halved, None, 0.0)
-            total = measure._sum(boxes)
-            if not np.isfinite(total) and free.any():
-                unit = np.max([measure._widths(lo, hi).max(axis=0) for lo, hi in boxes], axis=0)
-                measure = cls(free, halved, unit, 0.0)
-                total = measure._sum(boxes)
-        return cls(free, halved, measure.unit, total)
-
-    @classmethod
-    def of_problem(cls, problem: Problem) -> Measure:
-        """The measure of a problem's region: all its cases' boxes."""
-        return cls.of_region([(case.lo, case.hi) for case in problem.cases])
-
-    @property
-    def usable(self) -> bool:
-        """True when the region's volume is positive and finite."""
-        return bool(np.isfinite(self.total) and self.total > 0)
-
-    def volumes(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        """(k,) float64 volumes of the boxes ``[lo[i], hi[i]]``, (k, n_inputs), in this unit."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            widths = self._widths(np.atleast_2d(lo), np.atleast_2d(hi))
-            return np.prod(widths if self.unit is None else widths / self.unit, axis=1)
-
-    def _widths(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-        return (0.5 * hi - 0.5 * lo if self.halved else hi - lo)[:, self.free]
-
-    def _sum(self, boxes: Sequence[tuple[np.ndarray, np.ndarray]]) -> float:
-        return float(sum(self.volumes(lo, hi).sum() for lo, hi in boxes))

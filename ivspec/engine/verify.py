@@ -27,9 +27,8 @@ from ivspec.engine import bisect as bs
 from ivspec.engine.falsify import Falsifier
 from ivspec.engine.options import CheckOptions
 from ivspec.engine.result import Progress, PropertyResult, Reason, Verdict, Volume
-from ivspec.errors import Diagnostic, SpecError
 from ivspec.network.network import Network
-from ivspec.problem import Measure, Problem
+from ivspec.problem import Problem
 
 ProgressCallback = Callable[[Progress], object]
 
@@ -52,15 +51,27 @@ the worklist and the bounds stay a few hundred MB however many inputs there are.
 def box_weights(problem: Problem) -> list[np.ndarray]:
     """Volume weight of every root box, per case, normalised over all cases' boxes.
 
-    Volume is :class:`~ivspec.problem.Measure`'s (a box pinned where another box is free
-    weighs 0); a region without a usable volume weighs its boxes equally.
+    Volumes are taken over the inputs that are free (of positive width) in some box of
+    the problem, so a box pinned where another box is free has measure zero and weight
+    0; only a problem made of points alone weighs its boxes equally.
     """
-    measure = Measure.of_problem(problem)
-    vols = [measure.volumes(case.lo, case.hi) for case in problem.cases]
-    if not measure.usable:
+    free = np.zeros(problem.n_inputs, dtype=bool)
+    for case in problem.cases:
+        free |= (case.hi > case.lo).any(axis=0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        widths = [(case.hi - case.lo)[:, free] for case in problem.cases]
+        if not all(np.isfinite(w).all() for w in widths):  # past the float range: halves
+            widths = [(0.5 * case.hi - 0.5 * case.lo)[:, free] for case in problem.cases]
+        vols = [np.prod(w, axis=1) for w in widths]
+        total = float(sum(v.sum() for v in vols))
+        if not np.isfinite(total) and free.any():  # products past it: relative widths
+            top = np.max([w.max(axis=0) for w in widths], axis=0)
+            vols = [np.prod(w / top, axis=1) for w in widths]
+            total = float(sum(v.sum() for v in vols))
+    if not np.isfinite(total) or total <= 0:
         count = sum(v.size for v in vols)
         return [np.full(v.size, 1.0 / count) for v in vols]
-    return [v / measure.total for v in vols]
+    return [v / total for v in vols]
 
 
 class _Hooks(bs.Hooks):
@@ -112,19 +123,6 @@ class _Hooks(bs.Hooks):
         return answer is not False
 
 
-def check_fits(problem: Problem, network: Network) -> None:
-    """A problem's sizes must be the network's."""
-    if problem.n_inputs != network.n_inputs or problem.n_outputs != network.n_outputs:
-        raise SpecError(Diagnostic(
-            "E701",
-            f"property {problem.name!r} has {problem.n_inputs} inputs and "
-            f"{problem.n_outputs} outputs, the model {network.n_inputs} and "
-            f"{network.n_outputs}",
-            span=problem.source,
-            help="declare as many inputs and outputs as the ONNX model has",
-        ))
-
-
 def make_tasks(problem: Problem, network: Network, options: CheckOptions,
                deadline: float | None = None) -> list[bs.CaseTask]:
     """A bounder per case, each warmed up once (kernels compiled) unless ``deadline``
@@ -161,7 +159,7 @@ def verify(
     total: int = 1,
 ) -> PropertyResult:
     """Check one property on one network under ``options``."""
-    check_fits(problem, network)
+    problem.check_fits(network.n_inputs, network.n_outputs)  # E311
     from ivspec.engine.bounds import warm_kernels
 
     warm_kernels()  # once per process: start-up, not this property's work

@@ -1,88 +1,130 @@
-"""A checked :class:`Spec` -> one :class:`~ivspec.problem.Problem` per property.
+"""What a spec states -> :class:`~ivspec.problem.Problem`: the one lowering of ``.ivs`` and
+``.vnnlib``.
 
-Boxes and atoms go from the spec's raw units to network units through each
-group's scaling (``network = factor * raw + offset``); strictness is kept.
-The network's sizes, when given, must match the declarations (E311).
+Both state a property as cases, each a union of input boxes and an output formula over
+:class:`~ivspec.problem.Atom`, in the spec's raw units (:class:`Stated`), and say what
+they declare of the network (:class:`Interface`). Lowering
+
+- checks the network's sizes against the declarations (E311, the one size check,
+  :func:`~ivspec.problem.check_sizes`);
+- maps boxes and atoms to network units through each element's scaling
+  (``network = factor * raw + offset``), strictness kept;
+- numbers the atoms of each case (``Atom`` -> ``AtomRef`` and a row of ``coeffs``,
+  ``consts``, ``strict``) and flattens its formula;
+- makes cases with the same formula one case of several boxes;
+- and reads ``Problem.action`` off the lowered formula
+  (:func:`~ivspec.problem.never_chosen`).
+
 A postcondition the check folded to a constant lowers to one atom with zero
 coefficients: ``1 > 0`` (holds everywhere) or ``0 > 0`` (holds nowhere).
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from ivspec import problem as pb
-from ivspec.errors import Diagnostic, SpecError
-from ivspec.lang.check import CheckedProperty, FAnd, FOr, Formula, Group, LinAtom, Spec
+from ivspec.errors import Diagnostic, Span, SpecError
+from ivspec.lang.check import Group, Spec
+
+Boxes = Sequence[tuple[Sequence[float], Sequence[float]]]
+"""Boxes ``(lo, hi)`` over all input elements in flat order, raw units."""
 
 
-def _maps(groups: tuple[Group, ...]) -> tuple[np.ndarray, np.ndarray]:
-    scale, offset = [], []
-    for g in groups:
-        for factor, shift in g.scales or [(1.0, 0.0)] * g.length:
-            scale.append(factor)
-            offset.append(shift)
-    return np.asarray(scale, dtype=np.float64), np.asarray(offset, dtype=np.float64)
+@dataclass(frozen=True, eq=False)
+class Interface:
+    """What a spec declares of the network it is about: the names of its elements, how
+    each maps from raw to network units, and where it is declared (for E311)."""
+
+    input_names: tuple[str, ...]
+    output_names: tuple[str, ...]
+    input_scale: np.ndarray
+    input_offset: np.ndarray
+    output_scale: np.ndarray
+    output_offset: np.ndarray
+    described: tuple[str, str]
+    """The inputs and the outputs as the spec declares them, e.g. ``("x0..x2", "y0..y3")``."""
+    spans: tuple[Span | None, Span | None]
+    """Where the inputs and the outputs are declared."""
+    sources: dict[str, str] = field(default_factory=dict)
+    """File name -> text, for the caret under a diagnostic."""
+    inputs_as_written: bool = False
+    """See :attr:`~ivspec.problem.Problem.inputs_as_written`."""
+
+    def check_sizes(self, n_inputs: int | None, n_outputs: int | None) -> None:
+        pb.check_sizes("the spec", (len(self.input_names), len(self.output_names)),
+                       (n_inputs, n_outputs), self.described, self.spans, self.sources)
 
 
-def _check_sizes(spec: Spec, n_inputs: int | None, n_outputs: int | None) -> None:
-    diagnostics = []
-    for kind, given, groups, declared in (
-        ("inputs", n_inputs, spec.inputs, spec.n_inputs),
-        ("outputs", n_outputs, spec.outputs, spec.n_outputs),
-    ):
-        if given is not None and given != declared:
-            names = ", ".join(g.describe() for g in groups) or "none"
-            diagnostics.append(Diagnostic(
-                "E311",
-                f"the spec declares {declared} {kind} ({names}) but the network has {given}",
-                groups[0].span if groups else None,
-                help=f"declare {given} {kind} in the order the network takes them",
-            ))  # fmt: skip
-    if diagnostics:
-        raise SpecError(diagnostics, {spec.file: spec.source} if spec.source else {})
+@dataclass(frozen=True, eq=False)
+class Stated:
+    """One property as a spec states it, raw units: each case is (boxes, formula over Atom)."""
+
+    name: str
+    cases: tuple[tuple[Boxes, pb.Formula], ...]
+    doc: str = ""
+    span: Span | None = None
 
 
-def _formula(f: Formula, atoms: dict[LinAtom, int]) -> pb.Formula:
-    if isinstance(f, LinAtom):
-        if f not in atoms:
-            atoms[f] = len(atoms)
-        return pb.AtomRef(atoms[f])
-    kind = type(f)
-    kids: list[pb.Formula] = []
-    for child in f.children:  # flatten nested and/and, or/or
-        while isinstance(child, kind) and len(child.children) == 1:
-            child = child.children[0]
-        if isinstance(child, kind):
-            kids += [_formula(c, atoms) for c in _flat(child, kind)]
+def lower_stated(properties: Iterable[Stated], interface: Interface,
+                 n_inputs: int | None = None, n_outputs: int | None = None) -> list[pb.Problem]:
+    """One Problem per stated property, in order; the sizes, when given, must be the
+    declared ones (E311)."""
+    interface.check_sizes(n_inputs, n_outputs)
+    return [lower_property(prop, interface) for prop in properties]
+
+
+def lower_property(prop: Stated, interface: Interface) -> pb.Problem:
+    """One stated property -> its Problem (network units)."""
+    cases: list[pb.Case] = []
+    boxes: list[tuple[list, list]] = []
+    index: dict[tuple, int] = {}
+    for raw_boxes, formula in prop.cases:
+        case = _lower_case(raw_boxes, formula, prop, interface)
+        key = case.key()[1]
+        if key in index:  # the same formula: one case, several boxes
+            boxes[index[key]][0].append(case.lo)
+            boxes[index[key]][1].append(case.hi)
         else:
-            kids.append(_formula(child, atoms))
-    return pb.And(tuple(kids)) if kind is FAnd else pb.Or(tuple(kids))
+            index[key] = len(cases)
+            cases.append(case)
+            boxes.append(([case.lo], [case.hi]))
+    cases = [pb.Case(np.concatenate(los), np.concatenate(his), c.coeffs, c.consts, c.strict,
+                     c.formula) if len(los) > 1 else c
+             for c, (los, his) in zip(cases, boxes, strict=True)]
+    actions = {pb.never_chosen(case) for case in cases}
+    return pb.Problem(
+        name=prop.name,
+        cases=tuple(cases),
+        input_names=interface.input_names,
+        output_names=interface.output_names,
+        input_scale=interface.input_scale,
+        input_offset=interface.input_offset,
+        output_scale=interface.output_scale,
+        output_offset=interface.output_offset,
+        action=actions.pop() if len(actions) == 1 else None,
+        doc=prop.doc,
+        source=prop.span,
+        inputs_as_written=interface.inputs_as_written,
+    )
 
 
-def _flat(f: FAnd | FOr, kind: type) -> list[Formula]:
-    out: list[Formula] = []
-    for child in f.children:
-        out += _flat(child, kind) if isinstance(child, kind) else [child]
-    return out
-
-
-def lower_property(
-    prop: CheckedProperty,
-    spec: Spec,
-    maps: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
-) -> pb.Problem:
-    """One checked property -> its Problem (network units)."""
-    in_scale, in_offset, out_scale, out_offset = maps or (*_maps(spec.inputs), *_maps(spec.outputs))
-    raw_lo = np.array([box[0] for box in prop.boxes], dtype=np.float64)
-    raw_hi = np.array([box[1] for box in prop.boxes], dtype=np.float64)
+def _lower_case(raw_boxes: Boxes, formula: pb.Formula, prop: Stated,
+                interface: Interface) -> pb.Case:
+    in_scale, in_offset = interface.input_scale, interface.input_offset
+    out_scale, out_offset = interface.output_scale, interface.output_offset
+    raw_lo = np.array([box[0] for box in raw_boxes], dtype=np.float64)
+    raw_hi = np.array([box[1] for box in raw_boxes], dtype=np.float64)
     a = raw_lo * in_scale + in_offset
     b = raw_hi * in_scale + in_offset
     lo, hi = np.minimum(a, b), np.maximum(a, b)
-    atoms: dict[LinAtom, int] = {}
-    formula = _formula(prop.post, atoms)
-    n_out = len(out_scale)
-    coeffs = np.zeros((len(atoms), n_out))
+    atoms: dict[pb.Atom, int] = {}
+    lowered = pb.flatten(pb.map_leaves(formula,
+                                       lambda atom: pb.AtomRef(atoms.setdefault(atom, len(atoms)))))
+    coeffs = np.zeros((len(atoms), len(out_scale)))
     consts = np.zeros(len(atoms))
     strict = np.zeros(len(atoms), dtype=bool)
     with np.errstate(over="ignore", invalid="ignore"):  # overflow is E322 just below
@@ -98,25 +140,32 @@ def lower_property(
             "output, scaled to the network, is not finite)", prop.span,
             help="the property's coefficients and the outputs' scaling multiply beyond "
             "about 1.8e+308: use smaller coefficients or a milder scaling",
-        ), {spec.file: spec.source} if spec.source else {})  # fmt: skip
-    case = pb.Case(lo, hi, coeffs, consts, strict, formula)
-    return pb.Problem(
-        name=prop.name,
-        cases=(case,),
-        input_names=spec.input_names(),
-        output_names=spec.output_names(),
-        input_scale=in_scale,
-        input_offset=in_offset,
-        output_scale=out_scale,
-        output_offset=out_offset,
-        action=prop.action,
-        doc=prop.doc,
-        source=prop.span,
+        ), interface.sources)  # fmt: skip
+    return pb.Case(lo, hi, coeffs, consts, strict, lowered)
+
+
+def _maps(groups: tuple[Group, ...]) -> tuple[np.ndarray, np.ndarray]:
+    scale, offset = [], []
+    for g in groups:
+        for factor, shift in g.scales or [(1.0, 0.0)] * g.length:
+            scale.append(factor)
+            offset.append(shift)
+    return np.asarray(scale, dtype=np.float64), np.asarray(offset, dtype=np.float64)
+
+
+def interface(spec: Spec) -> Interface:
+    """What a checked ``.ivs`` spec declares."""
+    return Interface(
+        spec.input_names(), spec.output_names(), *_maps(spec.inputs), *_maps(spec.outputs),
+        described=tuple(", ".join(g.describe() for g in groups) or "none"
+                        for groups in (spec.inputs, spec.outputs)),
+        spans=tuple(groups[0].span if groups else None for groups in (spec.inputs, spec.outputs)),
+        sources={spec.file: spec.source} if spec.source else {},
     )
 
 
 def lower(spec: Spec, n_inputs: int | None = None, n_outputs: int | None = None) -> list:
-    """One Problem per property, in order; sizes default to the declared ones."""
-    _check_sizes(spec, n_inputs, n_outputs)
-    maps = (*_maps(spec.inputs), *_maps(spec.outputs))
-    return [lower_property(prop, spec, maps) for prop in spec.properties]
+    """One Problem per property of a checked ``.ivs`` spec, in order; sizes default to the
+    declared ones."""
+    stated = (Stated(p.name, ((p.boxes, p.post),), p.doc, p.span) for p in spec.properties)
+    return lower_stated(stated, interface(spec), n_inputs, n_outputs)

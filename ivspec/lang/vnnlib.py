@@ -23,7 +23,22 @@ from pathlib import Path
 import numpy as np
 
 from ivspec.errors import Diagnostic, Span, SpecError
-from ivspec.problem import And, AtomRef, Case, Formula, Or, Problem
+from ivspec.lang.lower import Interface, Stated, lower_stated
+from ivspec.problem import (
+    FALSE,
+    And,
+    Atom,
+    AtomRef,
+    Case,
+    Formula,
+    Or,
+    Problem,
+    conj,
+    describe_names,
+    disj,
+    map_leaves,
+    negate,
+)
 
 MAX_TERMS = 100_000
 """Most (box, condition) terms the disjunctive expansion may produce."""
@@ -163,41 +178,24 @@ class _Lin:
         return not self.cx and not self.cy
 
 
-_ZERO = _Lin({}, {}, Fraction(0))
-_ONE = _Lin({}, {}, Fraction(1))
+def _atom_of(expr: _Lin, strict: bool) -> Atom:
+    """``expr > 0`` (``>= 0`` when not strict) as an exact :class:`Atom` over all the
+    variables: ``Y_j`` is term ``j``, ``X_i`` is term ``~i`` (that is ``-1 - i``)."""
+    terms = [(j, v) for j, v in expr.cy.items()] + [(~i, v) for i, v in expr.cx.items()]
+    return Atom(tuple(sorted(terms)), expr.const, strict)
 
 
-@dataclass(frozen=True, slots=True)
-class _Cmp:
-    """Atom ``expr > 0`` (strict) or ``expr >= 0``."""
-
-    expr: _Lin
-    strict: bool
-    span: Span
-
-    def negated(self) -> _Cmp:
-        return _Cmp(self.expr.scaled(Fraction(-1)), not self.strict, self.span)
+def _inputs_of(atom: Atom) -> dict[int, Fraction]:
+    """The input coefficients of an exact atom: ``{i: c}`` for the term ``c * X_i``."""
+    return {~t: c for t, c in atom.terms if t < 0}
 
 
-@dataclass(frozen=True, slots=True)
-class _Bool:
-    op: str  # "and" | "or"
-    kids: tuple
-    inputs: bool  # whether some atom below constrains inputs
+def _constrains_outputs(atom: Atom) -> bool:
+    return any(t >= 0 for t, _ in atom.terms)
 
 
-def _bool(op: str, kids) -> _Cmp | _Bool:
-    """``op`` over ``kids`` (a single kid stands for itself). Nesting is kept as written, so
-    that export and import give back the same formula; MAX_DEPTH bounds it."""
-    kids = tuple(kids)
-    if len(kids) == 1:
-        return kids[0]
-    return _Bool(op, kids, any(_has_inputs(k) for k in kids))
-
-
-def _has_inputs(f) -> bool:
-    return bool(f.expr.cx) if isinstance(f, _Cmp) else f.inputs
-
+_HOLDS = Atom((), 1.0, False)
+"""``1 >= 0``: true, as import writes it (``true``, an empty unsafe region)."""
 
 class _Parser:
     def __init__(self, text: str, path: str) -> None:
@@ -206,9 +204,17 @@ class _Parser:
         self.inputs: dict[int, Span] = {}
         self.outputs: dict[int, Span] = {}
         self.numbers: dict[str, Fraction | None] = {}
+        self.spans: dict[Atom, Span] = {}
+        """Where each atom (and its negation) is first written, for diagnostics."""
 
     def fail(self, code: str, message: str, span: Span | None, help: str | None = None):
         return _error(code, message, span, self.text, help)
+
+    def atom(self, expr: _Lin, strict: bool, span: Span) -> Atom:
+        atom = _atom_of(expr, strict)
+        self.spans.setdefault(atom, span)
+        self.spans.setdefault(atom.negate(), span)
+        return atom
 
     def head(self, node: _List) -> str:
         if not node.items or not isinstance(node.items[0], _Atom):
@@ -251,20 +257,22 @@ class _Parser:
             raise self.fail("V003", f"'{name.text}' is declared twice", name.span)
         table[index] = name.span
 
-    def formula(self, node, negate: bool):
-        """NNF of ``node`` (negated when ``negate``): _Bool over _Cmp."""
+    def formula(self, node, negate: bool) -> Formula:
+        """The negation normal form of ``node`` (of ``not node`` when ``negate``), over exact
+        atoms on inputs and outputs. Nesting is kept as written; MAX_DEPTH bounds it."""
         if isinstance(node, _Atom):
             if node.text in ("true", "false"):
                 value = (node.text == "true") != negate
-                return _Cmp(_ONE if value else _ZERO, not value, node.span)  # 1 >= 0, 0 > 0
+                one = _Lin({}, {}, Fraction(1 if value else 0))
+                return self.atom(one, not value, node.span)  # 1 >= 0, 0 > 0
             raise self.fail("V001", f"expected a formula, found '{node.text}'", node.span)
         head = self.head(node)
         args = node.items[1:]
         if head in ("and", "or"):
             if not args:
                 raise self.fail("V001", f"'{head}' needs operands", node.span)
-            op = head if not negate else ("or" if head == "and" else "and")
-            return _bool(op, [self.formula(a, negate) for a in args])
+            parts = [self.formula(a, negate) for a in args]
+            return conj(parts) if (head == "and") != negate else disj(parts)
         if head == "not":
             if len(args) != 1:
                 raise self.fail("V001", "'not' takes one formula", node.span)
@@ -274,22 +282,22 @@ class _Parser:
         raise self.fail("V004", f"unsupported operator '{head}' in a formula", node.items[0].span,
                         "formulas use and, or, not, <=, >=, <, >, =")
 
-    def comparison(self, node: _List, op: str, args, negate: bool):
+    def comparison(self, node: _List, op: str, args, negate: bool) -> Formula:
         if len(args) < 2:
             raise self.fail("V001", f"'{op}' needs two operands", node.span)
         terms = [self.term(a) for a in args]
         atoms = []
         for left, right in zip(terms, terms[1:], strict=False):
             if op in ("<=", "<"):
-                atoms.append(_Cmp(_Lin.total([right, left], [1, -1]), op == "<", node.span))
+                atoms.append(self.atom(_Lin.total([right, left], [1, -1]), op == "<", node.span))
             elif op in (">=", ">"):
-                atoms.append(_Cmp(_Lin.total([left, right], [1, -1]), op == ">", node.span))
+                atoms.append(self.atom(_Lin.total([left, right], [1, -1]), op == ">", node.span))
             else:
-                atoms.append(_Cmp(_Lin.total([right, left], [1, -1]), False, node.span))
-                atoms.append(_Cmp(_Lin.total([left, right], [1, -1]), False, node.span))
+                atoms.append(self.atom(_Lin.total([right, left], [1, -1]), False, node.span))
+                atoms.append(self.atom(_Lin.total([left, right], [1, -1]), False, node.span))
         if negate:
-            return _bool("or", [a.negated() for a in atoms])
-        return _bool("and", atoms)
+            return disj([a.negate() for a in atoms])
+        return conj(atoms)
 
     def number(self, node: _Atom) -> Fraction | None:
         """The exact value of a numeral, None when ``node`` is no numeral; V009 when it is
@@ -378,21 +386,23 @@ class _Parser:
 # --- lowering to Problem ---------------------------------------------------------------------
 
 
-def _split(f, parser: _Parser) -> list[tuple[list[_Cmp], list]]:
-    """``f`` as a disjunction of (input atoms, conjunction of output formulas) terms."""
-    if isinstance(f, _Cmp):
-        if f.expr.cx and f.expr.cy:
-            raise parser.fail("V004", "a constraint mixes inputs and outputs", f.span,
+def _split(f: Formula, parser: _Parser) -> list[tuple[list[Atom], list[Formula]]]:
+    """``f`` as a disjunction of (input atoms, conjunction of output formulas) terms; a part
+    of ``f`` that constrains no input is one term ``([], [part])``."""
+    if isinstance(f, Atom):
+        inputs = _inputs_of(f)
+        if inputs and _constrains_outputs(f):
+            raise parser.fail("V004", "a constraint mixes inputs and outputs", parser.spans[f],
                               "constrain inputs and outputs separately")
-        return [([f], [])] if f.expr.cx else [([], [f])]
-    if not f.inputs:
+        return [([f], [])] if inputs else [([], [f])]
+    parts = [_split(k, parser) for k in f.children]
+    if all(len(p) == 1 and not p[0][0] for p in parts):  # no input below
         return [([], [f])]
-    parts = [_split(k, parser) for k in f.kids]
-    if f.op == "or":
+    if isinstance(f, Or):
         return [t for p in parts for t in p]
     # operands with one term are gathered once; only the others multiply out
-    fixed_x: list[_Cmp] = []
-    fixed_o: list = []
+    fixed_x: list[Atom] = []
+    fixed_o: list[Formula] = []
     terms = [(fixed_x, fixed_o)]
     for part in parts:
         if len(part) == 1:
@@ -419,20 +429,21 @@ def _down(q: Fraction, strict: bool) -> float:
     return math.nextafter(f, -math.inf) if f > q or (strict and f == q) else f
 
 
-def _box(atoms: list[_Cmp], n_in: int, parser: _Parser, stmt_span: Span):
+def _box(atoms: list[Atom], n_in: int, parser: _Parser, stmt_span: Span):
     """The float64 box of one term: (lo, hi), or (None, hull) when no float64 input satisfies
     the bounds as written (hull: the real box's closure, rounded outward, or None)."""
     lo: list = [None] * n_in  # (bound, strict), the tightest so far
     hi: list = [None] * n_in
     for atom in atoms:
-        if len(atom.expr.cx) != 1:
+        inputs = _inputs_of(atom)
+        if len(inputs) != 1:
             raise parser.fail("V004", "only bounds on single inputs are supported (a box)",
-                              atom.span, "write each bound as (<= X_i c) or (>= X_i c)")
-        ((i, a),) = atom.expr.cx.items()
-        bound = -atom.expr.const / a  # a x + const > 0 (>= 0)
+                              parser.spans[atom], "write each bound as (<= X_i c) or (>= X_i c)")
+        ((i, a),) = inputs.items()
+        bound = -atom.const / a  # a x + const > 0 (>= 0)
         if abs(bound) > _MAX:
             raise parser.fail("V009", f"a bound of X_{i} is out of range (beyond float64)",
-                              atom.span)
+                              parser.spans[atom])
         if a > 0:  # x > bound
             if lo[i] is None or bound > lo[i][0] or (bound == lo[i][0] and atom.strict):
                 lo[i] = (bound, atom.strict)
@@ -441,7 +452,7 @@ def _box(atoms: list[_Cmp], n_in: int, parser: _Parser, stmt_span: Span):
     for i in range(n_in):
         for side, arr in (("lower", lo), ("upper", hi)):
             if arr[i] is None:
-                span = atoms[0].span if atoms else stmt_span
+                span = parser.spans[atoms[0]] if atoms else stmt_span
                 raise parser.fail("V006", f"X_{i} has no {side} bound in one of the input boxes",
                                   span, f"assert (>= X_{i} c) and (<= X_{i} c)")
     flo, fhi = np.empty(n_in), np.empty(n_in)
@@ -462,150 +473,95 @@ def _box(atoms: list[_Cmp], n_in: int, parser: _Parser, stmt_span: Span):
     return None, hull
 
 
-def _float(q: Fraction, parser: _Parser, span: Span) -> float:
+def _float(q: Fraction, parser: _Parser, span: Span | None) -> float:
     if abs(q) > _MAX:
         raise parser.fail("V009", "a coefficient of an output constraint is out of range "
                           "(beyond float64)", span)
     return float(q) + 0.0
 
 
-class _Atoms:
-    """Atoms of one case, deduplicated, in ``coeffs . y + const > 0 / >= 0`` form.
+def _output_atom(atom: Atom, parser: _Parser) -> Atom:
+    """An exact atom on outputs as a float64 :class:`Atom`.
 
     Coefficients and constants that are float64 values are kept as written (the atom is
     then exact). Otherwise an atom on one output becomes ``y >= t`` or ``-y >= -t`` with
     ``t`` rounded so that it holds of exactly the same float64 outputs; an atom on
     several outputs takes the nearest float64 of each number.
     """
+    cy, const, strict = dict(atom.terms), atom.const, atom.strict
+    span = parser.spans.get(atom)
 
-    def __init__(self, n_out: int, parser: _Parser) -> None:
-        self.n_out = n_out
-        self.parser = parser
-        self.rows: dict[tuple[tuple[float, ...], float, bool], int] = {}
+    def made(terms: dict, c: float, s: bool) -> Atom:
+        return Atom(tuple((j, v) for j, v in sorted(terms.items()) if v != 0), c, s)
 
-    def row(self, cmp: _Cmp) -> tuple[dict, float, bool]:
-        cy, const, strict = cmp.expr.cy, cmp.expr.const, cmp.strict
-        exact = all(Fraction(float(v)) == v for v in cy.values() if abs(v) <= _MAX) and \
-            abs(const) <= _MAX and Fraction(float(const)) == const
-        if exact:
-            return ({j: _float(v, self.parser, cmp.span) for j, v in cy.items()},
-                    float(const) + 0.0, strict)
-        if not cy:  # a constant: decided exactly, as 1 >= 0 (true) or 0 > 0 (false)
-            return ({}, 1.0, False) if (const > 0 if strict else const >= 0) else ({}, 0.0, True)
-        if len(cy) == 1:
-            ((j, a),) = cy.items()
-            t = -const / a  # a y + const > 0 (>= 0): y above t when a > 0, below when a < 0
-            if abs(t) > _MAX:  # no finite float64 output reaches t: true (1 >= 0) or false
-                return ({}, 1.0, False) if (t < 0) == (a > 0) else ({}, 0.0, True)
-            bound = _up(t, strict) if a > 0 else _down(t, strict)
-            if not math.isfinite(bound):  # beyond the largest float64: no output gets there
-                return {}, 0.0, True  # 0 > 0
-            return ({j: 1.0}, -bound + 0.0, False) if a > 0 else ({j: -1.0}, bound + 0.0, False)
-        return ({j: _float(v, self.parser, cmp.span) for j, v in cy.items()},
-                _float(const, self.parser, cmp.span), strict)
-
-    def ref(self, cmp: _Cmp) -> AtomRef:
-        cy, const, strict = self.row(cmp)
-        coeffs = [0.0] * self.n_out
-        for j, v in cy.items():
-            coeffs[j] = v
-        key = (tuple(coeffs), const, strict)
-        return AtomRef(self.rows.setdefault(key, len(self.rows)))
-
-
-def _negate(f):
-    if isinstance(f, _Cmp):
-        return f.negated()
-    return _Bool("or" if f.op == "and" else "and", tuple(_negate(k) for k in f.kids), f.inputs)
-
-
-def _to_formula(f, atoms: _Atoms) -> Formula:
-    if isinstance(f, _Cmp):
-        return atoms.ref(f)
-    kids = tuple(_to_formula(k, atoms) for k in f.kids)
-    return And(kids) if f.op == "and" else Or(kids)
+    exact = all(Fraction(float(v)) == v for v in cy.values() if abs(v) <= _MAX) and \
+        abs(const) <= _MAX and Fraction(float(const)) == const
+    if exact:
+        return made({j: _float(v, parser, span) for j, v in cy.items()}, float(const) + 0.0,
+                    strict)
+    if not cy:  # a constant: decided exactly, as 1 >= 0 (true) or 0 > 0 (false)
+        return _HOLDS if (const > 0 if strict else const >= 0) else FALSE
+    if len(cy) == 1:
+        ((j, a),) = cy.items()
+        t = -const / a  # a y + const > 0 (>= 0): y above t when a > 0, below when a < 0
+        if abs(t) > _MAX:  # no finite float64 output reaches t: true (1 >= 0) or false
+            return _HOLDS if (t < 0) == (a > 0) else FALSE
+        bound = _up(t, strict) if a > 0 else _down(t, strict)
+        if not math.isfinite(bound):  # beyond the largest float64: no output gets there
+            return FALSE  # 0 > 0
+        return made({j: 1.0}, -bound + 0.0, False) if a > 0 else made({j: -1.0}, bound + 0.0,
+                                                                      False)
+    return made({j: _float(v, parser, span) for j, v in cy.items()},
+                _float(const, parser, span), strict)
 
 
 def parse_vnnlib(text: str, path: str, n_inputs: int | None = None,
                  n_outputs: int | None = None) -> list[Problem]:
     """The property of a ``.vnnlib`` file: one :class:`Problem` named after the file stem.
 
-    ``n_inputs``/``n_outputs``, when given, must equal the declared sizes.
+    ``n_inputs``/``n_outputs``, when given, must equal the declared sizes (E311).
     Raises :class:`~ivspec.errors.SpecError` with ``file:line:col`` diagnostics.
     """
     parser = _Parser(text, path)
     asserts: list = []
     for node in _read(text, path):
         parser.command(node, asserts)
-    n_in, n_out = _sizes(parser, n_inputs, n_outputs)
+    interface = _interface(parser)
+    interface.check_sizes(n_inputs, n_outputs)
+    n_in = len(interface.input_names)
     if not asserts:
         raise parser.fail("V007", "the file asserts nothing", Span.point(path, 1, 1),
                           "a VNN-LIB file asserts the unsafe region")
-    whole = _bool("and", asserts)
     first = Span.point(path, 1, 1)
     by_box: dict[tuple, list] = {}
     hull = None
-    for xatoms, outs in _split(whole, parser):
-        out = None if not outs else outs[0] if len(outs) == 1 else _bool("and", outs)
+    for xatoms, outs in _split(conj(asserts), parser):
         lo, hi = _box(xatoms, n_in, parser, first)
         if lo is None:
             hull = hull or hi  # an empty part of the unsafe region: dropped
             continue
         key = (tuple(lo.tolist()), tuple(hi.tolist()))
-        by_box.setdefault(key, []).append(out)
+        by_box.setdefault(key, []).append(conj(outs) if outs else None)
     if not by_box:  # the unsafe region is empty: proven, on the closure of a dropped box
-        atoms = _Atoms(n_out, parser)
-        true = atoms.ref(_Cmp(_ONE, False, first))  # 1 >= 0
-        cases = [_case([hull[0]], [hull[1]], atoms, true, n_out)]
-    else:
-        cases = _cases(by_box, n_out, parser, first)
-    return [Problem(
-        name=Path(path).stem,
-        cases=tuple(cases),
-        input_names=tuple(f"X_{i}" for i in range(n_in)),
-        output_names=tuple(f"Y_{j}" for j in range(n_out)),
-        input_scale=np.ones(n_in), input_offset=np.zeros(n_in),
-        output_scale=np.ones(n_out), output_offset=np.zeros(n_out),
-        doc=_doc(text),
-        source=first,
-        inputs_as_written=True,
-    )]
+        cases = [([hull], _HOLDS)]
+    else:  # safe: no unsafe output condition of the box holds
+        cases = [([(lo, hi)], conj([_safe(o, parser) for o in outs]))
+                 for (lo, hi), outs in by_box.items()]
+    stated = Stated(Path(path).stem, tuple(cases), doc=_doc(text), span=first)
+    return lower_stated([stated], interface)
 
 
-def _cases(by_box: dict, n_out: int, parser: _Parser, first: Span) -> list[Case]:
-    cases: list[Case] = []
-    index: dict[tuple, int] = {}
-    boxes: list[tuple[list, list]] = []
-    for (lo, hi), outs in by_box.items():
-        atoms = _Atoms(n_out, parser)
-        safe = [_to_formula(_negate(o), atoms) if o is not None
-                else atoms.ref(_Cmp(_ZERO, True, first)) for o in outs]
-        formula = safe[0] if len(safe) == 1 else And(tuple(safe))
-        case = _case([lo], [hi], atoms, formula, n_out)
-        key = case.key()[1]
-        if key in index:  # same condition: one case, several boxes
-            boxes[index[key]][0].append(lo)
-            boxes[index[key]][1].append(hi)
-        else:
-            index[key] = len(cases)
-            cases.append(case)
-            boxes.append(([lo], [hi]))
-    return [Case(np.array(los), np.array(his), c.coeffs, c.consts, c.strict, c.formula)
-            if len(los) > 1 else c for c, (los, his) in zip(cases, boxes, strict=True)]
+def _safe(unsafe: Formula | None, parser: _Parser) -> Formula:
+    """``not unsafe`` over float64 atoms; FALSE when the box is unsafe whatever the outputs."""
+    if unsafe is None:
+        return FALSE
+    return map_leaves(negate(unsafe), lambda atom: _output_atom(atom, parser))
 
 
-def _case(lo, hi, atoms: _Atoms, formula: Formula, n_out: int) -> Case:
-    rows = list(atoms.rows)
-    m = len(rows)
-    coeffs = np.array([r[0] for r in rows], dtype=np.float64).reshape(m, n_out)
-    return Case(np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64), coeffs,
-                np.array([r[1] for r in rows]), np.array([r[2] for r in rows]), formula)
-
-
-def _sizes(parser: _Parser, n_inputs: int | None, n_outputs: int | None) -> tuple[int, int]:
-    sizes = []
-    for table, letter, given, what in ((parser.inputs, "X", n_inputs, "inputs"),
-                                       (parser.outputs, "Y", n_outputs, "outputs")):
+def _interface(parser: _Parser) -> Interface:
+    """What the file declares: X_0..X_n-1 and Y_0..Y_m-1 (V003 for a gap, V005 for none)."""
+    names = []
+    for table, letter, what in ((parser.inputs, "X", "inputs"), (parser.outputs, "Y", "outputs")):
         declared = len(table)
         missing = [i for i in range(declared) if i not in table]
         if missing:
@@ -615,12 +571,15 @@ def _sizes(parser: _Parser, n_inputs: int | None, n_outputs: int | None) -> tupl
         if declared == 0:
             raise parser.fail("V005", f"the file declares no {what}", Span.point(parser.path, 1, 1),
                               f"add (declare-const {letter}_0 Real) ...")
-        if given is not None and given != declared:
-            span = table[declared - 1]
-            raise parser.fail("V005", f"the file declares {declared} {what} but the model has "
-                              f"{given}", span)
-        sizes.append(declared)
-    return sizes[0], sizes[1]
+        names.append(tuple(f"{letter}_{i}" for i in range(declared)))
+    n_in, n_out = len(names[0]), len(names[1])
+    return Interface(
+        names[0], names[1], np.ones(n_in), np.zeros(n_in), np.ones(n_out), np.zeros(n_out),
+        described=(describe_names(names[0]), describe_names(names[1])),
+        spans=(parser.inputs[n_in - 1], parser.outputs[n_out - 1]),
+        sources={parser.path: parser.text},
+        inputs_as_written=True,
+    )
 
 
 def _doc(text: str) -> str:

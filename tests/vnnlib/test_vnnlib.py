@@ -139,7 +139,9 @@ def test_sizes_must_match_the_model():
     assert one(text, 2, 3).n_outputs == 3
     with pytest.raises(SpecError) as info:
         one(text, 2, 4)
-    assert "declares 3 outputs but the model has 4" in str(info.value)
+    (d,) = info.value.diagnostics  # the one size check of .ivs and .vnnlib (E311)
+    assert d.code == "E311" and d.span is not None
+    assert d.message == "the spec declares 3 outputs (Y_0, Y_1, Y_2) but the network has 4"
     with pytest.raises(SpecError):
         one(text, 5, 3)
 
