@@ -4,13 +4,14 @@
     .venv/bin/python bench/shield_latency.py --small    # smoke run: 10^2 .. 10^3
 
 The sub-areas are 9-D boxes shaped like bisection leaves: the unit cube bisected at
-random leaves along random dimensions until there are N of them, each labelled with
-one of 12 actions (so every query point lies in some forbidden sub-area, the worst
-case for the scan). For each N it times one-observation ``Shield.allowed()`` calls on
-random points and on points with three coordinates on the dyadic faces of the leaves
-(where the tree must follow both sides of a split), and the same answers by a linear
-scan over every box: compiled (numba, the paper's search at its best) and numpy. The
-answers are checked to agree. Results go to a markdown file with the machine's name.
+random leaves along random dimensions until there are N of them (the generator the
+index tests use, ``tests/shield/helpers.py``), each labelled with one of 12 actions (so
+every query point lies in some forbidden sub-area, the worst case for the scan). For
+each N it times one-observation ``Shield.allowed()`` calls on random points and on
+points with three coordinates on the dyadic faces of the leaves (where the tree must
+follow both sides of a split), and the same answers by a linear scan over every box:
+compiled (numba, the paper's search at its best) and numpy. The answers are checked to
+agree. Results go to a markdown file with the machine's name.
 """
 
 from __future__ import annotations
@@ -29,8 +30,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.results import machine  # noqa: E402
-from ivspec.shield import Shield, bisect_leaves  # noqa: E402
-from ivspec.shield_kernels import hits_reference  # noqa: E402
+from ivspec.shield import Shield, reference  # noqa: E402
+from tests.shield.helpers import bisect_leaves  # noqa: E402
 
 D = 9
 ACTIONS = 12
@@ -86,7 +87,7 @@ def run(sizes: list[int], queries: int, repeats: int, seed: int) -> list[dict]:
         tree = shield.allowed(both)
         linear = np.array([~index.hits_linear(x) for x in both])
         few = max(4, min(len(both), 2_000_000 // n))
-        scan = ~hits_reference(index.lo, index.hi, index.labels, ACTIONS, both[:few])
+        scan = ~reference.hits(index.lo, index.hi, index.labels, ACTIONS, both[:few])
         if not (np.array_equal(tree, linear) and np.array_equal(tree[:few], scan)):
             raise SystemExit(f"disagreement at n={n}: the index is wrong")
         lin_points = uniform[: max(20, min(queries, 20_000_000 // n))]
@@ -100,7 +101,7 @@ def run(sizes: list[int], queries: int, repeats: int, seed: int) -> list[dict]:
             "face_us": per_call_us(shield.allowed, faces, repeats),
             "linear_us": per_call_us(index.hits_linear, lin_points, repeats),
             "numpy_us": per_call_us(
-                functools.partial(hits_reference, index.lo, index.hi, index.labels, ACTIONS),
+                functools.partial(reference.hits, index.lo, index.hi, index.labels, ACTIONS),
                 np_points, 1),
         }
         row["checked"] = len(both)
@@ -125,7 +126,7 @@ def render(rows: list[dict], args: argparse.Namespace, load: tuple[str, str]) ->
         "",
         "One call = one observation, `Shield.allowed(obs)` (validation, k-d tree descent, leaf "
         "scan, mask), against a linear scan over every sub-area: compiled (numba, "
-        "`BoxIndex.hits_linear`) and numpy (`hits_reference`). Sub-areas: random bisection "
+        "`BoxIndex.hits_linear`) and numpy (`reference.hits`). Sub-areas: random bisection "
         "leaves of [0, 1]^9, all forbidden for some action. *faces*: three coordinates of "
         "each point on a dyadic face (multiples of 1/8), where the tree follows both sides "
         "of a split. *checked*: points (half on faces) where `allowed()` was compared with the "

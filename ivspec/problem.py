@@ -433,3 +433,65 @@ class Problem:
             and self.key() == other.key()
         )
 
+@dataclass(frozen=True, eq=False)
+class Measure:
+    """Volume in a region, defined once: the engine's box weights and the shield's coverage
+    check both measure boxes with it.
+
+    A box's volume is the product of its widths over the region's *free* inputs (of
+    positive width in some box of the region), so a box pinned where another box is free
+    has volume 0, and a region of points alone gives each point volume 1. Where a width
+    of the region passes the float range, every width is taken halved; where the region's
+    total then still does, relative to the region's greatest width per input. Every box
+    measured gets the same unit, so ratios of volumes are what they would be in exact
+    arithmetic, up to rounding.
+    """
+
+    free: np.ndarray
+    """(n_inputs,) bool: the inputs of positive width in some box of the region."""
+    halved: bool
+    """Widths are taken as ``0.5 * hi - 0.5 * lo`` (a width of the region is past the range)."""
+    unit: np.ndarray | None
+    """(free inputs,) what widths are divided by (None: 1), when the total is past the range."""
+    total: float
+    """The region's volume: the sum of its boxes' (boxes that overlap count twice). Not
+    positive (a region of lower dimension in each box, free in different inputs) or not
+    finite: the region has no usable volume, and the engine weighs its boxes equally."""
+
+    @classmethod
+    def of_region(cls, boxes: Sequence[tuple[np.ndarray, np.ndarray]]) -> Measure:
+        """The measure of the union of groups of boxes ``(lo, hi)``, each (k, n_inputs)."""
+        free = np.zeros(boxes[0][0].shape[1], dtype=bool)
+        for lo, hi in boxes:
+            free |= (hi > lo).any(axis=0)
+        with np.errstate(over="ignore", invalid="ignore"):
+            halved = not all(np.isfinite((hi - lo)[:, free]).all() for lo, hi in boxes)
+            measure = cls(free, halved, None, 0.0)
+            total = measure._sum(boxes)
+            if not np.isfinite(total) and free.any():
+                unit = np.max([measure._widths(lo, hi).max(axis=0) for lo, hi in boxes], axis=0)
+                measure = cls(free, halved, unit, 0.0)
+                total = measure._sum(boxes)
+        return cls(free, halved, measure.unit, total)
+
+    @classmethod
+    def of_problem(cls, problem: Problem) -> Measure:
+        """The measure of a problem's region: all its cases' boxes."""
+        return cls.of_region([(case.lo, case.hi) for case in problem.cases])
+
+    @property
+    def usable(self) -> bool:
+        """True when the region's volume is positive and finite."""
+        return bool(np.isfinite(self.total) and self.total > 0)
+
+    def volumes(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """(k,) float64 volumes of the boxes ``[lo[i], hi[i]]``, (k, n_inputs), in this unit."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            widths = self._widths(np.atleast_2d(lo), np.atleast_2d(hi))
+            return np.prod(widths if self.unit is None else widths / self.unit, axis=1)
+
+    def _widths(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        return (0.5 * hi - 0.5 * lo if self.halved else hi - lo)[:, self.free]
+
+    def _sum(self, boxes: Sequence[tuple[np.ndarray, np.ndarray]]) -> float:
+        return float(sum(self.volumes(lo, hi).sum() for lo, hi in boxes))

@@ -28,7 +28,7 @@ from ivspec.engine.falsify import Falsifier
 from ivspec.engine.options import CheckOptions
 from ivspec.engine.result import Progress, PropertyResult, Reason, Verdict, Volume
 from ivspec.network.network import Network
-from ivspec.problem import Problem
+from ivspec.problem import Measure, Problem
 
 ProgressCallback = Callable[[Progress], object]
 
@@ -51,27 +51,15 @@ the worklist and the bounds stay a few hundred MB however many inputs there are.
 def box_weights(problem: Problem) -> list[np.ndarray]:
     """Volume weight of every root box, per case, normalised over all cases' boxes.
 
-    Volumes are taken over the inputs that are free (of positive width) in some box of
-    the problem, so a box pinned where another box is free has measure zero and weight
-    0; only a problem made of points alone weighs its boxes equally.
+    Volume is :class:`~ivspec.problem.Measure`'s (a box pinned where another box is free
+    weighs 0); a region without a usable volume weighs its boxes equally.
     """
-    free = np.zeros(problem.n_inputs, dtype=bool)
-    for case in problem.cases:
-        free |= (case.hi > case.lo).any(axis=0)
-    with np.errstate(over="ignore", invalid="ignore"):
-        widths = [(case.hi - case.lo)[:, free] for case in problem.cases]
-        if not all(np.isfinite(w).all() for w in widths):  # past the float range: halves
-            widths = [(0.5 * case.hi - 0.5 * case.lo)[:, free] for case in problem.cases]
-        vols = [np.prod(w, axis=1) for w in widths]
-        total = float(sum(v.sum() for v in vols))
-        if not np.isfinite(total) and free.any():  # products past it: relative widths
-            top = np.max([w.max(axis=0) for w in widths], axis=0)
-            vols = [np.prod(w / top, axis=1) for w in widths]
-            total = float(sum(v.sum() for v in vols))
-    if not np.isfinite(total) or total <= 0:
+    measure = Measure.of_problem(problem)
+    vols = [measure.volumes(case.lo, case.hi) for case in problem.cases]
+    if not measure.usable:
         count = sum(v.size for v in vols)
         return [np.full(v.size, 1.0 / count) for v in vols]
-    return [v / total for v in vols]
+    return [v / measure.total for v in vols]
 
 
 class _Hooks(bs.Hooks):

@@ -3,7 +3,7 @@
 Every function returns a string or writes a file; none prints.
 """
 
-from ivspec.report.areas import unsafe_areas_arrays, write_unsafe_areas
+from ivspec.report.areas import UnsafeAreas, write_unsafe_areas
 from ivspec.report.csv_report import counterexamples_csv
 from ivspec.report.json_report import REPORT_VERSION, report_dict, report_json
 from ivspec.report.junit import junit_xml
@@ -14,6 +14,7 @@ from ivspec.report.vnncomp import vnncomp_result
 __all__ = [
     "REPORT_VERSION",
     "SourceFile",
+    "UnsafeAreas",
     "counterexamples_csv",
     "junit_xml",
     "property_line",
@@ -21,7 +22,6 @@ __all__ = [
     "report_json",
     "summary_line",
     "table",
-    "unsafe_areas_arrays",
     "vnncomp_result",
     "write_unsafe_areas",
 ]

@@ -1,86 +1,225 @@
-"""The sub-areas not proven safe (``--unsafe-areas``), as a ``.npz`` for shields and plots.
+"""The sub-areas not proven safe (``--unsafe-areas``): one type from a report to a shield.
 
-Arrays (K sub-areas over all properties, P properties, n inputs)::
-
-    lo, hi          (K, n) float64   corners, network units
-    raw_lo, raw_hi  (K, n) float64   the same corners in the spec's raw units
-    proven          (K,) bool        True: unsafe throughout; False: undecided
-    case            (K,) int64       the problem case the sub-area belongs to
-    property        (K,) int64       index into property_names
-    property_names  (P,) str
-    verdicts        (P,) str         verified / violated / unknown
-    input_names     (n,) str         the first property's element names
-    input_scale, input_offset (P, n) network = scale * raw + offset, per property
-    actions         (P,) int64       the action each property forbids, -1 for none
-    failure_rate    (P,) float64
-    region_lo, region_hi (r, n)      every case's region boxes, network units
-    region_property (r,) int64       the property each region box belongs to
-    n_outputs       () int64         the number of outputs (actions)
-
-This is the file ``ivspec.shield.Shield.from_unsafe_areas`` reads.
-
-Load with ``numpy.load(path)`` (no pickle needed).
+:class:`UnsafeAreas` holds them as columns: K sub-areas over all properties, P properties,
+r region boxes, n inputs. It is built from a :class:`Report` (:meth:`UnsafeAreas.from_report`)
+or from a shield (``Shield.areas``), saved as a compressed ``.npz`` (no pickle: load it with
+``numpy.load`` too), loaded and validated (:meth:`UnsafeAreas.load`), and read by
+``ivspec.shield.Shield.from_unsafe_areas``. Its fields are the file's keys.
 """
 
 from __future__ import annotations
 
+import zipfile
+from collections.abc import Callable, Mapping
+from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ivspec.engine.result import Report
+from ivspec.errors import Diagnostic, IvspecError
 
 
-def unsafe_areas_arrays(report: Report) -> dict[str, np.ndarray]:
-    results = report.properties
-    n = results[0].problem.n_inputs if results else 0
-    los, his, proven, cases, index = [], [], [], [], []
-    raw_los, raw_his = [], []
-    region_los, region_his, region_index = [], [], []
-    for k, result in enumerate(results):
-        for problem_case in result.problem.cases:
-            region_los.append(problem_case.lo)
-            region_his.append(problem_case.hi)
-            region_index.append(np.full(len(problem_case.lo), k, dtype=np.int64))
-        lo = np.asarray(result.unsafe_lo, dtype=np.float64).reshape(-1, n)
-        hi = np.asarray(result.unsafe_hi, dtype=np.float64).reshape(-1, n)
-        raw_a, raw_b = result.problem.raw_inputs(lo), result.problem.raw_inputs(hi)
-        los.append(lo)
-        his.append(hi)
-        raw_los.append(np.minimum(raw_a, raw_b))
-        raw_his.append(np.maximum(raw_a, raw_b))
-        proven.append(np.asarray(result.unsafe_proven, dtype=bool).reshape(-1))
-        cases.append(np.asarray(result.unsafe_case, dtype=np.int64).reshape(-1))
-        index.append(np.full(len(lo), k, dtype=np.int64))
+def _column(dtype: type, shape: str, *, required: bool = False,
+            fill: Callable[[dict[str, int]], np.ndarray] | None = None,
+            index_of: str | None = None) -> Any:
+    """A column of ``dtype`` whose shape is named by the letters K, P, r, n ("": a scalar);
+    ``fill(dims)`` makes it when absent, ``index_of`` names the length its values index."""
+    metadata = {"dtype": dtype, "shape": tuple(shape.split()), "fill": fill,
+                "index_of": index_of}
+    return field(metadata=metadata) if required else field(default=None, metadata=metadata)
 
-    def cat(parts: list[np.ndarray], shape: tuple[int, ...], dtype) -> np.ndarray:
-        return np.concatenate(parts).astype(dtype) if parts else np.zeros(shape, dtype)
 
-    return {
-        "lo": cat(los, (0, n), np.float64),
-        "hi": cat(his, (0, n), np.float64),
-        "raw_lo": cat(raw_los, (0, n), np.float64),
-        "raw_hi": cat(raw_his, (0, n), np.float64),
-        "proven": cat(proven, (0,), bool),
-        "case": cat(cases, (0,), np.int64),
-        "property": cat(index, (0,), np.int64),
-        "property_names": np.array([r.name for r in results], dtype=str),
-        "verdicts": np.array([r.verdict.value for r in results], dtype=str),
-        "input_names": np.array(results[0].problem.input_names if results else [], dtype=str),
-        "input_scale": np.array([r.problem.input_scale for r in results]).reshape(-1, n),
-        "input_offset": np.array([r.problem.input_offset for r in results]).reshape(-1, n),
-        "actions": np.array(
-            [-1 if r.problem.action is None else r.problem.action for r in results], np.int64
-        ),
-        "failure_rate": np.array([r.failure_rate for r in results], dtype=np.float64),
-        "region_lo": cat(region_los, (0, n), np.float64),
-        "region_hi": cat(region_his, (0, n), np.float64),
-        "region_property": cat(region_index, (0,), np.int64),
-        "n_outputs": np.array(results[0].problem.n_outputs if results else 0, dtype=np.int64),
-    }
+def _no_proven(dims: dict[str, int]) -> np.ndarray:
+    return np.zeros(dims["K"], dtype=bool)
+
+
+def _numbered_names(dims: dict[str, int]) -> np.ndarray:
+    return np.array([f"property_{i}" for i in range(dims["P"])], dtype=str)
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class UnsafeAreas:
+    """The sub-areas a run did not prove safe, with the regions they lie in (network units).
+
+    Construction casts every column to its dtype and checks its shape and indices
+    (ValueError). Columns marked optional may be None (and are then not written);
+    ``proven`` and ``property_names`` are filled in when absent.
+    """
+
+    lo: np.ndarray = _column(np.float64, "K n", required=True)
+    """(K, n) float64 lower corners of the sub-areas."""
+    hi: np.ndarray = _column(np.float64, "K n", required=True)
+    """(K, n) float64 upper corners."""
+    raw_lo: np.ndarray | None = _column(np.float64, "K n")
+    """(K, n) float64 the same corners in the spec's raw units (optional)."""
+    raw_hi: np.ndarray | None = _column(np.float64, "K n")
+    proven: np.ndarray = _column(np.bool_, "K", fill=_no_proven)
+    """(K,) bool: proven unsafe throughout (True) or undecided (False; all False when absent)."""
+    case: np.ndarray | None = _column(np.int64, "K")
+    """(K,) int64 the problem case each sub-area belongs to (optional)."""
+    property: np.ndarray = _column(np.int64, "K", required=True, index_of="P")
+    """(K,) int64 index into the P properties of each sub-area."""
+    property_names: np.ndarray = _column(np.str_, "P", fill=_numbered_names)
+    """(P,) str (``property_<i>`` when absent)."""
+    verdicts: np.ndarray | None = _column(np.str_, "P")
+    """(P,) str verified / violated / unknown (optional)."""
+    input_names: np.ndarray | None = _column(np.str_, "n")
+    """(n,) str the first property's element names (optional)."""
+    input_scale: np.ndarray | None = _column(np.float64, "P n")
+    """(P, n) float64: network = scale * raw + offset, per property (optional)."""
+    input_offset: np.ndarray | None = _column(np.float64, "P n")
+    actions: np.ndarray = _column(np.int64, "P", required=True)
+    """(P,) int64 the action each property forbids, -1 for none."""
+    failure_rate: np.ndarray | None = _column(np.float64, "P")
+    """(P,) float64 each property's failure rate (optional)."""
+    region_lo: np.ndarray = _column(np.float64, "r n", required=True)
+    """(r, n) float64 every case's region boxes, all properties."""
+    region_hi: np.ndarray = _column(np.float64, "r n", required=True)
+    region_property: np.ndarray = _column(np.int64, "r", required=True, index_of="P")
+    """(r,) int64 index into the P properties of each region box."""
+    n_outputs: int | None = _column(np.int64, "")
+    """The number of outputs, i.e. of actions (optional)."""
+    widen_ulps: int | None = _column(np.int64, "")
+    """A shield's float32 widening of its regions (``Shield.save`` writes it; optional)."""
+
+    def __post_init__(self) -> None:
+        region = np.asarray(self.region_lo)
+        if region.ndim != 2:
+            raise ValueError(f"region_lo must be (r, n), got {region.shape}")
+        dims = {"K": np.size(self.property), "P": np.size(self.actions),
+                "r": np.size(self.region_property), "n": region.shape[1]}
+        for column in fields(self):
+            value, fill = getattr(self, column.name), column.metadata["fill"]
+            if value is None and fill is not None:
+                value = fill(dims)
+            if value is None:
+                continue
+            value = _cast(column, value, dims)
+            object.__setattr__(self, column.name, value)
+            bound = dims.get(column.metadata["index_of"])
+            if bound is not None and value.size and (value.min() < 0 or value.max() >= bound):
+                raise ValueError(f"{column.name} indices must lie in range({bound})")
+
+    # ------------------------------------------------------------ building
+
+    @classmethod
+    def from_report(cls, report: Report) -> UnsafeAreas:
+        """Every property's sub-areas not proven safe and region boxes, in report order."""
+        results = report.properties
+        first = results[0].problem if results else None
+        n = first.n_inputs if first else 0
+        for r in results:
+            if (r.problem.n_inputs, r.problem.n_outputs) != (n, first.n_outputs):
+                raise ValueError(f"property {r.name!r} has other sizes than the first")
+        los, his, raw_los, raw_his, proven, cases, index = [], [], [], [], [], [], []
+        region_los, region_his, region_index = [], [], []
+        for k, result in enumerate(results):
+            problem = result.problem
+            lo = np.asarray(result.unsafe_lo, dtype=np.float64).reshape(-1, n)
+            hi = np.asarray(result.unsafe_hi, dtype=np.float64).reshape(-1, n)
+            raw_a, raw_b = problem.raw_inputs(lo), problem.raw_inputs(hi)
+            los.append(lo)
+            his.append(hi)
+            raw_los.append(np.minimum(raw_a, raw_b))
+            raw_his.append(np.maximum(raw_a, raw_b))
+            proven.append(np.asarray(result.unsafe_proven, dtype=bool).reshape(-1))
+            cases.append(np.asarray(result.unsafe_case, dtype=np.int64).reshape(-1))
+            index.append(np.full(len(lo), k, dtype=np.int64))
+            for problem_case in problem.cases:
+                region_los.append(problem_case.lo)
+                region_his.append(problem_case.hi)
+                region_index.append(np.full(len(problem_case.lo), k, dtype=np.int64))
+
+        def cat(parts: list[np.ndarray], width: int | None = None) -> np.ndarray:
+            return np.concatenate(parts) if parts else np.zeros(0 if width is None else (0, width))
+
+        return cls(
+            lo=cat(los, n), hi=cat(his, n), raw_lo=cat(raw_los, n), raw_hi=cat(raw_his, n),
+            proven=cat(proven), case=cat(cases), property=cat(index),
+            property_names=np.array([r.name for r in results], dtype=str),
+            verdicts=np.array([r.verdict.value for r in results], dtype=str),
+            input_names=np.array(first.input_names if first else [], dtype=str),
+            input_scale=np.array([r.problem.input_scale for r in results]),
+            input_offset=np.array([r.problem.input_offset for r in results]),
+            actions=np.array([-1 if r.problem.action is None else r.problem.action
+                              for r in results], dtype=np.int64),
+            failure_rate=np.array([r.failure_rate for r in results], dtype=np.float64),
+            region_lo=cat(region_los, n), region_hi=cat(region_his, n),
+            region_property=cat(region_index), n_outputs=first.n_outputs if first else 0,
+        )
+
+    @classmethod
+    def from_arrays(cls, arrays: Mapping[str, Any]) -> UnsafeAreas:
+        """From columns by name (a loaded ``.npz``); other keys are ignored. KeyError names
+        the missing required columns; ValueError, inconsistent ones."""
+        columns = [c for c in fields(cls) if c.name in arrays]
+        missing = [name for name in _required_names() if name not in arrays]
+        if missing:
+            raise KeyError(missing)
+        return cls(**{c.name: arrays[c.name] for c in columns})
+
+    @classmethod
+    def load(cls, path: str | Path) -> UnsafeAreas:
+        """Read a ``.npz`` written by :meth:`save` (IvspecError E801, E802 when it cannot)."""
+        where = str(path)
+        try:
+            data = np.load(path, allow_pickle=False)
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
+            raise IvspecError(Diagnostic(
+                "E801", f"cannot read unsafe areas {where!r}: {err}",
+                help="write them with `ivspec check --unsafe-areas PATH` (a .npz file)")) from err
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise IvspecError(Diagnostic("E801", f"{where!r} is a .npy array, not a .npz"))
+        with data:
+            arrays = {key: data[key] for key in data.files}
+        try:
+            return cls.from_arrays(arrays)
+        except KeyError as err:
+            raise IvspecError(Diagnostic(
+                "E802", f"{where!r} lacks the keys {err.args[0]}",
+                help=f"unsafe areas need the keys {_required_names()} (docs/shield.md)")) from err
+        except ValueError as err:
+            raise IvspecError(Diagnostic("E802", f"{where!r}: {err}")) from err
+
+    # ------------------------------------------------------------ writing
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The columns that are set, by name, as numpy arrays."""
+        return {c.name: np.asarray(getattr(self, c.name), dtype=c.metadata["dtype"])
+                for c in fields(self) if getattr(self, c.name) is not None}
+
+    def save(self, path: str | Path) -> None:
+        """Write :meth:`arrays` to ``path`` (compressed ``.npz``)."""
+        with open(path, "wb") as handle:
+            np.savez_compressed(handle, **self.arrays())
 
 
 def write_unsafe_areas(report: Report, path: str | Path) -> None:
-    """Write :func:`unsafe_areas_arrays` to ``path`` (compressed ``.npz``)."""
-    with open(path, "wb") as handle:
-        np.savez_compressed(handle, **unsafe_areas_arrays(report))
+    """Write the report's :class:`UnsafeAreas` to ``path`` (compressed ``.npz``)."""
+    UnsafeAreas.from_report(report).save(path)
+
+
+def _required_names() -> list[str]:
+    return [c.name for c in fields(UnsafeAreas) if c.default is MISSING]
+
+
+def _cast(column: Any, value: Any, dims: dict[str, int]) -> Any:
+    """``value`` as the column's dtype and shape (an empty array of any shape fits an empty
+    column); ValueError otherwise."""
+    dtype, letters = column.metadata["dtype"], column.metadata["shape"]
+    array = np.asarray(value).astype(dtype)
+    if not letters:
+        if array.size != 1:
+            raise ValueError(f"{column.name} must be a single number, got shape {array.shape}")
+        return int(array.reshape(()))
+    shape = tuple(dims[letter] for letter in letters)
+    if array.size == 0 and 0 in shape:
+        return np.zeros(shape, dtype=array.dtype)
+    if len(shape) == 1:
+        array = array.reshape(-1)
+    if array.shape != shape:
+        named = ", ".join(letters)
+        raise ValueError(f"{column.name} must be ({named}) = {shape}, got {array.shape}")
+    return array

@@ -97,14 +97,14 @@ def test_decide_batch_matches_decide_on_many_forbidden_rows(report) -> None:
 
 @pytest.mark.parametrize("widen", [None, 2])
 def test_per_property_trees_give_the_same_answers(monkeypatch, widen) -> None:
-    import ivspec.shield as shield_module
+    import ivspec.shield.monitor as monitor
 
     net = random_mlp([9, 16, 16, 12], seed=4)
     rep = ivspec.check(net, SPEC, properties=["theta_1*", "band_1*", "band_2L"],
                        mode="measure", timeout=0.3)
     shared = Shield.from_report(rep, widen_ulps=widen)
     assert shared._by_property is None
-    monkeypatch.setattr(shield_module, "DEGRADED_DUPLICATION", 0.0)
+    monkeypatch.setattr(monitor, "DEGRADED_DUPLICATION", 0.0)
     split = Shield.from_report(rep, widen_ulps=widen)
     assert split._by_property is not None
     rng = np.random.default_rng(7)

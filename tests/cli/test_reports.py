@@ -16,13 +16,13 @@ import pytest
 from ivspec.engine.result import Reason, Report, Verdict
 from ivspec.report import (
     SourceFile,
+    UnsafeAreas,
     counterexamples_csv,
     junit_xml,
     property_line,
     report_dict,
     summary_line,
     table,
-    unsafe_areas_arrays,
     vnncomp_result,
     write_unsafe_areas,
 )
@@ -194,4 +194,4 @@ def test_unsafe_areas_npz(report, tmp_path):
     assert data["verdicts"].tolist() == ["verified", "violated", "unknown"]
     assert data["input_names"].tolist() == ["pos", "vel"]
     assert np.array_equal(data["raw_lo"][:, 0], 2 * data["lo"][:, 0])
-    assert np.array_equal(unsafe_areas_arrays(report)["case"], data["case"])
+    assert np.array_equal(UnsafeAreas.from_report(report).case, data["case"])

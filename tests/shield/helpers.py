@@ -1,4 +1,5 @@
-"""Builders shared by the shield tests: problems, results and box sets made in code."""
+"""Builders shared by the shield tests (and its latency benchmark): problems, results and
+box sets made in code."""
 
 from __future__ import annotations
 
@@ -63,3 +64,20 @@ def quadrants(lo: np.ndarray, hi: np.ndarray, dims=(1, 2)) -> tuple[np.ndarray, 
 
 def report(*results: PropertyResult) -> Report:
     return Report(properties=tuple(results), model_sha256="0" * 64)
+
+
+def bisect_leaves(n: int, d: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` boxes partitioning [0, 1]^d, made by bisecting random leaves on random inputs:
+    sub-areas shaped like a bisection run's, for tests and benchmarks of the index."""
+    lo, hi = np.zeros((1, d)), np.ones((1, d))
+    while lo.shape[0] < n:
+        m = lo.shape[0]
+        k = min(m, n - m)
+        pick = rng.choice(m, k, replace=False)
+        dim = rng.integers(0, d, k)
+        mid = 0.5 * (lo[pick, dim] + hi[pick, dim])
+        new_lo, new_hi = lo[pick].copy(), hi[pick].copy()
+        hi[pick, dim] = mid
+        new_lo[np.arange(k), dim] = mid
+        lo, hi = np.vstack([lo, new_lo]), np.vstack([hi, new_hi])
+    return lo, hi

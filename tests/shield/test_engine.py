@@ -7,6 +7,7 @@ import pytest
 
 from ivspec.api import check
 from ivspec.network.mlp import random_mlp
+from ivspec.problem import Measure
 from ivspec.shield import Shield, ShieldedPolicy
 from tests.shield.helpers import never_chosen, pinned_region
 
@@ -23,8 +24,12 @@ def setting():
     return net, never_chosen("theta", lo, hi, ACTION), xs, net.run_onnx(xs)
 
 
-@pytest.mark.parametrize("options", [dict(mode="measure", timeout=20, max_subareas=4000),
-                                     dict(uniform=1024)], ids=["measure", "uniform"])
+RUNS = pytest.mark.parametrize(
+    "options", [dict(mode="measure", timeout=20, max_subareas=4000), dict(uniform=1024)],
+    ids=["measure", "uniform"])
+
+
+@RUNS
 def test_shield_forbids_every_sampled_choice_of_the_action(setting, options) -> None:
     net, problem, xs, ys = setting
     report = check(net, [problem], **options)
@@ -41,6 +46,26 @@ def test_shield_forbids_every_sampled_choice_of_the_action(setting, options) -> 
     policy = ShieldedPolicy(net.run_onnx, shield)
     taken = [policy(x) for x in xs[chosen][:20]]
     assert ACTION not in taken and policy.interventions == len(taken)
+
+
+@RUNS
+def test_sub_areas_measure_the_failure_rate_where_a_pinned_box_meets_a_free_one(
+        setting, options) -> None:
+    """The plane x0 == 1 beside the band x0 in [0.9, 1]: the plane has no volume (the
+    engine weighs it 0), and the shield's check measures the sub-areas as the engine does."""
+    net = setting[0]
+    plane_lo, plane_hi = pinned_region(0, 1.0)
+    band_lo, band_hi = np.zeros(9), np.ones(9)
+    band_lo[0] = 0.9
+    problem = never_chosen("mixed", np.vstack([plane_lo, band_lo]),
+                           np.vstack([plane_hi, band_hi]), ACTION)
+    report = check(net, [problem], **options)
+    result = report.properties[0]
+    assert 0.0 < result.failure_rate < 1.0
+    measure = Measure.of_problem(problem)
+    covered = measure.volumes(result.unsafe_lo, result.unsafe_hi).sum() / measure.total
+    assert covered == pytest.approx(result.failure_rate, rel=1e-9)
+    assert Shield.from_report(report).property_names == ("mixed",)
 
 
 def test_shield_from_the_shipped_panda_spec_has_its_regions(setting) -> None:

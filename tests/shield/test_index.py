@@ -1,4 +1,4 @@
-"""The k-d tree over boxes against a brute-force linear scan (hits_reference)."""
+"""The k-d tree over boxes (index.py, kernels.py) against its numpy twins (reference.py)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ivspec import shield_kernels as K
-from ivspec.shield import bisect_leaves
-from ivspec.shield_kernels import BoxIndex, hits_reference
+from ivspec.shield import kernels as K
+from ivspec.shield import reference
+from ivspec.shield.index import BoxIndex
+from tests.shield.helpers import bisect_leaves
 
 D = 9
 
@@ -40,7 +41,7 @@ def test_grid_boxes_agree_with_linear_scan(seed: int, leaf_size: int) -> None:
     labels = rng.integers(0, 12, lo.shape[0])
     index = BoxIndex.build(lo, hi, labels, 12, leaf_size=leaf_size)
     xs = probe_points(rng, lo, hi)
-    expected = hits_reference(lo, hi, labels, 12, xs)
+    expected = reference.hits(lo, hi, labels, 12, xs)
     assert expected.any() and not expected.all()
     np.testing.assert_array_equal(index.hits(xs), expected)
     for x, want in zip(xs[::7], expected[::7], strict=True):
@@ -58,7 +59,7 @@ def test_bisection_leaves_agree_and_cover_the_cube(seed: int) -> None:
     xs = np.vstack([rng.random((300, D)), np.round(rng.random((300, D)) * 8) / 8, lo[:200],
                     hi[:200]])
     got = index.hits(xs)
-    np.testing.assert_array_equal(got, hits_reference(lo, hi, labels, 12, xs))
+    np.testing.assert_array_equal(got, reference.hits(lo, hi, labels, 12, xs))
     assert got.any(axis=1).all()  # a partition of the closed cube: every point is in a box
     stats = index.stats
     assert stats["stored"] < 2 * stats["boxes"]  # straddling duplicates stay few
@@ -100,7 +101,7 @@ def test_heavy_overlap_is_capped_and_still_exact() -> None:
     index = BoxIndex.build(lo, hi, labels, 5, leaf_size=2, max_duplication=2.0)
     assert index.stats["stored"] <= 2 * 400 + 1024
     xs = rng.random((400, D))
-    np.testing.assert_array_equal(index.hits(xs), hits_reference(lo, hi, labels, 5, xs))
+    np.testing.assert_array_equal(index.hits(xs), reference.hits(lo, hi, labels, 5, xs))
 
 
 def test_empty_index_hits_nothing() -> None:
@@ -118,7 +119,7 @@ def test_pure_python_kernels_match_the_compiled_ones() -> None:
     args = (np.column_stack([node_i, splits]),
             np.column_stack([lo[items], hi[items], labels[items]]).astype(np.float64))
     xs = probe_points(rng, lo, hi)[::5]
-    expected = hits_reference(lo, hi, labels, 4, xs)
+    expected = reference.hits(lo, hi, labels, 4, xs)
     for x, want in zip(xs, expected, strict=True):
         out_py, out_jit = np.empty(4, bool), np.empty(4, bool)
         getattr(K._mark_one, "py_func", K._mark_one)(*args, x, out_py, True)
@@ -148,7 +149,7 @@ def box_sets(draw):
 def test_hypothesis_grid_sets(data, leaf_size: int) -> None:
     lo, hi, labels, points = data
     index = BoxIndex.build(lo, hi, labels, 3, leaf_size=leaf_size)
-    np.testing.assert_array_equal(index.hits(points), hits_reference(lo, hi, labels, 3, points))
+    np.testing.assert_array_equal(index.hits(points), reference.hits(lo, hi, labels, 3, points))
 
 
 def test_bad_input_raises() -> None:
@@ -175,5 +176,5 @@ def test_select_is_the_order_statistic(seed: int) -> None:
         values = rng.integers(0, 6, k).astype(np.float64)  # many ties
         for target in {0, k // 2, k - 1}:
             buf = values.copy()
-            assert K._select(buf, k, target) == np.sort(values)[target]
+            assert K._select(buf, k, target) == reference.select(values, k, target)
             np.testing.assert_array_equal(np.sort(buf), np.sort(values))  # a permutation

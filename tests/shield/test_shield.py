@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from ivspec.engine.verify import box_weights
 from ivspec.errors import IvspecError
-from ivspec.report.areas import unsafe_areas_arrays
+from ivspec.report.areas import UnsafeAreas, write_unsafe_areas
 from ivspec.shield import Kind, Shield
 from tests.shield.helpers import (
     N_IN,
@@ -180,6 +181,22 @@ def test_coverage_check_rejects_a_report_missing_sub_areas() -> None:
     assert Shield.from_report(report(short), check_coverage=False).unsafe_lo.shape[0] == 1
 
 
+def test_coverage_weighs_a_box_pinned_beside_a_free_one_as_the_engine_does() -> None:
+    """A region of a box pinned in x0 and a box free in x0: the pinned box has no volume
+    (engine weight 0), so the free box's sub-areas alone make up the failure rate."""
+    pinned_lo, pinned_hi = pinned_region(0, 1.0)
+    free_lo, free_hi = np.zeros(N_IN), np.ones(N_IN)
+    free_hi[0] = 0.5
+    problem = never_chosen("mixed", np.vstack([pinned_lo, free_lo]),
+                           np.vstack([pinned_hi, free_hi]), 0)
+    assert [w.tolist() for w in box_weights(problem)] == [[0.0, 1.0]]
+    qlo, qhi = quadrants(free_lo, free_hi)
+    shield = Shield.from_report(report(result(problem, qlo[:2], qhi[:2], 0.5)))
+    assert shield.unsafe_lo.shape[0] == 2
+    with pytest.raises(ValueError, match="cover 0.25"):
+        Shield.from_report(report(result(problem, qlo[:1], qhi[:1], 0.5)))
+
+
 def test_a_report_without_actions_is_a_user_error() -> None:
     other = result(never_chosen("no_action", np.zeros(N_IN), np.ones(N_IN), None),
                    np.zeros((0, N_IN)), np.zeros((0, N_IN)), 0.0)
@@ -210,14 +227,14 @@ def test_npz_round_trip_of_a_saved_shield(panda_like, tmp_path) -> None:
 def test_npz_written_like_the_cli(panda_like, tmp_path) -> None:
     rep, shield = panda_like
     path = tmp_path / "cli.npz"
-    np.savez_compressed(path, **unsafe_areas_arrays(rep))
+    write_unsafe_areas(rep, path)
     _same_answers(shield, Shield.from_unsafe_areas(path))
 
 
 def test_npz_without_shield_keys_or_unreadable_is_a_user_error(panda_like, tmp_path) -> None:
     rep, _ = panda_like
     path = tmp_path / "plain.npz"
-    plain = unsafe_areas_arrays(rep)
+    plain = UnsafeAreas.from_report(rep).arrays()
     del plain["region_lo"]
     np.savez_compressed(path, **plain)
     with pytest.raises(IvspecError) as err:
@@ -232,7 +249,7 @@ def test_npz_without_shield_keys_or_unreadable_is_a_user_error(panda_like, tmp_p
     with pytest.raises(IvspecError) as err:
         Shield.from_unsafe_areas(tmp_path / "missing.npz")
     assert err.value.diagnostics[0].code == "E801"
-    bad = unsafe_areas_arrays(rep)
+    bad = UnsafeAreas.from_report(rep).arrays()
     bad["property"] = bad["property"] + 10
     np.savez(tmp_path / "bad.npz", **bad)
     with pytest.raises(IvspecError) as err:

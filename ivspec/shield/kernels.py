@@ -1,4 +1,4 @@
-"""The shield's compiled loops: a k-d tree over closed, labelled boxes.
+"""The shield's numba kernels: a k-d tree over closed, labelled boxes.
 
 A box index answers "which labels have a box containing x?" for a point x.
 The tree splits a node's boxes on one dimension at a value ``s``:
@@ -12,28 +12,22 @@ box containing x is then in a visited leaf, which is scanned with the exact
 closed test ``lo <= x <= hi`` in float64. Points on a face shared by two boxes
 belong to both.
 
-The kernels are private; :class:`BoxIndex` validates its input and wraps them.
-:func:`hits_reference` is the obviously correct numpy twin (a linear scan),
-and :func:`_scan_one` the same scan compiled, for the benchmark.
+The only shield module that imports numba. Kernels are private (``_name``), take
+arrays and scalars only, and never use ``fastmath``; ``index.BoxIndex`` validates
+its input and calls them. Their numpy twins are in ``reference.py``: ``hits`` (a
+linear scan, the answer of ``_mark_one``, ``_mark_batch`` and ``_scan_one``) and
+``select`` (of ``_select``); the tests compare them.
 """
-
 from __future__ import annotations
-
-from dataclasses import dataclass
 
 import numba
 import numpy as np
 
-LEAF_SIZE = 8
-"""Default leaf size: a node of at most this many boxes is not split."""
 MAX_DEPTH = 60
 """Deepest tree built; queries keep a stack of this many pending nodes."""
 _STACK = MAX_DEPTH + 2
 _SAMPLE = 255
 """Split candidates are medians of about this many evenly spaced boxes of a node."""
-
-
-# ---------------------------------------------------------------- kernels
 
 
 @numba.njit(cache=True)
@@ -262,127 +256,3 @@ def _scan_one(lo, hi, lab, x, out, value) -> int:
         if inside:
             out[lab[i]] = value
     return 0
-
-
-# ---------------------------------------------------------------- twin
-
-
-def hits_reference(
-    lo: np.ndarray, hi: np.ndarray, labels: np.ndarray, n_labels: int, x: np.ndarray
-) -> np.ndarray:
-    """(n_labels,) or (B, n_labels) bool: True where some box with that label contains x."""
-    x = np.asarray(x, dtype=np.float64)
-    single = x.ndim == 1
-    xs = np.atleast_2d(x)
-    inside = ((xs[:, None, :] >= lo[None]) & (xs[:, None, :] <= hi[None])).all(axis=2)
-    out = np.zeros((xs.shape[0], n_labels), dtype=bool)
-    rows, boxes = np.nonzero(inside)
-    out[rows, labels[boxes]] = True
-    return out[0] if single else out
-
-
-# ---------------------------------------------------------------- wrapper
-
-
-@dataclass(frozen=True, eq=False)
-class BoxIndex:
-    """A k-d tree over closed boxes, each carrying a label in ``range(n_labels)``."""
-
-    lo: np.ndarray
-    """(n, d) float64 lower corners, as given."""
-    hi: np.ndarray
-    """(n, d) float64 upper corners."""
-    labels: np.ndarray
-    """(n,) int64 label of each box."""
-    n_labels: int
-    """Length of the masks :meth:`hits` returns."""
-    _nodes: np.ndarray
-    """(m, 4) float64 tree nodes: [dim or -1, left or leaf start, right or leaf count, split]."""
-    _boxes: np.ndarray
-    """(items, 2d + 1) float64 [lo, hi, label] in leaf order (a straddling box once per leaf)."""
-
-    @classmethod
-    def build(
-        cls,
-        lo: np.ndarray,
-        hi: np.ndarray,
-        labels: np.ndarray,
-        n_labels: int,
-        *,
-        leaf_size: int = LEAF_SIZE,
-        max_duplication: float = 4.0,
-    ) -> BoxIndex:
-        """Index the boxes ``[lo[i], hi[i]]``; ``max_duplication`` caps stored boxes per box."""
-        lo = np.ascontiguousarray(lo, dtype=np.float64)
-        hi = np.ascontiguousarray(hi, dtype=np.float64)
-        labels = np.ascontiguousarray(labels, dtype=np.int64).reshape(-1)
-        if lo.ndim != 2 or lo.shape != hi.shape:
-            raise ValueError(f"lo and hi must be (n, d) of one shape, got {lo.shape}, {hi.shape}")
-        if labels.shape != (lo.shape[0],):
-            raise ValueError(f"need one label per box, got {labels.shape} for {lo.shape[0]}")
-        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) or np.any(lo > hi):
-            raise ValueError("every box needs finite lo <= hi")
-        if n_labels < 0 or (labels.size and (labels.min() < 0 or labels.max() >= n_labels)):
-            raise ValueError(f"labels must lie in range({n_labels})")
-        if leaf_size < 1 or max_duplication < 1:
-            raise ValueError("leaf_size and max_duplication must be at least 1")
-        max_items = int(max_duplication * lo.shape[0]) + 1024
-        node_i, node_s, items = _build(lo, hi, int(leaf_size), MAX_DEPTH, max_items)
-        nodes = np.column_stack([node_i.astype(np.float64), node_s])
-        boxes = np.column_stack([lo[items], hi[items], labels[items].astype(np.float64)])
-        return cls(lo, hi, labels, int(n_labels), np.ascontiguousarray(nodes),
-                   np.ascontiguousarray(boxes))
-
-    @property
-    def dim(self) -> int:
-        return self.lo.shape[1]
-
-    @property
-    def stats(self) -> dict[str, int]:
-        """Boxes, boxes stored in leaves (with duplicates), nodes and leaves of the tree."""
-        return {
-            "boxes": int(self.lo.shape[0]),
-            "stored": int(self._boxes.shape[0]),
-            "nodes": int(self._nodes.shape[0]),
-            "leaves": int(np.count_nonzero(self._nodes[:, 0] < 0)),
-        }
-
-    def points(self, x: np.ndarray) -> np.ndarray:
-        """``x`` as contiguous float64 of shape (d,) or (B, d); ValueError otherwise."""
-        x = np.ascontiguousarray(x, dtype=np.float64)
-        shape = x.shape
-        if not ((len(shape) == 1 or len(shape) == 2) and shape[-1] == self.lo.shape[1]):
-            raise ValueError(f"expected a point of shape ({self.dim},) or (B, {self.dim}), "
-                             f"got {shape}")
-        return x
-
-    def _run(self, x: np.ndarray, out: np.ndarray, value: bool) -> np.ndarray:
-        """The kernel on points already checked by :meth:`points`; fills all of ``out``."""
-        kernel = _mark_one if x.ndim == 1 else _mark_batch
-        if kernel(self._nodes, self._boxes, x, out, value) < 0:
-            raise ValueError("the point has a NaN coordinate")
-        return out
-
-    def mark(self, x: np.ndarray, out: np.ndarray, value: bool) -> np.ndarray:
-        """Fill ``out`` with ``not value``, then ``value`` for each label with a box containing
-        x; returns out."""
-        x = self.points(x)
-        if out.shape != x.shape[:-1] + (self.n_labels,) or out.dtype != np.bool_:
-            raise ValueError(f"out must be bool of shape {x.shape[:-1] + (self.n_labels,)}")
-        return self._run(x, out, value)
-
-    def hits(self, x: np.ndarray) -> np.ndarray:
-        """(n_labels,) or (B, n_labels) bool: True where a box with that label contains x."""
-        x = self.points(x)
-        return self._run(x, np.empty(x.shape[:-1] + (self.n_labels,), dtype=bool), True)
-
-    def hits_linear(self, x: np.ndarray) -> np.ndarray:
-        """The same answer for one point by testing every box (the paper's linear search)."""
-        x = self.points(x)
-        if x.ndim != 1:
-            raise ValueError("hits_linear takes one point")
-        if np.isnan(x).any():
-            raise ValueError("the point has a NaN coordinate")
-        out = np.empty(self.n_labels, dtype=bool)
-        _scan_one(self.lo, self.hi, self.labels, x, out, True)
-        return out

@@ -14,29 +14,24 @@ is the closed test ``lo <= obs <= hi`` in float64; see ``docs/shield.md``.
 from __future__ import annotations
 
 import enum
-import functools
-import zipfile
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ivspec.engine.result import PropertyResult, Report
+from ivspec.engine.result import Report
 from ivspec.errors import Diagnostic, IvspecError
 from ivspec.floats import widen_float32
-from ivspec.shield_kernels import BoxIndex
+from ivspec.problem import Measure
+from ivspec.report.areas import UnsafeAreas
+from ivspec.shield.index import BoxIndex
 
 DEGRADED_DUPLICATION = 2.0
 """Stored boxes per box above which the shared tree gives way to one tree per property."""
 
 COVERAGE_TOLERANCE = 1e-6
 """Relative slack when checking that a result lists every sub-area not proven safe."""
-
-AREA_KEYS_REQUIRED = ("lo", "hi", "property", "actions", "region_lo", "region_hi",
-                      "region_property")
-"""Keys ``from_unsafe_areas`` needs in the ``.npz``."""
 
 
 class Kind(enum.Enum):
@@ -217,37 +212,10 @@ class Shield:
         than its failure rate (a run that did not list all it left unproven).
         ``widen_ulps``: see :meth:`from_arrays` (the check runs on the boxes as reported).
         """
-        shielded = [r for r in report.properties if r.problem.action is not None]
-        if not shielded:
-            raise IvspecError(_no_action_diagnostic())
-        n_in = shielded[0].problem.n_inputs
-        n_out = shielded[0].problem.n_outputs
-        u_lo, u_hi, u_prop, proven, r_lo, r_hi, r_prop = [], [], [], [], [], [], []
-        for i, result in enumerate(shielded):
-            problem = result.problem
-            if problem.n_inputs != n_in or problem.n_outputs != n_out:
-                raise ValueError(f"property {result.name!r} has other sizes than the first")
-            lo = _boxes(result.unsafe_lo, n_in, f"{result.name}: unsafe_lo")
-            hi = _boxes(result.unsafe_hi, n_in, f"{result.name}: unsafe_hi")
-            if check_coverage:
-                _check_coverage(result, lo, hi)
-            u_lo.append(lo)
-            u_hi.append(hi)
-            u_prop.append(np.full(lo.shape[0], i, dtype=np.int64))
-            proven.append(np.asarray(result.unsafe_proven, dtype=bool).reshape(-1))
-            for case in problem.cases:
-                r_lo.append(case.lo)
-                r_hi.append(case.hi)
-                r_prop.append(np.full(case.lo.shape[0], i, dtype=np.int64))
-        return cls.from_arrays(
-            n_actions=n_out,
-            property_names=[r.name for r in shielded],
-            property_actions=[int(r.problem.action) for r in shielded],
-            unsafe_lo=np.concatenate(u_lo), unsafe_hi=np.concatenate(u_hi),
-            unsafe_property=np.concatenate(u_prop), unsafe_proven=np.concatenate(proven),
-            region_lo=np.concatenate(r_lo), region_hi=np.concatenate(r_hi),
-            region_property=np.concatenate(r_prop), widen_ulps=widen_ulps,
-        )
+        areas = UnsafeAreas.from_report(report)
+        if check_coverage:
+            _check_coverage(areas)
+        return cls._from_areas(areas, widen_ulps=widen_ulps)
 
     @classmethod
     def from_unsafe_areas(cls, path: str | Path, *, n_actions: int | None = None,
@@ -255,98 +223,56 @@ class Shield:
         """Load an ``--unsafe-areas`` ``.npz`` (see ``docs/shield.md`` for its keys).
 
         ``n_actions`` is needed only when the file has no ``n_outputs``;
-        ``widen_ulps``: see :meth:`from_arrays`.
+        ``widen_ulps``: see :meth:`from_arrays` (None: the file's, if it has one).
         """
-        path = Path(path)
+        areas = UnsafeAreas.load(path)
         try:
-            data = np.load(path, allow_pickle=False)
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-            raise IvspecError(Diagnostic(
-                "E801", f"cannot read unsafe areas {str(path)!r}: {err}",
-                help="write them with `ivspec check --unsafe-areas PATH` (a .npz file)")) from err
-        if not isinstance(data, np.lib.npyio.NpzFile):
-            raise IvspecError(Diagnostic("E801", f"{str(path)!r} is a .npy array, not a .npz"))
-        with data:
-            arrays = {key: data[key] for key in data.files}
-        return cls._from_area_arrays(arrays, str(path), n_actions, widen_ulps)
+            return cls._from_areas(areas, n_actions=n_actions, widen_ulps=widen_ulps,
+                                   where=str(path))
+        except ValueError as err:
+            raise IvspecError(Diagnostic("E802", f"{str(path)!r}: {err}")) from err
 
     @classmethod
-    def _from_area_arrays(cls, a: dict[str, np.ndarray], where: str,
-                          n_actions: int | None, widen_ulps: int | None = None) -> Shield:
-        missing = [key for key in AREA_KEYS_REQUIRED if key not in a]
-        if missing:
-            raise IvspecError(Diagnostic(
-                "E802", f"{where!r} lacks the shield's keys {missing}",
-                help="the file needs per-property `actions` and the region boxes "
-                     "`region_lo`, `region_hi`, `region_property` (docs/shield.md)"))
-        try:
-            actions = np.asarray(a["actions"]).astype(np.int64).reshape(-1)
-            n_props = actions.size
-            names = (a["property_names"].astype(str).reshape(-1).tolist()
-                     if "property_names" in a else [f"property_{i}" for i in range(n_props)])
-            if len(names) != n_props:
-                raise ValueError("property_names and actions differ in length")
-            if "n_outputs" in a:
-                n_act = int(np.asarray(a["n_outputs"]).reshape(()))
-            elif n_actions is not None:
-                n_act = int(n_actions)
-            else:
-                raise ValueError("no n_outputs in the file: pass n_actions")
-            keep = np.flatnonzero(actions >= 0)
-            if keep.size == 0:
-                raise IvspecError(_no_action_diagnostic(where))
-            renumber = np.full(n_props, -1, dtype=np.int64)
-            renumber[keep] = np.arange(keep.size)
-            u_prop = np.asarray(a["property"]).astype(np.int64).reshape(-1)
-            r_prop = np.asarray(a["region_property"]).astype(np.int64).reshape(-1)
-            for what, idx in (("property", u_prop), ("region_property", r_prop)):
-                if idx.size and (idx.min() < 0 or idx.max() >= n_props):
-                    raise ValueError(f"{what} indices must lie in range({n_props})")
-            u_rows = renumber[u_prop] >= 0
-            r_rows = renumber[r_prop] >= 0
-            n_in = np.asarray(a["region_lo"]).shape[-1]
-            lo = _boxes(a["lo"], n_in, "lo")
-            hi = _boxes(a["hi"], n_in, "hi")
-            proven = (np.asarray(a["proven"], dtype=bool).reshape(-1) if "proven" in a
-                      else np.zeros(u_prop.size, dtype=bool))
-            if not (lo.shape[0] == hi.shape[0] == u_prop.size == proven.size):
-                raise ValueError("lo, hi, proven and property need one row per sub-area")
-            r_lo = _boxes(a["region_lo"], n_in, "region_lo")
-            r_hi = _boxes(a["region_hi"], n_in, "region_hi")
-            if not (r_lo.shape[0] == r_hi.shape[0] == r_prop.size):
-                raise ValueError("region_lo, region_hi and region_property differ in rows")
-            return cls.from_arrays(
-                n_actions=n_act,
-                property_names=[names[i] for i in keep],
-                property_actions=actions[keep].tolist(),
-                unsafe_lo=lo[u_rows], unsafe_hi=hi[u_rows],
-                unsafe_property=renumber[u_prop[u_rows]], unsafe_proven=proven[u_rows],
-                region_lo=r_lo[r_rows], region_hi=r_hi[r_rows],
-                region_property=renumber[r_prop[r_rows]],
-                widen_ulps=(int(np.asarray(a["widen_ulps"]).reshape(()))
-                            if widen_ulps is None and "widen_ulps" in a else widen_ulps),
-            )
-        except ValueError as err:
-            raise IvspecError(Diagnostic("E802", f"{where!r}: {err}")) from err
+    def _from_areas(cls, areas: UnsafeAreas, *, n_actions: int | None = None,
+                    widen_ulps: int | None = None, where: str | None = None) -> Shield:
+        """The properties of ``areas`` that forbid an action, renumbered in their order."""
+        keep = np.flatnonzero(areas.actions >= 0)
+        if keep.size == 0:
+            raise IvspecError(_no_action_diagnostic(where))
+        if areas.n_outputs is not None:
+            n_actions = areas.n_outputs
+        elif n_actions is None:
+            raise ValueError("no n_outputs in the file: pass n_actions")
+        renumber = np.full(areas.actions.size, -1, dtype=np.int64)
+        renumber[keep] = np.arange(keep.size)
+        u_rows = renumber[areas.property] >= 0
+        r_rows = renumber[areas.region_property] >= 0
+        return cls.from_arrays(
+            n_actions=n_actions,
+            property_names=areas.property_names[keep].tolist(),
+            property_actions=areas.actions[keep].tolist(),
+            unsafe_lo=areas.lo[u_rows], unsafe_hi=areas.hi[u_rows],
+            unsafe_property=renumber[areas.property[u_rows]],
+            unsafe_proven=areas.proven[u_rows],
+            region_lo=areas.region_lo[r_rows], region_hi=areas.region_hi[r_rows],
+            region_property=renumber[areas.region_property[r_rows]],
+            widen_ulps=areas.widen_ulps if widen_ulps is None else widen_ulps,
+        )
 
-    def arrays(self) -> dict[str, np.ndarray]:
-        """The shield as ``--unsafe-areas`` arrays (the keys :meth:`from_unsafe_areas` reads)."""
-        return {
-            "lo": self.unsafe_lo, "hi": self.unsafe_hi, "proven": self.unsafe_proven,
-            "property": self.unsafe_property,
-            "property_names": np.array(self.property_names, dtype=str),
-            "actions": np.array(self.property_actions, dtype=np.int64),
-            "region_lo": self.region_lo, "region_hi": self.region_hi,
-            "region_property": self.region_property,
-            "n_outputs": np.array(self.n_actions, dtype=np.int64),
-            **({} if self.widen_ulps is None
-               else {"widen_ulps": np.array(self.widen_ulps, dtype=np.int64)}),
-        }
+    def areas(self) -> UnsafeAreas:
+        """The shield as unsafe areas (what :meth:`from_unsafe_areas` reads back)."""
+        return UnsafeAreas(
+            lo=self.unsafe_lo, hi=self.unsafe_hi, proven=self.unsafe_proven,
+            property=self.unsafe_property, property_names=np.array(self.property_names),
+            actions=np.array(self.property_actions, dtype=np.int64),
+            region_lo=self.region_lo, region_hi=self.region_hi,
+            region_property=self.region_property, n_outputs=self.n_actions,
+            widen_ulps=self.widen_ulps,
+        )
 
     def save(self, path: str | Path) -> None:
-        """Write :meth:`arrays` to ``path`` (compressed ``.npz``)."""
-        with open(path, "wb") as handle:
-            np.savez_compressed(handle, **self.arrays())
+        """Write :meth:`areas` to ``path`` (compressed ``.npz``)."""
+        self.areas().save(path)
 
     # ------------------------------------------------------------ queries
 
@@ -481,102 +407,6 @@ class Shield:
         return q
 
 
-# ---------------------------------------------------------------- policies
-
-
-class ShieldedPolicy:
-    """``policy(obs) -> action``: a Q-function's greedy choice, corrected by a shield.
-
-    ``dtype`` is the precision the network sees; the observation is cast to it once and
-    that same value goes to the Q-function and to the shield.
-    """
-
-    def __init__(self, q_function: Callable[[np.ndarray], Any], shield: Shield, *,
-                 dtype: type = np.float32) -> None:
-        self.q_function = q_function
-        self.shield = shield
-        self.dtype = dtype
-        self.reset_counts()
-
-    def reset_counts(self) -> None:
-        self.steps = 0
-        """Calls so far."""
-        self.interventions = 0
-        """Calls where the shield changed the action (or could not make it safe)."""
-        self.breaches = 0
-        """Calls whose action the spec forbids at the observation (FALLBACK, UNSHIELDED)."""
-        self.last: Decision | None = None
-
-    def __call__(self, obs: np.ndarray) -> int:
-        x = np.asarray(obs, dtype=self.dtype)
-        decision = self.shield.decide(x, np.asarray(self.q_function(x)))
-        self.steps += 1
-        self.interventions += decision.intervened
-        self.breaches += decision.breaks_spec
-        self.last = decision
-        return decision.action
-
-
-@functools.cache
-def _wrapper_class() -> type:
-    import gymnasium as gym
-
-    class ShieldWrapper(gym.Wrapper):
-        """Corrects the actions passed to ``step`` with a shield, and counts interventions.
-
-        ``q_function`` ranks substitutes (without it: the lowest-index candidate);
-        ``to_input`` maps the env's observation to the network input (default: as is);
-        ``dtype`` is the network's input precision. ``info["shield"]`` holds the proposed
-        action, the one taken and the ``Kind`` of the decision.
-        """
-
-        def __init__(self, env: Any, shield: Shield, q_function: Callable | None = None, *,
-                     to_input: Callable | None = None, dtype: type = np.float32) -> None:
-            super().__init__(env)
-            self.shield = shield
-            self.q_function = q_function
-            self.to_input = to_input
-            self.dtype = dtype
-            self.steps = 0
-            self.interventions = 0
-            self.breaches = 0
-            self._x: np.ndarray | None = None
-
-        def _input(self, obs: Any) -> np.ndarray:
-            x = obs if self.to_input is None else self.to_input(obs)
-            return np.asarray(x, dtype=self.dtype)
-
-        def reset(self, **kwargs: Any):
-            obs, info = self.env.reset(**kwargs)
-            self._x = self._input(obs)
-            return obs, info
-
-        def step(self, action: Any):
-            if self._x is None:
-                raise RuntimeError("call reset() before step()")
-            q = None if self.q_function is None else np.asarray(self.q_function(self._x))
-            decision = self.shield.correct(self._x, int(action), q)
-            obs, reward, terminated, truncated, info = self.env.step(decision.action)
-            self._x = self._input(obs)
-            self.steps += 1
-            self.interventions += decision.intervened
-            self.breaches += decision.breaks_spec
-            info = dict(info)
-            info["shield"] = {"proposed": decision.proposed, "action": decision.action,
-                              "kind": decision.kind.value}
-            return obs, reward, terminated, truncated, info
-
-    return ShieldWrapper
-
-
-def __getattr__(name: str) -> Any:
-    # ShieldWrapper subclasses gymnasium.Wrapper: built on first use, so that importing
-    # this module does not import gymnasium (an optional dependency).
-    if name == "ShieldWrapper":
-        return _wrapper_class()
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 # ---------------------------------------------------------------- helpers
 
 
@@ -597,34 +427,25 @@ def _boxes(values: Any, n_in: int, what: str) -> np.ndarray:
     return boxes
 
 
-def _volume(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    width = hi - lo
-    return np.prod(np.where(width > 0, width, 1.0), axis=1)
+def _check_coverage(areas: UnsafeAreas) -> None:
+    """Each property forbidding an action must list sub-areas that cover its failure rate,
+    in the volume the engine weighs sub-areas by (:class:`~ivspec.problem.Measure`).
 
-
-def _check_coverage(result: PropertyResult, lo: np.ndarray, hi: np.ndarray) -> None:
-    """The sub-areas must cover the failure rate, weighted as the engine weighs volume."""
-    total = sum(float(_volume(c.lo, c.hi).sum()) for c in result.problem.cases)
-    covered = float(_volume(lo, hi).sum()) / total if total > 0 else 0.0
-    if covered < result.failure_rate * (1 - COVERAGE_TOLERANCE) - 1e-12:
-        raise ValueError(
-            f"property {result.name!r}: its sub-areas not proven safe cover {covered:.6g} of "
-            f"the region, but its failure rate is {result.failure_rate:.6g}; a shield needs a "
-            "measure run that lists every sub-area it left unproven")
-
-
-def bisect_leaves(n: int, d: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """``n`` boxes partitioning [0, 1]^d, made by bisecting random leaves on random inputs:
-    sub-areas shaped like a bisection run's, for tests and benchmarks of the index."""
-    lo, hi = np.zeros((1, d)), np.ones((1, d))
-    while lo.shape[0] < n:
-        m = lo.shape[0]
-        k = min(m, n - m)
-        pick = rng.choice(m, k, replace=False)
-        dim = rng.integers(0, d, k)
-        mid = 0.5 * (lo[pick, dim] + hi[pick, dim])
-        new_lo, new_hi = lo[pick].copy(), hi[pick].copy()
-        hi[pick, dim] = mid
-        new_lo[np.arange(k), dim] = mid
-        lo, hi = np.vstack([lo, new_lo]), np.vstack([hi, new_hi])
-    return lo, hi
+    A region without a usable volume (the engine then weighs its boxes equally, not by
+    volume) can only be told short when it lists no sub-area at all.
+    """
+    for i in np.flatnonzero(areas.actions >= 0):
+        name, rate = str(areas.property_names[i]), float(areas.failure_rate[i])
+        region = areas.region_property == i
+        measure = Measure.of_region([(areas.region_lo[region], areas.region_hi[region])])
+        rows = areas.property == i
+        if measure.usable:
+            covered = float(measure.volumes(areas.lo[rows], areas.hi[rows]).sum())
+            covered /= measure.total
+        else:
+            covered = float(rows.any())
+        if covered < rate * (1 - COVERAGE_TOLERANCE) - 1e-12:
+            raise ValueError(
+                f"property {name!r}: its sub-areas not proven safe cover {covered:.6g} of "
+                f"the region, but its failure rate is {rate:.6g}; a shield needs a measure "
+                "run that lists every sub-area it left unproven")

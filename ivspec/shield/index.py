@@ -1,0 +1,121 @@
+"""The spatial index of the shield: :class:`BoxIndex`, a k-d tree over closed, labelled boxes.
+
+The tree and its queries are the kernels of ``kernels.py`` (see there); this module
+validates what goes in and wraps them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ivspec.shield import kernels
+
+LEAF_SIZE = 8
+"""Default leaf size: a node of at most this many boxes is not split."""
+
+
+@dataclass(frozen=True, eq=False)
+class BoxIndex:
+    """A k-d tree over closed boxes, each carrying a label in ``range(n_labels)``."""
+
+    lo: np.ndarray
+    """(n, d) float64 lower corners, as given."""
+    hi: np.ndarray
+    """(n, d) float64 upper corners."""
+    labels: np.ndarray
+    """(n,) int64 label of each box."""
+    n_labels: int
+    """Length of the masks :meth:`hits` returns."""
+    _nodes: np.ndarray
+    """(m, 4) float64 tree nodes: [dim or -1, left or leaf start, right or leaf count, split]."""
+    _boxes: np.ndarray
+    """(items, 2d + 1) float64 [lo, hi, label] in leaf order (a straddling box once per leaf)."""
+
+    @classmethod
+    def build(
+        cls,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        labels: np.ndarray,
+        n_labels: int,
+        *,
+        leaf_size: int = LEAF_SIZE,
+        max_duplication: float = 4.0,
+    ) -> BoxIndex:
+        """Index the boxes ``[lo[i], hi[i]]``; ``max_duplication`` caps stored boxes per box."""
+        lo = np.ascontiguousarray(lo, dtype=np.float64)
+        hi = np.ascontiguousarray(hi, dtype=np.float64)
+        labels = np.ascontiguousarray(labels, dtype=np.int64).reshape(-1)
+        if lo.ndim != 2 or lo.shape != hi.shape:
+            raise ValueError(f"lo and hi must be (n, d) of one shape, got {lo.shape}, {hi.shape}")
+        if labels.shape != (lo.shape[0],):
+            raise ValueError(f"need one label per box, got {labels.shape} for {lo.shape[0]}")
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))) or np.any(lo > hi):
+            raise ValueError("every box needs finite lo <= hi")
+        if n_labels < 0 or (labels.size and (labels.min() < 0 or labels.max() >= n_labels)):
+            raise ValueError(f"labels must lie in range({n_labels})")
+        if leaf_size < 1 or max_duplication < 1:
+            raise ValueError("leaf_size and max_duplication must be at least 1")
+        max_items = int(max_duplication * lo.shape[0]) + 1024
+        node_i, node_s, items = kernels._build(lo, hi, int(leaf_size), kernels.MAX_DEPTH,
+                                               max_items)
+        nodes = np.column_stack([node_i.astype(np.float64), node_s])
+        boxes = np.column_stack([lo[items], hi[items], labels[items].astype(np.float64)])
+        return cls(lo, hi, labels, int(n_labels), np.ascontiguousarray(nodes),
+                   np.ascontiguousarray(boxes))
+
+    @property
+    def dim(self) -> int:
+        return self.lo.shape[1]
+
+    @property
+    def stats(self) -> dict[str, int]:
+        """Boxes, boxes stored in leaves (with duplicates), nodes and leaves of the tree."""
+        return {
+            "boxes": int(self.lo.shape[0]),
+            "stored": int(self._boxes.shape[0]),
+            "nodes": int(self._nodes.shape[0]),
+            "leaves": int(np.count_nonzero(self._nodes[:, 0] < 0)),
+        }
+
+    def points(self, x: np.ndarray) -> np.ndarray:
+        """``x`` as contiguous float64 of shape (d,) or (B, d); ValueError otherwise."""
+        x = np.ascontiguousarray(x, dtype=np.float64)
+        shape = x.shape
+        if not ((len(shape) == 1 or len(shape) == 2) and shape[-1] == self.lo.shape[1]):
+            raise ValueError(f"expected a point of shape ({self.dim},) or (B, {self.dim}), "
+                             f"got {shape}")
+        return x
+
+    def _run(self, x: np.ndarray, out: np.ndarray, value: bool) -> np.ndarray:
+        """The kernel on points already checked by :meth:`points`; fills all of ``out``."""
+        kernel = kernels._mark_one if x.ndim == 1 else kernels._mark_batch
+        if kernel(self._nodes, self._boxes, x, out, value) < 0:
+            raise ValueError("the point has a NaN coordinate")
+        return out
+
+    def mark(self, x: np.ndarray, out: np.ndarray, value: bool) -> np.ndarray:
+        """Fill ``out`` with ``not value``, then ``value`` for each label with a box containing
+        x; returns out."""
+        x = self.points(x)
+        if out.shape != x.shape[:-1] + (self.n_labels,) or out.dtype != np.bool_:
+            raise ValueError(f"out must be bool of shape {x.shape[:-1] + (self.n_labels,)}")
+        return self._run(x, out, value)
+
+    def hits(self, x: np.ndarray) -> np.ndarray:
+        """(n_labels,) or (B, n_labels) bool: True where a box with that label contains x."""
+        x = self.points(x)
+        return self._run(x, np.empty(x.shape[:-1] + (self.n_labels,), dtype=bool), True)
+
+    def hits_linear(self, x: np.ndarray) -> np.ndarray:
+        """The same answer for one point by testing every box (the paper's linear search)."""
+        x = self.points(x)
+        if x.ndim != 1:
+            raise ValueError("hits_linear takes one point")
+        if np.isnan(x).any():
+            raise ValueError("the point has a NaN coordinate")
+        out = np.empty(self.n_labels, dtype=bool)
+        kernels._scan_one(self.lo, self.hi, self.labels, x, out, True)
+        return out
