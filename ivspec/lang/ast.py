@@ -4,7 +4,9 @@ Every node carries a :class:`~ivspec.errors.Span`, which equality ignores, so
 ``parse(fmt(s)) == parse(s)``. Parentheses leave no node (the tree's shape
 says what they grouped); ``{expr}`` splices do (:class:`Brace`), so ``fmt``
 writes them back as the author did. The parser (``parser.py``) and the
-builder (``build.py``) both make these nodes; ``check.py`` gives them meaning.
+builder (``build.py``) both make these nodes; ``check/`` gives them meaning (POST
+becomes the formula of ``ivspec/problem.py``: :class:`And`, :class:`Or` and :class:`Not` here
+are syntax, as written).
 """
 
 from __future__ import annotations

@@ -166,3 +166,13 @@ def test_e311_sizes_do_not_match():
         lower(spec, n_outputs=12)
     assert "declares 3 outputs (y0..y2) but the network has 12" in info.value.render()
     assert len(lower(spec, 2, 3)) == 0
+
+
+def test_e311_for_a_problem_built_in_code():
+    (problem,) = lower(parse_spec(H + "property p: x0 in [0, 1] => y0 < y1\n"))
+    problem.check_fits(2, 3)
+    with pytest.raises(SpecError) as info:
+        problem.check_fits(2, 4)
+    (d,) = info.value.diagnostics  # the one size check: the engine runs it on every Problem
+    assert d.code == "E311" and d.span == problem.source
+    assert d.message == "property 'p' declares 3 outputs (y0, y1, y2) but the network has 4"
