@@ -170,8 +170,9 @@ def evaluate(f: Formula, leaf: Callable[[Leaf], T], logic: Logic[T]) -> T:
     """The value of ``f``: ``leaf`` gives each leaf's value, ``logic`` combines them.
 
     One evaluator for every reading of a formula: truth on points (:data:`BOOLEAN`),
-    three-valued truth on boxes (:data:`KLEENE`, over TRUE > UNKNOWN > FALSE codes), and
-    robustness margins (:data:`MINMAX`; And is the least value, Or the greatest).
+    three-valued truth on boxes (:data:`KLEENE`, over TRUE > UNKNOWN > FALSE codes),
+    robustness margins (:data:`MINMAX`; And is the least value, Or the greatest), and
+    margins with the atom that decides them (:data:`MARGIN`).
     """
     if isinstance(f, Atom | AtomRef):
         return leaf(f)
@@ -195,6 +196,14 @@ BOOLEAN: Logic = Logic(np.logical_and.reduce, np.logical_or.reduce)
 MINMAX: Logic = Logic(np.minimum.reduce, np.maximum.reduce)
 """Element-wise least / greatest: Kleene truth over ordered codes, and margins."""
 KLEENE = MINMAX
+MARGIN: Logic = Logic(_deciding(True), _deciding(False))
+"""Margins with the atom that decides each: leaves give ``(values, atom indices)`` pairs of
+(B,) arrays, And keeps the least value, Or the greatest (for gradients toward failure)."""
+
+
+def columns(values: np.ndarray) -> Callable[[AtomRef], np.ndarray]:
+    """A leaf function for :func:`evaluate`: column ``ref.index`` of (B, m) ``values``."""
+    return lambda ref: values[:, ref.index]
 
 
 def check_sizes(subject: str, declared: tuple[int, int], network: tuple[int | None, int | None],
@@ -268,16 +277,6 @@ def never_chosen(case: Case) -> int | None:
         chosen.append(m)
     rest = set(range(n)) - set(chosen)
     return rest.pop() if len(rest) == 1 and len(chosen) == n - 1 else None
-MARGIN: Logic = Logic(_deciding(True), _deciding(False))
-"""Margins with the atom that decides each: leaves give ``(values, atom indices)`` pairs of
-(B,) arrays, And keeps the least value, Or the greatest (for gradients toward failure)."""
-
-
-def columns(values: np.ndarray) -> Callable[[AtomRef], np.ndarray]:
-    """A leaf function for :func:`evaluate`: column ``ref.index`` of (B, m) ``values``."""
-    return lambda ref: values[:, ref.index]
-
-
 @dataclass(frozen=True, eq=False)
 class Case:
     """A union of input boxes and the output formula that must hold on all of them."""
@@ -432,6 +431,7 @@ class Problem:
             and self.n_outputs == other.n_outputs
             and self.key() == other.key()
         )
+
 
 @dataclass(frozen=True, eq=False)
 class Measure:

@@ -15,9 +15,10 @@ import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 
-from ivspec.cli import ExitCode, argtypes, specs
+from ivspec.cli import ExitCode, argtypes
 from ivspec.cli.common import (
     add_engine_flags,
+    add_model_and_specs,
     cannot_write,
     check_output_path,
     load_model,
@@ -158,10 +159,7 @@ def register(subparsers) -> None:
         "check", help="verify a model's properties (exit 0 verified, 1 violated, 2 unknown)",
         description="Verify the properties of SPEC files (or folders of them) on an ONNX model.",
     )
-    parser.add_argument("model", metavar="MODEL", help="the ONNX model")
-    parser.add_argument("specs", metavar="SPEC", nargs="+",
-                        help=".ivs or .vnnlib files, folders of them, or '-' (standard input)")
-    specs.add_flags(parser)
+    add_model_and_specs(parser, ".ivs or .vnnlib files, folders of them, or '-' (standard input)")
     parser.add_argument("--property", "-p", dest="properties", action="append", metavar="NAME",
                         help="check only properties matching this glob (repeatable); a name "
                              "two specs share is 'a.ivs::p', matched as that or as 'p'")

@@ -33,6 +33,13 @@ _OPTION_FLAGS = ("method", "mode", "timeout", "max_depth", "max_subareas", "jobs
 """CheckOptions fields that have a flag of the same name."""
 
 
+def add_model_and_specs(parser: argparse.ArgumentParser, specs_help: str) -> None:
+    """The MODEL and SPEC... arguments, with the flags that say how specs are read."""
+    parser.add_argument("model", metavar="MODEL", help="the ONNX model")
+    parser.add_argument("specs", metavar="SPEC", nargs="+", help=specs_help)
+    specs.add_flags(parser)
+
+
 def add_engine_flags(parser: argparse.ArgumentParser, *, mode: bool = True) -> None:
     """The flags that become :class:`CheckOptions` (unset flags keep the defaults)."""
     group = parser.add_argument_group("engine")

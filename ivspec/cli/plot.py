@@ -14,9 +14,10 @@ import sys
 
 import numpy as np
 
-from ivspec.cli import ExitCode, specs
+from ivspec.cli import ExitCode
 from ivspec.cli.common import (
     add_engine_flags,
+    add_model_and_specs,
     check_output_path,
     load_model,
     load_specs,
@@ -140,10 +141,7 @@ def register(subparsers) -> None:
         "plot", help="draw a 2-D verdict map of one property's region",
         description="Draw a 2-D slice of a property's region coloured by sub-area verdict.",
     )
-    parser.add_argument("model", metavar="MODEL", help="the ONNX model")
-    parser.add_argument("specs", metavar="SPEC", nargs="+",
-                        help=".ivs or .vnnlib file(s), or '-' (standard input)")
-    specs.add_flags(parser)
+    add_model_and_specs(parser, ".ivs or .vnnlib file(s), or '-' (standard input)")
     parser.add_argument("--property", "-p", required=True, metavar="NAME",
                         help="the property to draw (a name or a glob matching one)")
     parser.add_argument("--dims", required=True, metavar="XI,XJ",
