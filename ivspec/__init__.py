@@ -5,8 +5,7 @@ The public API. Names are imported on first use, so ``import ivspec`` stays chea
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ivspec.lazy import lazy_exports
 
 __version__ = "0.1.0"
 
@@ -53,14 +52,4 @@ _API = {
 __all__ = sorted([*_API, "__version__"])
 
 
-def __getattr__(name: str) -> Any:
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ivspec' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _API)

@@ -9,8 +9,7 @@ torch.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from ivspec.lazy import lazy_exports
 
 _API = {
     "DDQNConfig": "ivspec.train.ddqn",
@@ -34,14 +33,4 @@ _API = {
 __all__ = sorted(_API)
 
 
-def __getattr__(name: str) -> Any:
-    module = _API.get(name)
-    if module is None:
-        raise AttributeError(f"module 'ivspec.train' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = lazy_exports(__name__, _API)
