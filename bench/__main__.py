@@ -19,8 +19,11 @@ HERE = Path(__file__).resolve().parent
 BENCHMARKS = (
     ("bounds_throughput.py", [], ["--boxes", "20000", "--repeat", "1"]),
     ("engine_benchmarks.py", ["--write"], ["--family", "rl", "--only", "cartpole_case_safe_5"]),
-    ("scaling.py", ["--write"],
-     ["--subareas", "200", "--interval-subareas", "2000", "--png", "{tmp}/scaling.png"]),
+    (
+        "scaling.py",
+        ["--write"],
+        ["--subareas", "200", "--interval-subareas", "2000", "--png", "{tmp}/scaling.png"],
+    ),
     ("parse_scaling.py", ["--write"], ["--sizes", "0.01,0.02", "--stress", "0.01"]),
     ("env_throughput.py", [], ["--quick"]),
     ("controller.py", [], ["--episodes", "20"]),

@@ -108,30 +108,42 @@ def main(argv=None) -> None:
     # The whole engine, uniform mode: grid, bounds, Kleene evaluation, bookkeeping.
     spec = problem(sizes[0], sizes[-1])
     check(net, spec, method="interval", uniform=1000, jobs=args.jobs)  # warm up the kernels
-    runs = [check(net, spec, method="interval", uniform=n, jobs=args.jobs, timeout=600)
-            .properties[0] for _ in range(args.repeat)]
+    runs = [
+        check(net, spec, method="interval", uniform=n, jobs=args.jobs, timeout=600).properties[0]
+        for _ in range(args.repeat)
+    ]
     best = min(runs, key=lambda r: r.time_s)
     engine_rate = best.subareas / best.time_s
-    print(f"engine, uniform mode: {best.subareas:,} sub-areas in {best.time_s:.2f}s of time_s = "
-          f"{engine_rate:,.0f} sub-areas/s ({engine_rate * min(base) / n:.2f}x the baseline)")
+    print(
+        f"engine, uniform mode: {best.subareas:,} sub-areas in {best.time_s:.2f}s of time_s = "
+        f"{engine_rate:,.0f} sub-areas/s ({engine_rate * min(base) / n:.2f}x the baseline)"
+    )
     load = os.getloadavg()
     print(f"load average: {load}")
     if args.write:
-        replace_section("engine-throughput", "\n".join([
-            "## Engine: bound throughput", "",
-            f"Machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
-            f"load average {load[0]:.2f} after the run. Command: `python "
-            f"bench/bounds_throughput.py --boxes {args.boxes} --jobs {args.jobs} --write`. "
-            f"Network {args.sizes} (random), {m} atoms, {n:,} equal boxes of [0, 1]^9, "
-            f"best of {args.repeat}.", "",
-            "| what | sub-areas/s | against the baseline |", "|---|---:|---:|",
-            f"| plain float64 numpy interval, chunks of {BASELINE_CHUNK:,} (baseline, not "
-            f"sound) | {n / min(base):,.0f} | 1.00x |",
-            f"| ivspec interval bounds alone (sound, float32 GEMMs) | {n / min(ours):,.0f} | "
-            f"{min(base) / min(ours):.2f}x |",
-            f"| ivspec engine, `uniform={best.subareas}` (the report's `time_s`) | "
-            f"{engine_rate:,.0f} | {engine_rate * min(base) / n:.2f}x |",
-        ]))
+        replace_section(
+            "engine-throughput",
+            "\n".join(
+                [
+                    "## Engine: bound throughput",
+                    "",
+                    f"Machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+                    f"load average {load[0]:.2f} after the run. Command: `python "
+                    f"bench/bounds_throughput.py --boxes {args.boxes} --jobs {args.jobs} --write`. "
+                    f"Network {args.sizes} (random), {m} atoms, {n:,} equal boxes of [0, 1]^9, "
+                    f"best of {args.repeat}.",
+                    "",
+                    "| what | sub-areas/s | against the baseline |",
+                    "|---|---:|---:|",
+                    f"| plain float64 numpy interval, chunks of {BASELINE_CHUNK:,} (baseline, not "
+                    f"sound) | {n / min(base):,.0f} | 1.00x |",
+                    "| ivspec interval bounds alone (sound, float32 GEMMs) | "
+                    f"{n / min(ours):,.0f} | {min(base) / min(ours):.2f}x |",
+                    f"| ivspec engine, `uniform={best.subareas}` (the report's `time_s`) | "
+                    f"{engine_rate:,.0f} | {engine_rate * min(base) / n:.2f}x |",
+                ]
+            ),
+        )
 
 
 if __name__ == "__main__":

@@ -60,14 +60,18 @@ def instances(family: str) -> list[tuple[str, Path, Path, str]]:
     with open(folder / "ground_truth.csv", newline="") as fh:
         for rec in csv.DictReader(fh):
             onnx, vnnlib = folder / rec["onnx"], folder / rec["vnnlib"]
-            name = rec.get("net") and f"{rec['net']} prop {rec['prop']}" or (
-                f"{Path(rec['onnx']).stem}/{Path(rec['vnnlib']).stem}")
+            name = (
+                rec.get("net")
+                and f"{rec['net']} prop {rec['prop']}"
+                or (f"{Path(rec['onnx']).stem}/{Path(rec['vnnlib']).stem}")
+            )
             out.append((name, onnx, vnnlib, rec["expected"]))
     return out
 
 
-def run(family: str, method: str, jobs: int, timeout: float | None, only: str | None,
-        log) -> list[Row]:
+def run(
+    family: str, method: str, jobs: int, timeout: float | None, only: str | None, log
+) -> list[Row]:
     from ivspec.network import load_network
 
     rows = []
@@ -82,25 +86,45 @@ def run(family: str, method: str, jobs: int, timeout: float | None, only: str | 
         wall = time.perf_counter() - t0
         # a .vnnlib file is one property; several would be joined by the worst verdict
         res = report.properties
-        verdict = ("violated" if any(r.verdict is Verdict.VIOLATED for r in res) else
-                   "verified" if all(r.verdict is Verdict.VERIFIED for r in res) else "unknown")
+        verdict = (
+            "violated"
+            if any(r.verdict is Verdict.VIOLATED for r in res)
+            else "verified"
+            if all(r.verdict is Verdict.VERIFIED for r in res)
+            else "unknown"
+        )
         reason = ",".join(sorted({r.reason.value for r in res if r.reason is not None}))
-        row = Row(family, name, expected, verdict, reason, sum(r.time_s for r in res), wall,
-                  sum(r.subareas for r in res))
+        row = Row(
+            family,
+            name,
+            expected,
+            verdict,
+            reason,
+            sum(r.time_s for r in res),
+            wall,
+            sum(r.subareas for r in res),
+        )
         rows.append(row)
-        log(f"{family:7s} {method:9s} {name:45s} {expected:6s} {verdict:9s} {reason:12s} "
-            f"{row.time_s:7.2f}s {row.subareas:10d}  {row.outcome}")
+        log(
+            f"{family:7s} {method:9s} {name:45s} {expected:6s} {verdict:9s} {reason:12s} "
+            f"{row.time_s:7.2f}s {row.subareas:10d}  {row.outcome}"
+        )
     return rows
 
 
 def table(rows: list[Row], method: str) -> list[str]:
-    lines = [f"#### method `{method}`", "",
-             "| family | instance | expected | verdict | time (s) | sub-areas | outcome |",
-             "|---|---|---|---|---:|---:|---|"]
+    lines = [
+        f"#### method `{method}`",
+        "",
+        "| family | instance | expected | verdict | time (s) | sub-areas | outcome |",
+        "|---|---|---|---|---:|---:|---|",
+    ]
     for r in rows:
         verdict = r.verdict + (f" ({r.reason})" if r.reason else "")
-        lines.append(f"| {r.family} | {r.name} | {r.expected} | {verdict} | {r.time_s:.2f} | "
-                     f"{r.subareas} | {r.outcome} |")
+        lines.append(
+            f"| {r.family} | {r.name} | {r.expected} | {verdict} | {r.time_s:.2f} | "
+            f"{r.subareas} | {r.outcome} |"
+        )
     lines.append("")
     return lines
 
@@ -113,7 +137,8 @@ def totals(rows: list[Row], method: str) -> list[str]:
         lines.append(
             f"| {method} | {family} | {len(sub)} | {count['ok']} | {count['slow']} | "
             f"{count['unsolved']} | {count['WRONG']} | {sum(r.time_s for r in sub):.1f} | "
-            f"{max(r.time_s for r in sub):.2f} |")
+            f"{max(r.time_s for r in sub):.2f} |"
+        )
     return lines
 
 
@@ -124,9 +149,11 @@ def write(all_rows: dict[str, list[Row]], jobs: int, command: str, peak_mb: floa
     for method, rows in all_rows.items():
         for family in sorted({r.family for r in rows}):
             store[f"{method}/{family}"] = {
-                "machine": machine(), "command": command, "jobs": jobs,
-                "peak_rss_mb": round(peak_mb), "date": time.strftime("%Y-%m-%d %H:%M UTC",
-                                                                      time.gmtime()),
+                "machine": machine(),
+                "command": command,
+                "jobs": jobs,
+                "peak_rss_mb": round(peak_mb),
+                "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                 "rows": [asdict(r) for r in rows if r.family == family],
             }
     STORE.write_text(json.dumps(store, indent=1) + "\n")
@@ -152,8 +179,10 @@ def write(all_rows: dict[str, list[Row]], jobs: int, command: str, peak_mb: floa
         rows = [Row(**r) for r in entry["rows"]]
         by_method.setdefault(method, []).extend(rows)
         head += totals(rows, method)
-        runs.append(f"- `{key}`: {entry['date']}, {entry['machine']}, jobs={entry['jobs']}, "
-                    f"peak RSS {entry['peak_rss_mb']} MB, `{entry['command']}`")
+        runs.append(
+            f"- `{key}`: {entry['date']}, {entry['machine']}, jobs={entry['jobs']}, "
+            f"peak RSS {entry['peak_rss_mb']} MB, `{entry['command']}`"
+        )
     head += ["", "Runs:", *runs, ""]
     for method, rows in by_method.items():
         body += table(rows, method)
@@ -168,8 +197,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, help="override the per-family budget")
     ap.add_argument("--only", help="regex on instance names")
     ap.add_argument("--write", action="store_true", help="update bench/RESULTS.md")
-    ap.add_argument("--rewrite", action="store_true",
-                    help="only regenerate bench/RESULTS.md from bench/engine_results.json")
+    ap.add_argument(
+        "--rewrite",
+        action="store_true",
+        help="only regenerate bench/RESULTS.md from bench/engine_results.json",
+    )
     args = ap.parse_args(argv)
     if args.rewrite:
         write({}, args.jobs, "", 0.0)
@@ -180,16 +212,28 @@ def main(argv: list[str] | None = None) -> int:
     for method in methods:
         for family in families:
             all_rows.setdefault(method, []).extend(
-                run(family, method, args.jobs, args.timeout, args.only,
-                    lambda s: print(s, flush=True)))
+                run(
+                    family,
+                    method,
+                    args.jobs,
+                    args.timeout,
+                    args.only,
+                    lambda s: print(s, flush=True),
+                )
+            )
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     for method, rows in all_rows.items():
         for line in totals(rows, method):
             print(line)
     print(f"peak RSS {peak_mb:.0f} MB")
     if args.write:
-        write(all_rows, args.jobs, "python bench/engine_benchmarks.py " + " ".join(
-            argv if argv is not None else sys.argv[1:]), peak_mb)
+        write(
+            all_rows,
+            args.jobs,
+            "python bench/engine_benchmarks.py "
+            + " ".join(argv if argv is not None else sys.argv[1:]),
+            peak_mb,
+        )
     wrong = sum(r.outcome == "WRONG" for rows in all_rows.values() for r in rows)
     return 1 if wrong else 0
 

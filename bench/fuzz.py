@@ -38,7 +38,7 @@ def shrink(data: bytes, still_fails, budget_s: float) -> bytes:
     while len(data) > 1 and time.monotonic() < deadline:
         size = max(1, len(data) // parts)
         for start in range(0, len(data), size):
-            candidate = data[:start] + data[start + size:]
+            candidate = data[:start] + data[start + size :]
             if time.monotonic() > deadline:
                 return data
             if still_fails(candidate):
@@ -54,6 +54,7 @@ def shrink(data: bytes, still_fails, budget_s: float) -> bytes:
 
 def _calls(record):
     """A plain one-argument function for @given (which refuses defaults)."""
+
     def probe(data: bytes) -> None:
         record(data)
 
@@ -66,8 +67,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", nargs="*", choices=sorted(S.ALL), help="these strategies")
     parser.add_argument("--out", type=Path, default=Path("/tmp/fuzz_findings"))
     parser.add_argument("--seed", type=int, default=None, help="hypothesis seed (default random)")
-    parser.add_argument("--shrink-s", type=float, default=60.0,
-                        help="seconds of shrinking per class")
+    parser.add_argument(
+        "--shrink-s", type=float, default=60.0, help="seconds of shrinking per class"
+    )
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     scratch = Path(tempfile.mkdtemp(prefix="ivspec-fuzz-"))
@@ -95,19 +97,27 @@ def main(argv: list[str] | None = None) -> int:
                     if sig not in worst or len(data) < len(worst[sig][0]):
                         worst[sig] = (data, suffix, outcome)
 
-        probe = settings(max_examples=args.examples, deadline=None, database=None,
-                         phases=[Phase.generate], suppress_health_check=list(HealthCheck))(
-            given(strategy)(_calls(record)))
+        probe = settings(
+            max_examples=args.examples,
+            deadline=None,
+            database=None,
+            phases=[Phase.generate],
+            suppress_health_check=list(HealthCheck),
+        )(given(strategy)(_calls(record)))
         if args.seed is not None:
             probe = seed(args.seed)(probe)
         began = time.monotonic()
         probe()
         slowest[:] = sorted(set(slowest), reverse=True)[:10]  # an example may run twice
-        print(f"{name}: {args.examples} examples in {time.monotonic() - began:.0f}s: "
-              + ", ".join(f"{k}: {v}" for k, v in sorted(counts[name].items())), flush=True)
+        print(
+            f"{name}: {args.examples} examples in {time.monotonic() - began:.0f}s: "
+            + ", ".join(f"{k}: {v}" for k, v in sorted(counts[name].items())),
+            flush=True,
+        )
 
     print(f"\n{len(worst)} classes of failure ({sum(seen.values())} failing inputs)")
     for sig, (data, suffix, outcome) in sorted(worst.items()):
+
         def still_fails(candidate: bytes, sig=sig, suffix=suffix, command=outcome.command) -> bool:
             last = exercise(candidate, suffix, model, scratch, commands=(command,))[-1]
             return bool(last.problems) and last.signature == sig
@@ -125,7 +135,9 @@ def main(argv: list[str] | None = None) -> int:
             f"class: {sig}\nseen: {seen[sig]} inputs\ncommand: ivspec {' '.join(final.argv)}\n"
             f"problems: {'; '.join(final.problems)}\nseconds: {final.seconds:.2f}\n"
             f"input: {path} ({len(small)} bytes, from {len(data)})\n{small[:400]!r}\n"
-            f"--- stderr tail\n{tail}\n", encoding="utf-8")
+            f"--- stderr tail\n{tail}\n",
+            encoding="utf-8",
+        )
         print(f"  {sig}: {seen[sig]} inputs; smallest {len(small)} bytes -> {path}")
         print(f"      {small[:160]!r}")
     if warned:

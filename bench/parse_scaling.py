@@ -87,9 +87,12 @@ def main(argv: list[str] | None = None) -> int:
         base.setdefault(kind, per_mb)
         row["ratio"] = per_mb / base[kind]
         rows.append(row)
-        print(f"{kind:10s} {row['mb']:8.2f} MB  {row['properties']:>9,} properties  "
-              f"{row['seconds']:8.1f} s  {per_mb:6.2f} s/MB (x{row['ratio']:.2f})  "
-              f"peak RSS {row['peak_mb']:,.0f} MB", flush=True)
+        print(
+            f"{kind:10s} {row['mb']:8.2f} MB  {row['properties']:>9,} properties  "
+            f"{row['seconds']:8.1f} s  {per_mb:6.2f} s/MB (x{row['ratio']:.2f})  "
+            f"peak RSS {row['peak_mb']:,.0f} MB",
+            flush=True,
+        )
     if args.write:
         lines = [
             "## Language: parse and check time against spec size", "",

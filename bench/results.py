@@ -14,8 +14,14 @@ def machine() -> str:
     """The machine a result was measured on: CPU model, logical CPUs, OS; for every table."""
     try:
         out = subprocess.run(["lscpu"], capture_output=True, text=True, timeout=10).stdout
-        model = next((line.split(":", 1)[1].strip() for line in out.splitlines()
-                      if line.startswith("Model name")), "")
+        model = next(
+            (
+                line.split(":", 1)[1].strip()
+                for line in out.splitlines()
+                if line.startswith("Model name")
+            ),
+            "",
+        )
     except (OSError, subprocess.SubprocessError):
         model = ""
     model = model or platform.processor() or "unknown CPU"

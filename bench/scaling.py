@@ -26,8 +26,14 @@ from ivspec.api import check  # noqa: E402
 from ivspec.network import random_mlp  # noqa: E402
 from ivspec.problem import AtomRef, Case, Or, Problem  # noqa: E402
 
-SHAPES = [("1x64", [64]), ("2x64", [64] * 2), ("3x64", [64] * 3), ("4x64", [64] * 4),
-          ("5x64", [64] * 5), ("2x256", [256] * 2)]
+SHAPES = [
+    ("1x64", [64]),
+    ("2x64", [64] * 2),
+    ("3x64", [64] * 3),
+    ("4x64", [64] * 4),
+    ("5x64", [64] * 5),
+    ("2x256", [256] * 2),
+]
 
 
 def problem(n_in: int = 9, n_out: int = 12) -> Problem:
@@ -35,26 +41,44 @@ def problem(n_in: int = 9, n_out: int = 12) -> Problem:
     coeffs = np.zeros((n_out - 1, n_out))
     coeffs[:, 0] = -1.0
     coeffs[np.arange(n_out - 1), np.arange(1, n_out)] = 1.0
-    case = Case(np.zeros((1, n_in)), np.ones((1, n_in)), coeffs, np.zeros(n_out - 1),
-                np.ones(n_out - 1, bool), Or(tuple(AtomRef(i) for i in range(n_out - 1))))
-    return Problem("y0_not_max", (case,), tuple(f"x{i}" for i in range(n_in)),
-                   tuple(f"y{j}" for j in range(n_out)), np.ones(n_in), np.zeros(n_in),
-                   np.ones(n_out), np.zeros(n_out))
+    case = Case(
+        np.zeros((1, n_in)),
+        np.ones((1, n_in)),
+        coeffs,
+        np.zeros(n_out - 1),
+        np.ones(n_out - 1, bool),
+        Or(tuple(AtomRef(i) for i in range(n_out - 1))),
+    )
+    return Problem(
+        "y0_not_max",
+        (case,),
+        tuple(f"x{i}" for i in range(n_in)),
+        tuple(f"y{j}" for j in range(n_out)),
+        np.ones(n_in),
+        np.zeros(n_in),
+        np.ones(n_out),
+        np.zeros(n_out),
+    )
 
 
-def measure(subareas: dict[str, int], jobs: int,
-            methods: list[str]) -> list[tuple[str, str, float, int]]:
+def measure(
+    subareas: dict[str, int], jobs: int, methods: list[str]
+) -> list[tuple[str, str, float, int]]:
     rows = []
     p = problem()
     for label, hidden in SHAPES:
         net = random_mlp([9, *hidden, 12], seed=0)
         for method in methods:
-            r = check(net, p, method=method, uniform=subareas[method], jobs=jobs,
-                      timeout=600).properties[0]
+            r = check(
+                net, p, method=method, uniform=subareas[method], jobs=jobs, timeout=600
+            ).properties[0]
             per = r.time_s / max(1, r.subareas)
             rows.append((label, method, per, r.subareas))
-            print(f"{label:6s} {method:9s} {r.subareas:8d} sub-areas {r.time_s:7.2f}s "
-                  f"{per * 1e6:9.2f} us/sub-area", flush=True)
+            print(
+                f"{label:6s} {method:9s} {r.subareas:8d} sub-areas {r.time_s:7.2f}s "
+                f"{per * 1e6:9.2f} us/sub-area",
+                flush=True,
+            )
     return rows
 
 
@@ -81,14 +105,19 @@ def plot(rows, path: Path) -> None:
 
 def write(rows, subareas: dict[str, int], jobs: int, png: Path) -> None:
 
-    lines = ["## Engine: time per sub-area against network size", "",
-             f"Machine: {machine()}, shared with other jobs while measured. "
-             f"Command: `python bench/scaling.py --subareas {subareas['symbolic']} "
-             f"--interval-subareas {subareas['interval']} --jobs {jobs} --write`; "
-             "a uniform grid on [0, 1]^9 (at most that many sub-areas), one bound each; "
-             "engine time includes the counterexample search (a fixed ~0.1 s). "
-             f"Plot: `{png.relative_to(REPO)}`.", "",
-             "| network | method | sub-areas | us per sub-area |", "|---|---|---:|---:|"]
+    lines = [
+        "## Engine: time per sub-area against network size",
+        "",
+        f"Machine: {machine()}, shared with other jobs while measured. "
+        f"Command: `python bench/scaling.py --subareas {subareas['symbolic']} "
+        f"--interval-subareas {subareas['interval']} --jobs {jobs} --write`; "
+        "a uniform grid on [0, 1]^9 (at most that many sub-areas), one bound each; "
+        "engine time includes the counterexample search (a fixed ~0.1 s). "
+        f"Plot: `{png.relative_to(REPO)}`.",
+        "",
+        "| network | method | sub-areas | us per sub-area |",
+        "|---|---|---:|---:|",
+    ]
     for label, method, per, n in rows:
         lines.append(f"| 9-{label}-12 | {method} | {n} | {per * 1e6:.2f} |")
     replace_section("engine-scaling", "\n".join(lines))

@@ -40,10 +40,14 @@ ACTIONS = 12
 def make_shield(lo: np.ndarray, hi: np.ndarray, rng: np.random.Generator) -> Shield:
     """12 properties, each forbidding one action on the whole cube; leaves spread among them."""
     return Shield.from_arrays(
-        n_actions=ACTIONS, property_names=[f"p{k}" for k in range(ACTIONS)],
-        property_actions=list(range(ACTIONS)), unsafe_lo=lo, unsafe_hi=hi,
+        n_actions=ACTIONS,
+        property_names=[f"p{k}" for k in range(ACTIONS)],
+        property_actions=list(range(ACTIONS)),
+        unsafe_lo=lo,
+        unsafe_hi=hi,
         unsafe_property=rng.integers(0, ACTIONS, lo.shape[0]),
-        region_lo=np.zeros((ACTIONS, D)), region_hi=np.ones((ACTIONS, D)),
+        region_lo=np.zeros((ACTIONS, D)),
+        region_hi=np.ones((ACTIONS, D)),
         region_property=np.arange(ACTIONS),
     )
 
@@ -102,13 +106,18 @@ def run(sizes: list[int], queries: int, repeats: int, seed: int) -> list[dict]:
             "linear_us": per_call_us(index.hits_linear, lin_points, repeats),
             "numpy_us": per_call_us(
                 functools.partial(reference.hits, index.lo, index.hi, index.labels, ACTIONS),
-                np_points, 1),
+                np_points,
+                1,
+            ),
         }
         row["checked"] = len(both)
         rows.append(row)
-        print(f"n={n:>8}  allowed {row['tree_us']:7.2f} us (faces {row['face_us']:7.2f})  "
-              f"linear {row['linear_us']:10.1f} us  numpy {row['numpy_us']:10.1f} us  "
-              f"build {build_s:6.2f} s", file=sys.stderr)
+        print(
+            f"n={n:>8}  allowed {row['tree_us']:7.2f} us (faces {row['face_us']:7.2f})  "
+            f"linear {row['linear_us']:10.1f} us  numpy {row['numpy_us']:10.1f} us  "
+            f"build {build_s:6.2f} s",
+            file=sys.stderr,
+        )
     return rows
 
 
@@ -141,11 +150,16 @@ def render(rows: list[dict], args: argparse.Namespace, load: tuple[str, str]) ->
             f"| {r['n']:,} | {r['stored']:,} | {r['build_s']:.2f} ({r['build_cpu_s']:.2f}) | "
             f"{r['tree_us']:.2f} | "
             f"{r['face_us']:.2f} | {r['linear_us']:,.1f} | {r['numpy_us']:,.1f} | "
-            f"{r['linear_us'] / r['tree_us']:,.0f}× | {r['checked']:,} |")
+            f"{r['linear_us'] / r['tree_us']:,.0f}× | {r['checked']:,} |"
+        )
     big = rows[-1]
     verdict = "meets" if big["tree_us"] < 10 else "misses"
-    lines += ["", f"At {big['n']:,} sub-areas `allowed()` takes {big['tree_us']:.2f} µs per "
-              f"call: it {verdict} the 10 µs target.", ""]
+    lines += [
+        "",
+        f"At {big['n']:,} sub-areas `allowed()` takes {big['tree_us']:.2f} µs per "
+        f"call: it {verdict} the 10 µs target.",
+        "",
+    ]
     return "\n".join(lines)
 
 

@@ -58,16 +58,22 @@ def gradient_only(config: DDQNConfig, steps: int) -> float:
     optimizer = make_optimizer(online, config)
     buffer = ReplayBuffer(50_000, 9)
     n = 50_000
-    buffer.add(rng.random((n, 9), dtype=np.float32), rng.integers(0, 12, n),
-               rng.choice([-1.0, 0.0, 1.0], n), rng.random((n, 9), dtype=np.float32),
-               rng.random(n) < 0.01)
+    buffer.add(
+        rng.random((n, 9), dtype=np.float32),
+        rng.integers(0, 12, n),
+        rng.choice([-1.0, 0.0, 1.0], n),
+        rng.random((n, 9), dtype=np.float32),
+        rng.random(n) < 0.01,
+    )
     for _ in range(20):
-        gradient_step(online, target, optimizer, buffer.sample(config.batch_size, rng), 0.99,
-                      config)
+        gradient_step(
+            online, target, optimizer, buffer.sample(config.batch_size, rng), 0.99, config
+        )
     start = time.perf_counter()
     for _ in range(steps):
-        gradient_step(online, target, optimizer, buffer.sample(config.batch_size, rng), 0.99,
-                      config)
+        gradient_step(
+            online, target, optimizer, buffer.sample(config.batch_size, rng), 0.99, config
+        )
     return steps / (time.perf_counter() - start)
 
 
@@ -80,13 +86,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)
 
-    run = TrainConfig.for_variant("B", episodes=args.episodes, n_envs=args.n_envs,
-                                  seed=args.seed, learning_starts=1_000, eval_every=0)
+    run = TrainConfig.for_variant(
+        "B",
+        episodes=args.episodes,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        learning_starts=1_000,
+        eval_every=0,
+    )
     if args.small:
         run = run.with_fields(episodes=20, max_steps=60, learning_starts=200)
     load_before = os.getloadavg()[0]
-    train_panda(run.with_fields(episodes=4, max_steps=20, learning_starts=32,
-                                batch_size=32))  # warm-up
+    train_panda(
+        run.with_fields(episodes=4, max_steps=20, learning_starts=32, batch_size=32)
+    )  # warm-up
     result = train_panda(run)
     config = run.ddqn
     env_rate = env_only(config.n_envs, 300 if args.small else 3_000, args.seed)

@@ -77,21 +77,37 @@ def check(
     """:func:`iter_check`'s results collected into a Report: one result per property, in
     spec order."""
     run = _prepare(model, spec, options, overrides, properties)
-    return collect(_results(run, progress, stop), run.network, run.options,
-                   model_path=run.model_path, spec_path=run.spec_path)
-
-
-def collect(results: Iterable[PropertyResult], network: Network, options: CheckOptions, *,
-            model_path: str | None = None, spec_path: str | None = None) -> Report:
-    """A stream's results (checked on ``network`` under ``options``) as a Report."""
-    return Report(
-        properties=tuple(results), model_sha256=network.sha256, model_path=model_path,
-        spec_path=spec_path, options=options.as_dict(), load_seconds=network.load_seconds,
+    return collect(
+        _results(run, progress, stop),
+        run.network,
+        run.options,
+        model_path=run.model_path,
+        spec_path=run.spec_path,
     )
 
 
-def _results(run: _Run, progress: ProgressCallback | None,
-             stop: StopCallback | None) -> Iterator[PropertyResult]:
+def collect(
+    results: Iterable[PropertyResult],
+    network: Network,
+    options: CheckOptions,
+    *,
+    model_path: str | None = None,
+    spec_path: str | None = None,
+) -> Report:
+    """A stream's results (checked on ``network`` under ``options``) as a Report."""
+    return Report(
+        properties=tuple(results),
+        model_sha256=network.sha256,
+        model_path=model_path,
+        spec_path=spec_path,
+        options=options.as_dict(),
+        load_seconds=network.load_seconds,
+    )
+
+
+def _results(
+    run: _Run, progress: ProgressCallback | None, stop: StopCallback | None
+) -> Iterator[PropertyResult]:
     stopped = False
     total = len(run.problems)
     for i, problem in enumerate(run.problems):
@@ -99,21 +115,27 @@ def _results(run: _Run, progress: ProgressCallback | None,
         if stopped:
             yield interrupted_result(problem)
             continue
-        result = verify(problem, run.network, run.options, progress=progress, index=i,
-                        total=total)
+        result = verify(problem, run.network, run.options, progress=progress, index=i, total=total)
         stopped = result.reason is Reason.INTERRUPTED
         yield result
 
 
-def _prepare(model: Any, spec: Any, options: CheckOptions | None, overrides: dict,
-             properties: str | Sequence[str] | None) -> _Run:
+def _prepare(
+    model: Any,
+    spec: Any,
+    options: CheckOptions | None,
+    overrides: dict,
+    properties: str | Sequence[str] | None,
+) -> _Run:
     options = options or CheckOptions()
     if overrides:
         names = {f.name for f in dataclasses.fields(CheckOptions)}
         unknown = sorted(set(overrides) - names)
         if unknown:
-            raise TypeError(f"unknown option(s) {', '.join(unknown)}; "
-                            f"CheckOptions has {', '.join(sorted(names))}")
+            raise TypeError(
+                f"unknown option(s) {', '.join(unknown)}; "
+                f"CheckOptions has {', '.join(sorted(names))}"
+            )
         options = dataclasses.replace(options, **overrides)
     network, model_path = _network(model)
     problems, spec_path = _problems(spec, network)

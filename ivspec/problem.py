@@ -206,19 +206,30 @@ def columns(values: np.ndarray) -> Callable[[AtomRef], np.ndarray]:
     return lambda ref: values[:, ref.index]
 
 
-def check_sizes(subject: str, declared: tuple[int, int], network: tuple[int | None, int | None],
-                described: tuple[str, str], spans: tuple[Span | None, Span | None],
-                sources: dict[str, str] | None = None) -> None:
+def check_sizes(
+    subject: str,
+    declared: tuple[int, int],
+    network: tuple[int | None, int | None],
+    described: tuple[str, str],
+    spans: tuple[Span | None, Span | None],
+    sources: dict[str, str] | None = None,
+) -> None:
     """E311 when a property's input or output count is not the network's (a network size of
     None is not checked). The one size check: lowering runs it on what a spec declares
     (``described``, at ``spans``), the engine on every Problem (:meth:`Problem.check_fits`)."""
     diagnostics = []
-    for kind, mine, given, names, span in zip(("inputs", "outputs"), declared, network,
-                                              described, spans, strict=True):
+    for kind, mine, given, names, span in zip(
+        ("inputs", "outputs"), declared, network, described, spans, strict=True
+    ):
         if given is not None and given != mine:
-            diagnostics.append(Diagnostic(
-                "E311", f"{subject} declares {mine} {kind} ({names}) but the network has {given}",
-                span, help=f"declare {given} {kind} in the order the network takes them"))
+            diagnostics.append(
+                Diagnostic(
+                    "E311",
+                    f"{subject} declares {mine} {kind} ({names}) but the network has {given}",
+                    span,
+                    help=f"declare {given} {kind} in the order the network takes them",
+                )
+            )
     if diagnostics:
         raise SpecError(diagnostics, sources or {})
 
@@ -277,6 +288,8 @@ def never_chosen(case: Case) -> int | None:
         chosen.append(m)
     rest = set(range(n)) - set(chosen)
     return rest.pop() if len(rest) == 1 and len(chosen) == n - 1 else None
+
+
 @dataclass(frozen=True, eq=False)
 class Case:
     """A union of input boxes and the output formula that must hold on all of them."""
@@ -348,8 +361,12 @@ class Case:
         def canon(f: Formula) -> tuple:
             if isinstance(f, AtomRef):
                 i = f.index
-                return ("atom", tuple((self.coeffs[i] + 0.0).tolist()),
-                        float(self.consts[i]) + 0.0, bool(self.strict[i]))
+                return (
+                    "atom",
+                    tuple((self.coeffs[i] + 0.0).tolist()),
+                    float(self.consts[i]) + 0.0,
+                    bool(self.strict[i]),
+                )
             kids = tuple(sorted((canon(c) for c in f.children), key=repr))
             return ("and" if isinstance(f, And) else "or", kids)
 
@@ -409,10 +426,13 @@ class Problem:
 
     def check_fits(self, n_inputs: int, n_outputs: int) -> None:
         """E311 unless the network has this problem's input and output counts."""
-        check_sizes(f"property {self.name!r}", (self.n_inputs, self.n_outputs),
-                    (n_inputs, n_outputs),
-                    (describe_names(self.input_names), describe_names(self.output_names)),
-                    (self.source, self.source))
+        check_sizes(
+            f"property {self.name!r}",
+            (self.n_inputs, self.n_outputs),
+            (n_inputs, n_outputs),
+            (describe_names(self.input_names), describe_names(self.output_names)),
+            (self.source, self.source),
+        )
 
     def raw_inputs(self, x: np.ndarray) -> np.ndarray:
         """Network-unit inputs (..., n_in) back to the spec's raw units."""

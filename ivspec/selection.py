@@ -40,16 +40,22 @@ def qualify(loaded: Sequence[tuple[str, Sequence[Problem]]]) -> list[list[Proble
     for _, problems in loaded:
         for name in {p.name for p in problems}:
             count[name] = count.get(name, 0) + 1
-    return [[replace(p, name=f"{label}{QUALIFIER}{p.name}") if count[p.name] > 1 else p
-             for p in problems] for label, (_, problems) in zip(labels, loaded, strict=True)]
+    return [
+        [
+            replace(p, name=f"{label}{QUALIFIER}{p.name}") if count[p.name] > 1 else p
+            for p in problems
+        ]
+        for label, (_, problems) in zip(labels, loaded, strict=True)
+    ]
 
 
 def _matches(name: str, bare: str, pattern: str) -> bool:
     return fnmatch.fnmatchcase(name, pattern) or fnmatch.fnmatchcase(bare, pattern)
 
 
-def select(loaded: Sequence[tuple[str, Sequence[Problem]]],
-           patterns: str | Sequence[str] | None) -> list[list[Problem]]:
+def select(
+    loaded: Sequence[tuple[str, Sequence[Problem]]], patterns: str | Sequence[str] | None
+) -> list[list[Problem]]:
     """The problems of each (spec name, problems) that ``patterns`` match, qualified
     (:func:`qualify`); every problem when ``patterns`` is None. E903 when a pattern
     matches no property."""
@@ -71,7 +77,11 @@ def select(loaded: Sequence[tuple[str, Sequence[Problem]]],
     unmatched = [p for p, hit in used.items() if not hit]
     if unmatched:
         shown = ", ".join(names[:20]) + (", ..." if len(names) > 20 else "")
-        raise IvspecError(Diagnostic(
-            "E903", f"no property matches {', '.join(repr(p) for p in unmatched)}",
-            help=f"properties in the given specs: {shown or 'none'}"))
+        raise IvspecError(
+            Diagnostic(
+                "E903",
+                f"no property matches {', '.join(repr(p) for p in unmatched)}",
+                help=f"properties in the given specs: {shown or 'none'}",
+            )
+        )
     return kept

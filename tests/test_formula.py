@@ -31,6 +31,7 @@ C = Atom(((1, -1.0),), 1.0, True)  # 1 - y1 > 0
 
 def truth(f: pb.Formula, y: np.ndarray) -> np.ndarray:
     """Point truth of a formula over Atoms, straight from the definition."""
+
     def leaf(a: Atom) -> np.ndarray:
         v = sum((c * y[:, j] for j, c in a.terms), np.full(len(y), a.const))
         return v > 0 if a.strict else v >= 0
@@ -38,8 +39,15 @@ def truth(f: pb.Formula, y: np.ndarray) -> np.ndarray:
     return evaluate(f, leaf, BOOLEAN)
 
 
-FORMULAS = [A, And((A, B)), Or((A, And((B, C)))), And((Or((A, C)), Or((B, And((C, A)))))),
-            Or((A, Or((B, Or((C,)))))), And((A, TRUE)), Or((FALSE, And((B, FALSE))))]
+FORMULAS = [
+    A,
+    And((A, B)),
+    Or((A, And((B, C)))),
+    And((Or((A, C)), Or((B, And((C, A)))))),
+    Or((A, Or((B, Or((C,)))))),
+    And((A, TRUE)),
+    Or((FALSE, And((B, FALSE)))),
+]
 POINTS = np.array(list(itertools.product([-1.0, -0.25, 0.0, 0.25, 0.5, 1.0], repeat=2)))
 
 

@@ -14,8 +14,13 @@ PROPS = REPO / "examples" / "quickstart" / "props.ivs"
 
 def test_a_full_disk_is_reported_not_raised():
     with open("/dev/full", "w") as full:
-        result = subprocess.run([sys.executable, "-m", "ivspec", "fmt", str(PROPS)],
-                                stdout=full, stderr=subprocess.PIPE, text=True, cwd=REPO)
+        result = subprocess.run(
+            [sys.executable, "-m", "ivspec", "fmt", str(PROPS)],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            cwd=REPO,
+        )
     assert result.returncode == ExitCode.BAD_INPUT
     assert "Traceback" not in result.stderr
     assert result.stderr.startswith("error: ")

@@ -165,24 +165,33 @@ def pct(x: float) -> str:
 def verify(run: ModelRun, network, cfg: Config, t0: float) -> None:
     """Both runs, one property at a time (a progress line each)."""
     run.uniform, run.uniform_s = check_all(
-        run, network, cfg, t0, "uniform", light=True, method="interval",
-        uniform=cfg.uniform)
+        run, network, cfg, t0, "uniform", light=True, method="interval", uniform=cfg.uniform
+    )
     run.measure, run.measure_s = check_all(
-        run, network, cfg, t0, "measure", light=False, method="symbolic", mode="measure",
-        timeout=cfg.timeout)
+        run,
+        network,
+        cfg,
+        t0,
+        "measure",
+        light=False,
+        method="symbolic",
+        mode="measure",
+        timeout=cfg.timeout,
+    )
 
 
-def check_all(run: ModelRun, network, cfg: Config, t0: float, what: str, *, light: bool,
-              **options):
+def check_all(run: ModelRun, network, cfg: Config, t0: float, what: str, *, light: bool, **options):
     import fnmatch
 
     import ivspec
     from ivspec.engine.result import Report
     from ivspec.lang import open_problems
 
-    problems = [p for p in open_problems(cfg.spec, network.n_inputs, network.n_outputs)
-                if not cfg.properties
-                or any(fnmatch.fnmatchcase(p.name, pat) for pat in cfg.properties)]
+    problems = [
+        p
+        for p in open_problems(cfg.spec, network.n_inputs, network.n_outputs)
+        if not cfg.properties or any(fnmatch.fnmatchcase(p.name, pat) for pat in cfg.properties)
+    ]
     shown = ", ".join(f"{k}={v}" for k, v in options.items())
     say(f"model {run.name}, {what} run ({shown}): {len(problems)} properties", t0)
     start = time.monotonic()
@@ -193,12 +202,20 @@ def check_all(run: ModelRun, network, cfg: Config, t0: float, what: str, *, ligh
         if light:
             result = lighten(result)
         results.append(result)
-        say(f"  {run.name} {what} {i + 1}/{len(problems)} {result.name}: "
+        say(
+            f"  {run.name} {what} {i + 1}/{len(problems)} {result.name}: "
             f"{result.verdict.value}, failure {pct(result.failure_rate)}, "
-            f"{result.subareas:,} sub-areas, {result.time_s:.1f} s", t0)
+            f"{result.subareas:,} sub-areas, {result.time_s:.1f} s",
+            t0,
+        )
     wall = time.monotonic() - start
-    out = Report(properties=tuple(results), model_sha256=network.sha256,
-                 model_path=str(run.path), spec_path=str(cfg.spec), options=report.options)
+    out = Report(
+        properties=tuple(results),
+        model_sha256=network.sha256,
+        model_path=str(run.path),
+        spec_path=str(cfg.spec),
+        options=report.options,
+    )
     summary(run.name, what, out, wall, t0)
     return out, wall
 
@@ -209,9 +226,12 @@ def lighten(result):
     import dataclasses
 
     return dataclasses.replace(
-        result, unsafe_lo=np.zeros((0, result.problem.n_inputs)),
-        unsafe_hi=np.zeros((0, result.problem.n_inputs)), unsafe_proven=np.zeros(0, dtype=bool),
-        unsafe_case=np.zeros(0, dtype=np.int64))
+        result,
+        unsafe_lo=np.zeros((0, result.problem.n_inputs)),
+        unsafe_hi=np.zeros((0, result.problem.n_inputs)),
+        unsafe_proven=np.zeros(0, dtype=bool),
+        unsafe_case=np.zeros(0, dtype=np.int64),
+    )
 
 
 def summary(name: str, what: str, report, wall: float, t0: float) -> None:
@@ -229,8 +249,11 @@ def build_shield(run: ModelRun, cfg: Config, t0: float) -> None:
     start = time.monotonic()
     run.shield = Shield.from_report(run.measure, widen_ulps=cfg.widen_ulps)
     run.shield_build_s = time.monotonic() - start
-    say(f"model {run.name}: shield over {run.shield.unsafe_lo.shape[0]:,} sub-areas not "
-        f"proven safe, built in {run.shield_build_s:.1f} s", t0)
+    say(
+        f"model {run.name}: shield over {run.shield.unsafe_lo.shape[0]:,} sub-areas not "
+        f"proven safe, built in {run.shield_build_s:.1f} s",
+        t0,
+    )
 
 
 def wilson(failures: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -278,17 +301,24 @@ def sample_regions(run: ModelRun, network, cfg: Config, t0: float) -> None:
         fails = y[:, k] >= others
         missed = int(run.shield.allowed(x[fails])[:, k].sum()) if fails.any() else 0
         n_fail = int(fails.sum())
-        run.sampled.append(Sampled(result.name, cfg.samples, n_fail,
-                                   *wilson(n_fail, cfg.samples), missed))
+        run.sampled.append(
+            Sampled(result.name, cfg.samples, n_fail, *wilson(n_fail, cfg.samples), missed)
+        )
     run.sample_s = time.monotonic() - start
     for prefix in ("theta_", "band_"):
         fam = [s for s in run.sampled if s.name.startswith(prefix)]
         if fam:
-            say(f"model {run.name}: {prefix}* sampled failure "
-                f"{pct(float(np.mean([s.rate for s in fam])))}", t0)
+            say(
+                f"model {run.name}: {prefix}* sampled failure "
+                f"{pct(float(np.mean([s.rate for s in fam])))}",
+                t0,
+            )
     missed = sum(s.shield_missed for s in run.sampled)
-    say(f"model {run.name}: {len(run.sampled)} regions sampled in {run.sample_s:.1f} s; "
-        f"failing samples the shield lets through: {missed}", t0)
+    say(
+        f"model {run.name}: {len(run.sampled)} regions sampled in {run.sample_s:.1f} s; "
+        f"failing samples the shield lets through: {missed}",
+        t0,
+    )
 
 
 def episodes(run: ModelRun, network, shield, cfg: Config, t0: float) -> Episodes:
@@ -330,13 +360,23 @@ def episodes(run: ModelRun, network, shield, cfg: Config, t0: float) -> Episodes
         lengths[ended] = info.episode_steps[ended]
         done[ended] = True
     result = Episodes(
-        label=label, episodes=n, success_rate=float(success.mean()),
-        violations=int(violations.sum()), episodes_with_violation=int((violations > 0).sum()),
-        mean_steps=float(lengths.mean()), steps=int(lengths.sum()),
-        interventions=interventions, kinds=kinds, shield_s=shield_s,
-        wall_s=time.monotonic() - start)
-    say(f"episodes: {label}: success {pct(result.success_rate)}, {result.violations:,} "
-        f"limit violations, {result.interventions:,} interventions", t0)
+        label=label,
+        episodes=n,
+        success_rate=float(success.mean()),
+        violations=int(violations.sum()),
+        episodes_with_violation=int((violations > 0).sum()),
+        mean_steps=float(lengths.mean()),
+        steps=int(lengths.sum()),
+        interventions=interventions,
+        kinds=kinds,
+        shield_s=shield_s,
+        wall_s=time.monotonic() - start,
+    )
+    say(
+        f"episodes: {label}: success {pct(result.success_rate)}, {result.violations:,} "
+        f"limit violations, {result.interventions:,} interventions",
+        t0,
+    )
     return result
 
 
@@ -397,9 +437,14 @@ def draw_maps(models: Sequence[ModelRun], nets, cfg: Config, t0: float) -> list[
     # worst first; a property with some volume proven safe shows where its boundary lies,
     # so it goes before one left wholly unproven
     ranked = sorted(
-        ((p.failure_rate, p.volume.safe > 0, p.volume.unsafe, m.name, i) for m in models
-         for i, p in enumerate(m.measure.properties) if p.failure_rate > 0),
-        key=lambda t: (not t[1], -t[0], -t[2], t[3], t[4]))
+        (
+            (p.failure_rate, p.volume.safe > 0, p.volume.unsafe, m.name, i)
+            for m in models
+            for i, p in enumerate(m.measure.properties)
+            if p.failure_rate > 0
+        ),
+        key=lambda t: (not t[1], -t[0], -t[2], t[3], t[4]),
+    )
     cfg.fig_dir.mkdir(parents=True, exist_ok=True)
     for stale in cfg.fig_dir.glob("map_*.png"):  # maps of an earlier run's worst properties
         stale.unlink()
@@ -407,16 +452,33 @@ def draw_maps(models: Sequence[ModelRun], nets, cfg: Config, t0: float) -> list[
     for *_, name, i in ranked[: cfg.maps]:
         result = next(m for m in models if m.name == name).measure.properties[i]
         dims = map_dims(result)
-        at = (np.asarray(result.counterexamples[0].input, dtype=np.float64)
-              if result.counterexamples else region_centre(result))
-        flat = ivspec.check(nets[name], slice_problem(result, dims, at), mode="measure",
-                            timeout=cfg.map_timeout, max_depth=16, seed=cfg.seed).properties[0]
+        at = (
+            np.asarray(result.counterexamples[0].input, dtype=np.float64)
+            if result.counterexamples
+            else region_centre(result)
+        )
+        flat = ivspec.check(
+            nets[name],
+            slice_problem(result, dims, at),
+            mode="measure",
+            timeout=cfg.map_timeout,
+            max_depth=16,
+            seed=cfg.seed,
+        ).properties[0]
         png = cfg.fig_dir / f"map_{name}_{result.name}.png"
-        plot_verdict_map(flat, dims, png, at={d: float(v) for d, v in enumerate(at)},
-                         title=f"Model {name}, {result.name} on a 2-D slice: "
-                               f"{flat.verdict.name}, failure rate {pct(flat.failure_rate)}")
-        say(f"verdict map {png.relative_to(cfg.fig_dir.parent)} (slice: failure "
-            f"{pct(flat.failure_rate)}, {flat.subareas:,} sub-areas)", t0)
+        plot_verdict_map(
+            flat,
+            dims,
+            png,
+            at={d: float(v) for d, v in enumerate(at)},
+            title=f"Model {name}, {result.name} on a 2-D slice: "
+            f"{flat.verdict.name}, failure rate {pct(flat.failure_rate)}",
+        )
+        say(
+            f"verdict map {png.relative_to(cfg.fig_dir.parent)} (slice: failure "
+            f"{pct(flat.failure_rate)}, {flat.subareas:,} sub-areas)",
+            t0,
+        )
         drawn.append(VerdictMap(name, result.name, png, dims, at, flat))
     return drawn
 
@@ -433,22 +495,30 @@ def model_status(study: CaseStudy) -> list[str]:
     shipped = {HERE / "model_a.onnx", HERE / "model_b.onnx"}
     paths = {Path(cfg.model_a).resolve(), Path(cfg.model_b).resolve()}
     if not paths <= shipped:
-        lines.append("**These are stand-in models, not the shipped Model A and Model B**: "
-                     "the run was pointed at other files (listed above). Their numbers say "
-                     "nothing about the trained policies.")
+        lines.append(
+            "**These are stand-in models, not the shipped Model A and Model B**: "
+            "the run was pointed at other files (listed above). Their numbers say "
+            "nothing about the trained policies."
+        )
     readme = HERE / "README.md"
     text = readme.read_text() if readme.is_file() else ""
     status = re.search(r"^> \*\*(Not yet[^*]*)\*\*", text, flags=re.MULTILINE)
     if status:
         lines.append(f"`examples/panda/README.md` says of the shipped models: *{status.group(1)}*")
-    plain = {m.name: r.success_rate for m in study.models for r in m.runs
-             if r.label.endswith("unshielded")}
+    plain = {
+        m.name: r.success_rate
+        for m in study.models
+        for r in m.runs
+        if r.label.endswith("unshielded")
+    }
     if plain and min(plain.values()) < 0.95:
         rates = ", ".join(f"Model {k} {pct(v)}" for k, v in sorted(plain.items()))
-        lines.append(f"Greedy success at 5 cm in this run (unshielded): {rates}; issue 7's "
-                     "target is 95% for Model B. These policies are **short of it**: read "
-                     "the failure rates below as those of such policies, not of the "
-                     "paper's.")
+        lines.append(
+            f"Greedy success at 5 cm in this run (unshielded): {rates}; issue 7's "
+            "target is 95% for Model B. These policies are **short of it**: read "
+            "the failure rates below as those of such policies, not of the "
+            "paper's."
+        )
     return lines
 
 
@@ -458,8 +528,10 @@ def write_doc(study: CaseStudy) -> None:
     out: list[str] = []
     w = out.append
     w("# Case study: the Panda workspace properties, Model A against Model B\n")
-    w("> Generated by `examples/panda/case_study.py` (`make case-study`). Every number on "
-      "this page comes from that run; rerun it to refresh the page.\n")
+    w(
+        "> Generated by `examples/panda/case_study.py` (`make case-study`). Every number on "
+        "this page comes from that run; rerun it to refresh the page.\n"
+    )
     w(f"- Command: `{cfg.command}`")
     w(f"- Date (UTC): {study.started:%Y-%m-%d %H:%M}; total run time {study.wall_s:.0f} s")
     w(f"- Machine: {machine()}; ivspec ran with `jobs={cfg.jobs}`")
@@ -471,19 +543,27 @@ def write_doc(study: CaseStudy) -> None:
         w(f"> {line}\n")
 
     w("## How it was checked\n")
-    w(f"- **Paper's mode**: every property's region cut into N = {cfg.uniform:,} equal "
-      "sub-areas over its non-pinned inputs (`uniform=N`, `method=\"interval\"`), each bounded "
-      "once; the failure rate is the fraction of sub-areas not proven safe.")
-    w(f"- **ivspec's default**: symbolic bounds with bisection, `mode=\"measure\"`, "
-      f"`timeout={cfg.timeout:g}` s per property; the failure rate is the volume not proven "
-      "safe (proven unsafe + undecided; the part the timeout left unexplored counts as "
-      "undecided).")
-    w(f"- **Sampling**: {cfg.samples:,} uniform points per property region through "
-      "onnxruntime, an estimate of the true failure rate that shares no code with the "
-      "engine; the verifier's numbers bound it.")
-    w("- The `theta_jL/R` properties are the paper's 12 (joint j pinned at its limit, "
-      "`x_j in [1, 1]`); `band_jL/R` are the same within one 2° step of it (`x_j in "
-      "[1 - 2/240, 1]`, `[0, 2/240]`), the states from which the action would pass the limit.\n")
+    w(
+        f"- **Paper's mode**: every property's region cut into N = {cfg.uniform:,} equal "
+        'sub-areas over its non-pinned inputs (`uniform=N`, `method="interval"`), each bounded '
+        "once; the failure rate is the fraction of sub-areas not proven safe."
+    )
+    w(
+        f'- **ivspec\'s default**: symbolic bounds with bisection, `mode="measure"`, '
+        f"`timeout={cfg.timeout:g}` s per property; the failure rate is the volume not proven "
+        "safe (proven unsafe + undecided; the part the timeout left unexplored counts as "
+        "undecided)."
+    )
+    w(
+        f"- **Sampling**: {cfg.samples:,} uniform points per property region through "
+        "onnxruntime, an estimate of the true failure rate that shares no code with the "
+        "engine; the verifier's numbers bound it."
+    )
+    w(
+        "- The `theta_jL/R` properties are the paper's 12 (joint j pinned at its limit, "
+        "`x_j in [1, 1]`); `band_jL/R` are the same within one 2° step of it (`x_j in "
+        "[1 - 2/240, 1]`, `[0, 2/240]`), the states from which the action would pass the limit.\n"
+    )
 
     w("## Table I: failure rate per property (paper's mode)\n")
     _table_one(w, study)
@@ -501,29 +581,36 @@ def write_doc(study: CaseStudy) -> None:
     if not study.maps:
         w("No property has a sub-area left unproven: nothing to draw.\n")
     if study.maps:
-        w("Each map is a 2-D slice of one of the worst properties of the default run (highest "
-          "failure rate, those with some volume proven safe first), checked afresh on the "
-          f"slice (measure mode, timeout {cfg.map_timeout:g} s, at most 16 bisections): the "
-          "9-D run's sub-areas are too coarse to show in a plane. The two inputs drawn are "
-          "those the 9-D run bisected most; the others are fixed at the property's first "
-          "counterexample (else at the region's centre). Green: proven safe, red: proven "
-          "unsafe, grey: undecided, x: a counterexample.\n")
+        w(
+            "Each map is a 2-D slice of one of the worst properties of the default run (highest "
+            "failure rate, those with some volume proven safe first), checked afresh on the "
+            f"slice (measure mode, timeout {cfg.map_timeout:g} s, at most 16 bisections): the "
+            "9-D run's sub-areas are too coarse to show in a plane. The two inputs drawn are "
+            "those the 9-D run bisected most; the others are fixed at the property's first "
+            "counterexample (else at the region's centre). Green: proven safe, red: proven "
+            "unsafe, grey: undecided, x: a counterexample.\n"
+        )
     for vm in study.maps:
         full = next(m for m in study.models if m.name == vm.model).measure
         full = next(p for p in full.properties if p.name == vm.property)
         flat = vm.slice_result
         names = full.problem.input_names
         raw = full.problem.raw_inputs(vm.at)
-        fixed = ", ".join(f"{names[d]} = {raw[d]:.4g}{_unit(d)}" for d in range(len(names))
-                          if d not in vm.dims)
-        w(f"**Model {vm.model}, `{vm.property}`** (9-D: {pct(full.failure_rate)} not proven "
-          f"safe, {pct(full.volume.unsafe)} proven unsafe). Slice on `{names[vm.dims[0]]}` "
-          f"and `{names[vm.dims[1]]}` at {fixed}: {flat.verdict.value}, "
-          f"{pct(flat.volume.safe)} safe, {pct(flat.volume.unsafe)} unsafe, "
-          f"{pct(flat.volume.undecided)} undecided, {flat.subareas:,} sub-areas in "
-          f"{flat.time_s:.1f} s.\n")
-        w(f"![verdict map, Model {vm.model}, {vm.property}]"
-          f"({os.path.relpath(vm.png, cfg.doc.parent)})\n")
+        fixed = ", ".join(
+            f"{names[d]} = {raw[d]:.4g}{_unit(d)}" for d in range(len(names)) if d not in vm.dims
+        )
+        w(
+            f"**Model {vm.model}, `{vm.property}`** (9-D: {pct(full.failure_rate)} not proven "
+            f"safe, {pct(full.volume.unsafe)} proven unsafe). Slice on `{names[vm.dims[0]]}` "
+            f"and `{names[vm.dims[1]]}` at {fixed}: {flat.verdict.value}, "
+            f"{pct(flat.volume.safe)} safe, {pct(flat.volume.unsafe)} unsafe, "
+            f"{pct(flat.volume.undecided)} undecided, {flat.subareas:,} sub-areas in "
+            f"{flat.time_s:.1f} s.\n"
+        )
+        w(
+            f"![verdict map, Model {vm.model}, {vm.property}]"
+            f"({os.path.relpath(vm.png, cfg.doc.parent)})\n"
+        )
 
     w("## The shield in closed loop\n")
     _shield_section(w, study)
@@ -551,35 +638,42 @@ def _table_one(w, study: CaseStudy) -> None:
     w("| property | Model A | Model B | time A (s) | time B (s) |")
     w("|---|---:|---:|---:|---:|")
     for pa, pb in zip(a.uniform.properties, b.uniform.properties, strict=True):
-        w(f"| `{pa.name}` | {pct(pa.failure_rate)} | {pct(pb.failure_rate)} | "
-          f"{pa.time_s:.2f} | {pb.time_s:.2f} |")
+        w(
+            f"| `{pa.name}` | {pct(pa.failure_rate)} | {pct(pb.failure_rate)} | "
+            f"{pa.time_s:.2f} | {pb.time_s:.2f} |"
+        )
     for prefix, what in (("theta_", "paper's 12 (`theta_*`)"), ("band_", "bands (`band_*`)")):
         fa, fb = _family(a.uniform.properties, prefix), _family(b.uniform.properties, prefix)
         if fa:
             ra = float(np.mean([p.failure_rate for p in fa]))
             rb = float(np.mean([p.failure_rate for p in fb]))
-            w(f"| **total, {what}** | **{pct(ra)}** | **{pct(rb)}** | "
-              f"{sum(p.time_s for p in fa):.1f} | {sum(p.time_s for p in fb):.1f} |")
-    w(f"| *paper's Table I total* | *{pct(PAPER_TOTALS['A'])}* | *{pct(PAPER_TOTALS['B'])}* "
-      "| | |")
+            w(
+                f"| **total, {what}** | **{pct(ra)}** | **{pct(rb)}** | "
+                f"{sum(p.time_s for p in fa):.1f} | {sum(p.time_s for p in fb):.1f} |"
+            )
+    w(f"| *paper's Table I total* | *{pct(PAPER_TOTALS['A'])}* | *{pct(PAPER_TOTALS['B'])}* | | |")
     w("")
-    w("A total is the mean of the family's failure rates (each property weighs the same). "
-      f"Wall time of the whole uniform run: A {a.uniform_s:.1f} s, B {b.uniform_s:.1f} s.")
+    w(
+        "A total is the mean of the family's failure rates (each property weighs the same). "
+        f"Wall time of the whole uniform run: A {a.uniform_s:.1f} s, B {b.uniform_s:.1f} s."
+    )
     comparison = _compare_totals(a.uniform.properties, b.uniform.properties)
     if comparison:
         w(f"On the paper's 12 properties {comparison}.")
     every = [p.failure_rate for m in study.models for p in m.uniform.properties]
     if every and min(every) == 1.0:
-        w("No sub-area at all was proven safe in the paper's mode: with N = "
-          f"{study.config.uniform:,} cells a cell still spans about "
-          f"1/{study.config.uniform ** (1 / 9):.1f} of each of 9 free inputs (1/"
-          f"{study.config.uniform ** (1 / 8):.1f} of 8 for the pinned properties), too "
-          "coarse for plain interval bounds through these networks.")
+        w(
+            "No sub-area at all was proven safe in the paper's mode: with N = "
+            f"{study.config.uniform:,} cells a cell still spans about "
+            f"1/{study.config.uniform ** (1 / 9):.1f} of each of 9 free inputs (1/"
+            f"{study.config.uniform ** (1 / 8):.1f} of 8 for the pinned properties), too "
+            "coarse for plain interval bounds through these networks."
+        )
     w("")
 
 
 def _compare_totals(props_a, props_b) -> str:
-    """"Model B's total (x) is below / equal to / above Model A's (y); the paper has ..." over
+    """ "Model B's total (x) is below / equal to / above Model A's (y); the paper has ..." over
     the paper's 12 properties, or "" when the runs have none of them."""
     fa, fb = _family(props_a, "theta_"), _family(props_b, "theta_")
     if not fa:
@@ -587,8 +681,10 @@ def _compare_totals(props_a, props_b) -> str:
     ra = float(np.mean([p.failure_rate for p in fa]))
     rb = float(np.mean([p.failure_rate for p in fb]))
     relation = "below" if rb < ra else "equal to" if rb == ra else "**above**"
-    return (f"Model B's total ({pct(rb)}) is {relation} Model A's ({pct(ra)}); the paper has "
-            f"{pct(PAPER_TOTALS['B'])} against {pct(PAPER_TOTALS['A'])}")
+    return (
+        f"Model B's total ({pct(rb)}) is {relation} Model A's ({pct(ra)}); the paper has "
+        f"{pct(PAPER_TOTALS['B'])} against {pct(PAPER_TOTALS['A'])}"
+    )
 
 
 def _volume_table(w, study: CaseStudy) -> None:
@@ -598,25 +694,33 @@ def _volume_table(w, study: CaseStudy) -> None:
     for pa, pb in zip(a.measure.properties, b.measure.properties, strict=True):
         for name, p in (("A", pa), ("B", pb)):
             reason = f" ({p.reason.value})" if p.reason is not None else ""
-            w(f"| `{p.name}` | {name} | {p.verdict.value}{reason} | {pct(p.volume.safe)} | "
-              f"{pct(p.volume.unsafe)} | {pct(p.volume.undecided)} | {p.subareas:,} | "
-              f"{p.time_s:.2f} |")
+            w(
+                f"| `{p.name}` | {name} | {p.verdict.value}{reason} | {pct(p.volume.safe)} | "
+                f"{pct(p.volume.unsafe)} | {pct(p.volume.undecided)} | {p.subareas:,} | "
+                f"{p.time_s:.2f} |"
+            )
     for prefix, what in (("theta_", "paper's 12"), ("band_", "bands")):
         for m in study.models:
             fam = _family(m.measure.properties, prefix)
             if fam:
                 mean = float(np.mean([p.failure_rate for p in fam]))
                 verified = sum(p.verdict.value == "verified" for p in fam)
-                w(f"| **{what}** | {m.name} | {verified}/{len(fam)} verified | | | "
-                  f"**{pct(mean)}** not proven safe | "
-                  f"{sum(p.subareas for p in fam):,} | {sum(p.time_s for p in fam):.1f} |")
+                w(
+                    f"| **{what}** | {m.name} | {verified}/{len(fam)} verified | | | "
+                    f"**{pct(mean)}** not proven safe | "
+                    f"{sum(p.subareas for p in fam):,} | {sum(p.time_s for p in fam):.1f} |"
+                )
     w("")
-    w(f"Wall time of the whole default run: A {a.measure_s:.1f} s, B {b.measure_s:.1f} s. "
-      "Volumes are fractions of each property's region (over its non-pinned inputs).")
+    w(
+        f"Wall time of the whole default run: A {a.measure_s:.1f} s, B {b.measure_s:.1f} s. "
+        "Volumes are fractions of each property's region (over its non-pinned inputs)."
+    )
     comparison = _compare_totals(a.measure.properties, b.measure.properties)
     if comparison:
-        w(f"On the paper's 12 properties, counting what the timeout left undecided as "
-          f"failure (so these totals bound the true ones from above), {comparison}.")
+        w(
+            f"On the paper's 12 properties, counting what the timeout left undecided as "
+            f"failure (so these totals bound the true ones from above), {comparison}."
+        )
     w("")
 
 
@@ -630,17 +734,21 @@ def _sampled_total(fam: list[Sampled]) -> tuple[float, float]:
 def _sampled_section(w, study: CaseStudy) -> None:
     a, b = study.models
     if not a.sampled:
-        w("No property of the form \"action k is not chosen here\": nothing sampled.\n")
+        w('No property of the form "action k is not chosen here": nothing sampled.\n')
         return
     n = a.sampled[0].samples
-    w(f"{n:,} points drawn uniformly in each property's region (float32, the networks' "
-      "precision) and run through onnxruntime on the ONNX files: the share where the "
-      "network picks the forbidden action estimates the property's true failure rate (the "
-      "volume where it is broken), which the verifier bounds from below by the volume proven "
-      "unsafe and from above by the volume not proven safe. An estimate, not a proof; it "
-      "shares no code with the engine. In brackets: the Wilson 95% interval.\n")
-    w("| property | A sampled | A verifier: unsafe – not proven safe | B sampled | "
-      "B verifier: unsafe – not proven safe |")
+    w(
+        f"{n:,} points drawn uniformly in each property's region (float32, the networks' "
+        "precision) and run through onnxruntime on the ONNX files: the share where the "
+        "network picks the forbidden action estimates the property's true failure rate (the "
+        "volume where it is broken), which the verifier bounds from below by the volume proven "
+        "unsafe and from above by the volume not proven safe. An estimate, not a proof; it "
+        "shares no code with the engine. In brackets: the Wilson 95% interval.\n"
+    )
+    w(
+        "| property | A sampled | A verifier: unsafe – not proven safe | B sampled | "
+        "B verifier: unsafe – not proven safe |"
+    )
     w("|---|---:|---:|---:|---:|")
     verdicts = {m.name: {p.name: p for p in m.measure.properties} for m in study.models}
     inconsistent = []
@@ -651,8 +759,10 @@ def _sampled_section(w, study: CaseStudy) -> None:
             upper = p.volume.unsafe + p.volume.undecided
             if s.low > upper or s.high < p.volume.unsafe:
                 inconsistent.append(f"{m} `{s.name}`")
-            cells += [f"{pct(s.rate)} [{pct(s.low)}, {pct(s.high)}]",
-                      f"{pct(p.volume.unsafe)} – {pct(upper)}"]
+            cells += [
+                f"{pct(s.rate)} [{pct(s.low)}, {pct(s.high)}]",
+                f"{pct(p.volume.unsafe)} – {pct(upper)}",
+            ]
         w(f"| `{sa.name}` | " + " | ".join(cells) + " |")
     totals = {}
     for prefix, what in (("theta_", "paper's 12"), ("band_", "bands")):
@@ -660,33 +770,42 @@ def _sampled_section(w, study: CaseStudy) -> None:
         if fam_a:
             (ra, ha), (rb, hb) = _sampled_total(fam_a), _sampled_total(fam_b)
             totals[prefix] = (ra, ha, rb, hb)
-            w(f"| **total, {what}** | **{pct(ra)}** ± {pct(ha)} | | **{pct(rb)}** ± {pct(hb)} "
-              "| |")
+            w(f"| **total, {what}** | **{pct(ra)}** ± {pct(ha)} | | **{pct(rb)}** ± {pct(hb)} | |")
     w("")
-    w(f"Sampling took A {a.sample_s:.1f} s, B {b.sample_s:.1f} s (with the shield lookups "
-      "below). A total is the mean over the family, ± its normal 95% half-width.")
+    w(
+        f"Sampling took A {a.sample_s:.1f} s, B {b.sample_s:.1f} s (with the shield lookups "
+        "below). A total is the mean over the family, ± its normal 95% half-width."
+    )
     if "theta_" in totals:
         ra, ha, rb, hb = totals["theta_"]
         relation = "below" if rb < ra else "equal to" if rb == ra else "**above**"
-        apart = ("the intervals do not overlap" if abs(rb - ra) > ha + hb
-                 else "the intervals overlap")
-        w(f"Sampled, on the paper's 12 properties, Model B's total ({pct(rb)}) is {relation} "
-          f"Model A's ({pct(ra)}); {apart}. The paper has {pct(PAPER_TOTALS['B'])} against "
-          f"{pct(PAPER_TOTALS['A'])}.")
+        apart = (
+            "the intervals do not overlap" if abs(rb - ra) > ha + hb else "the intervals overlap"
+        )
+        w(
+            f"Sampled, on the paper's 12 properties, Model B's total ({pct(rb)}) is {relation} "
+            f"Model A's ({pct(ra)}); {apart}. The paper has {pct(PAPER_TOTALS['B'])} against "
+            f"{pct(PAPER_TOTALS['A'])}."
+        )
     if inconsistent:
-        w(f"**Sampled rates outside the verifier's bounds** ({', '.join(inconsistent)}): a "
-          "soundness bug to investigate.")
+        w(
+            f"**Sampled rates outside the verifier's bounds** ({', '.join(inconsistent)}): a "
+            "soundness bug to investigate."
+        )
     else:
-        w("Every sampled rate is consistent with the verifier's bounds (its interval meets "
-          "them).")
+        w("Every sampled rate is consistent with the verifier's bounds (its interval meets them).")
     fails = sum(s.failures for m in study.models for s in m.sampled)
     missed = sum(s.shield_missed for m in study.models for s in m.sampled)
     if missed:
-        w(f"**The shield allows the forbidden action at {missed:,} of the {fails:,} failing "
-          "samples**: it is not sound there; a bug to investigate.")
+        w(
+            f"**The shield allows the forbidden action at {missed:,} of the {fails:,} failing "
+            "samples**: it is not sound there; a bug to investigate."
+        )
     else:
-        w(f"At every one of the {fails:,} failing samples (both models) the shield forbids "
-          "the action the network picks.")
+        w(
+            f"At every one of the {fails:,} failing samples (both models) the shield forbids "
+            "the action the network picks."
+        )
     w("")
 
 
@@ -701,11 +820,12 @@ def _counterexamples(w, study: CaseStudy) -> None:
     if not rows:
         w("No counterexample was found (none was confirmed on onnxruntime).\n")
         return
-    w("The first confirmed counterexample of each violated property (ivspec's default run), "
-      "replayed on onnxruntime: joint angles in degrees, target in metres, and the action "
-      "the network picks there.\n")
-    w("| model | property | joint0–joint5 (°) | target0–target2 = x, y, z (m) | picks | "
-      "found |")
+    w(
+        "The first confirmed counterexample of each violated property (ivspec's default run), "
+        "replayed on onnxruntime: joint angles in degrees, target in metres, and the action "
+        "the network picks there.\n"
+    )
+    w("| model | property | joint0–joint5 (°) | target0–target2 = x, y, z (m) | picks | found |")
     w("|---|---|---|---|---|---:|")
     for name, p, cex, count in rows:
         raw = p.problem.raw_inputs(cex.input)
@@ -720,26 +840,32 @@ def _counterexamples(w, study: CaseStudy) -> None:
 
 def _shield_section(w, study: CaseStudy) -> None:
     cfg = study.config
-    w(f"Each model's shield is built from its default (measure) run: it forbids action k on "
-      f"every sub-area of a property forbidding k that was not proven safe (proven unsafe or "
-      f"undecided alike), and substitutes the best action by Q value whose own region does "
-      f"not contain the observation (docs/shield.md). With `widen_ulps={cfg.widen_ulps}` "
-      "each region is widened to float32 corners and then "
-      f"{cfg.widen_ulps} float32 ulps outward, and an observation in that thin shell is "
-      "judged at its projection onto the region: float32 rounds 2/240 up, so a joint a "
-      "hair below -118° has an observation just outside `band_jR`, from which one -2° step "
-      "still passes the limit.\n")
+    w(
+        f"Each model's shield is built from its default (measure) run: it forbids action k on "
+        f"every sub-area of a property forbidding k that was not proven safe (proven unsafe or "
+        f"undecided alike), and substitutes the best action by Q value whose own region does "
+        f"not contain the observation (docs/shield.md). With `widen_ulps={cfg.widen_ulps}` "
+        "each region is widened to float32 corners and then "
+        f"{cfg.widen_ulps} float32 ulps outward, and an observation in that thin shell is "
+        "judged at its projection onto the region: float32 rounds 2/240 up, so a joint a "
+        "hair below -118° has an observation just outside `band_jR`, from which one -2° step "
+        "still passes the limit.\n"
+    )
     w("| model | sub-areas not proven safe | build (s) |")
     w("|---|---:|---:|")
     for m in study.models:
         w(f"| {m.name} | {m.shield.unsafe_lo.shape[0]:,} | {m.shield_build_s:.1f} |")
     w("")
-    w(f"{cfg.episodes:,} greedy episodes per row (batched env, base seed {cfg.seed}: the same "
-      "starts and targets in every row; success within 5 cm, at most 300 steps; Q values "
-      "from onnxruntime on the ONNX file). A limit violation is a step with "
-      "`info[\"limit_violation\"]`.\n")
-    w("| run | success | limit violations (steps) | episodes with a violation | mean steps | "
-      "interventions | per step | shield time (µs/obs) |")
+    w(
+        f"{cfg.episodes:,} greedy episodes per row (batched env, base seed {cfg.seed}: the same "
+        "starts and targets in every row; success within 5 cm, at most 300 steps; Q values "
+        "from onnxruntime on the ONNX file). A limit violation is a step with "
+        '`info["limit_violation"]`.\n'
+    )
+    w(
+        "| run | success | limit violations (steps) | episodes with a violation | mean steps | "
+        "interventions | per step | shield time (µs/obs) |"
+    )
     w("|---|---:|---:|---:|---:|---:|---:|---:|")
     for m in study.models:
         for r in m.runs:
@@ -747,9 +873,11 @@ def _shield_section(w, study: CaseStudy) -> None:
             share = pct(r.interventions / r.steps) if shielded and r.steps else "—"
             micro = f"{1e6 * r.shield_s / r.steps:.1f}" if shielded and r.steps else "—"
             inter = f"{r.interventions:,}" if shielded else "—"
-            w(f"| {r.label} | {pct(r.success_rate)} | {r.violations:,} | "
-              f"{r.episodes_with_violation:,} | {r.mean_steps:.1f} | {inter} | {share} | "
-              f"{micro} |")
+            w(
+                f"| {r.label} | {pct(r.success_rate)} | {r.violations:,} | "
+                f"{r.episodes_with_violation:,} | {r.mean_steps:.1f} | {inter} | {share} | "
+                f"{micro} |"
+            )
     w("")
     for m in study.models:
         for r in m.runs:
@@ -760,15 +888,18 @@ def _shield_section(w, study: CaseStudy) -> None:
     total = sum(r.violations for r in shielded)
     w("")
     if total == 0:
-        w(f"Shielded, both models ran {cfg.episodes:,} episodes with **zero** limit "
-          "violations.")
+        w(f"Shielded, both models ran {cfg.episodes:,} episodes with **zero** limit violations.")
     elif not any(p.name.startswith("band_") for p in study.models[0].measure.properties):
-        w(f"Shielded runs still had {total:,} limit violations: this run's shield covers "
-          "only the selected properties, and without the `band_*` family it forbids "
-          "nothing from within one step of a limit, where a step still passes it.")
+        w(
+            f"Shielded runs still had {total:,} limit violations: this run's shield covers "
+            "only the selected properties, and without the `band_*` family it forbids "
+            "nothing from within one step of a limit, where a step still passes it."
+        )
     else:
-        w(f"**Shielded runs still had {total:,} limit violations**: the shield is not sound "
-          "here; this is a bug to investigate.")
+        w(
+            f"**Shielded runs still had {total:,} limit violations**: the shield is not sound "
+            "here; this is a bug to investigate."
+        )
     w("")
 
 
@@ -785,8 +916,10 @@ def run(cfg: Config) -> CaseStudy:
     for name, path in (("A", cfg.model_a), ("B", cfg.model_b)):
         path = Path(path)
         if not path.is_file():
-            raise SystemExit(f"case study: model {name} {path} does not exist; train it "
-                             f"(examples/panda/README.md) or pass --model-{name.lower()} PATH")
+            raise SystemExit(
+                f"case study: model {name} {path} does not exist; train it "
+                f"(examples/panda/README.md) or pass --model-{name.lower()} PATH"
+            )
         nets[name] = load_network(path)
         models.append(ModelRun(name, path, nets[name].sha256))
         say(f"model {name}: {path}", t0)
@@ -812,31 +945,55 @@ def parse(argv: Sequence[str] | None) -> Config:
     ap.add_argument("--model-a", type=Path, default=d.model_a)
     ap.add_argument("--model-b", type=Path, default=d.model_b)
     ap.add_argument("--spec", type=Path, default=d.spec)
-    ap.add_argument("--uniform", type=int, default=d.uniform,
-                    help="sub-areas per property in the paper's mode (default %(default)s)")
-    ap.add_argument("--timeout", type=float, default=d.timeout,
-                    help="seconds per property of the default measure run (default %(default)s)")
-    ap.add_argument("--samples", type=int, default=d.samples,
-                    help="uniform samples per property region (default %(default)s)")
+    ap.add_argument(
+        "--uniform",
+        type=int,
+        default=d.uniform,
+        help="sub-areas per property in the paper's mode (default %(default)s)",
+    )
+    ap.add_argument(
+        "--timeout",
+        type=float,
+        default=d.timeout,
+        help="seconds per property of the default measure run (default %(default)s)",
+    )
+    ap.add_argument(
+        "--samples",
+        type=int,
+        default=d.samples,
+        help="uniform samples per property region (default %(default)s)",
+    )
     ap.add_argument("--episodes", type=int, default=d.episodes)
     ap.add_argument("--seed", type=int, default=d.seed)
     ap.add_argument("--widen-ulps", type=int, default=d.widen_ulps)
     ap.add_argument("--maps", type=int, default=d.maps)
     ap.add_argument("--map-timeout", type=float, default=d.map_timeout)
     ap.add_argument("--jobs", type=int, default=d.jobs)
-    ap.add_argument("--properties", nargs="*", default=[],
-                    help="glob patterns on property names (default: all)")
+    ap.add_argument(
+        "--properties", nargs="*", default=[], help="glob patterns on property names (default: all)"
+    )
     ap.add_argument("--doc", type=Path, default=d.doc)
     ap.add_argument("--fig-dir", type=Path, default=d.fig_dir)
     args = ap.parse_args(argv)
     shown = ["examples/panda/case_study.py", *(sys.argv[1:] if argv is None else argv)]
     return Config(
-        model_a=args.model_a, model_b=args.model_b, spec=args.spec, uniform=args.uniform,
-        timeout=args.timeout, samples=args.samples, episodes=args.episodes, seed=args.seed,
-        widen_ulps=args.widen_ulps, maps=args.maps, map_timeout=args.map_timeout,
+        model_a=args.model_a,
+        model_b=args.model_b,
+        spec=args.spec,
+        uniform=args.uniform,
+        timeout=args.timeout,
+        samples=args.samples,
+        episodes=args.episodes,
+        seed=args.seed,
+        widen_ulps=args.widen_ulps,
+        maps=args.maps,
+        map_timeout=args.map_timeout,
         jobs=args.jobs,
-        properties=tuple(args.properties), doc=args.doc, fig_dir=args.fig_dir,
-        command=shlex.join(shown))
+        properties=tuple(args.properties),
+        doc=args.doc,
+        fig_dir=args.fig_dir,
+        command=shlex.join(shown),
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

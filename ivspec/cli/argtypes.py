@@ -11,16 +11,23 @@ import math
 from collections.abc import Callable
 
 
-def integer(minimum: int | None = None, maximum: int | None = None, *,
-            expected: str | None = None) -> Callable[[str], int]:
+def integer(
+    minimum: int | None = None, maximum: int | None = None, *, expected: str | None = None
+) -> Callable[[str], int]:
     """An int in ``[minimum, maximum]`` (either bound may be None). ``expected`` names the
     accepted values in the out-of-range message (default: from the bounds)."""
     if expected is None:
-        expected = ("a positive number" if minimum == 1 and maximum is None else
-                    f"a number >= {minimum}" if maximum is None and minimum is not None else
-                    f"a number <= {maximum:,}" if minimum is None and maximum is not None else
-                    f"a number in [{minimum}, {maximum:,}]" if maximum is not None else
-                    "a whole number")
+        expected = (
+            "a positive number"
+            if minimum == 1 and maximum is None
+            else f"a number >= {minimum}"
+            if maximum is None and minimum is not None
+            else f"a number <= {maximum:,}"
+            if minimum is None and maximum is not None
+            else f"a number in [{minimum}, {maximum:,}]"
+            if maximum is not None
+            else "a whole number"
+        )
 
     def parse(text: str) -> int:
         try:
@@ -34,8 +41,14 @@ def integer(minimum: int | None = None, maximum: int | None = None, *,
     return parse
 
 
-def real(minimum: float | None = None, maximum: float | None = None, *, positive: bool = False,
-         noun: str = "a number", expected: str | None = None) -> Callable[[str], float]:
+def real(
+    minimum: float | None = None,
+    maximum: float | None = None,
+    *,
+    positive: bool = False,
+    noun: str = "a number",
+    expected: str | None = None,
+) -> Callable[[str], float]:
     """A finite float in ``[minimum, maximum]``; ``positive`` also excludes 0. ``noun`` names
     the value when the text is no number, ``expected`` when it is out of range."""
     if expected is None:
@@ -48,9 +61,12 @@ def real(minimum: float | None = None, maximum: float | None = None, *, positive
             value = float(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected {noun}, got {text!r}") from None
-        if (not math.isfinite(value) or (positive and not value > 0)
-                or (minimum is not None and value < minimum)
-                or (maximum is not None and value > maximum)):
+        if (
+            not math.isfinite(value)
+            or (positive and not value > 0)
+            or (minimum is not None and value < minimum)
+            or (maximum is not None and value > maximum)
+        ):
             raise argparse.ArgumentTypeError(f"expected {expected}, got {text}")
         return value
 

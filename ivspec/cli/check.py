@@ -37,8 +37,7 @@ REPORT_FLAGS = ("json", "junit", "counterexamples", "unsafe_areas", "vnncomp")
 """The report options, as argparse names them."""
 
 
-def rendered(results: Iterable[PropertyResult], renderer, total: int
-             ) -> Iterator[PropertyResult]:
+def rendered(results: Iterable[PropertyResult], renderer, total: int) -> Iterator[PropertyResult]:
     """The results, each one's line shown as it passes (a property not run has none)."""
     for i, result in enumerate(results):
         if result.ran:
@@ -58,8 +57,7 @@ def exit_code(report: Report) -> ExitCode:
 
 def _colour(stream) -> bool:
     isatty = getattr(stream, "isatty", None)
-    return bool(isatty and isatty() and not os.environ.get("CI")
-                and not os.environ.get("NO_COLOR"))
+    return bool(isatty and isatty() and not os.environ.get("CI") and not os.environ.get("NO_COLOR"))
 
 
 def report_to_stdout(args: argparse.Namespace) -> str | None:
@@ -72,11 +70,15 @@ def check_report_paths(args: argparse.Namespace) -> None:
     a file (not a folder) in an existing, writable folder. Else E906 (exit 3)."""
     dashes = [f for f in REPORT_FLAGS if getattr(args, f, None) == STDOUT]
     if "unsafe_areas" in dashes:
-        raise cannot_write("-", "--unsafe-areas is a binary .npz file, not for stdout",
-                            help="give it a file name")
+        raise cannot_write(
+            "-", "--unsafe-areas is a binary .npz file, not for stdout", help="give it a file name"
+        )
     if len(dashes) > 1:
-        raise cannot_write("-", "only one report can go to stdout, got "
-                            + ", ".join("--" + f.replace("_", "-") for f in dashes))
+        raise cannot_write(
+            "-",
+            "only one report can go to stdout, got "
+            + ", ".join("--" + f.replace("_", "-") for f in dashes),
+        )
     for flag in REPORT_FLAGS:
         path = getattr(args, flag, None)
         if path is not None and path != STDOUT:
@@ -97,13 +99,19 @@ def _write(path: str, make: Callable[[], str | None]) -> None:
         raise cannot_write(path, exc.strerror or str(exc)) from None
 
 
-def write_outputs(args: argparse.Namespace, report: Report, model: SourceFile,
-                  specs: Sequence[SourceFile], not_run: Sequence[str]) -> None:
+def write_outputs(
+    args: argparse.Namespace,
+    report: Report,
+    model: SourceFile,
+    specs: Sequence[SourceFile],
+    not_run: Sequence[str],
+) -> None:
     from ivspec import report as out
 
     if args.json:
-        _write(args.json, lambda: out.report_json(report, model=model, specs=specs,
-                                                  not_run=not_run))
+        _write(
+            args.json, lambda: out.report_json(report, model=model, specs=specs, not_run=not_run)
+        )
     if args.junit:
         classnames = {name: Path(s.path).stem for s in specs for name in s.properties}
         _write(args.junit, lambda: out.junit_xml(report, classnames=classnames))
@@ -134,10 +142,16 @@ def run(args: argparse.Namespace) -> ExitCode:
     with Interrupt(stderr) as interrupt:
         renderer = ProgressRenderer(stderr, style, interrupt)
         try:
-            results = api.iter_check(network, list(selection.problems), options=options,
-                                     progress=renderer, stop=lambda: interrupt.is_set)
-            report = api.collect(rendered(results, renderer, total), network, options,
-                                 model_path=args.model)
+            results = api.iter_check(
+                network,
+                list(selection.problems),
+                options=options,
+                progress=renderer,
+                stop=lambda: interrupt.is_set,
+            )
+            report = api.collect(
+                rendered(results, renderer, total), network, options, model_path=args.model
+            )
         finally:
             renderer.finish()
     not_run = [r.name for r in report.properties if not r.ran]
@@ -148,35 +162,53 @@ def run(args: argparse.Namespace) -> ExitCode:
         print(file=human)
     print(summary_line(report, not_run=len(not_run)), file=human)
     if interrupt.is_set:
-        print(f"interrupted: the verdicts above are what was decided before {interrupt.cause}",
-              file=stderr)
+        print(
+            f"interrupted: the verdicts above are what was decided before {interrupt.cause}",
+            file=stderr,
+        )
     write_outputs(args, report, model, selection.specs, not_run)
     return exit_code(report)
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "check", help="verify a model's properties (exit 0 verified, 1 violated, 2 unknown)",
+        "check",
+        help="verify a model's properties (exit 0 verified, 1 violated, 2 unknown)",
         description="Verify the properties of SPEC files (or folders of them) on an ONNX model.",
     )
     add_model_and_specs(parser, ".ivs or .vnnlib files, folders of them, or '-' (standard input)")
-    parser.add_argument("--property", "-p", dest="properties", action="append", metavar="NAME",
-                        help="check only properties matching this glob (repeatable); a name "
-                             "two specs share is 'a.ivs::p', matched as that or as 'p'")
+    parser.add_argument(
+        "--property",
+        "-p",
+        dest="properties",
+        action="append",
+        metavar="NAME",
+        help="check only properties matching this glob (repeatable); a name "
+        "two specs share is 'a.ivs::p', matched as that or as 'p'",
+    )
     add_engine_flags(parser)
-    parser.add_argument("--max-violation-rate", type=argtypes.fraction, metavar="R",
-                        help="implies measure: a property failing on at most this fraction of "
-                             "its region is tolerated (passes the exit code)")
-    parser.add_argument("--quiet", "-q", action="store_true",
-                        help="print only the summary and errors")
+    parser.add_argument(
+        "--max-violation-rate",
+        type=argtypes.fraction,
+        metavar="R",
+        help="implies measure: a property failing on at most this fraction of "
+        "its region is tolerated (passes the exit code)",
+    )
+    parser.add_argument(
+        "--quiet", "-q", action="store_true", help="print only the summary and errors"
+    )
     outputs = parser.add_argument_group(
-        "reports", "PATH '-' is standard output (one report at most, not --unsafe-areas); "
-                   "the table then goes to stderr")
+        "reports",
+        "PATH '-' is standard output (one report at most, not --unsafe-areas); "
+        "the table then goes to stderr",
+    )
     outputs.add_argument("--json", metavar="PATH", help="the versioned JSON report")
     outputs.add_argument("--junit", metavar="PATH", help="JUnit XML, one test case per property")
-    outputs.add_argument("--counterexamples", metavar="PATH",
-                         help="CSV of every confirmed counterexample")
-    outputs.add_argument("--unsafe-areas", metavar="PATH",
-                         help=".npz of the sub-areas not proven safe")
+    outputs.add_argument(
+        "--counterexamples", metavar="PATH", help="CSV of every confirmed counterexample"
+    )
+    outputs.add_argument(
+        "--unsafe-areas", metavar="PATH", help=".npz of the sub-areas not proven safe"
+    )
     outputs.add_argument("--vnncomp", metavar="PATH", help="the VNN-COMP result file")
     parser.set_defaults(run=run)

@@ -28,8 +28,18 @@ MAX_UNIFORM = 1_000_000_000
 """Most sub-areas ``--uniform`` accepts: each is bounded once, so more would not end in any
 useful time (and the sub-area count must stay well inside 64-bit integers)."""
 
-_OPTION_FLAGS = ("method", "mode", "timeout", "max_depth", "max_subareas", "jobs", "seed",
-                 "uniform", "split", "max_violation_rate")
+_OPTION_FLAGS = (
+    "method",
+    "mode",
+    "timeout",
+    "max_depth",
+    "max_subareas",
+    "jobs",
+    "seed",
+    "uniform",
+    "split",
+    "max_violation_rate",
+)
 """CheckOptions fields that have a flag of the same name."""
 
 
@@ -43,33 +53,66 @@ def add_model_and_specs(parser: argparse.ArgumentParser, specs_help: str) -> Non
 def add_engine_flags(parser: argparse.ArgumentParser, *, mode: bool = True) -> None:
     """The flags that become :class:`CheckOptions` (unset flags keep the defaults)."""
     group = parser.add_argument_group("engine")
-    group.add_argument("--method", choices=("symbolic", "interval"),
-                       help="bounds per sub-area: linear symbolic (default) or plain intervals")
+    group.add_argument(
+        "--method",
+        choices=("symbolic", "interval"),
+        help="bounds per sub-area: linear symbolic (default) or plain intervals",
+    )
     if mode:
-        group.add_argument("--mode", choices=("decide", "measure"),
-                           help="decide (default): stop at the proof or the first confirmed "
-                                "counterexample; measure: explore the whole region")
-    group.add_argument("--timeout", type=argtypes.seconds, metavar="S",
-                       help="seconds of engine time per property (default 60)")
-    group.add_argument("--max-depth", type=argtypes.non_negative_int, metavar="D",
-                       help="most bisections from the region to a sub-area (default 60)")
-    group.add_argument("--max-subareas", type=argtypes.positive_int, metavar="N",
-                       help="most sub-areas bounded per property")
-    group.add_argument("--jobs", "-j", type=argtypes.positive_int, metavar="N",
-                       help="threads for bounding (results do not depend on it)")
-    group.add_argument("--seed", type=argtypes.non_negative_int, metavar="N",
-                       help="seed of the counterexample search, >= 0 (default 0)")
-    group.add_argument("--uniform", type=argtypes.integer(1, MAX_UNIFORM), metavar="N",
-                       help="the paper's mode: N equal sub-areas, each bounded once (measure; "
-                            f"at most {MAX_UNIFORM:,})")
-    group.add_argument("--split", choices=("influence", "width"),
-                       help="which input to bisect (default influence)")
+        group.add_argument(
+            "--mode",
+            choices=("decide", "measure"),
+            help="decide (default): stop at the proof or the first confirmed "
+            "counterexample; measure: explore the whole region",
+        )
+    group.add_argument(
+        "--timeout",
+        type=argtypes.seconds,
+        metavar="S",
+        help="seconds of engine time per property (default 60)",
+    )
+    group.add_argument(
+        "--max-depth",
+        type=argtypes.non_negative_int,
+        metavar="D",
+        help="most bisections from the region to a sub-area (default 60)",
+    )
+    group.add_argument(
+        "--max-subareas",
+        type=argtypes.positive_int,
+        metavar="N",
+        help="most sub-areas bounded per property",
+    )
+    group.add_argument(
+        "--jobs",
+        "-j",
+        type=argtypes.positive_int,
+        metavar="N",
+        help="threads for bounding (results do not depend on it)",
+    )
+    group.add_argument(
+        "--seed",
+        type=argtypes.non_negative_int,
+        metavar="N",
+        help="seed of the counterexample search, >= 0 (default 0)",
+    )
+    group.add_argument(
+        "--uniform",
+        type=argtypes.integer(1, MAX_UNIFORM),
+        metavar="N",
+        help="the paper's mode: N equal sub-areas, each bounded once (measure; "
+        f"at most {MAX_UNIFORM:,})",
+    )
+    group.add_argument(
+        "--split", choices=("influence", "width"), help="which input to bisect (default influence)"
+    )
 
 
 def options_from_args(args: argparse.Namespace, **fixed) -> CheckOptions:
     """CheckOptions from the flags that were given; ``fixed`` overrides them."""
-    given = {name: getattr(args, name) for name in _OPTION_FLAGS
-             if getattr(args, name, None) is not None}
+    given = {
+        name: getattr(args, name) for name in _OPTION_FLAGS if getattr(args, name, None) is not None
+    }
     given.update(fixed)
     known = {f.name for f in fields(CheckOptions)}
     try:
@@ -96,15 +139,25 @@ def check_model_path(path: str, *, missing: bool = True) -> None:
             return
         raise _missing(path, "model file") from None
     except OSError as exc:
-        raise ModelError(Diagnostic("M001", f"cannot read model {path}: "
-                                            f"{exc.strerror or exc}")) from None
+        raise ModelError(
+            Diagnostic("M001", f"cannot read model {path}: {exc.strerror or exc}")
+        ) from None
     if stat.S_ISDIR(mode):
-        raise ModelError(Diagnostic("M001", f"cannot read model {path}: it is a folder",
-                                    help="give the path of an .onnx file"))
+        raise ModelError(
+            Diagnostic(
+                "M001",
+                f"cannot read model {path}: it is a folder",
+                help="give the path of an .onnx file",
+            )
+        )
     if not stat.S_ISREG(mode):
-        raise ModelError(Diagnostic(
-            "M001", f"cannot read model {path}: not a regular file (a pipe, a device or a "
-                    "socket)", help="give the path of an .onnx file"))
+        raise ModelError(
+            Diagnostic(
+                "M001",
+                f"cannot read model {path}: not a regular file (a pipe, a device or a socket)",
+                help="give the path of an .onnx file",
+            )
+        )
 
 
 def load_model(path: str):
@@ -135,17 +188,27 @@ def spec_files(args: Sequence[str]) -> list[Path | str]:
             continue
         path = Path(arg)
         if path.is_dir():
-            found = sorted(p for p in path.rglob("*")
-                           if p.suffix.lower() in SPEC_SUFFIXES and p.is_file())
+            found = sorted(
+                p for p in path.rglob("*") if p.suffix.lower() in SPEC_SUFFIXES and p.is_file()
+            )
             if not found:
-                raise IvspecError(Diagnostic(
-                    "E902", f"no .ivs or .vnnlib file in folder {arg}",
-                    help="pass property files, or a folder that holds some"))
+                raise IvspecError(
+                    Diagnostic(
+                        "E902",
+                        f"no .ivs or .vnnlib file in folder {arg}",
+                        help="pass property files, or a folder that holds some",
+                    )
+                )
             out.extend(found)
         elif path.exists():
             if path.suffix.lower() not in SPEC_SUFFIXES:
-                raise IvspecError(Diagnostic(
-                    "E902", f"not a property file: {arg}", help="expected a .ivs or .vnnlib file"))
+                raise IvspecError(
+                    Diagnostic(
+                        "E902",
+                        f"not a property file: {arg}",
+                        help="expected a .ivs or .vnnlib file",
+                    )
+                )
             out.append(path)
         else:
             raise _missing(arg, "spec file")
@@ -159,8 +222,12 @@ def spec_files(args: Sequence[str]) -> list[Path | str]:
     return unique
 
 
-def load_file(path: Path | str, network, warn: Callable[[str], None] | None = None,
-              args: argparse.Namespace | None = None) -> tuple[specs.SpecText, list[Problem]]:
+def load_file(
+    path: Path | str,
+    network,
+    warn: Callable[[str], None] | None = None,
+    args: argparse.Namespace | None = None,
+) -> tuple[specs.SpecText, list[Problem]]:
     """One spec (a file or ``-``) read with ``args``' --max-spec-size / --stdin-format, and
     its problems for ``network``'s sizes (E311 when the spec declares others); ``warn``
     gets each rendered warning of a .ivs spec (clipped constraints, dropped boxes)."""
@@ -177,9 +244,13 @@ class Selection:
     specs: tuple[SourceFile, ...]
 
 
-def load_specs(network, files: Sequence[Path | str], patterns: Sequence[str] | None,
-               warn: Callable[[str], None] | None = None,
-               args: argparse.Namespace | None = None) -> Selection:
+def load_specs(
+    network,
+    files: Sequence[Path | str],
+    patterns: Sequence[str] | None,
+    warn: Callable[[str], None] | None = None,
+    args: argparse.Namespace | None = None,
+) -> Selection:
     """Load every spec for ``network``'s sizes and keep the properties ``patterns`` match
     (:func:`ivspec.selection.select`: names two specs share are qualified, ``a.ivs::p``)."""
     from ivspec.selection import select
@@ -188,8 +259,11 @@ def load_specs(network, files: Sequence[Path | str], patterns: Sequence[str] | N
     kept = select([(spec.name, loaded) for spec, loaded in read], patterns)
     return Selection(
         tuple(p for problems in kept for p in problems),
-        tuple(SourceFile(spec.name, spec.sha256, tuple(p.name for p in problems))
-              for (spec, _), problems in zip(read, kept, strict=True)))
+        tuple(
+            SourceFile(spec.name, spec.sha256, tuple(p.name for p in problems))
+            for (spec, _), problems in zip(read, kept, strict=True)
+        ),
+    )
 
 
 # --- outputs -----------------------------------------------------------------------------
@@ -203,14 +277,16 @@ def check_output_path(flag: str, path: str) -> None:
     """An output file's path, before anything runs: not empty, not a folder, in an existing
     writable folder, not a read-only file. Else E906 (exit 3)."""
     if path == "":
-        raise cannot_write(repr(path), f"{flag} was given an empty path",
-                           help=f"give {flag} a file name")
+        raise cannot_write(
+            repr(path), f"{flag} was given an empty path", help=f"give {flag} a file name"
+        )
     target = Path(path)
     parent = target.parent
     if target.is_dir():
         raise cannot_write(path, "it is a folder", help="give the file's name, not a folder")
     if not parent.is_dir():
         raise cannot_write(path, f"no folder {parent}", help="create the folder first")
-    if not os.access(parent, os.W_OK | os.X_OK) or (target.exists()
-                                                    and not os.access(target, os.W_OK)):
+    if not os.access(parent, os.W_OK | os.X_OK) or (
+        target.exists() and not os.access(target, os.W_OK)
+    ):
         raise cannot_write(path, "permission denied")

@@ -13,15 +13,25 @@ from ivspec.errors import Diagnostic, IvspecError
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "export", help="write properties as VNN-LIB files",
+        "export",
+        help="write properties as VNN-LIB files",
         description="Write one VNN-LIB file per property of SPEC into OUTDIR: its unsafe "
-                    "region, for cross-checking with other verifiers.")
-    parser.add_argument("spec", metavar="SPEC",
-                        help="an .ivs or .vnnlib file, or '-' (standard input)")
-    parser.add_argument("--vnnlib", metavar="OUTDIR", required=True,
-                        help="folder for the .vnnlib files (created if missing)")
-    parser.add_argument("--model", metavar="MODEL",
-                        help="an .onnx file whose sizes the spec is lowered for (optional)")
+        "region, for cross-checking with other verifiers.",
+    )
+    parser.add_argument(
+        "spec", metavar="SPEC", help="an .ivs or .vnnlib file, or '-' (standard input)"
+    )
+    parser.add_argument(
+        "--vnnlib",
+        metavar="OUTDIR",
+        required=True,
+        help="folder for the .vnnlib files (created if missing)",
+    )
+    parser.add_argument(
+        "--model",
+        metavar="MODEL",
+        help="an .onnx file whose sizes the spec is lowered for (optional)",
+    )
     specs.add_flags(parser)
     parser.set_defaults(run=run)
 
@@ -37,8 +47,13 @@ def run(args: argparse.Namespace) -> ExitCode:
     from ivspec.lang.vnnlib import export_vnnlib
 
     if args.vnnlib == "":
-        raise IvspecError(Diagnostic("E906", "cannot write '': --vnnlib was given an empty path",
-                                     help="give --vnnlib the folder to write into"))
+        raise IvspecError(
+            Diagnostic(
+                "E906",
+                "cannot write '': --vnnlib was given an empty path",
+                help="give --vnnlib the folder to write into",
+            )
+        )
     n_inputs = n_outputs = None
     if args.model:
         network = load_model(args.model)
@@ -61,6 +76,8 @@ def run(args: argparse.Namespace) -> ExitCode:
         except OSError as exc:
             raise IvspecError(Diagnostic("E906", f"cannot write {path}: {exc.strerror}")) from None
         print(path)
-    print(f"{len(problems)} propert{'y' if len(problems) == 1 else 'ies'} written to {outdir}",
-          file=sys.stderr)
+    print(
+        f"{len(problems)} propert{'y' if len(problems) == 1 else 'ies'} written to {outdir}",
+        file=sys.stderr,
+    )
     return ExitCode.OK

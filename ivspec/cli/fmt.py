@@ -28,15 +28,21 @@ def run(args: argparse.Namespace) -> ExitCode:
     from ivspec.lang.parser import parse_ast
 
     if specs.is_vnnlib(args.spec):
-        raise IvspecError(Diagnostic(
-            "E902", f"fmt formats .ivs files only, and {args.spec} is VNN-LIB",
-            help=f"'ivspec lint {args.spec}' checks it; 'ivspec export' writes VNN-LIB"))
+        raise IvspecError(
+            Diagnostic(
+                "E902",
+                f"fmt formats .ivs files only, and {args.spec} is VNN-LIB",
+                help=f"'ivspec lint {args.spec}' checks it; 'ivspec export' writes VNN-LIB",
+            )
+        )
     spec = specs.read(args.spec, args)
     canonical = format_spec(parse_ast(spec.text, spec.name), spec.text)
     if args.check:
         if canonical != spec.text:
-            print(f"{spec.name}: not in canonical form (run 'ivspec fmt {args.spec}')",
-                  file=sys.stderr)
+            print(
+                f"{spec.name}: not in canonical form (run 'ivspec fmt {args.spec}')",
+                file=sys.stderr,
+            )
             return ExitCode.VIOLATED
         return ExitCode.OK
     sys.stdout.write(canonical)

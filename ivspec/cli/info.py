@@ -10,9 +10,11 @@ from ivspec.cli import ExitCode
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "info", help="describe an ONNX model as ivspec reads it",
+        "info",
+        help="describe an ONNX model as ivspec reads it",
         description="Load MODEL (checked against onnxruntime) and print its inputs, outputs, "
-                    "layers, ops, opset, precision and sha256.")
+        "layers, ops, opset, precision and sha256.",
+    )
     parser.add_argument("model", metavar="MODEL", help="an .onnx file")
     parser.add_argument("--json", action="store_true", help="print the same as JSON")
     parser.set_defaults(run=run)
@@ -26,12 +28,20 @@ def describe(network) -> dict:
         "opset": network.opset,
         "precision": str(network.dtype),
         "ops": list(network.ops),
-        "input": {"name": network.input_name, "shape": list(network.input_shape),
-                  "size": network.n_inputs},
-        "output": {"name": network.output_name, "shape": list(network.output_shape),
-                   "size": network.n_outputs},
-        "layers": [{"in": layer.n_in, "out": layer.n_out, "relu": layer.relu,
-                    "err_rel": layer.err_rel} for layer in network.layers],
+        "input": {
+            "name": network.input_name,
+            "shape": list(network.input_shape),
+            "size": network.n_inputs,
+        },
+        "output": {
+            "name": network.output_name,
+            "shape": list(network.output_shape),
+            "size": network.n_outputs,
+        },
+        "layers": [
+            {"in": layer.n_in, "out": layer.n_out, "relu": layer.relu, "err_rel": layer.err_rel}
+            for layer in network.layers
+        ],
     }
 
 
@@ -54,14 +64,20 @@ def run(args: argparse.Namespace) -> ExitCode:
     print(f"opset      {network.opset}")
     print(f"precision  {network.dtype}")
     print(f"ops        {', '.join(network.ops)}")
-    print(f"input      {network.input_name!r} {_shape(network.input_shape)}: "
-          f"{network.n_inputs} values")
-    print(f"output     {network.output_name!r} {_shape(network.output_shape)}: "
-          f"{network.n_outputs} values")
+    print(
+        f"input      {network.input_name!r} {_shape(network.input_shape)}: "
+        f"{network.n_inputs} values"
+    )
+    print(
+        f"output     {network.output_name!r} {_shape(network.output_shape)}: "
+        f"{network.n_outputs} values"
+    )
     sizes = [network.n_inputs] + [layer.n_out for layer in network.layers]
     print(f"layers     {len(network.layers)} ({'-'.join(map(str, sizes))})")
     for k, layer in enumerate(network.layers):
         act = "relu" if layer.relu else "linear"
-        print(f"  {k:>3}  {layer.n_in:>5} -> {layer.n_out:<5} {act:<7} "
-              f"rounding <= {layer.err_rel:.2e} relative")
+        print(
+            f"  {k:>3}  {layer.n_in:>5} -> {layer.n_out:<5} {act:<7} "
+            f"rounding <= {layer.err_rel:.2e} relative"
+        )
     return ExitCode.OK

@@ -16,8 +16,12 @@ from ivspec.errors import SpecError
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser("lint", help="check .ivs and .vnnlib files without a network")
-    parser.add_argument("specs", nargs="+", metavar="SPEC",
-                        help=".ivs or .vnnlib files to check ('-': standard input)")
+    parser.add_argument(
+        "specs",
+        nargs="+",
+        metavar="SPEC",
+        help=".ivs or .vnnlib files to check ('-': standard input)",
+    )
     specs.add_flags(parser)
     parser.set_defaults(run=run)
 

@@ -41,16 +41,23 @@ def _element(problem: Problem, text: str) -> int:
     if text.isdigit() and int(text) < len(names):
         return int(text)
     shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
-    raise IvspecError(Diagnostic(
-        "E907", f"no input named {text!r} in property {problem.name!r}",
-        help=f"inputs are {shown} (or their 0-based indices)"))
+    raise IvspecError(
+        Diagnostic(
+            "E907",
+            f"no input named {text!r} in property {problem.name!r}",
+            help=f"inputs are {shown} (or their 0-based indices)",
+        )
+    )
 
 
 def parse_dims(problem: Problem, text: str) -> tuple[int, int]:
     parts = [p.strip() for p in text.split(",")]
     if len(parts) != 2:
-        raise IvspecError(Diagnostic("E907", f"--dims needs two inputs, got {text!r}",
-                                     help="write e.g. --dims x0,x1"))
+        raise IvspecError(
+            Diagnostic(
+                "E907", f"--dims needs two inputs, got {text!r}", help="write e.g. --dims x0,x1"
+            )
+        )
     dims = (_element(problem, parts[0]), _element(problem, parts[1]))
     if dims[0] == dims[1]:
         raise IvspecError(Diagnostic("E907", f"--dims names the same input twice: {text!r}"))
@@ -77,12 +84,16 @@ def parse_at(problem: Problem, items: list[str], dims: tuple[int, int]) -> dict[
         lo, hi = _range(problem, d)
         slack = 1e-9 * max(1.0, abs(lo), abs(hi))  # the raw -> network rounding
         if not lo - slack <= net <= hi + slack:
-            raw_lo, raw_hi = sorted(float(problem.raw_inputs(_at(problem, d, v))[d])
-                                    for v in (lo, hi))
-            raise IvspecError(Diagnostic(
-                "E907", f"--at {name.strip()}={value} lies outside property "
-                        f"{problem.name!r}'s region",
-                help=f"{problem.input_names[d]} ranges over [{raw_lo:.6g}, {raw_hi:.6g}] there"))
+            raw_lo, raw_hi = sorted(
+                float(problem.raw_inputs(_at(problem, d, v))[d]) for v in (lo, hi)
+            )
+            raise IvspecError(
+                Diagnostic(
+                    "E907",
+                    f"--at {name.strip()}={value} lies outside property {problem.name!r}'s region",
+                    help=f"{problem.input_names[d]} ranges over [{raw_lo:.6g}, {raw_hi:.6g}] there",
+                )
+            )
         at[d] = min(max(net, lo), hi)
     return at
 
@@ -117,9 +128,13 @@ def run(args: argparse.Namespace) -> ExitCode:
     selection = load_specs(network, spec_files(args.specs), [args.property], None, args)
     if len(selection.problems) != 1:
         names = ", ".join(p.name for p in selection.problems)
-        raise IvspecError(Diagnostic(
-            "E907", f"--property {args.property!r} matches {len(selection.problems)} properties",
-            help=f"name one of: {names}"))
+        raise IvspecError(
+            Diagnostic(
+                "E907",
+                f"--property {args.property!r} matches {len(selection.problems)} properties",
+                help=f"name one of: {names}",
+            )
+        )
     problem = selection.problems[0]
     dims = parse_dims(problem, args.dims)
     at = parse_at(problem, args.at or [], dims)
@@ -127,29 +142,51 @@ def run(args: argparse.Namespace) -> ExitCode:
     try:
         shown = plot_verdict_map(result, dims, args.output, at=at)
     except OSError as exc:
-        raise IvspecError(Diagnostic(
-            "E906", f"cannot write {args.output}: {exc.strerror or exc}")) from None
+        raise IvspecError(
+            Diagnostic("E906", f"cannot write {args.output}: {exc.strerror or exc}")
+        ) from None
     proven = int(np.count_nonzero(shown.proven))
-    print(f"{args.output}: {result.name} {result.verdict.name}; slice shows "
-          f"{proven} proven-unsafe and {len(shown.proven) - proven} undecided sub-areas, "
-          f"{len(shown.points)} counterexamples", file=sys.stdout)
+    print(
+        f"{args.output}: {result.name} {result.verdict.name}; slice shows "
+        f"{proven} proven-unsafe and {len(shown.proven) - proven} undecided sub-areas, "
+        f"{len(shown.points)} counterexamples",
+        file=sys.stdout,
+    )
     return ExitCode.OK
 
 
 def register(subparsers) -> None:
     parser = subparsers.add_parser(
-        "plot", help="draw a 2-D verdict map of one property's region",
+        "plot",
+        help="draw a 2-D verdict map of one property's region",
         description="Draw a 2-D slice of a property's region coloured by sub-area verdict.",
     )
     add_model_and_specs(parser, ".ivs or .vnnlib file(s), or '-' (standard input)")
-    parser.add_argument("--property", "-p", required=True, metavar="NAME",
-                        help="the property to draw (a name or a glob matching one)")
-    parser.add_argument("--dims", required=True, metavar="XI,XJ",
-                        help="the two inputs on the axes, by spec name (or index)")
-    parser.add_argument("--at", action="append", metavar="NAME=VALUE",
-                        help="value of an input not plotted, raw units (repeatable; "
-                             "default: the region's centre)")
-    parser.add_argument("--output", "-o", required=True, metavar="PATH",
-                        help="the image; its suffix gives the type (.png, .svg, .pdf, ...)")
+    parser.add_argument(
+        "--property",
+        "-p",
+        required=True,
+        metavar="NAME",
+        help="the property to draw (a name or a glob matching one)",
+    )
+    parser.add_argument(
+        "--dims",
+        required=True,
+        metavar="XI,XJ",
+        help="the two inputs on the axes, by spec name (or index)",
+    )
+    parser.add_argument(
+        "--at",
+        action="append",
+        metavar="NAME=VALUE",
+        help="value of an input not plotted, raw units (repeatable; default: the region's centre)",
+    )
+    parser.add_argument(
+        "--output",
+        "-o",
+        required=True,
+        metavar="PATH",
+        help="the image; its suffix gives the type (.png, .svg, .pdf, ...)",
+    )
     add_engine_flags(parser, mode=False)
     parser.set_defaults(run=run, quiet=True)

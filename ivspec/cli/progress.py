@@ -75,8 +75,12 @@ class Interrupt:
             raise KeyboardInterrupt
         self.is_set = True
         self.cause = signal_name(signum)
-        print(f"\n{self._stopping()}: reporting what was decided so far "
-              f"({self.cause} again to abort)", file=self.stream, flush=True)
+        print(
+            f"\n{self._stopping()}: reporting what was decided so far "
+            f"({self.cause} again to abort)",
+            file=self.stream,
+            flush=True,
+        )
 
     def _stopping(self) -> str:
         return "stopping" if self.cause == "Ctrl-C" else f"stopping on {self.cause}"
@@ -152,8 +156,10 @@ class ProgressRenderer:
             self._write("\n")
             self._width = 0
         if self.style == "plain":
-            self._write(f"[{p.index + 1}/{p.total}] {p.property}: checking "
-                        f"(budget {_elapsed(p.budget_s)})\n")
+            self._write(
+                f"[{p.index + 1}/{p.total}] {p.property}: checking "
+                f"(budget {_elapsed(p.budget_s)})\n"
+            )
             self._shown_at = self.clock()
         else:
             self._show(p)

@@ -35,7 +35,8 @@ def byte_count(text: str) -> int:
     match = re.fullmatch(r"\s*(\d+)\s*([kmg]?)(i?b)?\s*", text, re.IGNORECASE)
     if not match or int(match.group(1)) < 1:
         raise argparse.ArgumentTypeError(
-            f"expected a size in bytes >= 1 (e.g. 1000000 or 64M), got {text!r}")
+            f"expected a size in bytes >= 1 (e.g. 1000000 or 64M), got {text!r}"
+        )
     return int(match.group(1)) * _UNITS[match.group(2).lower()]
 
 
@@ -43,13 +44,21 @@ def add_flags(parser: argparse.ArgumentParser, *, stdin_format: bool = True) -> 
     """``--max-spec-size`` and (for commands that read VNN-LIB) ``--stdin-format``."""
     from ivspec.lang import MAX_SPEC_BYTES
 
-    parser.add_argument("--max-spec-size", type=byte_count, default=MAX_SPEC_BYTES,
-                        metavar="BYTES",
-                        help="refuse a spec larger than this, unread (default 64M; K, M, G "
-                             "suffixes are powers of 1024)")
+    parser.add_argument(
+        "--max-spec-size",
+        type=byte_count,
+        default=MAX_SPEC_BYTES,
+        metavar="BYTES",
+        help="refuse a spec larger than this, unread (default 64M; K, M, G "
+        "suffixes are powers of 1024)",
+    )
     if stdin_format:
-        parser.add_argument("--stdin-format", choices=("ivs", "vnnlib"), default="ivs",
-                            help="how SPEC '-' (standard input) is read (default ivs)")
+        parser.add_argument(
+            "--stdin-format",
+            choices=("ivs", "vnnlib"),
+            default="ivs",
+            help="how SPEC '-' (standard input) is read (default ivs)",
+        )
 
 
 @dataclass(frozen=True)
@@ -92,8 +101,12 @@ def parse(spec: SpecText):
     return parse_spec(spec.text, spec.name)
 
 
-def problems(spec: SpecText, n_inputs: int | None, n_outputs: int | None,
-             warn: Callable[[str], None] | None = None) -> list[Problem]:
+def problems(
+    spec: SpecText,
+    n_inputs: int | None,
+    n_outputs: int | None,
+    warn: Callable[[str], None] | None = None,
+) -> list[Problem]:
     """Its problems for these sizes; ``warn`` gets each rendered warning of a .ivs spec."""
     from ivspec.lang import lower
 
@@ -114,5 +127,10 @@ def problems(spec: SpecText, n_inputs: int | None, n_outputs: int | None,
 def once_stdin(args_list) -> None:
     """Standard input can be read once: ``-`` given twice is E902."""
     if sum(str(a) == STDIN for a in args_list) > 1:
-        raise IvspecError(Diagnostic("E902", "standard input ('-') is given more than once",
-                                     help="give '-' once; it can be read only once"))
+        raise IvspecError(
+            Diagnostic(
+                "E902",
+                "standard input ('-') is given more than once",
+                help="give '-' once; it can be read only once",
+            )
+        )

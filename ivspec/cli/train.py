@@ -121,9 +121,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="episode time limit in steps (default 300)",
     )
     panda.add_argument(
-        "--tolerance", type=metres, metavar="M",
+        "--tolerance",
+        type=metres,
+        metavar="M",
         help="radius in metres where a training episode succeeds and ends (default: the "
-        "recipe's 0.02; the greedy measurements stay at 0.05, --set eval_tolerance=M)"
+        "recipe's 0.02; the greedy measurements stay at 0.05, --set eval_tolerance=M)",
     )
     panda.add_argument(
         "--eval-every",
@@ -269,8 +271,7 @@ def run_curves(args: argparse.Namespace) -> ExitCode:
     for path in args.runs:  # by stat: a pipe or a device given as a log is never opened
         log = os.path.join(path, "train_log.csv") if os.path.isdir(path) else path
         if os.path.exists(log) and not os.path.isfile(log):
-            raise IvspecError(f"cannot read training log {log}: not a regular file",
-                              code="T001")
+            raise IvspecError(f"cannot read training log {log}: not a regular file", code="T001")
     runs = [read_run(path) for path in args.runs]
     path = plot_curves(
         runs,

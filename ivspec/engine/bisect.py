@@ -33,6 +33,7 @@ class DeadlinePassed(Exception):
     """A bounder's call ran past its deadline (``Bounder.deadline``): none of the boxes it
     was given is bounded. The run records them undecided and stops (TIMEOUT)."""
 
+
 LEAF_CAP = 2_000_000
 """Most not-proven-safe sub-areas one property records; past it the run stops (BUDGET)."""
 
@@ -223,7 +224,7 @@ def grid_range_boxes(
     active = np.flatnonzero(full_grid > 1)  # inputs of one cell play no part in the order
     grid = [int(g) for g in full_grid[active]]
     n = len(grid)
-    strides = [math.prod(grid[j + 1:]) for j in range(n)]
+    strides = [math.prod(grid[j + 1 :]) for j in range(n)]
     ranges: list[list[tuple[int, int]]] = []
 
     def cover(prefix: list[int], j: int, a: int, b: int) -> None:
@@ -232,8 +233,9 @@ def grid_range_boxes(
             return
         s = strides[j]
         if a % s == 0 and b % s == 0:
-            ranges.append([(c, c + 1) for c in prefix] + [(a // s, b // s)]
-                          + [(0, g) for g in grid[j + 1:]])
+            ranges.append(
+                [(c, c + 1) for c in prefix] + [(a // s, b // s)] + [(0, g) for g in grid[j + 1 :]]
+            )
             return
         ja, jb = a // s, (b - 1) // s
         if ja == jb:
@@ -344,8 +346,12 @@ class Leaves:
     def arrays(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if not self.lo:
             return np.empty((0, n)), np.empty((0, n)), np.empty(0, bool), np.empty(0, np.int64)
-        return (np.concatenate(self.lo), np.concatenate(self.hi),
-                np.concatenate(self.proven), np.concatenate(self.case))
+        return (
+            np.concatenate(self.lo),
+            np.concatenate(self.hi),
+            np.concatenate(self.proven),
+            np.concatenate(self.case),
+        )
 
 
 @dataclass
@@ -371,8 +377,15 @@ class Outcome:
 class Hooks:
     """What the run calls back: falsification and progress. The default does nothing."""
 
-    def on_batch(self, task: CaseTask, lo: np.ndarray, hi: np.ndarray, status: np.ndarray,
-                 upper: np.ndarray, batch_no: int) -> bool:
+    def on_batch(
+        self,
+        task: CaseTask,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        status: np.ndarray,
+        upper: np.ndarray,
+        batch_no: int,
+    ) -> bool:
         """After a batch is classified; True when a counterexample was confirmed."""
         return False
 
@@ -405,11 +418,16 @@ def bisect(
     stacks = []
     for task in tasks:
         # it grows as needed; wide inputs start small (a 150,528-input box is 1.2 MB)
-        stack = Worklist(n_inputs, capacity=min(max(1024, 4 * batch),
-                                                max(16, 2**22 // max(1, n_inputs))))
+        stack = Worklist(
+            n_inputs, capacity=min(max(1024, 4 * batch), max(16, 2**22 // max(1, n_inputs)))
+        )
         # reversed, so the first root box is on top and is processed first
-        stack.push(task.lo[::-1], task.hi[::-1], task.weight[::-1],
-                   np.zeros(task.lo.shape[0], dtype=np.int64))
+        stack.push(
+            task.lo[::-1],
+            task.hi[::-1],
+            task.weight[::-1],
+            np.zeros(task.lo.shape[0], dtype=np.int64),
+        )
         stacks.append(stack)
     batch_no = 0
     turn = 0
@@ -465,8 +483,12 @@ def bisect(
             if go.any():
                 clo, chi = split(lo[go], hi[go], dims[go])
                 # push in reverse so the first child of the first box is on top
-                stack.push(clo[::-1], chi[::-1], np.repeat(weight[go] * 0.5, 2)[::-1],
-                           np.repeat(depth[go] + 1, 2)[::-1])
+                stack.push(
+                    clo[::-1],
+                    chi[::-1],
+                    np.repeat(weight[go] * 0.5, 2)[::-1],
+                    np.repeat(depth[go] + 1, 2)[::-1],
+                )
             upper = evaluate(task.formula, columns(bounds.upper), MINMAX)
             if hooks.on_batch(task, lo, hi, status, upper, batch_no):
                 out.found = True
@@ -554,5 +576,3 @@ def uniform(
                 out.leaves.add(rest_lo, rest_hi, False, task.index)
                 out.undecided += wb * ((total - first) / total)
     return out
-
-

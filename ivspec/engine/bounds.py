@@ -123,8 +123,19 @@ def _engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray):
     if layers[-1].relu:  # the atoms read the ReLU's outputs: C @ I + d is exact
         out = [_hidden(layer) for layer in layers]
         weight = c.copy()
-        out.append(EngineLayer(weight, d.copy(), False, np.abs(weight), np.zeros_like(weight),
-                               np.zeros_like(d), scale=None, peak=1.0, peak_bias=0.0))
+        out.append(
+            EngineLayer(
+                weight,
+                d.copy(),
+                False,
+                np.abs(weight),
+                np.zeros_like(weight),
+                np.zeros_like(d),
+                scale=None,
+                peak=1.0,
+                peak_bias=0.0,
+            )
+        )
         return out
     out = [_hidden(layer) for layer in layers[:-1]]
     last = layers[-1]
@@ -138,8 +149,19 @@ def _engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray):
     bias = c @ last_b + d
     err_w = bump(abs_c @ bump(last_ew + g * np.abs(last_w), 3), k)
     err_b = bump(abs_c @ bump(last_eb + g * np.abs(last_b), 3) + g * np.abs(d), k + 3)
-    out.append(EngineLayer(weight, bias, False, np.abs(weight), err_w, err_b, scale=None,
-                           peak=_grown(last.peak, last), peak_bias=_grown(last.peak_bias, last)))
+    out.append(
+        EngineLayer(
+            weight,
+            bias,
+            False,
+            np.abs(weight),
+            err_w,
+            err_b,
+            scale=None,
+            peak=_grown(last.peak, last),
+            peak_bias=_grown(last.peak_bias, last),
+        )
+    )
     return out
 
 
@@ -196,12 +218,18 @@ def _finite_rows(*arrays: np.ndarray) -> np.ndarray:
     return ok
 
 
-def _max_abs_rows(c: np.ndarray, t: np.ndarray, layer, limit: float,
-                  pair: bool) -> np.ndarray | None:
+def _max_abs_rows(
+    c: np.ndarray, t: np.ndarray, layer, limit: float, pair: bool
+) -> np.ndarray | None:
     """(B,) a bound of ``|a|`` per row (``max |c| + t``, or ``max t`` for the pair form),
     or None when the bound over all rows already keeps ``layer`` clear of ``limit``."""
-    top = float(t.max(initial=0.0)) if pair else (
-        max(float(c.max(initial=0.0)), -float(c.min(initial=0.0))) + float(t.max(initial=0.0)))
+    top = (
+        float(t.max(initial=0.0))
+        if pair
+        else (
+            max(float(c.max(initial=0.0)), -float(c.min(initial=0.0))) + float(t.max(initial=0.0))
+        )
+    )
     if not may_overflow(layer, np.array([top]), limit)[0]:
         return None
     rows = t.max(axis=1, initial=0.0) if pair else (np.abs(c) + t).max(axis=1, initial=0.0)
@@ -249,8 +277,9 @@ def atom_exponents(coeffs: np.ndarray, consts: np.ndarray) -> np.ndarray:
     scaling loses nothing (no coefficient underflows)."""
     both = np.concatenate([np.abs(coeffs), np.abs(consts)[:, None]], axis=1)
     top = both.max(axis=1)
-    exps = np.where((top > _ATOM_RANGE) | ((top > 0) & (top < 1 / _ATOM_RANGE)),
-                    np.frexp(top)[1], 0).astype(np.int64)
+    exps = np.where(
+        (top > _ATOM_RANGE) | ((top > 0) & (top < 1 / _ATOM_RANGE)), np.frexp(top)[1], 0
+    ).astype(np.int64)
     for i in np.flatnonzero(exps):
         row = both[i]
         if not np.array_equal(np.ldexp(np.ldexp(row, -exps[i]), exps[i]), row):
@@ -304,8 +333,9 @@ class Bounder:
         """A ``time.perf_counter()`` value: a :meth:`bound` call still running then raises
         :class:`DeadlinePassed` (checked between layers, so a deep network stops in time)."""
         self._exponent = atom_exponents(coeffs, consts)
-        self.layers = engine_layers(network, np.ldexp(coeffs, -self._exponent[:, None]),
-                                    np.ldexp(consts, -self._exponent))
+        self.layers = engine_layers(
+            network, np.ldexp(coeffs, -self._exponent[:, None]), np.ldexp(consts, -self._exponent)
+        )
         self._limit = overflow_limit(network.dtype)
         self._pool: ThreadPoolExecutor | None = None
         self._sensitivity = _sensitivity(self.layers)  # (n_in,) for the interval split
@@ -390,17 +420,18 @@ class Bounder:
                 return lower, upper, width * self._sensitivity
         flo, fhi = fed_box(lo, hi, self.network.dtype)
         if self._layers32 is None:
-            lower, upper = interval_reference(self.layers, flo, fhi, deadline=deadline,
-                                              limit=limit)
+            lower, upper = interval_reference(self.layers, flo, fhi, deadline=deadline, limit=limit)
             if self.method == "interval":
                 return lower, upper, width * self._sensitivity
-        sym_lo, sym_hi, lam = symbolic_bounds(self.layers, flo, fhi, deadline=deadline,
-                                              limit=limit)
+        sym_lo, sym_hi, lam = symbolic_bounds(self.layers, flo, fhi, deadline=deadline, limit=limit)
         return np.maximum(lower, sym_lo), np.minimum(upper, sym_hi), lam * width
 
 
 def interval_reference(
-    layers: list[EngineLayer], lo: np.ndarray, hi: np.ndarray, deadline: float | None = None,
+    layers: list[EngineLayer],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    deadline: float | None = None,
     limit: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Sound interval bounds of the last engine layer (float64 numpy, docs/soundness.md §4).
@@ -603,8 +634,12 @@ def _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused):
 
 
 def symbolic_bounds(
-    layers: list[EngineLayer], lo: np.ndarray, hi: np.ndarray, fused: bool = True,
-    deadline: float | None = None, limit: float | None = None,
+    layers: list[EngineLayer],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    fused: bool = True,
+    deadline: float | None = None,
+    limit: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Full-CROWN bounds of the last engine layer on each box (docs/soundness.md §5).
 
@@ -736,7 +771,11 @@ def _prepare32(layers: list[EngineLayer]) -> list[_Layer32]:
 
 
 def interval32(
-    layers: list[_Layer32], lo: np.ndarray, hi: np.ndarray, fed32: bool, fused: bool = True,
+    layers: list[_Layer32],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    fed32: bool,
+    fused: bool = True,
     deadline: float | None = None,
 ):
     """Sound interval bounds of the last layer with float32 GEMMs (lo, hi float64 boxes).
@@ -791,13 +830,16 @@ def warm_kernels() -> None:
     from ivspec.network.network import AffineLayer
 
     mix = np.array([[1.0, -1.0], [-1.0, 1.0]])
-    layers = (AffineLayer.dense(mix, np.zeros(2), True, np.float32),
-              AffineLayer.dense(mix, np.zeros(2), True, np.float32),
-              AffineLayer.dense(np.ones((1, 2)), np.zeros(1), False, np.float32))
+    layers = (
+        AffineLayer.dense(mix, np.zeros(2), True, np.float32),
+        AffineLayer.dense(mix, np.zeros(2), True, np.float32),
+        AffineLayer.dense(np.ones((1, 2)), np.zeros(1), False, np.float32),
+    )
     net = Network(layers, b"", "x", "y", (None, 2), (None, 1), np.float32)
     for method in METHODS:
         Bounder(net, np.ones((1, 1)), np.zeros(1), method=method).bound(
-            np.zeros((2, 2)), np.ones((2, 2)))
+            np.zeros((2, 2)), np.ones((2, 2))
+        )
 
 
 def make_bounder(
@@ -811,5 +853,4 @@ def make_bounder(
     return Bounder(network, coeffs, consts, method=method, jobs=jobs)
 
 
-__all__ = ["AtomBounds", "Bounder", "DeadlinePassed", "EngineLayer", "FLOAT32_UNIT",
-           "make_bounder"]
+__all__ = ["AtomBounds", "Bounder", "DeadlinePassed", "EngineLayer", "FLOAT32_UNIT", "make_bounder"]

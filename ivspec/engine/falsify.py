@@ -66,8 +66,9 @@ def _fed_nearest(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype, pins_only: boo
     return gap & (lo == hi) if pins_only else gap
 
 
-def admissible(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype,
-               pins_only: bool = False) -> np.ndarray:
+def admissible(
+    q: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype, pins_only: bool = False
+) -> np.ndarray:
     """(B,) whether model-precision points q (B, n) stand for a point of their box [lo, hi].
 
     Per input: q lies in [lo, hi]; or the interval holds no value of ``dtype`` (with
@@ -85,18 +86,25 @@ def admissible(q: np.ndarray, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype,
     return (inside | (gap & near)).all(axis=1)
 
 
-def in_case(q: np.ndarray, case_lo: np.ndarray, case_hi: np.ndarray, dtype: np.dtype,
-            pins_only: bool = False) -> np.ndarray:
+def in_case(
+    q: np.ndarray,
+    case_lo: np.ndarray,
+    case_hi: np.ndarray,
+    dtype: np.dtype,
+    pins_only: bool = False,
+) -> np.ndarray:
     """(B,) whether each point is admissible for at least one of a case's boxes (k, n)."""
     ok = np.zeros(q.shape[0], dtype=bool)
     for lo, hi in zip(case_lo, case_hi, strict=False):
-        ok |= admissible(q, np.broadcast_to(lo, q.shape), np.broadcast_to(hi, q.shape), dtype,
-                         pins_only)
+        ok |= admissible(
+            q, np.broadcast_to(lo, q.shape), np.broadcast_to(hi, q.shape), dtype, pins_only
+        )
     return ok
 
 
-def exact_holds(formula: Formula, coeffs: np.ndarray, consts: np.ndarray,
-                strict: np.ndarray, y: np.ndarray) -> bool:
+def exact_holds(
+    formula: Formula, coeffs: np.ndarray, consts: np.ndarray, strict: np.ndarray, y: np.ndarray
+) -> bool:
     """The formula on outputs ``y`` (n_out,), every atom evaluated exactly in rationals.
 
     An output that onnxruntime returned as inf or NaN and that an atom uses makes the
@@ -162,8 +170,14 @@ def input_gradient(network: Network, masks: list, g_out: np.ndarray) -> np.ndarr
 class Falsifier:
     """Searches for counterexamples of one problem and keeps the confirmed ones."""
 
-    def __init__(self, network: Network, problem: Problem, rng: np.random.Generator,
-                 keep: int = 10, deadline: float | None = None) -> None:
+    def __init__(
+        self,
+        network: Network,
+        problem: Problem,
+        rng: np.random.Generator,
+        keep: int = 10,
+        deadline: float | None = None,
+    ) -> None:
         self.network = network
         self.problem = problem
         self.rng = rng
@@ -198,8 +212,15 @@ class Falsifier:
         m[~(peak <= 0.5 * self.top)] = np.inf
         return m, atom, masks
 
-    def descend(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                steps: int, step: float = 0.25) -> tuple[np.ndarray, np.ndarray]:
+    def descend(
+        self,
+        case: int,
+        x: np.ndarray,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        steps: int,
+        step: float = 0.25,
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Projected sign-gradient descent on the margin; the best point each row met."""
         c = self.problem.cases[case]
         half = 0.5 * hi - 0.5 * lo  # half the width, finite even for boxes near the float limit
@@ -219,8 +240,9 @@ class Falsifier:
 
     # -- confirmation on onnxruntime --
 
-    def confirm(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                limit: int = 32) -> int:
+    def confirm(
+        self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, limit: int = 32
+    ) -> int:
         """Confirm candidates (B, n) of ``case``, each to lie in its box [lo, hi] (B, n).
 
         Returns the number of new confirmed counterexamples.
@@ -255,17 +277,22 @@ class Falsifier:
             if exact_holds(c.formula, c.coeffs, c.consts, c.strict, alone):
                 continue
             self._seen.add(q[i].tobytes())
-            self.found.append(Counterexample(
-                input=q[i].copy(), raw_input=self.problem.raw_inputs(q[i]),
-                output=alone.copy(), case=case,
-            ))
+            self.found.append(
+                Counterexample(
+                    input=q[i].copy(),
+                    raw_input=self.problem.raw_inputs(q[i]),
+                    output=alone.copy(),
+                    case=case,
+                )
+            )
             new += 1
         for i in fresh:
             self._seen.add(keys[i])
         return new
 
-    def screen_and_confirm(self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                           limit: int = 16) -> int:
+    def screen_and_confirm(
+        self, case: int, x: np.ndarray, lo: np.ndarray, hi: np.ndarray, limit: int = 16
+    ) -> int:
         """Confirm the candidates whose float64 margin says they may violate, worst first."""
         if self.full or x.shape[0] == 0:
             return 0
@@ -278,8 +305,9 @@ class Falsifier:
 
     # -- searches --
 
-    def search_boxes(self, case: int, lo: np.ndarray, hi: np.ndarray, n_random: int,
-                     starts: int, steps: int) -> int:
+    def search_boxes(
+        self, case: int, lo: np.ndarray, hi: np.ndarray, n_random: int, starts: int, steps: int
+    ) -> int:
         """Centres and random points of boxes (k, n), then descent from the best ``starts``."""
         if self.full or lo.shape[0] == 0 or self._late():
             return 0
@@ -305,8 +333,7 @@ class Falsifier:
         dx, _ = self.descend(case, x[best], plo[best], phi[best], steps)
         return new + self.screen_and_confirm(case, dx, plo[best], phi[best])
 
-    def confirm_false_boxes(self, case: int, lo: np.ndarray, hi: np.ndarray,
-                            tries: int = 4) -> int:
+    def confirm_false_boxes(self, case: int, lo: np.ndarray, hi: np.ndarray, tries: int = 4) -> int:
         """Boxes proven unsafe throughout: their centres, then random points in them."""
         new = self.confirm(case, midpoint(lo, hi), lo, hi)
         for _ in range(tries):

@@ -63,9 +63,17 @@ def box_weights(problem: Problem) -> list[np.ndarray]:
 
 
 class _Hooks(bs.Hooks):
-    def __init__(self, falsifier: Falsifier, decide: bool, problem: Problem,
-                 progress: ProgressCallback | None, index: int, total: int,
-                 budget: float, start: float) -> None:
+    def __init__(
+        self,
+        falsifier: Falsifier,
+        decide: bool,
+        problem: Problem,
+        progress: ProgressCallback | None,
+        index: int,
+        total: int,
+        budget: float,
+        start: float,
+    ) -> None:
         self.f = falsifier
         self.decide = decide
         self.problem = problem
@@ -103,16 +111,24 @@ class _Hooks(bs.Hooks):
         if self.progress is None or elapsed - self.last < PROGRESS_EVERY_S:
             return True
         self.last = elapsed
-        answer = self.progress(Progress(
-            property=self.problem.name, index=self.index, total=self.total,
-            subareas=outcome.subareas, decided=min(1.0, outcome.safe + outcome.unsafe),
-            counterexamples=len(self.f.found), elapsed_s=elapsed, budget_s=self.budget,
-        ))
+        answer = self.progress(
+            Progress(
+                property=self.problem.name,
+                index=self.index,
+                total=self.total,
+                subareas=outcome.subareas,
+                decided=min(1.0, outcome.safe + outcome.unsafe),
+                counterexamples=len(self.f.found),
+                elapsed_s=elapsed,
+                budget_s=self.budget,
+            )
+        )
         return answer is not False
 
 
-def make_tasks(problem: Problem, network: Network, options: CheckOptions,
-               deadline: float | None = None) -> list[bs.CaseTask]:
+def make_tasks(
+    problem: Problem, network: Network, options: CheckOptions, deadline: float | None = None
+) -> list[bs.CaseTask]:
     """A bounder per case, each warmed up once (kernels compiled) unless ``deadline``
     (a ``time.perf_counter()`` value, then set on every bounder) has passed."""
     from ivspec.engine.bounds import make_bounder
@@ -120,16 +136,18 @@ def make_tasks(problem: Problem, network: Network, options: CheckOptions,
     weights = box_weights(problem)
     tasks = []
     for i, case in enumerate(problem.cases):
-        bounder = make_bounder(network, case.coeffs, case.consts, method=options.method,
-                               jobs=options.jobs)
+        bounder = make_bounder(
+            network, case.coeffs, case.consts, method=options.method, jobs=options.jobs
+        )
         bounder.deadline = deadline
         if deadline is None or time.perf_counter() < deadline:
             try:
                 bounder.bound(case.lo[:1], case.hi[:1])  # warm-up: compiles the kernels
             except bs.DeadlinePassed:
                 pass  # the run then stops at once, TIMEOUT
-        tasks.append(bs.CaseTask(i, bounder, case.formula, case.strict, case.lo, case.hi,
-                                 weights[i]))
+        tasks.append(
+            bs.CaseTask(i, bounder, case.formula, case.strict, case.lo, case.hi, weights[i])
+        )
     return tasks
 
 
@@ -159,8 +177,9 @@ def verify(
     batch = options.batch or bs.DEFAULT_BATCH[options.method]
     batch = max(1, min(batch, MAX_BATCH_VALUES // max(1, problem.n_inputs)))
     rng = np.random.default_rng([options.seed, zlib.crc32(problem.name.encode())])
-    falsifier = Falsifier(network, problem, rng, keep=1 if decide else KEEP_COUNTEREXAMPLES,
-                          deadline=deadline)
+    falsifier = Falsifier(
+        network, problem, rng, keep=1 if decide else KEEP_COUNTEREXAMPLES, deadline=deadline
+    )
     hooks = _Hooks(falsifier, decide, problem, progress, index, total, options.timeout, start)
 
     interrupted = False
@@ -168,8 +187,9 @@ def verify(
         for task in tasks:
             if time.perf_counter() >= deadline:
                 break
-            falsifier.search_boxes(task.index, task.lo, task.hi, SEARCH_POINTS,
-                                   SEARCH_STARTS, SEARCH_STEPS)
+            falsifier.search_boxes(
+                task.index, task.lo, task.hi, SEARCH_POINTS, SEARCH_STARTS, SEARCH_STEPS
+            )
     except KeyboardInterrupt:
         interrupted = True
 
@@ -178,13 +198,22 @@ def verify(
         for task in tasks:
             out.leaves.add(task.lo, task.hi, False, task.index)
     elif options.uniform is not None:
-        out = bs.uniform(tasks, n=options.uniform, timeout=options.timeout, batch=batch,
-                         hooks=hooks, start=start)
+        out = bs.uniform(
+            tasks, n=options.uniform, timeout=options.timeout, batch=batch, hooks=hooks, start=start
+        )
     else:
-        out = bs.bisect(tasks, n_inputs=problem.n_inputs, timeout=options.timeout,
-                        max_depth=options.max_depth, max_subareas=options.max_subareas,
-                        batch=batch, split_rule=options.split, decide=decide, hooks=hooks,
-                        start=start)
+        out = bs.bisect(
+            tasks,
+            n_inputs=problem.n_inputs,
+            timeout=options.timeout,
+            max_depth=options.max_depth,
+            max_subareas=options.max_subareas,
+            batch=batch,
+            split_rule=options.split,
+            decide=decide,
+            hooks=hooks,
+            start=start,
+        )
     if out.false_boxes and not falsifier.found and out.stop is not Reason.INTERRUPTED:
         # the last try, in steps, while the budget lasts (the first step always runs)
         lo, hi, proven, case = out.leaves.arrays(problem.n_inputs)
@@ -195,7 +224,7 @@ def verify(
                 if not first and time.perf_counter() >= deadline:
                     break
                 first = False
-                pick = rows[part:part + FINAL_ROWS]
+                pick = rows[part : part + FINAL_ROWS]
                 falsifier.confirm_false_boxes(int(c), lo[pick], hi[pick], tries=8)
                 if falsifier.found:
                     break
@@ -208,8 +237,9 @@ def verify(
     return _result(problem, options, out, falsifier, time.perf_counter() - start)
 
 
-def _result(problem: Problem, options: CheckOptions, out: bs.Outcome, falsifier: Falsifier,
-            elapsed: float) -> PropertyResult:
+def _result(
+    problem: Problem, options: CheckOptions, out: bs.Outcome, falsifier: Falsifier, elapsed: float
+) -> PropertyResult:
     lo, hi, proven, case = out.leaves.arrays(problem.n_inputs)
     complete = out.stop is None and out.leaves.count == 0 and not falsifier.found
     if complete:
@@ -233,13 +263,22 @@ def _result(problem: Problem, options: CheckOptions, out: bs.Outcome, falsifier:
         else:
             reason = Reason.UNCONFIRMED
     failure = 0.0 if verdict is Verdict.VERIFIED else volume.unsafe + volume.undecided
-    tolerated = (options.max_violation_rate is not None
-                 and failure <= options.max_violation_rate)
+    tolerated = options.max_violation_rate is not None and failure <= options.max_violation_rate
     return PropertyResult(
-        name=problem.name, verdict=verdict, reason=reason,
-        counterexamples=tuple(falsifier.found), volume=volume, failure_rate=float(failure),
-        subareas=out.subareas, time_s=elapsed, unsafe_lo=lo, unsafe_hi=hi,
-        unsafe_proven=proven, unsafe_case=case, problem=problem, tolerated=bool(tolerated),
+        name=problem.name,
+        verdict=verdict,
+        reason=reason,
+        counterexamples=tuple(falsifier.found),
+        volume=volume,
+        failure_rate=float(failure),
+        subareas=out.subareas,
+        time_s=elapsed,
+        unsafe_lo=lo,
+        unsafe_hi=hi,
+        unsafe_proven=proven,
+        unsafe_case=case,
+        problem=problem,
+        tolerated=bool(tolerated),
     )
 
 
@@ -253,9 +292,18 @@ def interrupted_result(problem: Problem) -> PropertyResult:
     hi = np.concatenate([c.hi for c in problem.cases])
     case = np.concatenate([np.full(c.lo.shape[0], i) for i, c in enumerate(problem.cases)])
     return PropertyResult(
-        name=problem.name, verdict=Verdict.UNKNOWN, reason=Reason.INTERRUPTED,
-        counterexamples=(), volume=Volume(0.0, 0.0, 1.0), failure_rate=1.0, subareas=0,
-        time_s=0.0, unsafe_lo=lo.reshape(-1, n), unsafe_hi=hi.reshape(-1, n),
-        unsafe_proven=np.zeros(lo.shape[0], bool), unsafe_case=case.astype(np.int64),
-        problem=problem, ran=False,
+        name=problem.name,
+        verdict=Verdict.UNKNOWN,
+        reason=Reason.INTERRUPTED,
+        counterexamples=(),
+        volume=Volume(0.0, 0.0, 1.0),
+        failure_rate=1.0,
+        subareas=0,
+        time_s=0.0,
+        unsafe_lo=lo.reshape(-1, n),
+        unsafe_hi=hi.reshape(-1, n),
+        unsafe_proven=np.zeros(lo.shape[0], bool),
+        unsafe_case=case.astype(np.int64),
+        problem=problem,
+        ran=False,
     )

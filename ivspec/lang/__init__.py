@@ -19,8 +19,16 @@ from ivspec.lang.check import Spec, check
 from ivspec.lang.lower import lower
 from ivspec.lang.parser import parse_ast
 
-__all__ = ["Spec", "parse_spec", "open_spec", "lower", "load_problems", "open_problems",
-           "parse_ast", "MAX_SPEC_BYTES"]
+__all__ = [
+    "Spec",
+    "parse_spec",
+    "open_spec",
+    "lower",
+    "load_problems",
+    "open_problems",
+    "parse_ast",
+    "MAX_SPEC_BYTES",
+]
 
 TEXT_NAME = "<string>"
 """The file name of diagnostics in spec text given as a string."""
@@ -32,8 +40,9 @@ _CHUNK = 1 << 20
 
 
 def _unreadable(file: str, why: str, help: str | None = None) -> SpecError:
-    return SpecError(Diagnostic("E101", f"cannot read {file}: {why}", Span.point(file, 1, 1),
-                                help=help))
+    return SpecError(
+        Diagnostic("E101", f"cannot read {file}: {why}", Span.point(file, 1, 1), help=help)
+    )
 
 
 def _size(n: int) -> str:
@@ -41,8 +50,11 @@ def _size(n: int) -> str:
 
 
 def _too_large(file: str, max_bytes: int) -> SpecError:
-    return _unreadable(file, f"larger than {_size(max_bytes)}, the limit on a spec",
-                       help="raise the limit with --max-spec-size BYTES (max_bytes= in Python)")
+    return _unreadable(
+        file,
+        f"larger than {_size(max_bytes)}, the limit on a spec",
+        help="raise the limit with --max-spec-size BYTES (max_bytes= in Python)",
+    )
 
 
 def read_stream(stream: BinaryIO, file: str, *, max_bytes: int = MAX_SPEC_BYTES) -> bytes:
@@ -75,9 +87,11 @@ def read_file(path: str | os.PathLike, *, max_bytes: int = MAX_SPEC_BYTES) -> by
         if stat.S_ISDIR(mode.st_mode):
             raise _unreadable(file, "it is a folder", help="give the path of a spec file")
         if not stat.S_ISREG(mode.st_mode):
-            raise _unreadable(file, "not a regular file (a pipe, a device or a socket)",
-                              help="give a regular file (on the command line, '-' reads "
-                                   "standard input)")
+            raise _unreadable(
+                file,
+                "not a regular file (a pipe, a device or a socket)",
+                help="give a regular file (on the command line, '-' reads standard input)",
+            )
         if mode.st_size > max_bytes:
             raise _too_large(file, max_bytes)
         if hasattr(os, "set_blocking"):
@@ -115,8 +129,9 @@ def _read_text(path: str | os.PathLike, max_bytes: int) -> tuple[str, str]:
 def parse_spec(text: str, file: str = TEXT_NAME) -> Spec:
     """Parse and check spec text; ``file`` names it in diagnostics."""
     if not isinstance(text, str):
-        raise TypeError(f"parse_spec takes spec text, not {type(text).__name__}; "
-                        "open_spec(path) reads a file")
+        raise TypeError(
+            f"parse_spec takes spec text, not {type(text).__name__}; open_spec(path) reads a file"
+        )
     return check(parse_ast(text, file), text, file)
 
 
@@ -140,13 +155,20 @@ def load_problems(source, n_inputs: int | None = None, n_outputs: int | None = N
         case Sequence():
             spec = build_spec(*source)
         case _:
-            raise TypeError(f"load_problems takes spec text, a Spec or builder properties, "
-                            f"not {type(source).__name__}; open_problems(path) reads a file")
+            raise TypeError(
+                f"load_problems takes spec text, a Spec or builder properties, "
+                f"not {type(source).__name__}; open_problems(path) reads a file"
+            )
     return lower(spec, n_inputs, n_outputs)
 
 
-def open_problems(path: str | os.PathLike, n_inputs: int | None = None,
-                  n_outputs: int | None = None, *, max_bytes: int = MAX_SPEC_BYTES) -> list:
+def open_problems(
+    path: str | os.PathLike,
+    n_inputs: int | None = None,
+    n_outputs: int | None = None,
+    *,
+    max_bytes: int = MAX_SPEC_BYTES,
+) -> list:
     """Problems for these sizes from a spec file: VNN-LIB if its name ends in ``.vnnlib``,
     else ``.ivs``; a file over ``max_bytes`` is E101."""
     text, file = _read_text(path, max_bytes)

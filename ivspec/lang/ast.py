@@ -177,7 +177,20 @@ class Not:
 
 
 Expr = Union[  # noqa: UP007 - a runtime alias over forward-declared classes
-    Num, Ref, Range, Sum, BinOp, Neg, Brace, ListExpr, Quant, Decision, Compare, Member, And, Or,
+    Num,
+    Ref,
+    Range,
+    Sum,
+    BinOp,
+    Neg,
+    Brace,
+    ListExpr,
+    Quant,
+    Decision,
+    Compare,
+    Member,
+    And,
+    Or,
     Not,
 ]
 

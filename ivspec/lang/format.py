@@ -198,8 +198,10 @@ def format_spec(spec: ast.SpecFile, source: str | None = None) -> str:
     for first, last, kind, index in items:
         if prev is not None:
             p_first, p_last, p_kind, _ = prev
-            if blank_between(p_last, first) or p_kind == "block" or (
-                kind == "block" and p_kind != "comment"
+            if (
+                blank_between(p_last, first)
+                or p_kind == "block"
+                or (kind == "block" and p_kind != "comment")
             ):
                 out.append("")
         if kind == "comment":

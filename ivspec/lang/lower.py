@@ -55,8 +55,14 @@ class Interface:
     """See :attr:`~ivspec.problem.Problem.inputs_as_written`."""
 
     def check_sizes(self, n_inputs: int | None, n_outputs: int | None) -> None:
-        pb.check_sizes("the spec", (len(self.input_names), len(self.output_names)),
-                       (n_inputs, n_outputs), self.described, self.spans, self.sources)
+        pb.check_sizes(
+            "the spec",
+            (len(self.input_names), len(self.output_names)),
+            (n_inputs, n_outputs),
+            self.described,
+            self.spans,
+            self.sources,
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -69,8 +75,12 @@ class Stated:
     span: Span | None = None
 
 
-def lower_stated(properties: Iterable[Stated], interface: Interface,
-                 n_inputs: int | None = None, n_outputs: int | None = None) -> list[pb.Problem]:
+def lower_stated(
+    properties: Iterable[Stated],
+    interface: Interface,
+    n_inputs: int | None = None,
+    n_outputs: int | None = None,
+) -> list[pb.Problem]:
     """One Problem per stated property, in order; the sizes, when given, must be the
     declared ones (E311)."""
     interface.check_sizes(n_inputs, n_outputs)
@@ -92,9 +102,12 @@ def lower_property(prop: Stated, interface: Interface) -> pb.Problem:
             index[key] = len(cases)
             cases.append(case)
             boxes.append(([case.lo], [case.hi]))
-    cases = [pb.Case(np.concatenate(los), np.concatenate(his), c.coeffs, c.consts, c.strict,
-                     c.formula) if len(los) > 1 else c
-             for c, (los, his) in zip(cases, boxes, strict=True)]
+    cases = [
+        pb.Case(np.concatenate(los), np.concatenate(his), c.coeffs, c.consts, c.strict, c.formula)
+        if len(los) > 1
+        else c
+        for c, (los, his) in zip(cases, boxes, strict=True)
+    ]
     actions = {pb.never_chosen(case) for case in cases}
     return pb.Problem(
         name=prop.name,
@@ -112,8 +125,9 @@ def lower_property(prop: Stated, interface: Interface) -> pb.Problem:
     )
 
 
-def _lower_case(raw_boxes: Boxes, formula: pb.Formula, prop: Stated,
-                interface: Interface) -> pb.Case:
+def _lower_case(
+    raw_boxes: Boxes, formula: pb.Formula, prop: Stated, interface: Interface
+) -> pb.Case:
     in_scale, in_offset = interface.input_scale, interface.input_offset
     out_scale, out_offset = interface.output_scale, interface.output_offset
     raw_lo = np.array([box[0] for box in raw_boxes], dtype=np.float64)
@@ -122,8 +136,9 @@ def _lower_case(raw_boxes: Boxes, formula: pb.Formula, prop: Stated,
     b = raw_hi * in_scale + in_offset
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     atoms: dict[pb.Atom, int] = {}
-    lowered = pb.flatten(pb.map_leaves(formula,
-                                       lambda atom: pb.AtomRef(atoms.setdefault(atom, len(atoms)))))
+    lowered = pb.flatten(
+        pb.map_leaves(formula, lambda atom: pb.AtomRef(atoms.setdefault(atom, len(atoms))))
+    )
     coeffs = np.zeros((len(atoms), len(out_scale)))
     consts = np.zeros(len(atoms))
     strict = np.zeros(len(atoms), dtype=bool)
@@ -156,9 +171,14 @@ def _maps(groups: tuple[Group, ...]) -> tuple[np.ndarray, np.ndarray]:
 def interface(spec: Spec) -> Interface:
     """What a checked ``.ivs`` spec declares."""
     return Interface(
-        spec.input_names(), spec.output_names(), *_maps(spec.inputs), *_maps(spec.outputs),
-        described=tuple(", ".join(g.describe() for g in groups) or "none"
-                        for groups in (spec.inputs, spec.outputs)),
+        spec.input_names(),
+        spec.output_names(),
+        *_maps(spec.inputs),
+        *_maps(spec.outputs),
+        described=tuple(
+            ", ".join(g.describe() for g in groups) or "none"
+            for groups in (spec.inputs, spec.outputs)
+        ),
         spans=tuple(groups[0].span if groups else None for groups in (spec.inputs, spec.outputs)),
         sources={spec.file: spec.source} if spec.source else {},
     )

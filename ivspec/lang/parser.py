@@ -131,7 +131,10 @@ class _ToAst(Transformer):
         name, *rest = _kids(children)
         parts = {tree[0]: tree[1] for tree in rest}
         return ast.GroupDecl(
-            str(name), parts.get("size"), parts.get("domain"), parts.get("scaling"),
+            str(name),
+            parts.get("size"),
+            parts.get("domain"),
+            parts.get("scaling"),
             span=self._span(meta),
         )
 
@@ -360,8 +363,9 @@ def _too_deep(tree: Tree, file: str) -> Diagnostic | None:
         node, depth = stack.pop()
         if depth > MAX_NESTING:
             meta = node.meta
-            span = None if getattr(meta, "empty", True) else Span.point(file, meta.line,
-                                                                        meta.column)
+            span = (
+                None if getattr(meta, "empty", True) else Span.point(file, meta.line, meta.column)
+            )
             return Diagnostic("E108", f"the expression nests more than {MAX_NESTING} levels deep",
                               span, help="each parenthesis, 'not', sign, list, product or "
                               "comparison inside another counts a level; name parts with "
@@ -438,8 +442,10 @@ def _token_diagnostic(exc: UnexpectedToken, file: str, text: str) -> Diagnostic:
     if tok.type in _STATEMENT and _starts_line(text, tok.start_pos):
         line, col = _end_before(text, tok.start_pos)
         return Diagnostic(
-            "E105", f"the statement ends early (before '{tok}' on line {tok.line})",
-            Span.point(file, line, col), help=hint,
+            "E105",
+            f"the statement ends early (before '{tok}' on line {tok.line})",
+            Span.point(file, line, col),
+            help=hint,
         )
     width = max(1, len(str(tok)))
     span = Span(file, tok.line, tok.column, tok.line, tok.column + width - 1)

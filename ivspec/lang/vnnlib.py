@@ -57,8 +57,10 @@ _MAX = Fraction(np.finfo(np.float64).max)
 _TINY = Fraction(2) ** -1075  # half the smallest subnormal: anything smaller rounds to 0
 # a token: blanks, a newline, a comment, a parenthesis, a symbol or numeral (printable ASCII),
 # a |quoted symbol| or a "string" ("" inside is a quote), as SMT-LIB writes them
-_TOKEN = re.compile(r'(?P<blank>[ \t\r\f\v]+)|(?P<nl>\n)|(?P<comment>;[^\n]*)|(?P<paren>[()])'
-                    r"|(?P<atom>[!#-'*-:<-{}~]+)|(?P<quoted>\|[^|\\]*\|)|(?P<string>\"(?:[^\"]|\"\")*\")")
+_TOKEN = re.compile(
+    r"(?P<blank>[ \t\r\f\v]+)|(?P<nl>\n)|(?P<comment>;[^\n]*)|(?P<paren>[()])"
+    r"|(?P<atom>[!#-'*-:<-{}~]+)|(?P<quoted>\|[^|\\]*\|)|(?P<string>\"(?:[^\"]|\"\")*\")"
+)
 
 
 # --- tokens and s-expressions ----------------------------------------------------------------
@@ -95,14 +97,27 @@ def _tokens(text: str, path: str) -> Iterator[tuple[str, Span]]:
         col = i - start + 1
         if match is None:
             ch = text[i]
-            if ch in "|\"":
+            if ch in '|"':
                 what = "quoted symbol" if ch == "|" else "string"
-                raise _error("V001", f"unterminated {what}", Span.point(path, line, col), text,
-                             f"close it with {ch}")
-            help = ("VNN-LIB is ASCII: numbers use the digits 0-9, names the letters A-Z, a-z"
-                    if ord(ch) > 127 else "remove it")
-            raise _error("V008", f"unexpected character {_char_name(ch)}",
-                         Span.point(path, line, col), text, help)
+                raise _error(
+                    "V001",
+                    f"unterminated {what}",
+                    Span.point(path, line, col),
+                    text,
+                    f"close it with {ch}",
+                )
+            help = (
+                "VNN-LIB is ASCII: numbers use the digits 0-9, names the letters A-Z, a-z"
+                if ord(ch) > 127
+                else "remove it"
+            )
+            raise _error(
+                "V008",
+                f"unexpected character {_char_name(ch)}",
+                Span.point(path, line, col),
+                text,
+                help,
+            )
         kind, j = match.lastgroup, match.end()
         if kind == "nl":
             line, start = line + 1, j
@@ -123,15 +138,19 @@ def _read(text: str, path: str) -> list[_Atom | _List]:
     for tok, span in _tokens(text, path):
         if tok == "(":
             if len(stack) >= MAX_DEPTH:
-                raise _error("V010", f"parentheses nest deeper than {MAX_DEPTH}", span, text,
-                             "flatten the formula: (and a b c ...) takes any number of operands")
+                raise _error(
+                    "V010",
+                    f"parentheses nest deeper than {MAX_DEPTH}",
+                    span,
+                    text,
+                    "flatten the formula: (and a b c ...) takes any number of operands",
+                )
             stack.append(([], span))
         elif tok == ")":
             if not stack:
                 raise _error("V001", "unbalanced ')'", span, text, "remove it")
             items, start = stack.pop()
-            node = _List(tuple(items), Span(path, start.line, start.column, span.line,
-                                            span.column))
+            node = _List(tuple(items), Span(path, start.line, start.column, span.line, span.column))
             (stack[-1][0] if stack else top).append(node)
         else:
             (stack[-1][0] if stack else top).append(_Atom(tok, span))
@@ -155,8 +174,11 @@ class _Lin:
     def scaled(self, k: Fraction) -> _Lin:
         if not k:
             return _Lin({}, {}, Fraction(0))
-        return _Lin({i: k * v for i, v in self.cx.items()}, {j: k * v for j, v in self.cy.items()},
-                    k * self.const)
+        return _Lin(
+            {i: k * v for i, v in self.cx.items()},
+            {j: k * v for j, v in self.cy.items()},
+            k * self.const,
+        )
 
     @staticmethod
     def total(parts: list[_Lin], signs: list[int]) -> _Lin:
@@ -197,6 +219,7 @@ def _constrains_outputs(atom: Atom) -> bool:
 _HOLDS = Atom((), 1.0, False)
 """``1 >= 0``: true, as import writes it (``true``, an empty unsafe region)."""
 
+
 class _Parser:
     def __init__(self, text: str, path: str) -> None:
         self.text = text
@@ -223,8 +246,12 @@ class _Parser:
 
     def command(self, node, asserts: list) -> None:
         if not isinstance(node, _List):
-            raise self.fail("V001", f"unexpected '{node.text}' at top level", node.span,
-                            "top-level forms are (declare-const ...) and (assert ...)")
+            raise self.fail(
+                "V001",
+                f"unexpected '{node.text}' at top level",
+                node.span,
+                "top-level forms are (declare-const ...) and (assert ...)",
+            )
         head = self.head(node)
         if head == "declare-const":
             self.declare(node)
@@ -235,8 +262,12 @@ class _Parser:
         elif head in _IGNORED:
             return
         else:
-            raise self.fail("V002", f"unknown command '{head}'", node.items[0].span,
-                            "VNN-LIB files hold declare-const and assert")
+            raise self.fail(
+                "V002",
+                f"unknown command '{head}'",
+                node.items[0].span,
+                "VNN-LIB files hold declare-const and assert",
+            )
 
     def declare(self, node: _List) -> None:
         items = node.items
@@ -245,12 +276,16 @@ class _Parser:
         name, sort = items[1], items[2]
         match = _VAR.fullmatch(name.text)
         if not match:
-            raise self.fail("V003", f"cannot declare '{name.text}': names are X_i and Y_j",
-                            name.span, "i and j are 0, 1, 2, ... (no leading zeros, at most "
-                            "9 digits)")
+            raise self.fail(
+                "V003",
+                f"cannot declare '{name.text}': names are X_i and Y_j",
+                name.span,
+                "i and j are 0, 1, 2, ... (no leading zeros, at most 9 digits)",
+            )
         if sort.text != "Real":
-            raise self.fail("V004", f"'{name.text}' is declared {sort.text}; only Real is "
-                            "supported", sort.span)
+            raise self.fail(
+                "V004", f"'{name.text}' is declared {sort.text}; only Real is supported", sort.span
+            )
         table = self.inputs if match.group(1) == "X" else self.outputs
         index = int(match.group(2))
         if index in table:
@@ -279,8 +314,12 @@ class _Parser:
             return self.formula(args[0], not negate)
         if head in _COMPARISONS:
             return self.comparison(node, head, args, negate)
-        raise self.fail("V004", f"unsupported operator '{head}' in a formula", node.items[0].span,
-                        "formulas use and, or, not, <=, >=, <, >, =")
+        raise self.fail(
+            "V004",
+            f"unsupported operator '{head}' in a formula",
+            node.items[0].span,
+            "formulas use and, or, not, <=, >=, <, >, =",
+        )
 
     def comparison(self, node: _List, op: str, args, negate: bool) -> Formula:
         if len(args) < 2:
@@ -311,15 +350,26 @@ class _Parser:
         match = _NUMBER.fullmatch(text)
         if match is None or not (match.group(2) or match.group(3)):
             if _NONFINITE.fullmatch(text):
-                raise self.fail("V009", f"'{text}' is not a finite number", node.span,
-                                "bounds and coefficients are finite decimal numbers")
+                raise self.fail(
+                    "V009",
+                    f"'{text}' is not a finite number",
+                    node.span,
+                    "bounds and coefficients are finite decimal numbers",
+                )
             if _NUMBERISH.match(text) and not _VAR.fullmatch(text):
-                raise self.fail("V009", f"malformed number '{text}'", node.span,
-                                "numbers look like 3, -0.5, 1.25e-3")
+                raise self.fail(
+                    "V009",
+                    f"malformed number '{text}'",
+                    node.span,
+                    "numbers look like 3, -0.5, 1.25e-3",
+                )
             return None
         if len(text) > MAX_NUMBER_CHARS:
-            raise self.fail("V009", f"a number of {len(text)} characters (at most "
-                            f"{MAX_NUMBER_CHARS})", node.span)
+            raise self.fail(
+                "V009",
+                f"a number of {len(text)} characters (at most {MAX_NUMBER_CHARS})",
+                node.span,
+            )
         sign, whole, frac, exp = match.groups()
         digits = ((whole or "") + (frac or "")).lstrip("0")
         if not digits:
@@ -337,8 +387,12 @@ class _Parser:
                     return -value if sign == "-" else value
                 big = value > _MAX
         what = "above the largest" if big else "below the smallest nonzero"
-        raise self.fail("V009", f"the number '{text}' is out of range ({what} float64)",
-                        node.span, "numbers are read as float64: at most about 1.8e308 in size")
+        raise self.fail(
+            "V009",
+            f"the number '{text}' is out of range ({what} float64)",
+            node.span,
+            "numbers are read as float64: at most about 1.8e308 in size",
+        )
 
     def term(self, node) -> _Lin:
         if isinstance(node, _Atom):
@@ -347,16 +401,25 @@ class _Parser:
                 return _Lin({}, {}, value)
             match = _VAR.fullmatch(node.text)
             if not match:
-                raise self.fail("V003", f"unknown name '{node.text}'", node.span,
-                                "variables are X_i (inputs) and Y_j (outputs)")
+                raise self.fail(
+                    "V003",
+                    f"unknown name '{node.text}'",
+                    node.span,
+                    "variables are X_i (inputs) and Y_j (outputs)",
+                )
             index = int(match.group(2))
             table = self.inputs if match.group(1) == "X" else self.outputs
             if index not in table:
-                raise self.fail("V003", f"'{node.text}' is used but not declared", node.span,
-                                f"add (declare-const {node.text} Real)")
+                raise self.fail(
+                    "V003",
+                    f"'{node.text}' is used but not declared",
+                    node.span,
+                    f"add (declare-const {node.text} Real)",
+                )
             one = {index: Fraction(1)}
-            return _Lin(one, {}, Fraction(0)) if match.group(1) == "X" else \
-                _Lin({}, one, Fraction(0))
+            return (
+                _Lin(one, {}, Fraction(0)) if match.group(1) == "X" else _Lin({}, one, Fraction(0))
+            )
         head = self.head(node)
         args = [self.term(a) for a in node.items[1:]]
         if not args:
@@ -379,8 +442,12 @@ class _Parser:
             return _Lin({}, {}, factor) if linear is None else linear.scaled(factor)
         if head == "/" and len(args) == 2 and args[1].is_const and args[1].const != 0:
             return args[0].scaled(1 / args[1].const)
-        raise self.fail("V004", f"unsupported term '{head}'", node.items[0].span,
-                        "terms are numbers, X_i, Y_j, (+ ...), (- ...), (* c t), (/ t c)")
+        raise self.fail(
+            "V004",
+            f"unsupported term '{head}'",
+            node.items[0].span,
+            "terms are numbers, X_i, Y_j, (+ ...), (- ...), (* c t), (/ t c)",
+        )
 
 
 # --- lowering to Problem ---------------------------------------------------------------------
@@ -392,8 +459,12 @@ def _split(f: Formula, parser: _Parser) -> list[tuple[list[Atom], list[Formula]]
     if isinstance(f, Atom):
         inputs = _inputs_of(f)
         if inputs and _constrains_outputs(f):
-            raise parser.fail("V004", "a constraint mixes inputs and outputs", parser.spans[f],
-                              "constrain inputs and outputs separately")
+            raise parser.fail(
+                "V004",
+                "a constraint mixes inputs and outputs",
+                parser.spans[f],
+                "constrain inputs and outputs separately",
+            )
         return [([f], [])] if inputs else [([], [f])]
     parts = [_split(k, parser) for k in f.children]
     if all(len(p) == 1 and not p[0][0] for p in parts):  # no input below
@@ -437,13 +508,18 @@ def _box(atoms: list[Atom], n_in: int, parser: _Parser, stmt_span: Span):
     for atom in atoms:
         inputs = _inputs_of(atom)
         if len(inputs) != 1:
-            raise parser.fail("V004", "only bounds on single inputs are supported (a box)",
-                              parser.spans[atom], "write each bound as (<= X_i c) or (>= X_i c)")
+            raise parser.fail(
+                "V004",
+                "only bounds on single inputs are supported (a box)",
+                parser.spans[atom],
+                "write each bound as (<= X_i c) or (>= X_i c)",
+            )
         ((i, a),) = inputs.items()
         bound = -atom.const / a  # a x + const > 0 (>= 0)
         if abs(bound) > _MAX:
-            raise parser.fail("V009", f"a bound of X_{i} is out of range (beyond float64)",
-                              parser.spans[atom])
+            raise parser.fail(
+                "V009", f"a bound of X_{i} is out of range (beyond float64)", parser.spans[atom]
+            )
         if a > 0:  # x > bound
             if lo[i] is None or bound > lo[i][0] or (bound == lo[i][0] and atom.strict):
                 lo[i] = (bound, atom.strict)
@@ -453,8 +529,12 @@ def _box(atoms: list[Atom], n_in: int, parser: _Parser, stmt_span: Span):
         for side, arr in (("lower", lo), ("upper", hi)):
             if arr[i] is None:
                 span = parser.spans[atoms[0]] if atoms else stmt_span
-                raise parser.fail("V006", f"X_{i} has no {side} bound in one of the input boxes",
-                                  span, f"assert (>= X_{i} c) and (<= X_{i} c)")
+                raise parser.fail(
+                    "V006",
+                    f"X_{i} has no {side} bound in one of the input boxes",
+                    span,
+                    f"assert (>= X_{i} c) and (<= X_{i} c)",
+                )
     flo, fhi = np.empty(n_in), np.empty(n_in)
     empty = False
     for i in range(n_in):
@@ -468,15 +548,18 @@ def _box(atoms: list[Atom], n_in: int, parser: _Parser, stmt_span: Span):
             empty |= flo[i] > fhi[i]  # narrower than a float64 step: no input satisfies it
     if not empty:
         return flo + 0.0, fhi + 0.0
-    hull = (np.array([_down(min(lo[i][0], hi[i][0]), False) for i in range(n_in)]),
-            np.array([_up(max(lo[i][0], hi[i][0]), False) for i in range(n_in)]))
+    hull = (
+        np.array([_down(min(lo[i][0], hi[i][0]), False) for i in range(n_in)]),
+        np.array([_up(max(lo[i][0], hi[i][0]), False) for i in range(n_in)]),
+    )
     return None, hull
 
 
 def _float(q: Fraction, parser: _Parser, span: Span | None) -> float:
     if abs(q) > _MAX:
-        raise parser.fail("V009", "a coefficient of an output constraint is out of range "
-                          "(beyond float64)", span)
+        raise parser.fail(
+            "V009", "a coefficient of an output constraint is out of range (beyond float64)", span
+        )
     return float(q) + 0.0
 
 
@@ -494,11 +577,13 @@ def _output_atom(atom: Atom, parser: _Parser) -> Atom:
     def made(terms: dict, c: float, s: bool) -> Atom:
         return Atom(tuple((j, v) for j, v in sorted(terms.items()) if v != 0), c, s)
 
-    exact = all(Fraction(float(v)) == v for v in cy.values() if abs(v) <= _MAX) and \
-        abs(const) <= _MAX and Fraction(float(const)) == const
+    exact = (
+        all(Fraction(float(v)) == v for v in cy.values() if abs(v) <= _MAX)
+        and abs(const) <= _MAX
+        and Fraction(float(const)) == const
+    )
     if exact:
-        return made({j: _float(v, parser, span) for j, v in cy.items()}, float(const) + 0.0,
-                    strict)
+        return made({j: _float(v, parser, span) for j, v in cy.items()}, float(const) + 0.0, strict)
     if not cy:  # a constant: decided exactly, as 1 >= 0 (true) or 0 > 0 (false)
         return _HOLDS if (const > 0 if strict else const >= 0) else FALSE
     if len(cy) == 1:
@@ -509,14 +594,15 @@ def _output_atom(atom: Atom, parser: _Parser) -> Atom:
         bound = _up(t, strict) if a > 0 else _down(t, strict)
         if not math.isfinite(bound):  # beyond the largest float64: no output gets there
             return FALSE  # 0 > 0
-        return made({j: 1.0}, -bound + 0.0, False) if a > 0 else made({j: -1.0}, bound + 0.0,
-                                                                      False)
-    return made({j: _float(v, parser, span) for j, v in cy.items()},
-                _float(const, parser, span), strict)
+        return made({j: 1.0}, -bound + 0.0, False) if a > 0 else made({j: -1.0}, bound + 0.0, False)
+    return made(
+        {j: _float(v, parser, span) for j, v in cy.items()}, _float(const, parser, span), strict
+    )
 
 
-def parse_vnnlib(text: str, path: str, n_inputs: int | None = None,
-                 n_outputs: int | None = None) -> list[Problem]:
+def parse_vnnlib(
+    text: str, path: str, n_inputs: int | None = None, n_outputs: int | None = None
+) -> list[Problem]:
     """The property of a ``.vnnlib`` file: one :class:`Problem` named after the file stem.
 
     ``n_inputs``/``n_outputs``, when given, must equal the declared sizes (E311).
@@ -530,8 +616,12 @@ def parse_vnnlib(text: str, path: str, n_inputs: int | None = None,
     interface.check_sizes(n_inputs, n_outputs)
     n_in = len(interface.input_names)
     if not asserts:
-        raise parser.fail("V007", "the file asserts nothing", Span.point(path, 1, 1),
-                          "a VNN-LIB file asserts the unsafe region")
+        raise parser.fail(
+            "V007",
+            "the file asserts nothing",
+            Span.point(path, 1, 1),
+            "a VNN-LIB file asserts the unsafe region",
+        )
     first = Span.point(path, 1, 1)
     by_box: dict[tuple, list] = {}
     hull = None
@@ -545,8 +635,10 @@ def parse_vnnlib(text: str, path: str, n_inputs: int | None = None,
     if not by_box:  # the unsafe region is empty: proven, on the closure of a dropped box
         cases = [([hull], _HOLDS)]
     else:  # safe: no unsafe output condition of the box holds
-        cases = [([(lo, hi)], conj([_safe(o, parser) for o in outs]))
-                 for (lo, hi), outs in by_box.items()]
+        cases = [
+            ([(lo, hi)], conj([_safe(o, parser) for o in outs]))
+            for (lo, hi), outs in by_box.items()
+        ]
     stated = Stated(Path(path).stem, tuple(cases), doc=_doc(text), span=first)
     return lower_stated([stated], interface)
 
@@ -566,15 +658,28 @@ def _interface(parser: _Parser) -> Interface:
         missing = [i for i in range(declared) if i not in table]
         if missing:
             extra = max(table)
-            raise parser.fail("V003", f"{letter}_{extra} is declared but {letter}_{missing[0]} "
-                              "is not", table[extra], f"declare {letter}_0..{letter}_{extra}")
+            raise parser.fail(
+                "V003",
+                f"{letter}_{extra} is declared but {letter}_{missing[0]} is not",
+                table[extra],
+                f"declare {letter}_0..{letter}_{extra}",
+            )
         if declared == 0:
-            raise parser.fail("V005", f"the file declares no {what}", Span.point(parser.path, 1, 1),
-                              f"add (declare-const {letter}_0 Real) ...")
+            raise parser.fail(
+                "V005",
+                f"the file declares no {what}",
+                Span.point(parser.path, 1, 1),
+                f"add (declare-const {letter}_0 Real) ...",
+            )
         names.append(tuple(f"{letter}_{i}" for i in range(declared)))
     n_in, n_out = len(names[0]), len(names[1])
     return Interface(
-        names[0], names[1], np.ones(n_in), np.zeros(n_in), np.ones(n_out), np.zeros(n_out),
+        names[0],
+        names[1],
+        np.ones(n_in),
+        np.zeros(n_in),
+        np.ones(n_out),
+        np.zeros(n_out),
         described=(describe_names(names[0]), describe_names(names[1])),
         spans=(parser.inputs[n_in - 1], parser.outputs[n_out - 1]),
         sources={parser.path: parser.text},
@@ -646,8 +751,9 @@ def _bounds(lo: np.ndarray, hi: np.ndarray) -> list[str]:
 def _write_unsafe(case: Case, f: Formula) -> str:
     """``not f`` in VNN-LIB syntax (NNF: And and Or swap, atoms flip)."""
     if isinstance(f, AtomRef):
-        return _unsafe_atom(case.coeffs[f.index], float(case.consts[f.index]),
-                            bool(case.strict[f.index]))
+        return _unsafe_atom(
+            case.coeffs[f.index], float(case.consts[f.index]), bool(case.strict[f.index])
+        )
     op = "or" if isinstance(f, And) else "and"
     return f"({op} {' '.join(_write_unsafe(case, k) for k in f.children)})"
 

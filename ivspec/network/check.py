@@ -35,8 +35,11 @@ def _error_bound(network: Network, a, d_ort, d_fwd) -> np.ndarray:
         g64 = gamma(layer.n_in + 2, FLOAT64_UNIT)
         fwd = d_fwd @ w_abs.T + g64 * (a_abs @ w_abs.T + np.abs(layer.bias))
         mag = a_abs + d_fwd + d_ort  # bounds |onnxruntime's input to this layer|
-        ort = (d_ort @ w_abs.T + layer.err_rel * (mag @ layer.err_weight.T + layer.err_bias)
-               + layer.err_abs)
+        ort = (
+            d_ort @ w_abs.T
+            + layer.err_rel * (mag @ layer.err_weight.T + layer.err_bias)
+            + layer.err_abs
+        )
         d_fwd, d_ort = fwd * _GROW, ort * _GROW
         a = a @ layer.weight.T + layer.bias
         if layer.relu:
@@ -44,8 +47,13 @@ def _error_bound(network: Network, a, d_ort, d_fwd) -> np.ndarray:
     return (d_ort + d_fwd) * _GROW
 
 
-def check_against_onnxruntime(network: Network, label: str, boundaries: tuple[str, ...] = (),
-                              samples: int = CHECK_SAMPLES, seed: int = 0) -> float:
+def check_against_onnxruntime(
+    network: Network,
+    label: str,
+    boundaries: tuple[str, ...] = (),
+    samples: int = CHECK_SAMPLES,
+    seed: int = 0,
+) -> float:
     """Replay random inputs in onnxruntime; raise unless the network built agrees.
 
     ``boundaries`` names the ONNX tensors between layers (the network input,
@@ -65,14 +73,23 @@ def check_against_onnxruntime(network: Network, label: str, boundaries: tuple[st
         inner = _run_with_outputs(network, x, boundaries) if boundaries else None
     except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own types
         batch = network.input_shape[0] if network.input_shape else None
-        hint = (" (the input declares a symbolic batch dimension: does the model accept "
-                "several rows at once?)" if batch is None else "")
-        raise ModelError(Diagnostic(
-            "M004", f"{label}: onnxruntime cannot run the model{hint}: {exc}".strip())) from None
+        hint = (
+            " (the input declares a symbolic batch dimension: does the model accept "
+            "several rows at once?)"
+            if batch is None
+            else ""
+        )
+        raise ModelError(
+            Diagnostic("M004", f"{label}: onnxruntime cannot run the model{hint}: {exc}".strip())
+        ) from None
     if y_ort.shape != (x.shape[0], network.n_outputs):
-        raise ModelError(Diagnostic(
-            "M004", f"{label}: onnxruntime returns {y_ort.size // max(1, x.shape[0])} values per "
-            f"input, the network built has {network.n_outputs} outputs"))
+        raise ModelError(
+            Diagnostic(
+                "M004",
+                f"{label}: onnxruntime returns {y_ort.size // max(1, x.shape[0])} values per "
+                f"input, the network built has {network.n_outputs} outputs",
+            )
+        )
     with np.errstate(over="ignore", invalid="ignore"):  # _compare refuses what overflows
         mine_out = network.forward(x)
     worst = 0.0
@@ -80,16 +97,24 @@ def check_against_onnxruntime(network: Network, label: str, boundaries: tuple[st
         for k, layer in enumerate(network.layers):
             a, z = inner[k], inner[k + 1]
             if a.shape[1] != layer.n_in or z.shape[1] != layer.n_out:
-                raise ModelError(Diagnostic(
-                    "M004", f"{label}: layer {k} of the network built does not match the "
-                    f"model's tensors '{boundaries[k]}' -> '{boundaries[k + 1]}'"))
+                raise ModelError(
+                    Diagnostic(
+                        "M004",
+                        f"{label}: layer {k} of the network built does not match the "
+                        f"model's tensors '{boundaries[k]}' -> '{boundaries[k + 1]}'",
+                    )
+                )
             with np.errstate(over="ignore", invalid="ignore"):  # checked by _compare
                 mine = a @ layer.weight.T + layer.bias
                 a_abs = np.abs(a)
-                own = gamma(layer.n_in + 2, FLOAT64_UNIT) * (a_abs @ np.abs(layer.weight).T
-                                                              + np.abs(layer.bias))
-                bound = (layer.err_rel * (a_abs @ layer.err_weight.T + layer.err_bias)
-                         + layer.err_abs + own) * _GROW
+                own = gamma(layer.n_in + 2, FLOAT64_UNIT) * (
+                    a_abs @ np.abs(layer.weight).T + np.abs(layer.bias)
+                )
+                bound = (
+                    layer.err_rel * (a_abs @ layer.err_weight.T + layer.err_bias)
+                    + layer.err_abs
+                    + own
+                ) * _GROW
             if layer.relu:
                 mine = np.maximum(mine, 0.0)
             ratio = _compare(mine, z, bound, label, f"layer {k} ('{boundaries[k + 1]}')")
@@ -97,8 +122,9 @@ def check_against_onnxruntime(network: Network, label: str, boundaries: tuple[st
     return max(worst, _compare(mine_out, y_ort, error_bound(network, x), label, "the output"))
 
 
-def _compare(mine: np.ndarray, theirs: np.ndarray, bound: np.ndarray, label: str,
-             what: str) -> float:
+def _compare(
+    mine: np.ndarray, theirs: np.ndarray, bound: np.ndarray, label: str, what: str
+) -> float:
     from ivspec.network.onnx_loader import ModelMismatchError, ModelOverflowError
 
     overflow = ~(np.isfinite(theirs) & np.isfinite(mine))
@@ -107,18 +133,22 @@ def _compare(mine: np.ndarray, theirs: np.ndarray, bound: np.ndarray, label: str
         who = "onnxruntime" if not np.isfinite(theirs[i]) else "the exact network"
         raise ModelOverflowError(
             f"{label}: {who} overflows on {what}, element {i[1]}, for a sample input in "
-            f"[-1, 1] (onnxruntime gives {theirs[i]:.3g}, the network built {mine[i]:.3g})")
+            f"[-1, 1] (onnxruntime gives {theirs[i]:.3g}, the network built {mine[i]:.3g})"
+        )
     with np.errstate(over="ignore", invalid="ignore"):
         diff = np.abs(theirs - mine)
     allowed = bound * (1.0 + 2.0**-10) + 2.0**-1000
     bad = ~(diff <= allowed)  # catches NaN too
     if np.any(bad):
-        i = np.unravel_index(np.argmax(np.where(bad, np.nan_to_num(diff, nan=np.inf), -1.0)),
-                             diff.shape)
+        i = np.unravel_index(
+            np.argmax(np.where(bad, np.nan_to_num(diff, nan=np.inf), -1.0)), diff.shape
+        )
         raise ModelMismatchError(
             f"{label}: the network built disagrees with onnxruntime by {diff[i]:.3g} on "
             f"{what}, element {i[1]} (the rounding bound allows {bound[i]:.3g})",
-            difference=float(diff[i]), bound=float(bound[i]))
+            difference=float(diff[i]),
+            bound=float(bound[i]),
+        )
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(bound > 0, diff / bound, np.where(diff > 0, np.inf, 0.0))
     return float(np.max(ratio)) if ratio.size else 0.0
@@ -141,8 +171,9 @@ def _run_with_outputs(network: Network, x: np.ndarray, names: tuple[str, ...]) -
     options = ort.SessionOptions()
     options.intra_op_num_threads = 1
     options.log_severity_level = 3
-    session = ort.InferenceSession(model.SerializeToString(), options,
-                                   providers=["CPUExecutionProvider"])
+    session = ort.InferenceSession(
+        model.SerializeToString(), options, providers=["CPUExecutionProvider"]
+    )
     x_in = x.astype(network.dtype)
     batch = network.input_shape[0]
     rest = [d or 1 for d in network.input_shape[1:]]

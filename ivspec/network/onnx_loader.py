@@ -23,8 +23,21 @@ from ivspec.network import ops
 from ivspec.network.network import AffineLayer, Network
 
 SUPPORTED_OPS = (
-    "Add", "BatchNormalization", "Constant", "Div", "Dropout", "Flatten", "Gemm", "Identity",
-    "MatMul", "Mul", "Relu", "Reshape", "Squeeze", "Sub", "Unsqueeze",
+    "Add",
+    "BatchNormalization",
+    "Constant",
+    "Div",
+    "Dropout",
+    "Flatten",
+    "Gemm",
+    "Identity",
+    "MatMul",
+    "Mul",
+    "Relu",
+    "Reshape",
+    "Squeeze",
+    "Sub",
+    "Unsqueeze",
 )
 """ONNX op types (default domain) the loader understands."""
 MIN_OPSET, MAX_OPSET = 8, 21
@@ -45,8 +58,9 @@ _SLACK = 1.0 + 2.0**-40
 class UnsupportedModelError(ModelError):
     """The model uses an op, an attribute or a structure the loader cannot represent exactly."""
 
-    def __init__(self, message: str, op: str | None = None, node: str | None = None,
-                 help: str | None = None) -> None:
+    def __init__(
+        self, message: str, op: str | None = None, node: str | None = None, help: str | None = None
+    ) -> None:
         self.op = op
         self.node = node
         self.supported = SUPPORTED_OPS
@@ -59,9 +73,13 @@ class ModelMismatchError(ModelError):
     def __init__(self, message: str, difference: float, bound: float) -> None:
         self.difference = difference
         self.bound = bound
-        super().__init__(Diagnostic(
-            "M005", message,
-            help="this is a bug in ivspec's ONNX loader; please report it with the model"))
+        super().__init__(
+            Diagnostic(
+                "M005",
+                message,
+                help="this is a bug in ivspec's ONNX loader; please report it with the model",
+            )
+        )
 
 
 class ModelTooLargeError(ModelError):
@@ -77,26 +95,39 @@ class ModelOverflowError(ModelError):
     """The model's weights, composed, or onnxruntime's values on ordinary inputs, overflow."""
 
     def __init__(self, message: str) -> None:
-        super().__init__(Diagnostic(
-            "M007", message,
-            help="ivspec's bounds do not cover overflow to infinity; rescale the weights"))
+        super().__init__(
+            Diagnostic(
+                "M007",
+                message,
+                help="ivspec's bounds do not cover overflow to infinity; rescale the weights",
+            )
+        )
 
 
 def _gib(entries: int) -> str:
     return f"{entries * 8 / 2**30:.2f} GiB"
 
 
-_SUPPORTED_HELP = (f"supported ops: {', '.join(SUPPORTED_OPS)}; opsets {MIN_OPSET}-{MAX_OPSET}; "
-                   "one float32 or float64 input and output")
+_SUPPORTED_HELP = (
+    f"supported ops: {', '.join(SUPPORTED_OPS)}; opsets {MIN_OPSET}-{MAX_OPSET}; "
+    "one float32 or float64 input and output"
+)
 
 
 def _unreadable(label: str, reason: str) -> ModelError:
-    return ModelError(Diagnostic("M001", f"cannot read model {label}: {reason}",
-                                 help="give the path of an .onnx file"))
+    return ModelError(
+        Diagnostic(
+            "M001", f"cannot read model {label}: {reason}", help="give the path of an .onnx file"
+        )
+    )
 
 
-def load_network(source: str | os.PathLike | bytes, *, max_bytes: int = MAX_MODEL_BYTES,
-                 max_weights: int = MAX_WEIGHTS) -> Network:
+def load_network(
+    source: str | os.PathLike | bytes,
+    *,
+    max_bytes: int = MAX_MODEL_BYTES,
+    max_weights: int = MAX_WEIGHTS,
+) -> Network:
     """Read an ONNX model (a path or the file's bytes) as a :class:`Network`.
 
     Raises :class:`~ivspec.errors.ModelError` when the file is missing, not a
@@ -130,8 +161,10 @@ def load_network(source: str | os.PathLike | bytes, *, max_bytes: int = MAX_MODE
 def _file_too_large(label: str, size: int, limit: int) -> ModelTooLargeError:
     return ModelTooLargeError(
         f"model {label} is {size:,} bytes, more than the limit of {limit:,} bytes",
-        needed=size, limit=limit,
-        help="ivspec reads models of up to 2 GiB (load_network(max_bytes=...) sets the limit)")
+        needed=size,
+        limit=limit,
+        help="ivspec reads models of up to 2 GiB (load_network(max_bytes=...) sets the limit)",
+    )
 
 
 def _read_model_file(path: str, max_bytes: int) -> bytes:
@@ -151,10 +184,17 @@ def _read_model_file(path: str, max_bytes: int) -> bytes:
     try:
         info = os.fstat(fd)
         if not stat.S_ISREG(info.st_mode):
-            kind = ("a folder" if stat.S_ISDIR(info.st_mode) else
-                    "a FIFO (named pipe)" if stat.S_ISFIFO(info.st_mode) else
-                    "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode)
-                    else "a socket" if stat.S_ISSOCK(info.st_mode) else "a special file")
+            kind = (
+                "a folder"
+                if stat.S_ISDIR(info.st_mode)
+                else "a FIFO (named pipe)"
+                if stat.S_ISFIFO(info.st_mode)
+                else "a device"
+                if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode)
+                else "a socket"
+                if stat.S_ISSOCK(info.st_mode)
+                else "a special file"
+            )
             raise _unreadable(path, f"it is {kind}, not a regular file")
         if info.st_size > max_bytes:
             raise _file_too_large(path, info.st_size, max_bytes)
@@ -197,8 +237,9 @@ def opset_of(model) -> int | None:
 
 
 class _Builder:
-    def __init__(self, model, data: bytes, label: str, path: str | None,
-                 max_weights: int = MAX_WEIGHTS) -> None:
+    def __init__(
+        self, model, data: bytes, label: str, path: str | None, max_weights: int = MAX_WEIGHTS
+    ) -> None:
         self.model = model
         self.max_weights = max_weights
         self.weights = 0
@@ -212,8 +253,9 @@ class _Builder:
         """ONNX tensor names between layers: the input, then each layer's output."""
         self.base = 0
 
-    def fail(self, message: str, op: str | None = None, node: str | None = None,
-             help: str | None = None) -> UnsupportedModelError:
+    def fail(
+        self, message: str, op: str | None = None, node: str | None = None, help: str | None = None
+    ) -> UnsupportedModelError:
         return UnsupportedModelError(f"{self.label}: {message}", op=op, node=node, help=help)
 
     def build(self) -> Network:
@@ -224,25 +266,30 @@ class _Builder:
         if opset is None:
             raise self.fail("the model imports no default-domain (ai.onnx) opset")
         if not MIN_OPSET <= opset <= MAX_OPSET:
-            raise self.fail(f"opset {opset} is not supported (supported: {MIN_OPSET} to "
-                            f"{MAX_OPSET})")
+            raise self.fail(
+                f"opset {opset} is not supported (supported: {MIN_OPSET} to {MAX_OPSET})"
+            )
         self.opset = opset
         for tensor in graph.initializer:
             if tensor.data_location == 1:  # EXTERNAL
-                raise self.fail(f"initializer '{tensor.name}' keeps its data in an external "
-                                "file; save the model with its weights inside")
+                raise self.fail(
+                    f"initializer '{tensor.name}' keeps its data in an external "
+                    "file; save the model with its weights inside"
+                )
         if graph.sparse_initializer:
             raise self.fail("sparse initializers are not supported")
         init_names = {t.name for t in graph.initializer}
         inputs = [i for i in graph.input if i.name not in init_names]
         if len(inputs) != 1:
             names = ", ".join(repr(i.name) for i in inputs) or "none"
-            raise self.fail(f"the model has {len(inputs)} inputs ({names}); exactly one is "
-                            "supported")
+            raise self.fail(
+                f"the model has {len(inputs)} inputs ({names}); exactly one is supported"
+            )
         if len(graph.output) != 1:
             names = ", ".join(repr(o.name) for o in graph.output)
-            raise self.fail(f"the model has {len(graph.output)} outputs ({names}); exactly one "
-                            "is supported")
+            raise self.fail(
+                f"the model has {len(graph.output)} outputs ({names}); exactly one is supported"
+            )
         inp, out = inputs[0], graph.output[0]
         self.dtype = self._elem_type(inp, "input")
         if self._elem_type(out, "output") != self.dtype:
@@ -250,8 +297,11 @@ class _Builder:
         input_shape = self._shape(inp, "input")
         if not input_shape:
             raise self.fail(f"the input '{inp.name}' is a scalar; a vector or tensor is needed")
-        self.unit, self.tiny = ((FLOAT32_UNIT, FLOAT32_TINY) if self.dtype == np.float32
-                                else (FLOAT64_UNIT, FLOAT64_TINY))
+        self.unit, self.tiny = (
+            (FLOAT32_UNIT, FLOAT32_TINY)
+            if self.dtype == np.float32
+            else (FLOAT64_UNIT, FLOAT64_TINY)
+        )
 
         values: dict[str, ops.Traced] = {}
         for tensor in graph.initializer:
@@ -276,8 +326,10 @@ class _Builder:
         size = int(np.prod(result.shape, dtype=np.int64))
         declared = [d for d in output_shape if d is not None]
         if output_shape and None not in output_shape and int(np.prod(declared)) != size:
-            raise self.fail(f"the output is declared with shape {output_shape} but the graph "
-                            f"computes {size} values")
+            raise self.fail(
+                f"the output is declared with shape {output_shape} but the graph "
+                f"computes {size} values"
+            )
         return Network(
             layers=tuple(self.layers),
             onnx_bytes=self.data,
@@ -300,10 +352,15 @@ class _Builder:
             raise self.fail(f"the {what} '{info.name}' is not a tensor")
         elem = info.type.tensor_type.elem_type
         if elem not in _ELEM_TYPES:
-            name = TensorProto.DataType.Name(elem) if elem in TensorProto.DataType.values() \
+            name = (
+                TensorProto.DataType.Name(elem)
+                if elem in TensorProto.DataType.values()
                 else str(elem)
-            raise self.fail(f"the {what} '{info.name}' has element type {name}; float32 and "
-                            "float64 models are supported")
+            )
+            raise self.fail(
+                f"the {what} '{info.name}' has element type {name}; float32 and "
+                "float64 models are supported"
+            )
         return _ELEM_TYPES[elem]
 
     def _shape(self, info, what: str) -> tuple[int | None, ...]:
@@ -314,8 +371,9 @@ class _Builder:
             raise self.fail(f"the {what} '{info.name}' has no shape")
         dims = []
         for dim in tensor_type.shape.dim:
-            dims.append(int(dim.dim_value) if dim.HasField("dim_value") and dim.dim_value > 0
-                        else None)
+            dims.append(
+                int(dim.dim_value) if dim.HasField("dim_value") and dim.dim_value > 0 else None
+            )
         return tuple(dims)
 
     # -- nodes ------------------------------------------------------------------------------
@@ -356,15 +414,19 @@ class _Builder:
         def elements(count: int) -> None:
             self._elements(count, f"node '{name}' ({op}) makes a tensor of")
 
-        ctx = ops.Context(refuse, self.dtype, self.opset, attrs, self.tiny, reserve, split,
-                          elements)
+        ctx = ops.Context(
+            refuse, self.dtype, self.opset, attrs, self.tiny, reserve, split, elements
+        )
         for tensor_name in node.input:
             if not tensor_name:
                 args.append(None)
                 continue
             if tensor_name not in values:
-                raise self.fail(f"node '{name}' ({op}) reads '{tensor_name}', which no earlier "
-                                "node computes", op, name)
+                raise self.fail(
+                    f"node '{name}' ({op}) reads '{tensor_name}', which no earlier node computes",
+                    op,
+                    name,
+                )
             value = values[tensor_name]
             if not value.is_const:
                 self._current(value, op, name)
@@ -379,7 +441,8 @@ class _Builder:
             raise ModelOverflowError(
                 f"{self.label}: node '{name}' ({op}) overflows: the affine map it computes "
                 f"('{outputs[0]}', composed with the ops before it since the last layer) has "
-                "weights beyond the float64 range")
+                "weights beyond the float64 range"
+            )
         values[outputs[0]] = result if result.is_const else result.with_peak()
 
     def _apply(self, op, ctx, attrs, args, outputs, refuse, numpy_helper):
@@ -443,7 +506,8 @@ class _Builder:
     def _dropout(self, ctx, x, training, outputs, refuse) -> ops.Traced:
         if len(outputs) > 1 and outputs[1]:
             used = any(outputs[1] in n.input for n in self.graph.node) or any(
-                o.name == outputs[1] for o in self.graph.output)
+                o.name == outputs[1] for o in self.graph.output
+            )
             if used:
                 raise refuse("its mask output is used")
         if training is not None:
@@ -457,8 +521,12 @@ class _Builder:
     def _current(self, value: ops.Traced, op: str | None, node: str | None) -> None:
         if value.base != self.base:
             where = f" in node '{node}' ({op})" if node else ""
-            raise self.fail(f"the graph branches{where}: a tensor from before a Relu is used "
-                            "after it; only a chain of layers is supported", op, node)
+            raise self.fail(
+                f"the graph branches{where}: a tensor from before a Relu is used "
+                "after it; only a chain of layers is supported",
+                op,
+                node,
+            )
 
     def _relu(self, x: ops.Traced, refuse, out: str) -> ops.Traced:
         if x.is_const:
@@ -476,27 +544,32 @@ class _Builder:
         if count > limit:
             raise ModelTooLargeError(
                 f"{self.label}: {what} {count:,} elements, more than the limit of {limit:,} "
-                "(a quarter of the weight limit)", needed=count, limit=limit,
+                "(a quarter of the weight limit)",
+                needed=count,
+                limit=limit,
                 help="ivspec's engine holds every input box and layer densely; "
-                     "load_network(max_weights=...) sets the limit")
+                "load_network(max_weights=...) sets the limit",
+            )
 
     def _reserve(self, entries: int, what: str) -> None:
         if self.weights + entries > self.max_weights:
-            before = (f", on top of the {self.weights:,} of the layers before it"
-                      if self.weights else "")
+            before = (
+                f", on top of the {self.weights:,} of the layers before it" if self.weights else ""
+            )
             raise ModelTooLargeError(
                 f"{self.label}: {what} needs a dense matrix of {entries:,} weights "
                 f"({_gib(entries)}){before}: more than the limit of {self.max_weights:,} "
                 f"({_gib(self.max_weights)})",
-                needed=self.weights + entries, limit=self.max_weights,
+                needed=self.weights + entries,
+                limit=self.max_weights,
                 help="ivspec's engine holds every layer as a dense matrix, several times "
-                     "over; load_network(max_weights=...) sets the limit")
+                "over; load_network(max_weights=...) sets the limit",
+            )
 
     def _layer(self, x: ops.Traced, relu: bool, where: str = "") -> AffineLayer:
         n_a = x.n_a
         n_out = int(np.prod(x.shape, dtype=np.int64))
-        self._reserve(n_out * n_a, f"layer {len(self.layers)} (ending at {where}, "
-                                   f"{n_out} x {n_a})")
+        self._reserve(n_out * n_a, f"layer {len(self.layers)} (ending at {where}, {n_out} x {n_a})")
         if x.gathered:  # one scaled copy per output: a sparse matrix, written out
             weight = np.zeros((n_out, n_a))
             weight[np.arange(n_out), x.lin.src.reshape(-1)] = x.lin.scale.reshape(-1)
@@ -506,10 +579,16 @@ class _Builder:
             err_weight = np.array(x.abs_lin.reshape(n_a, -1).T, dtype=np.float64)
         bias = np.array(x.const, dtype=np.float64).reshape(-1)
         err_bias = np.array(x.abs_const, dtype=np.float64).reshape(-1)
-        if not (np.all(np.isfinite(weight)) and np.all(np.isfinite(bias))
-                and np.all(np.isfinite(err_weight)) and np.all(np.isfinite(err_bias))):
-            raise ModelOverflowError(f"{self.label}: layer {len(self.layers)} (ending at "
-                                     f"{where}) has weights beyond the float64 range")
+        if not (
+            np.all(np.isfinite(weight))
+            and np.all(np.isfinite(bias))
+            and np.all(np.isfinite(err_weight))
+            and np.all(np.isfinite(err_bias))
+        ):
+            raise ModelOverflowError(
+                f"{self.label}: layer {len(self.layers)} (ending at "
+                f"{where}) has weights beyond the float64 range"
+            )
         self.weights += n_out * n_a
         err_rel, err_abs = 0.0, 0.0
         if x.touched:
@@ -526,12 +605,19 @@ class _Builder:
             ftz = float(np.max(x.ftz)) if x.ftz.size else 0.0
             err_abs = ftz * (1.0 + g) * _SLACK
         x = x.with_peak()
-        return AffineLayer(weight=weight, bias=bias, relu=relu, err_weight=err_weight,
-                           err_bias=err_bias, err_rel=err_rel, err_abs=err_abs,
-                           peak=x.peak, peak_bias=x.peak_bias)
+        return AffineLayer(
+            weight=weight,
+            bias=bias,
+            relu=relu,
+            err_weight=err_weight,
+            err_bias=err_bias,
+            err_rel=err_rel,
+            err_abs=err_abs,
+            peak=x.peak,
+            peak_bias=x.peak_bias,
+        )
 
 
 def _finite(t: ops.Traced) -> bool:
-    parts = [t.const, t.abs_const, t.ftz, t.abs_lin,
-             t.lin.scale if t.gathered else t.lin]
+    parts = [t.const, t.abs_const, t.ftz, t.abs_lin, t.lin.scale if t.gathered else t.lin]
     return all(p is None or bool(np.all(np.isfinite(p))) for p in parts)

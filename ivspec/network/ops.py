@@ -105,8 +105,11 @@ class Traced:
             lin = float(np.max(np.abs(self.lin.scale)))
         else:
             lin = float(np.max(self.abs_lin.reshape(self.n_a, -1).sum(axis=0)))
-        return replace(self, peak=max(self.peak, lin),
-                       peak_bias=max(self.peak_bias, float(np.max(self.abs_const))))
+        return replace(
+            self,
+            peak=max(self.peak, lin),
+            peak_bias=max(self.peak_bias, float(np.max(self.abs_const))),
+        )
 
     @property
     def is_const(self) -> bool:
@@ -139,8 +142,9 @@ def constant(value: np.ndarray) -> Traced:
     value = np.asarray(value)
     if value.dtype.kind == "f":
         as64 = value.astype(np.float64)
-        return Traced(value.shape, as64, abs_const=np.abs(as64), ftz=np.zeros(value.shape),
-                      dtype=value.dtype)
+        return Traced(
+            value.shape, as64, abs_const=np.abs(as64), ftz=np.zeros(value.shape), dtype=value.dtype
+        )
     if value.dtype.kind in "iub":
         return Traced(value.shape, value.astype(np.int64), integer=True, dtype=value.dtype)
     return Traced(value.shape, np.zeros(value.shape), integer=True, dtype=value.dtype)
@@ -150,18 +154,31 @@ def layer_input(shape: tuple[int, ...], base: int) -> Traced:
     """The identity function of a fresh layer input of ``shape`` (linear in its size)."""
     n = int(np.prod(shape, dtype=np.int64))
     lin = Gather(np.arange(n, dtype=np.int64).reshape(shape), np.ones(shape), n)
-    return Traced(shape, np.zeros(shape), lin=lin, abs_const=np.zeros(shape),
-                  ftz=np.zeros(shape), base=base, peak=1.0)
+    return Traced(
+        shape,
+        np.zeros(shape),
+        lin=lin,
+        abs_const=np.zeros(shape),
+        ftz=np.zeros(shape),
+        base=base,
+        peak=1.0,
+    )
 
 
 class Context:
     """What a handler knows about the node and the model; ``refuse`` raises."""
 
-    def __init__(self, refuse: Callable[[str], Exception], dtype: np.dtype, opset: int,
-                 attrs: dict, tiny: float,
-                 reserve: Callable[[int], None] | None = None,
-                 split: Callable[[Traced], Traced] | None = None,
-                 elements: Callable[[int], None] | None = None) -> None:
+    def __init__(
+        self,
+        refuse: Callable[[str], Exception],
+        dtype: np.dtype,
+        opset: int,
+        attrs: dict,
+        tiny: float,
+        reserve: Callable[[int], None] | None = None,
+        split: Callable[[Traced], Traced] | None = None,
+        elements: Callable[[int], None] | None = None,
+    ) -> None:
         self._refuse = refuse
         self.dtype = dtype
         self.opset = opset
@@ -192,19 +209,23 @@ class Context:
     def weight(self, t: Traced, what: str) -> Traced:
         """``t`` as a constant float operand in the model's precision, or refuse."""
         if not t.is_const:
-            raise self.refuse(f"its {what} depends on the network input; only constant "
-                              "weights are supported")
+            raise self.refuse(
+                f"its {what} depends on the network input; only constant weights are supported"
+            )
         if t.integer or t.dtype is None or np.dtype(t.dtype) != self.dtype:
-            raise self.refuse(f"its {what} has element type {t.dtype}, the model computes "
-                              f"in {self.dtype}")
+            raise self.refuse(
+                f"its {what} has element type {t.dtype}, the model computes in {self.dtype}"
+            )
         if not np.all(np.isfinite(t.const)):
             raise self.refuse(f"its {what} holds a non-finite value")
         values = np.abs(np.asarray(t.const))
         if np.any((values > 0) & (values < np.finfo(self.dtype).tiny)):
             # onnxruntime may treat subnormal operands as zero (denormals-are-zero), which
             # the per-layer rounding bound does not cover.
-            raise self.refuse(f"its {what} holds subnormal values, which onnxruntime may "
-                              "read as zero; round them to zero in the model")
+            raise self.refuse(
+                f"its {what} holds subnormal values, which onnxruntime may "
+                "read as zero; round them to zero in the model"
+            )
         return t
 
     def ints(self, t: Traced, what: str) -> list[int]:
@@ -219,16 +240,32 @@ class Context:
 def reshape(t: Traced, shape: Sequence[int]) -> Traced:
     shape = tuple(int(d) for d in shape)
     if t.lin is None:
-        return replace(t, shape=shape, const=t.const.reshape(shape),
-                       abs_const=None if t.abs_const is None else t.abs_const.reshape(shape),
-                       ftz=None if t.ftz is None else t.ftz.reshape(shape))
+        return replace(
+            t,
+            shape=shape,
+            const=t.const.reshape(shape),
+            abs_const=None if t.abs_const is None else t.abs_const.reshape(shape),
+            ftz=None if t.ftz is None else t.ftz.reshape(shape),
+        )
     n = t.n_a
     if t.gathered:
-        return replace(t, shape=shape, const=t.const.reshape(shape), lin=t.lin.reshape(shape),
-                       abs_const=t.abs_const.reshape(shape), ftz=t.ftz.reshape(shape))
-    return replace(t, shape=shape, const=t.const.reshape(shape), lin=t.lin.reshape((n, *shape)),
-                   abs_lin=t.abs_lin.reshape((n, *shape)), abs_const=t.abs_const.reshape(shape),
-                   ftz=t.ftz.reshape(shape))
+        return replace(
+            t,
+            shape=shape,
+            const=t.const.reshape(shape),
+            lin=t.lin.reshape(shape),
+            abs_const=t.abs_const.reshape(shape),
+            ftz=t.ftz.reshape(shape),
+        )
+    return replace(
+        t,
+        shape=shape,
+        const=t.const.reshape(shape),
+        lin=t.lin.reshape((n, *shape)),
+        abs_lin=t.abs_lin.reshape((n, *shape)),
+        abs_const=t.abs_const.reshape(shape),
+        ftz=t.ftz.reshape(shape),
+    )
 
 
 def _pad_rank(t: Traced, rank: int) -> Traced:
@@ -245,13 +282,20 @@ def _broadcast(ctx: Context, t: Traced, shape: tuple[int, ...]) -> Traced:
     n = t.n_a
     if t.gathered:
         lin = Gather(np.broadcast_to(t.lin.src, shape), np.broadcast_to(t.lin.scale, shape), n)
-        return replace(t, shape=shape, const=np.broadcast_to(t.const, shape), lin=lin,
-                       abs_const=np.broadcast_to(t.mag(), shape),
-                       ftz=np.broadcast_to(t.ftz, shape))
+        return replace(
+            t,
+            shape=shape,
+            const=np.broadcast_to(t.const, shape),
+            lin=lin,
+            abs_const=np.broadcast_to(t.mag(), shape),
+            ftz=np.broadcast_to(t.ftz, shape),
+        )
     if t.lin is not None:
         ctx.reserve(n * int(np.prod(shape, dtype=np.int64)))
     return replace(
-        t, shape=shape, const=np.broadcast_to(t.const, shape),
+        t,
+        shape=shape,
+        const=np.broadcast_to(t.const, shape),
         lin=None if t.lin is None else np.broadcast_to(t.lin, (n, *shape)),
         abs_lin=None if t.abs_lin is None else np.broadcast_to(t.abs_lin, (n, *shape)),
         abs_const=np.broadcast_to(t.mag(), shape),
@@ -276,8 +320,10 @@ def elementwise(ctx: Context, kind: str, x: Traced, y: Traced) -> Traced:
         if t.is_const:
             ctx.weight(t, what)
     if not x.is_const and not y.is_const:
-        raise ctx.refuse("both operands depend on the network input; only an affine op "
-                         "with a constant operand is supported")
+        raise ctx.refuse(
+            "both operands depend on the network input; only an affine op "
+            "with a constant operand is supported"
+        )
     rank = max(len(x.shape), len(y.shape))
     x, y = _pad_rank(x, rank), _pad_rank(y, rank)
     try:
@@ -298,15 +344,24 @@ def elementwise(ctx: Context, kind: str, x: Traced, y: Traced) -> Traced:
             _check_divisor(ctx, y)
             value, mag = x.const / y.const, x.mag() / np.abs(y.const)
         _check_const_result(ctx, value)
-        return Traced(shape, value, abs_const=mag, ftz=np.zeros(shape), dtype=x.dtype,
-                      rounds=x.rounds + y.rounds + ELEMENTWISE_ROUNDS,
-                      rounds64=x.rounds64 + y.rounds64 + 1)
+        return Traced(
+            shape,
+            value,
+            abs_const=mag,
+            ftz=np.zeros(shape),
+            dtype=x.dtype,
+            rounds=x.rounds + y.rounds + ELEMENTWISE_ROUNDS,
+            rounds64=x.rounds64 + y.rounds64 + 1,
+        )
 
     var, c = (x, y) if y.is_const else (y, x)
     rounds = var.rounds + c.rounds + ELEMENTWISE_ROUNDS
     # float64: adding to a zero constant, or scaling the identity, is exact
-    exact = (not np.any(var.const) or not np.any(c.const)) if kind in ("Add", "Sub") \
+    exact = (
+        (not np.any(var.const) or not np.any(c.const))
+        if kind in ("Add", "Sub")
         else kind == "Mul" and is_exact_copy(var)
+    )
     rounds64 = var.rounds64 + c.rounds64 + (0 if exact else 1)
     if kind in ("Add", "Sub"):
         negate = kind == "Sub" and var is y  # c - var
@@ -318,27 +373,50 @@ def elementwise(ctx: Context, kind: str, x: Traced, y: Traced) -> Traced:
         else:
             const = var.const - c.const
         lin = var.lin.scaled(sign) if var.gathered else sign * var.lin
-        return replace(var, const=const, lin=lin, abs_lin=var.abs_lin,
-                       abs_const=var.abs_const + c.mag(), ftz=var.ftz + tiny2,
-                       rounds=rounds, rounds64=rounds64, touched=True)
+        return replace(
+            var,
+            const=const,
+            lin=lin,
+            abs_lin=var.abs_lin,
+            abs_const=var.abs_const + c.mag(),
+            ftz=var.ftz + tiny2,
+            rounds=rounds,
+            rounds64=rounds64,
+            touched=True,
+        )
     if kind == "Mul":
         m = c.mag()
         lin, abs_lin = _scale_lin(var, c.const, m)
-        return replace(var, const=var.const * c.const, lin=lin,
-                       abs_lin=abs_lin, abs_const=var.abs_const * m,
-                       ftz=var.ftz * m + tiny2, rounds=rounds, rounds64=rounds64, touched=True)
+        return replace(
+            var,
+            const=var.const * c.const,
+            lin=lin,
+            abs_lin=abs_lin,
+            abs_const=var.abs_const * m,
+            ftz=var.ftz * m + tiny2,
+            rounds=rounds,
+            rounds64=rounds64,
+            touched=True,
+        )
     if var is y:
         raise ctx.refuse("it divides by a tensor that depends on the network input")
     _check_divisor(ctx, c)
     a = np.abs(c.const)
     lin, abs_lin = _scale_lin(var, None, None, divisor=c.const)
-    return replace(var, const=var.const / c.const, lin=lin,
-                   abs_lin=abs_lin, abs_const=var.abs_const / a,
-                   ftz=var.ftz / a + tiny2, rounds=rounds, rounds64=rounds64, touched=True)
+    return replace(
+        var,
+        const=var.const / c.const,
+        lin=lin,
+        abs_lin=abs_lin,
+        abs_const=var.abs_const / a,
+        ftz=var.ftz / a + tiny2,
+        rounds=rounds,
+        rounds64=rounds64,
+        touched=True,
+    )
 
 
-def _scale_lin(var: Traced, factor: np.ndarray, mag: np.ndarray,
-               divisor: np.ndarray | None = None):
+def _scale_lin(var: Traced, factor: np.ndarray, mag: np.ndarray, divisor: np.ndarray | None = None):
     """``(lin * factor, abs_lin * mag)``, or with ``divisor``: ``lin / divisor`` (numpy's
     rounding of the division, as the constant part gets) and ``abs_lin / |divisor|``."""
     if var.gathered:
@@ -363,8 +441,9 @@ def matmul(ctx: Context, x: Traced, y: Traced) -> Traced:
     if x.is_const and y.is_const:
         raise ctx.refuse("both operands are constants; fold them before export")
     if not x.is_const and not y.is_const:
-        raise ctx.refuse("both operands depend on the network input; only constant "
-                         "weights are supported")
+        raise ctx.refuse(
+            "both operands depend on the network input; only constant weights are supported"
+        )
     if not x.is_const:
         w = ctx.weight(y, "second operand (the weight)")
         k = w.shape[0] if len(w.shape) == 1 else w.shape[-2]
@@ -416,17 +495,27 @@ def _matmul(ctx: Context, var: Traced, w: Traced, right: bool, k: int) -> Traced
 
     if var.gathered:
         lin = _gather_product(var.lin, wv, right).reshape((n, *out_shape))
-        abs_lin = _gather_product(Gather(var.lin.src, np.abs(var.lin.scale), n), wm,
-                                  right).reshape((n, *out_shape))
+        abs_lin = _gather_product(Gather(var.lin.src, np.abs(var.lin.scale), n), wm, right).reshape(
+            (n, *out_shape)
+        )
     else:
         lin = apply(var.lin, wv, True)
         abs_lin = apply(var.abs_lin, wm, True)
     const = apply(var.const, wv, False)
     abs_const = apply(var.abs_const, wm, False)
     ftz = apply(var.ftz, wm, False) + (2 * k + 2) * ctx.tiny
-    return replace(var, shape=tuple(out_shape), const=const, lin=lin, abs_lin=abs_lin,
-                   abs_const=abs_const, ftz=ftz, rounds=var.rounds + w.rounds + k + 1,
-                   rounds64=var.rounds64 + w.rounds64 + (0 if exact else k + 1), touched=True)
+    return replace(
+        var,
+        shape=tuple(out_shape),
+        const=const,
+        lin=lin,
+        abs_lin=abs_lin,
+        abs_const=abs_const,
+        ftz=ftz,
+        rounds=var.rounds + w.rounds + k + 1,
+        rounds64=var.rounds64 + w.rounds64 + (0 if exact else k + 1),
+        touched=True,
+    )
 
 
 def _gather_product(g: Gather, w: np.ndarray, right: bool) -> np.ndarray:
@@ -458,8 +547,9 @@ def gemm(ctx: Context, a: Traced, b: Traced, c: Traced | None) -> Traced:
     trans_a, trans_b = int(ctx.attrs.get("transA", 0)), int(ctx.attrs.get("transB", 0))
     if a.is_const:
         if not b.is_const:
-            raise ctx.refuse("its B input depends on the network input; only constant "
-                             "weights are supported")
+            raise ctx.refuse(
+                "its B input depends on the network input; only constant weights are supported"
+            )
         raise ctx.refuse("all its inputs are constants; fold them before export")
     w = ctx.weight(b, "B input (the weight)")
     if len(a.shape) != 2 or len(w.shape) != 2:
@@ -480,32 +570,51 @@ def gemm(ctx: Context, a: Traced, b: Traced, c: Traced | None) -> Traced:
     rounds = out.rounds + 1 + (alpha != 1.0)
     rounds64 = out.rounds64 + (alpha != 1.0)
     if alpha != 1.0:  # out.lin is dense: a matrix product made it
-        out = replace(out, const=out.const * alpha, lin=out.lin * alpha,
-                      abs_lin=out.abs_lin * abs(alpha), abs_const=out.abs_const * abs(alpha),
-                      ftz=out.ftz * abs(alpha) + ctx.tiny)
+        out = replace(
+            out,
+            const=out.const * alpha,
+            lin=out.lin * alpha,
+            abs_lin=out.abs_lin * abs(alpha),
+            abs_const=out.abs_const * abs(alpha),
+            ftz=out.ftz * abs(alpha) + ctx.tiny,
+        )
     if c is not None:
         cc = ctx.weight(c, "C input (the bias)")
         try:
             cval = np.broadcast_to(cc.const, out.shape) * beta
             cmag = np.broadcast_to(cc.mag(), out.shape) * abs(beta)
         except ValueError:
-            raise ctx.refuse(f"its bias of shape {cc.shape} does not broadcast to "
-                             f"{out.shape}") from None
+            raise ctx.refuse(
+                f"its bias of shape {cc.shape} does not broadcast to {out.shape}"
+            ) from None
         rounds += cc.rounds + (beta != 1.0)
         rounds64 += cc.rounds64 + (beta != 1.0) + (1 if np.any(out.const) else 0)
-        out = replace(out, const=out.const + cval, abs_const=out.abs_const + cmag,
-                      ftz=out.ftz + 2 * ctx.tiny)
+        out = replace(
+            out, const=out.const + cval, abs_const=out.abs_const + cmag, ftz=out.ftz + 2 * ctx.tiny
+        )
     return replace(out, rounds=rounds, rounds64=rounds64)
 
 
 def _transpose2(t: Traced) -> Traced:
     shape = t.shape[::-1]
     if t.gathered:
-        return replace(t, shape=shape, const=t.const.T, lin=Gather(t.lin.src.T, t.lin.scale.T,
-                                                                   t.lin.n),
-                       abs_const=t.abs_const.T, ftz=t.ftz.T)
-    return replace(t, shape=shape, const=t.const.T, lin=np.swapaxes(t.lin, 1, 2),
-                   abs_lin=np.swapaxes(t.abs_lin, 1, 2), abs_const=t.abs_const.T, ftz=t.ftz.T)
+        return replace(
+            t,
+            shape=shape,
+            const=t.const.T,
+            lin=Gather(t.lin.src.T, t.lin.scale.T, t.lin.n),
+            abs_const=t.abs_const.T,
+            ftz=t.ftz.T,
+        )
+    return replace(
+        t,
+        shape=shape,
+        const=t.const.T,
+        lin=np.swapaxes(t.lin, 1, 2),
+        abs_lin=np.swapaxes(t.abs_lin, 1, 2),
+        abs_const=t.abs_const.T,
+        ftz=t.ftz.T,
+    )
 
 
 def batchnorm(ctx: Context, x: Traced, params: Sequence[Traced]) -> Traced:
@@ -544,11 +653,20 @@ def batchnorm(ctx: Context, x: Traced, params: Sequence[Traced]) -> Traced:
     rounds64 = x.rounds64 + sum(p.rounds64 for p in ps) + BATCHNORM_ROUNDS64
     lin, abs_lin = _scale_lin(x, s_, sa)
     if x.gathered:  # s_ broadcasts over the channel axis: keep the tensor's shape
-        lin = Gather(np.broadcast_to(x.lin.src, x.shape), np.broadcast_to(lin.scale, x.shape),
-                     x.n_a)
-    return replace(x, const=x.const * s_ + t_, lin=lin, abs_lin=abs_lin,
-                   abs_const=x.abs_const * sa + shift_mag, ftz=x.ftz * sa + 4 * ctx.tiny,
-                   rounds=rounds, rounds64=rounds64, touched=True)
+        lin = Gather(
+            np.broadcast_to(x.lin.src, x.shape), np.broadcast_to(lin.scale, x.shape), x.n_a
+        )
+    return replace(
+        x,
+        const=x.const * s_ + t_,
+        lin=lin,
+        abs_lin=abs_lin,
+        abs_const=x.abs_const * sa + shift_mag,
+        ftz=x.ftz * sa + 4 * ctx.tiny,
+        rounds=rounds,
+        rounds64=rounds64,
+        touched=True,
+    )
 
 
 # --- shape ops -----------------------------------------------------------------------------

@@ -21,13 +21,17 @@ from ivspec.engine.result import Report
 from ivspec.errors import Diagnostic, IvspecError
 
 
-def _column(dtype: type, shape: str, *, required: bool = False,
-            fill: Callable[[dict[str, int]], np.ndarray] | None = None,
-            index_of: str | None = None) -> Any:
+def _column(
+    dtype: type,
+    shape: str,
+    *,
+    required: bool = False,
+    fill: Callable[[dict[str, int]], np.ndarray] | None = None,
+    index_of: str | None = None,
+) -> Any:
     """A column of ``dtype`` whose shape is named by the letters K, P, r, n ("": a scalar);
     ``fill(dims)`` makes it when absent, ``index_of`` names the length its values index."""
-    metadata = {"dtype": dtype, "shape": tuple(shape.split()), "fill": fill,
-                "index_of": index_of}
+    metadata = {"dtype": dtype, "shape": tuple(shape.split()), "fill": fill, "index_of": index_of}
     return field(metadata=metadata) if required else field(default=None, metadata=metadata)
 
 
@@ -88,8 +92,12 @@ class UnsafeAreas:
         region = np.asarray(self.region_lo)
         if region.ndim != 2:
             raise ValueError(f"region_lo must be (r, n), got {region.shape}")
-        dims = {"K": np.size(self.property), "P": np.size(self.actions),
-                "r": np.size(self.region_property), "n": region.shape[1]}
+        dims = {
+            "K": np.size(self.property),
+            "P": np.size(self.actions),
+            "r": np.size(self.region_property),
+            "n": region.shape[1],
+        }
         for column in fields(self):
             value, fill = getattr(self, column.name), column.metadata["fill"]
             if value is None and fill is not None:
@@ -136,18 +144,27 @@ class UnsafeAreas:
             return np.concatenate(parts) if parts else np.zeros(0 if width is None else (0, width))
 
         return cls(
-            lo=cat(los, n), hi=cat(his, n), raw_lo=cat(raw_los, n), raw_hi=cat(raw_his, n),
-            proven=cat(proven), case=cat(cases), property=cat(index),
+            lo=cat(los, n),
+            hi=cat(his, n),
+            raw_lo=cat(raw_los, n),
+            raw_hi=cat(raw_his, n),
+            proven=cat(proven),
+            case=cat(cases),
+            property=cat(index),
             property_names=np.array([r.name for r in results], dtype=str),
             verdicts=np.array([r.verdict.value for r in results], dtype=str),
             input_names=np.array(first.input_names if first else [], dtype=str),
             input_scale=np.array([r.problem.input_scale for r in results]),
             input_offset=np.array([r.problem.input_offset for r in results]),
-            actions=np.array([-1 if r.problem.action is None else r.problem.action
-                              for r in results], dtype=np.int64),
+            actions=np.array(
+                [-1 if r.problem.action is None else r.problem.action for r in results],
+                dtype=np.int64,
+            ),
             failure_rate=np.array([r.failure_rate for r in results], dtype=np.float64),
-            region_lo=cat(region_los, n), region_hi=cat(region_his, n),
-            region_property=cat(region_index), n_outputs=first.n_outputs if first else 0,
+            region_lo=cat(region_los, n),
+            region_hi=cat(region_his, n),
+            region_property=cat(region_index),
+            n_outputs=first.n_outputs if first else 0,
         )
 
     @classmethod
@@ -167,9 +184,13 @@ class UnsafeAreas:
         try:
             data = np.load(path, allow_pickle=False)
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as err:
-            raise IvspecError(Diagnostic(
-                "E801", f"cannot read unsafe areas {where!r}: {err}",
-                help="write them with `ivspec check --unsafe-areas PATH` (a .npz file)")) from err
+            raise IvspecError(
+                Diagnostic(
+                    "E801",
+                    f"cannot read unsafe areas {where!r}: {err}",
+                    help="write them with `ivspec check --unsafe-areas PATH` (a .npz file)",
+                )
+            ) from err
         if not isinstance(data, np.lib.npyio.NpzFile):
             raise IvspecError(Diagnostic("E801", f"{where!r} is a .npy array, not a .npz"))
         with data:
@@ -177,9 +198,13 @@ class UnsafeAreas:
         try:
             return cls.from_arrays(arrays)
         except KeyError as err:
-            raise IvspecError(Diagnostic(
-                "E802", f"{where!r} lacks the keys {err.args[0]}",
-                help=f"unsafe areas need the keys {_required_names()} (docs/shield.md)")) from err
+            raise IvspecError(
+                Diagnostic(
+                    "E802",
+                    f"{where!r} lacks the keys {err.args[0]}",
+                    help=f"unsafe areas need the keys {_required_names()} (docs/shield.md)",
+                )
+            ) from err
         except ValueError as err:
             raise IvspecError(Diagnostic("E802", f"{where!r}: {err}")) from err
 
@@ -187,8 +212,11 @@ class UnsafeAreas:
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The columns that are set, by name, as numpy arrays."""
-        return {c.name: np.asarray(getattr(self, c.name), dtype=c.metadata["dtype"])
-                for c in fields(self) if getattr(self, c.name) is not None}
+        return {
+            c.name: np.asarray(getattr(self, c.name), dtype=c.metadata["dtype"])
+            for c in fields(self)
+            if getattr(self, c.name) is not None
+        }
 
     def save(self, path: str | Path) -> None:
         """Write :meth:`arrays` to ``path`` (compressed ``.npz``)."""

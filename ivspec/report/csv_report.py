@@ -29,8 +29,15 @@ def counterexamples_csv(report: Report) -> str:
         raw_cols = [f"raw_input_{i}" for i in range(n_in)]
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(["property", "case", *raw_cols, *[f"input_{i}" for i in range(n_in)],
-                     *[f"output_{j}" for j in range(n_out)]])
+    writer.writerow(
+        [
+            "property",
+            "case",
+            *raw_cols,
+            *[f"input_{i}" for i in range(n_in)],
+            *[f"output_{j}" for j in range(n_out)],
+        ]
+    )
     for result in results:
         for cex in result.counterexamples:
             values = floats(cex.raw_input) + floats(cex.input) + floats(cex.output)

@@ -42,8 +42,13 @@ def junit_xml(
     failures = sum(1 for r in results if r.verdict is Verdict.VIOLATED and not r.tolerated)
     errors = sum(1 for r in results if r.verdict is Verdict.UNKNOWN and not r.tolerated)
     total_time = f"{sum(r.time_s for r in results):.6f}"
-    counts = {"tests": str(len(results)), "failures": str(failures), "errors": str(errors),
-              "skipped": "0", "time": total_time}
+    counts = {
+        "tests": str(len(results)),
+        "failures": str(failures),
+        "errors": str(errors),
+        "skipped": "0",
+        "time": total_time,
+    }
     root = ET.Element("testsuites", {"name": suite, **counts})
     node = ET.SubElement(root, "testsuite", {"name": suite, **counts})
     props = ET.SubElement(node, "properties")
@@ -51,24 +56,33 @@ def junit_xml(
     if report.model_path:
         ET.SubElement(props, "property", {"name": "model", "value": report.model_path})
     for result in results:
-        case = ET.SubElement(node, "testcase", {
-            "classname": classnames.get(result.name, suite),
-            "name": result.name,
-            "time": f"{result.time_s:.6f}",
-        })
+        case = ET.SubElement(
+            node,
+            "testcase",
+            {
+                "classname": classnames.get(result.name, suite),
+                "name": result.name,
+                "time": f"{result.time_s:.6f}",
+            },
+        )
         details = _details(result)
         if result.tolerated:
             pass
         elif result.verdict is Verdict.VIOLATED:
-            first = raw_point(result.problem, result.counterexamples[0]) if (
-                result.counterexamples) else "no counterexample recorded"
-            failure = ET.SubElement(case, "failure", {
-                "type": "violated", "message": f"VIOLATED at {first}"})
+            first = (
+                raw_point(result.problem, result.counterexamples[0])
+                if (result.counterexamples)
+                else "no counterexample recorded"
+            )
+            failure = ET.SubElement(
+                case, "failure", {"type": "violated", "message": f"VIOLATED at {first}"}
+            )
             failure.text = details
         elif result.verdict is Verdict.UNKNOWN:
             reason = result.reason.value if result.reason is not None else "undecided"
-            error = ET.SubElement(case, "error", {
-                "type": "unknown", "message": f"UNKNOWN ({reason})"})
+            error = ET.SubElement(
+                case, "error", {"type": "unknown", "message": f"UNKNOWN ({reason})"}
+            )
             error.text = details
         ET.SubElement(case, "system-out").text = details
     ET.indent(root)

@@ -127,21 +127,31 @@ def check_image_path(path: str | Path) -> None:
     not a folder, in an existing writable folder (E906). Call it before a long run."""
     path = Path(path)
     if path.is_dir():
-        raise IvspecError(Diagnostic("E906", f"cannot write {path}: it is a folder",
-                                     help="give the image's file name, e.g. map.png"))
+        raise IvspecError(
+            Diagnostic(
+                "E906",
+                f"cannot write {path}: it is a folder",
+                help="give the image's file name, e.g. map.png",
+            )
+        )
     formats = image_formats()
     suffix = path.suffix.lower().lstrip(".")
     if suffix not in formats:
         got = f"suffix {path.suffix!r}" if path.suffix else "no suffix"
-        raise IvspecError(Diagnostic(
-            "E907", f"cannot tell the image type of {path}: {got}",
-            help=f"end the name with one of: {', '.join('.' + f for f in formats)}"))
+        raise IvspecError(
+            Diagnostic(
+                "E907",
+                f"cannot tell the image type of {path}: {got}",
+                help=f"end the name with one of: {', '.join('.' + f for f in formats)}",
+            )
+        )
     parent = path.parent
     if not parent.is_dir():
         raise IvspecError(Diagnostic("E906", f"cannot write {path}: no folder {parent}"))
     if not os.access(parent, os.W_OK):
-        raise IvspecError(Diagnostic("E906", f"cannot write {path}: folder {parent} is "
-                                             "not writable"))
+        raise IvspecError(
+            Diagnostic("E906", f"cannot write {path}: folder {parent} is not writable")
+        )
 
 
 def plot_verdict_map(
@@ -165,16 +175,22 @@ def plot_verdict_map(
     problem = result.problem
     fig, ax = plt.subplots(figsize=(6.4, 5.6), dpi=120)
     edge = {"edgecolors": "white", "linewidths": 0.3}
-    ax.add_collection(PolyCollection(
-        _raw_rects(result, shown.region_lo, shown.region_hi, dims), facecolors=SAFE,
-        edgecolors="none"))
+    ax.add_collection(
+        PolyCollection(
+            _raw_rects(result, shown.region_lo, shown.region_hi, dims),
+            facecolors=SAFE,
+            edgecolors="none",
+        )
+    )
     colours = np.where(shown.proven, UNSAFE, UNDECIDED).tolist()
-    ax.add_collection(PolyCollection(
-        _raw_rects(result, shown.lo, shown.hi, dims), facecolors=colours, **edge))
+    ax.add_collection(
+        PolyCollection(_raw_rects(result, shown.lo, shown.hi, dims), facecolors=colours, **edge)
+    )
     if len(shown.points):
         raw = problem.raw_inputs(shown.points)
-        ax.scatter(raw[:, dims[0]], raw[:, dims[1]], marker="x", c="black", s=36, linewidths=1.5,
-                   zorder=3)
+        ax.scatter(
+            raw[:, dims[0]], raw[:, dims[1]], marker="x", c="black", s=36, linewidths=1.5, zorder=3
+        )
 
     boxes = _raw_rects(result, shown.region_lo, shown.region_hi, dims)
     if boxes:
@@ -186,12 +202,15 @@ def plot_verdict_map(
         ax.set_ylim(y0 - pad_y, y1 + pad_y)
     ax.set_xlabel(_label(result, dims[0]))
     ax.set_ylabel(_label(result, dims[1]))
-    raw_centre = problem.raw_inputs(np.array(
-        [shown.at.get(d, 0.0) for d in range(problem.n_inputs)]))
+    raw_centre = problem.raw_inputs(
+        np.array([shown.at.get(d, 0.0) for d in range(problem.n_inputs)])
+    )
     fixed = ", ".join(f"{problem.input_names[d]}={raw_centre[d]:.4g}" for d in sorted(shown.at))
     volume = result.volume
-    head = title or (f"{result.name}: {result.verdict.name} (safe {percent(volume.safe)}, "
-                     f"unsafe {percent(volume.unsafe)}, undecided {percent(volume.undecided)})")
+    head = title or (
+        f"{result.name}: {result.verdict.name} (safe {percent(volume.safe)}, "
+        f"unsafe {percent(volume.unsafe)}, undecided {percent(volume.undecided)})"
+    )
     ax.set_title(f"{head}\n{fixed}" if fixed else head, fontsize=10)
     handles = [
         Patch(facecolor=SAFE, label="proven safe"),
@@ -199,8 +218,14 @@ def plot_verdict_map(
         Patch(facecolor=UNDECIDED, label="undecided"),
         Line2D([], [], marker="x", color="black", linestyle="none", label="counterexample"),
     ]
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4,
-              fontsize=8, frameon=False)
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12),
+        ncol=4,
+        fontsize=8,
+        frameon=False,
+    )
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -8,8 +8,17 @@ from ivspec.engine.result import PropertyResult, Report, Verdict
 from ivspec.report.common import percent, raw_point, verdict_word
 
 _COLOURS = {Verdict.VERIFIED: "32", Verdict.VIOLATED: "31", Verdict.UNKNOWN: "33"}
-_HEADER = ("property", "verdict", "safe", "unsafe", "undecided", "fail rate", "sub-areas",
-           "time", "first counterexample (raw units)")
+_HEADER = (
+    "property",
+    "verdict",
+    "safe",
+    "unsafe",
+    "undecided",
+    "fail rate",
+    "sub-areas",
+    "time",
+    "first counterexample (raw units)",
+)
 _RIGHT = {2, 3, 4, 5, 6, 7}
 """Columns aligned right (the numbers)."""
 

@@ -59,12 +59,12 @@ class BoxIndex:
         if leaf_size < 1 or max_duplication < 1:
             raise ValueError("leaf_size and max_duplication must be at least 1")
         max_items = int(max_duplication * lo.shape[0]) + 1024
-        node_i, node_s, items = kernels._build(lo, hi, int(leaf_size), kernels.MAX_DEPTH,
-                                               max_items)
+        node_i, node_s, items = kernels._build(lo, hi, int(leaf_size), kernels.MAX_DEPTH, max_items)
         nodes = np.column_stack([node_i.astype(np.float64), node_s])
         boxes = np.column_stack([lo[items], hi[items], labels[items].astype(np.float64)])
-        return cls(lo, hi, labels, int(n_labels), np.ascontiguousarray(nodes),
-                   np.ascontiguousarray(boxes))
+        return cls(
+            lo, hi, labels, int(n_labels), np.ascontiguousarray(nodes), np.ascontiguousarray(boxes)
+        )
 
     @property
     def dim(self) -> int:
@@ -85,8 +85,9 @@ class BoxIndex:
         x = np.ascontiguousarray(x, dtype=np.float64)
         shape = x.shape
         if not ((len(shape) == 1 or len(shape) == 2) and shape[-1] == self.lo.shape[1]):
-            raise ValueError(f"expected a point of shape ({self.dim},) or (B, {self.dim}), "
-                             f"got {shape}")
+            raise ValueError(
+                f"expected a point of shape ({self.dim},) or (B, {self.dim}), got {shape}"
+            )
         return x
 
     def _run(self, x: np.ndarray, out: np.ndarray, value: bool) -> np.ndarray:

@@ -18,6 +18,7 @@ its input and calls them. Their numpy twins are in ``reference.py``: ``hits`` (a
 linear scan, the answer of ``_mark_one``, ``_mark_batch`` and ``_scan_one``) and
 ``select`` (of ``_select``); the tests compare them.
 """
+
 from __future__ import annotations
 
 import numba
@@ -31,8 +32,9 @@ _SAMPLE = 255
 
 
 @numba.njit(cache=True)
-def _split_counts(a: np.ndarray, b: np.ndarray, m: int, s: np.ndarray, nl: np.ndarray,
-                  nr: np.ndarray) -> None:
+def _split_counts(
+    a: np.ndarray, b: np.ndarray, m: int, s: np.ndarray, nl: np.ndarray, nr: np.ndarray
+) -> None:
     """Boxes going left (``nl[c]``) and right (``nr[c]``) when boxes [a[j], b[j]] (one
     dimension) split at the candidates ``s[0..2]``: one pass for all three."""
     s0, s1, s2 = s[0], s[1], s[2]

@@ -166,8 +166,11 @@ class Shield:
         r_hi = _boxes(region_hi, n_in, "region_hi")
         u_prop = np.asarray(unsafe_property, dtype=np.int64).reshape(-1)
         r_prop = np.asarray(region_property, dtype=np.int64).reshape(-1)
-        proven = (np.zeros(u_prop.size, dtype=bool) if unsafe_proven is None
-                  else np.asarray(unsafe_proven, dtype=bool).reshape(-1))
+        proven = (
+            np.zeros(u_prop.size, dtype=bool)
+            if unsafe_proven is None
+            else np.asarray(unsafe_proven, dtype=bool).reshape(-1)
+        )
         for what, idx in (("unsafe", u_prop), ("region", r_prop)):
             if idx.size and (idx.min() < 0 or idx.max() >= len(names)):
                 raise ValueError(f"{what} property indices must lie in range({len(names)})")
@@ -185,27 +188,61 @@ class Shield:
         else:
             w_lo, w_hi = widen_float32(r_lo, r_hi, int(widen_ulps))
             regions = BoxIndex.build(w_lo, w_hi, act[r_prop], n_actions)
-            shell = (w_lo, w_hi, np.array(r_lo, dtype=np.float64),
-                     np.array(r_hi, dtype=np.float64), act[r_prop])
+            shell = (
+                w_lo,
+                w_hi,
+                np.array(r_lo, dtype=np.float64),
+                np.array(r_hi, dtype=np.float64),
+                act[r_prop],
+            )
         by_property = None
         stats = unsafe.stats
         if len(names) > 1 and stats["stored"] > DEGRADED_DUPLICATION * max(stats["boxes"], 1):
             # sub-areas of different properties overlap so much that the shared tree keeps
             # large leaves: one tree per property (whose sub-areas partition its region)
-            trees = [BoxIndex.build(u_lo[u_prop == i], u_hi[u_prop == i],
-                                    np.full(int((u_prop == i).sum()), act[i]), n_actions)
-                     if np.any(u_prop == i) else None for i in range(len(names))]
-            by_property = (trees, np.array(w_lo, dtype=np.float64),
-                           np.array(w_hi, dtype=np.float64), np.array(r_lo, dtype=np.float64),
-                           np.array(r_hi, dtype=np.float64), r_prop, act[r_prop])
-        return cls(n_in, int(n_actions), names, actions, unsafe.lo, unsafe.hi, u_prop,
-                   proven, np.array(r_lo, dtype=np.float64), np.array(r_hi, dtype=np.float64),
-                   r_prop, unsafe, regions,
-                   None if widen_ulps is None else int(widen_ulps), shell, by_property)
+            trees = [
+                BoxIndex.build(
+                    u_lo[u_prop == i],
+                    u_hi[u_prop == i],
+                    np.full(int((u_prop == i).sum()), act[i]),
+                    n_actions,
+                )
+                if np.any(u_prop == i)
+                else None
+                for i in range(len(names))
+            ]
+            by_property = (
+                trees,
+                np.array(w_lo, dtype=np.float64),
+                np.array(w_hi, dtype=np.float64),
+                np.array(r_lo, dtype=np.float64),
+                np.array(r_hi, dtype=np.float64),
+                r_prop,
+                act[r_prop],
+            )
+        return cls(
+            n_in,
+            int(n_actions),
+            names,
+            actions,
+            unsafe.lo,
+            unsafe.hi,
+            u_prop,
+            proven,
+            np.array(r_lo, dtype=np.float64),
+            np.array(r_hi, dtype=np.float64),
+            r_prop,
+            unsafe,
+            regions,
+            None if widen_ulps is None else int(widen_ulps),
+            shell,
+            by_property,
+        )
 
     @classmethod
-    def from_report(cls, report: Report, *, check_coverage: bool = True,
-                    widen_ulps: int | None = None) -> Shield:
+    def from_report(
+        cls, report: Report, *, check_coverage: bool = True, widen_ulps: int | None = None
+    ) -> Shield:
         """Shield every property of a measure run's report that forbids an action.
 
         ``check_coverage``: raise ValueError when a result's sub-areas cover less volume
@@ -218,8 +255,9 @@ class Shield:
         return cls._from_areas(areas, widen_ulps=widen_ulps)
 
     @classmethod
-    def from_unsafe_areas(cls, path: str | Path, *, n_actions: int | None = None,
-                          widen_ulps: int | None = None) -> Shield:
+    def from_unsafe_areas(
+        cls, path: str | Path, *, n_actions: int | None = None, widen_ulps: int | None = None
+    ) -> Shield:
         """Load an ``--unsafe-areas`` ``.npz`` (see ``docs/shield.md`` for its keys).
 
         ``n_actions`` is needed only when the file has no ``n_outputs``;
@@ -227,14 +265,21 @@ class Shield:
         """
         areas = UnsafeAreas.load(path)
         try:
-            return cls._from_areas(areas, n_actions=n_actions, widen_ulps=widen_ulps,
-                                   where=str(path))
+            return cls._from_areas(
+                areas, n_actions=n_actions, widen_ulps=widen_ulps, where=str(path)
+            )
         except ValueError as err:
             raise IvspecError(Diagnostic("E802", f"{str(path)!r}: {err}")) from err
 
     @classmethod
-    def _from_areas(cls, areas: UnsafeAreas, *, n_actions: int | None = None,
-                    widen_ulps: int | None = None, where: str | None = None) -> Shield:
+    def _from_areas(
+        cls,
+        areas: UnsafeAreas,
+        *,
+        n_actions: int | None = None,
+        widen_ulps: int | None = None,
+        where: str | None = None,
+    ) -> Shield:
         """The properties of ``areas`` that forbid an action, renumbered in their order."""
         keep = np.flatnonzero(areas.actions >= 0)
         if keep.size == 0:
@@ -251,10 +296,12 @@ class Shield:
             n_actions=n_actions,
             property_names=areas.property_names[keep].tolist(),
             property_actions=areas.actions[keep].tolist(),
-            unsafe_lo=areas.lo[u_rows], unsafe_hi=areas.hi[u_rows],
+            unsafe_lo=areas.lo[u_rows],
+            unsafe_hi=areas.hi[u_rows],
             unsafe_property=renumber[areas.property[u_rows]],
             unsafe_proven=areas.proven[u_rows],
-            region_lo=areas.region_lo[r_rows], region_hi=areas.region_hi[r_rows],
+            region_lo=areas.region_lo[r_rows],
+            region_hi=areas.region_hi[r_rows],
             region_property=renumber[areas.region_property[r_rows]],
             widen_ulps=areas.widen_ulps if widen_ulps is None else widen_ulps,
         )
@@ -262,11 +309,16 @@ class Shield:
     def areas(self) -> UnsafeAreas:
         """The shield as unsafe areas (what :meth:`from_unsafe_areas` reads back)."""
         return UnsafeAreas(
-            lo=self.unsafe_lo, hi=self.unsafe_hi, proven=self.unsafe_proven,
-            property=self.unsafe_property, property_names=np.array(self.property_names),
+            lo=self.unsafe_lo,
+            hi=self.unsafe_hi,
+            proven=self.unsafe_proven,
+            property=self.unsafe_property,
+            property_names=np.array(self.property_names),
             actions=np.array(self.property_actions, dtype=np.int64),
-            region_lo=self.region_lo, region_hi=self.region_hi,
-            region_property=self.region_property, n_outputs=self.n_actions,
+            region_lo=self.region_lo,
+            region_hi=self.region_hi,
+            region_property=self.region_property,
+            n_outputs=self.n_actions,
             widen_ulps=self.widen_ulps,
         )
 
@@ -321,8 +373,9 @@ class Shield:
         if rows.size == 0:
             return
         projected = np.clip(x[rows], lo[boxes], hi[boxes])
-        there = self._unsafe._run(projected, np.empty((rows.size, self.n_actions), dtype=bool),
-                                  False)
+        there = self._unsafe._run(
+            projected, np.empty((rows.size, self.n_actions), dtype=bool), False
+        )
         forbidden = ~there[np.arange(rows.size), action[boxes]]
         allowed[rows[forbidden], action[boxes][forbidden]] = False
 
@@ -330,8 +383,9 @@ class Shield:
         """(n_actions,) or (B, n_actions) bool: True for a where obs lies in a region R_a."""
         return self._regions.hits(obs)
 
-    def correct(self, obs: np.ndarray, proposed: int,
-                q_values: np.ndarray | None = None) -> Decision:
+    def correct(
+        self, obs: np.ndarray, proposed: int, q_values: np.ndarray | None = None
+    ) -> Decision:
         """Keep ``proposed`` where allowed; otherwise substitute by the rules of ``Kind``.
 
         Substitutes are ranked by ``q_values`` (ties to the lowest index); without Q
@@ -346,7 +400,7 @@ class Shield:
         allowed = self.allowed(x)
         if allowed[proposed]:
             return Decision(proposed, proposed, Kind.KEPT)
-        q = (np.zeros(self.n_actions) if q_values is None else self._q(q_values))
+        q = np.zeros(self.n_actions) if q_values is None else self._q(q_values)
         outside = self._regions._run(x, np.empty(self.n_actions, dtype=bool), False)
         outside[proposed] = False  # forbidden here, whatever the region boxes say
         for candidates, kind in ((outside, Kind.SUBSTITUTED), (allowed, Kind.FALLBACK)):
@@ -413,8 +467,10 @@ class Shield:
 def _no_action_diagnostic(where: str | None = None) -> Diagnostic:
     source = f" in {where!r}" if where else ""
     return Diagnostic(
-        "E803", f"no property{source} forbids an action: there is nothing to shield",
-        help="a shield needs properties like `x0 in [1, 1] => argmax != y0`")
+        "E803",
+        f"no property{source} forbids an action: there is nothing to shield",
+        help="a shield needs properties like `x0 in [1, 1] => argmax != y0`",
+    )
 
 
 def _boxes(values: Any, n_in: int, what: str) -> np.ndarray:
@@ -448,4 +504,5 @@ def _check_coverage(areas: UnsafeAreas) -> None:
             raise ValueError(
                 f"property {name!r}: its sub-areas not proven safe cover {covered:.6g} of "
                 f"the region, but its failure rate is {rate:.6g}; a shield needs a measure "
-                "run that lists every sub-area it left unproven")
+                "run that lists every sub-area it left unproven"
+            )

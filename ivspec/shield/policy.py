@@ -18,8 +18,9 @@ class ShieldedPolicy:
     that same value goes to the Q-function and to the shield.
     """
 
-    def __init__(self, q_function: Callable[[np.ndarray], Any], shield: Shield, *,
-                 dtype: type = np.float32) -> None:
+    def __init__(
+        self, q_function: Callable[[np.ndarray], Any], shield: Shield, *, dtype: type = np.float32
+    ) -> None:
         self.q_function = q_function
         self.shield = shield
         self.dtype = dtype
@@ -57,8 +58,15 @@ def _wrapper_class() -> type:
         action, the one taken and the ``Kind`` of the decision.
         """
 
-        def __init__(self, env: Any, shield: Shield, q_function: Callable | None = None, *,
-                     to_input: Callable | None = None, dtype: type = np.float32) -> None:
+        def __init__(
+            self,
+            env: Any,
+            shield: Shield,
+            q_function: Callable | None = None,
+            *,
+            to_input: Callable | None = None,
+            dtype: type = np.float32,
+        ) -> None:
             super().__init__(env)
             self.shield = shield
             self.q_function = q_function
@@ -89,8 +97,11 @@ def _wrapper_class() -> type:
             self.interventions += decision.intervened
             self.breaches += decision.breaks_spec
             info = dict(info)
-            info["shield"] = {"proposed": decision.proposed, "action": decision.action,
-                              "kind": decision.kind.value}
+            info["shield"] = {
+                "proposed": decision.proposed,
+                "action": decision.action,
+                "kind": decision.kind.value,
+            }
             return obs, reward, terminated, truncated, info
 
     return ShieldWrapper

@@ -9,8 +9,9 @@ from __future__ import annotations
 import numpy as np
 
 
-def hits(lo: np.ndarray, hi: np.ndarray, labels: np.ndarray, n_labels: int,
-         x: np.ndarray) -> np.ndarray:
+def hits(
+    lo: np.ndarray, hi: np.ndarray, labels: np.ndarray, n_labels: int, x: np.ndarray
+) -> np.ndarray:
     """(n_labels,) or (B, n_labels) bool: True where some box with that label contains x.
 
     The answer of the tree queries ``_mark_one`` / ``_mark_batch`` (with ``value`` True) and

@@ -261,7 +261,10 @@ class QNetwork(nn.Module):
     same Linear/ReLU network (:meth:`as_mlp`)."""
 
     def __init__(
-        self, obs_dim: int, n_actions: int, hidden: tuple[int, ...] = (64, 64),
+        self,
+        obs_dim: int,
+        n_actions: int,
+        hidden: tuple[int, ...] = (64, 64),
         centred: bool = False,
     ) -> None:
         super().__init__()
@@ -518,8 +521,9 @@ def train(
     """
     config.validate()
     if config.eval_every and eval_env is None:
-        raise IvspecError("eval_every needs an eval_env to measure the greedy policy on",
-                          code="T003")
+        raise IvspecError(
+            "eval_every needs an eval_env to measure the greedy policy on", code="T003"
+        )
     torch.set_num_threads(config.torch_threads)
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)

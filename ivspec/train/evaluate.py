@@ -101,8 +101,15 @@ def evaluate(
     """
     policy = OnnxPolicy(model_path)
     return evaluate_policy(
-        lambda obs, info: policy(obs), episodes, tolerance, seed, fine_approach,
-        max_steps=max_steps, step_deg=step_deg, limits=limits, progress=progress,
+        lambda obs, info: policy(obs),
+        episodes,
+        tolerance,
+        seed,
+        fine_approach,
+        max_steps=max_steps,
+        step_deg=step_deg,
+        limits=limits,
+        progress=progress,
     )
 
 

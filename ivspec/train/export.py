@@ -63,8 +63,9 @@ def _export_weights(policy: nn.Module, path: Path) -> None:
     linears = _linears(policy)
     weights = [layer.weight.detach().numpy().astype(np.float32) for layer in linears]
     biases = [
-        (layer.bias.detach().numpy() if layer.bias is not None else np.zeros(layer.out_features))
-        .astype(np.float32)
+        (
+            layer.bias.detach().numpy() if layer.bias is not None else np.zeros(layer.out_features)
+        ).astype(np.float32)
         for layer in linears
     ]
     path.write_bytes(mlp_onnx_bytes(weights, biases, np.float32, OPSET))

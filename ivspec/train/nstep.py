@@ -42,14 +42,16 @@ class NStepWriter:
         gamma: float,
     ) -> None:
         """Take one batched step; write the oldest held step once ``n`` are held."""
-        self._steps.append((
-            np.asarray(obs, dtype=np.float32),
-            np.asarray(actions, dtype=np.int64),
-            np.asarray(rewards, dtype=np.float64),
-            np.asarray(real_next_obs, dtype=np.float32),
-            np.asarray(terminated, dtype=bool),
-            np.asarray(done, dtype=bool),
-        ))
+        self._steps.append(
+            (
+                np.asarray(obs, dtype=np.float32),
+                np.asarray(actions, dtype=np.int64),
+                np.asarray(rewards, dtype=np.float64),
+                np.asarray(real_next_obs, dtype=np.float32),
+                np.asarray(terminated, dtype=bool),
+                np.asarray(done, dtype=bool),
+            )
+        )
         if len(self._steps) == self.n:
             self._emit(gamma)
             self._steps.popleft()
@@ -68,5 +70,6 @@ class NStepWriter:
             next_obs[open_] = real_next[open_]
             terminated[open_] = term[open_]
             open_ &= ~done
-        self.buffer.add(obs, actions, ret.astype(np.float32), next_obs,
-                        terminated.astype(np.float32), steps)
+        self.buffer.add(
+            obs, actions, ret.astype(np.float32), next_obs, terminated.astype(np.float32), steps
+        )

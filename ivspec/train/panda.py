@@ -99,13 +99,22 @@ class PandaRecipe:
 
     def problems(self) -> list[str]:
         """Every value out of range, described."""
-        problems = [f"{name} must be at least 1" for name in ("max_steps", "eval_episodes")
-                    if getattr(self, name) < 1]
+        problems = [
+            f"{name} must be at least 1"
+            for name in ("max_steps", "eval_episodes")
+            if getattr(self, name) < 1
+        ]
         for name in ("tolerance", "step_deg"):
             if not getattr(self, name) > 0:
                 problems.append(f"{name} must be positive")
-        for name in ("progress_reward", "reference_reward", "reference_softness",
-                     "reference_miss_penalty", "limit_penalty", "eval_tolerance"):
+        for name in (
+            "progress_reward",
+            "reference_reward",
+            "reference_softness",
+            "reference_miss_penalty",
+            "limit_penalty",
+            "eval_tolerance",
+        ):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 problems.append(f"{name} must not be negative")
         return problems
@@ -117,8 +126,10 @@ class PandaRecipe:
 
         return ShapedRewards(
             BatchedPandaReach(n_envs, seed=seed, **self.env_kwargs()),
-            progress=self.progress_reward, reference=self.reference_reward,
-            softness=self.reference_softness, miss_penalty=self.reference_miss_penalty,
+            progress=self.progress_reward,
+            reference=self.reference_reward,
+            softness=self.reference_softness,
+            miss_penalty=self.reference_miss_penalty,
             limit_penalty=self.limit_penalty,
         )
 

@@ -86,16 +86,23 @@ def joint_distance(error_deg: np.ndarray, softness: float = 0.0) -> np.ndarray:
 
 
 def nearer_posture_distance(
-    q_deg: np.ndarray, facing: np.ndarray, mirrored: np.ndarray, miss_facing: np.ndarray,
-    miss_mirrored: np.ndarray, softness: float = 0.0, miss_penalty: float = 3000.0,
+    q_deg: np.ndarray,
+    facing: np.ndarray,
+    mirrored: np.ndarray,
+    miss_facing: np.ndarray,
+    miss_mirrored: np.ndarray,
+    softness: float = 0.0,
+    miss_penalty: float = 3000.0,
 ) -> np.ndarray:
     """The joint distance (B,) from ``q_deg`` (B, 6) to the nearer of a target's two posture
     solutions (:func:`ivspec.envs.panda.ik.posture_configurations`, active joints (B, 6)),
     each charged ``miss_penalty`` degrees per metre its flange misses the target by. A
     potential like :func:`joint_distance`, but the posture follows the arm instead of a
     rule of the target, so it does not jump where such a rule would switch postures."""
-    return np.minimum(joint_distance(q_deg - facing, softness) + miss_penalty * miss_facing,
-                      joint_distance(q_deg - mirrored, softness) + miss_penalty * miss_mirrored)
+    return np.minimum(
+        joint_distance(q_deg - facing, softness) + miss_penalty * miss_facing,
+        joint_distance(q_deg - mirrored, softness) + miss_penalty * miss_mirrored,
+    )
 
 
 def solve_postures(targets: np.ndarray, limits: str = "paper") -> np.ndarray:
@@ -105,13 +112,21 @@ def solve_postures(targets: np.ndarray, limits: str = "paper") -> np.ndarray:
     return np.column_stack([q_f[:, :N_ACTIVE], q_m[:, :N_ACTIVE], miss_f, miss_m])
 
 
-def posture_potential(q_deg: np.ndarray, solved: np.ndarray, softness: float = 0.0,
-                      miss_penalty: float = 3000.0) -> np.ndarray:
+def posture_potential(
+    q_deg: np.ndarray, solved: np.ndarray, softness: float = 0.0, miss_penalty: float = 3000.0
+) -> np.ndarray:
     """The reference term's potential (B,) in degrees at active angles ``q_deg`` (B, 6),
     from :func:`solve_postures`' rows ``solved``."""
     k = N_ACTIVE
-    return nearer_posture_distance(q_deg, solved[:, :k], solved[:, k : 2 * k], solved[:, 2 * k],
-                                   solved[:, 2 * k + 1], softness, miss_penalty)
+    return nearer_posture_distance(
+        q_deg,
+        solved[:, :k],
+        solved[:, k : 2 * k],
+        solved[:, 2 * k],
+        solved[:, 2 * k + 1],
+        softness,
+        miss_penalty,
+    )
 
 
 class ReferenceReward(_PandaTerm):
@@ -124,8 +139,9 @@ class ReferenceReward(_PandaTerm):
 
     _CACHE_SIZE = 4096
 
-    def __init__(self, scale: float, params: EnvParams, softness: float = 0.0,
-                 miss_penalty: float = 3000.0) -> None:
+    def __init__(
+        self, scale: float, params: EnvParams, softness: float = 0.0, miss_penalty: float = 3000.0
+    ) -> None:
         super().__init__(scale, params)
         self.softness, self.miss_penalty = float(softness), float(miss_penalty)
         self._references: dict[bytes, np.ndarray] = {}
@@ -148,8 +164,9 @@ class ReferenceReward(_PandaTerm):
 
     def joint_distance(self, obs: np.ndarray) -> np.ndarray:
         """The potential (B,) in degrees: the joint distance to the nearer posture's solution."""
-        return posture_potential(self.joints_deg(obs), self.reference(obs), self.softness,
-                                 self.miss_penalty)
+        return posture_potential(
+            self.joints_deg(obs), self.reference(obs), self.softness, self.miss_penalty
+        )
 
     def __call__(self, obs: np.ndarray, next_obs: np.ndarray) -> np.ndarray:
         """The reference term (B,) float32 of the steps ``obs -> next_obs``."""
@@ -174,9 +191,15 @@ class ShapedRewards:
     greedy policy that overrates it is stuck there for good). The step's ``info`` is a
     :class:`ShapedStepInfo`: the environment's reward stays in ``info.env_reward``."""
 
-    def __init__(self, env: BatchedPandaReach, progress: float = 0.0, reference: float = 0.0,
-                 softness: float = 0.0, miss_penalty: float = 3000.0,
-                 limit_penalty: float = 0.0) -> None:
+    def __init__(
+        self,
+        env: BatchedPandaReach,
+        progress: float = 0.0,
+        reference: float = 0.0,
+        softness: float = 0.0,
+        miss_penalty: float = 3000.0,
+        limit_penalty: float = 0.0,
+    ) -> None:
         self.env = env
         self.terms: list[_PandaTerm] = []
         if progress > 0:
@@ -207,10 +230,17 @@ class ShapedRewards:
             learned = learned + term(self._obs, real_next)
         if self.limit_penalty > 0:
             learned = learned - np.float32(self.limit_penalty) * info.limit_violation.astype(
-                np.int64)
+                np.int64
+            )
         self._obs = next_obs
-        shaped = ShapedStepInfo(info.limit_violation, info.distance, info.is_success,
-                                info.final_obs, info.episode_steps, reward)
+        shaped = ShapedStepInfo(
+            info.limit_violation,
+            info.distance,
+            info.is_success,
+            info.final_obs,
+            info.episode_steps,
+            reward,
+        )
         return next_obs.copy(), learned, terminated, truncated, shaped
 
     def controller_actions(self) -> np.ndarray:

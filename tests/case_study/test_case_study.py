@@ -29,13 +29,33 @@ def study(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("case_study")
     for name, seed in (("a", 1), ("b", 2)):
         (tmp / f"{name}.onnx").write_bytes(random_mlp([9, 16, 16, 12], seed=seed).onnx_bytes)
-    cfg = cs.parse([
-        "--model-a", str(tmp / "a.onnx"), "--model-b", str(tmp / "b.onnx"),
-        "--uniform", "64", "--timeout", "0.1", "--episodes", "60", "--samples", "4000",
-        "--maps", "2", "--map-timeout", "0.3",
-        "--properties", "theta_0L", "band_*",
-        "--doc", str(tmp / "docs" / "case-study.md"), "--fig-dir", str(tmp / "docs" / "cs"),
-    ])
+    cfg = cs.parse(
+        [
+            "--model-a",
+            str(tmp / "a.onnx"),
+            "--model-b",
+            str(tmp / "b.onnx"),
+            "--uniform",
+            "64",
+            "--timeout",
+            "0.1",
+            "--episodes",
+            "60",
+            "--samples",
+            "4000",
+            "--maps",
+            "2",
+            "--map-timeout",
+            "0.3",
+            "--properties",
+            "theta_0L",
+            "band_*",
+            "--doc",
+            str(tmp / "docs" / "case-study.md"),
+            "--fig-dir",
+            str(tmp / "docs" / "cs"),
+        ]
+    )
     return cfg, cs.run(cfg)
 
 

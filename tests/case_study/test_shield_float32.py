@@ -100,8 +100,9 @@ def test_per_property_trees_give_the_same_answers(monkeypatch, widen) -> None:
     import ivspec.shield.monitor as monitor
 
     net = random_mlp([9, 16, 16, 12], seed=4)
-    rep = ivspec.check(net, SPEC, properties=["theta_1*", "band_1*", "band_2L"],
-                       mode="measure", timeout=0.3)
+    rep = ivspec.check(
+        net, SPEC, properties=["theta_1*", "band_1*", "band_2L"], mode="measure", timeout=0.3
+    )
     shared = Shield.from_report(rep, widen_ulps=widen)
     assert shared._by_property is None
     monkeypatch.setattr(monitor, "DEGRADED_DUPLICATION", 0.0)
@@ -109,8 +110,10 @@ def test_per_property_trees_give_the_same_answers(monkeypatch, widen) -> None:
     assert split._by_property is not None
     rng = np.random.default_rng(7)
     xs = rng.random((3000, 9))
-    xs[:1000, 1] = rng.choice([0.0, 1.0, 1 / 240, 1 - 1 / 240, np.float32(2 / 240),
-                               np.float32(1 - 2 / 240), 2 / 240], 1000)
+    xs[:1000, 1] = rng.choice(
+        [0.0, 1.0, 1 / 240, 1 - 1 / 240, np.float32(2 / 240), np.float32(1 - 2 / 240), 2 / 240],
+        1000,
+    )
     xs[1000:1500, 2] = np.float32(1 - 2 / 240)
     lo = np.concatenate([p.unsafe_lo for p in rep.properties])
     xs[1500:2000] = lo[rng.integers(0, lo.shape[0], 500)]  # on sub-area corners
@@ -119,6 +122,7 @@ def test_per_property_trees_give_the_same_answers(monkeypatch, widen) -> None:
     for x in xs[:50]:
         np.testing.assert_array_equal(split.allowed(x), shared.allowed(x))
     q = rng.normal(size=(3000, 12))
-    np.testing.assert_array_equal(split.decide_batch(xs, q).actions,
-                                  shared.decide_batch(xs, q).actions)
+    np.testing.assert_array_equal(
+        split.decide_batch(xs, q).actions, shared.decide_batch(xs, q).actions
+    )
     assert not shared.allowed(xs).all()

@@ -25,9 +25,11 @@ class Call:
 
     def snapshot(self) -> str:
         """argv, exit code, stdout and stderr, with volatile values normalised."""
-        return (f"$ ivspec {' '.join(normalise(a) for a in self.argv)}\n"
-                f"exit: {self.code}\n--- stdout\n{normalise(self.out)}--- stderr\n"
-                f"{normalise(self.err)}")
+        return (
+            f"$ ivspec {' '.join(normalise(a) for a in self.argv)}\n"
+            f"exit: {self.code}\n--- stdout\n{normalise(self.out)}--- stderr\n"
+            f"{normalise(self.err)}"
+        )
 
 
 def normalise(text: str) -> str:
@@ -97,5 +99,3 @@ def no_engine(monkeypatch):
         raise AssertionError("the engine ran")
 
     monkeypatch.setattr("ivspec.api.verify", boom)  # every command's engine run is api's
-
-

@@ -30,12 +30,25 @@ def network() -> Network:
 
 
 def problem(name: str, lo, hi, coeffs, const: float = 0.0, doc: str = "") -> Problem:
-    case = Case(lo=np.array([lo], float), hi=np.array([hi], float),
-                coeffs=np.array([coeffs], float), consts=np.array([const]),
-                strict=np.array([True]), formula=AtomRef(0))
-    return Problem(name=name, cases=(case,), input_names=INPUTS, output_names=OUTPUTS,
-                   input_scale=SCALE, input_offset=np.zeros(2), output_scale=np.ones(3),
-                   output_offset=np.zeros(3), doc=doc)
+    case = Case(
+        lo=np.array([lo], float),
+        hi=np.array([hi], float),
+        coeffs=np.array([coeffs], float),
+        consts=np.array([const]),
+        strict=np.array([True]),
+        formula=AtomRef(0),
+    )
+    return Problem(
+        name=name,
+        cases=(case,),
+        input_names=INPUTS,
+        output_names=OUTPUTS,
+        input_scale=SCALE,
+        input_offset=np.zeros(2),
+        output_scale=np.ones(3),
+        output_offset=np.zeros(3),
+        doc=doc,
+    )
 
 
 def violations(net: Network, prob: Problem, k: int = 2, seed: int = 0) -> list[Counterexample]:
@@ -45,12 +58,27 @@ def violations(net: Network, prob: Problem, k: int = 2, seed: int = 0) -> list[C
     x = rng.uniform(case.lo[0], case.hi[0], size=(400, prob.n_inputs)).astype(np.float32)
     y = net.run_onnx(x)
     bad = np.flatnonzero(~case.holds(y))[:k]
-    return [Counterexample(input=x[i].astype(np.float64), raw_input=prob.raw_inputs(x[i]),
-                           output=y[i], case=0) for i in bad]
+    return [
+        Counterexample(
+            input=x[i].astype(np.float64), raw_input=prob.raw_inputs(x[i]), output=y[i], case=0
+        )
+        for i in bad
+    ]
 
 
-def result(prob: Problem, verdict: Verdict, *, reason=None, cex=(), safe=1.0, unsafe=0.0,
-           subareas=1, time_s=0.25, boxes=None, tolerated=False) -> PropertyResult:
+def result(
+    prob: Problem,
+    verdict: Verdict,
+    *,
+    reason=None,
+    cex=(),
+    safe=1.0,
+    unsafe=0.0,
+    subareas=1,
+    time_s=0.25,
+    boxes=None,
+    tolerated=False,
+) -> PropertyResult:
     undecided = max(0.0, 1.0 - safe - unsafe)
     if boxes is None:
         lo = np.zeros((0, prob.n_inputs))
@@ -59,11 +87,21 @@ def result(prob: Problem, verdict: Verdict, *, reason=None, cex=(), safe=1.0, un
         lo, hi, proven = boxes
         case = np.zeros(len(lo), np.int64)
     return PropertyResult(
-        name=prob.name, verdict=verdict, reason=reason, counterexamples=tuple(cex),
-        volume=Volume(safe, unsafe, undecided), failure_rate=unsafe + undecided,
-        subareas=subareas, time_s=time_s, unsafe_lo=np.asarray(lo, float),
-        unsafe_hi=np.asarray(hi, float), unsafe_proven=np.asarray(proven, bool),
-        unsafe_case=case, problem=prob, tolerated=tolerated)
+        name=prob.name,
+        verdict=verdict,
+        reason=reason,
+        counterexamples=tuple(cex),
+        volume=Volume(safe, unsafe, undecided),
+        failure_rate=unsafe + undecided,
+        subareas=subareas,
+        time_s=time_s,
+        unsafe_lo=np.asarray(lo, float),
+        unsafe_hi=np.asarray(hi, float),
+        unsafe_proven=np.asarray(proven, bool),
+        unsafe_case=case,
+        problem=prob,
+        tolerated=tolerated,
+    )
 
 
 def mixed_report(net: Network) -> Report:
@@ -80,10 +118,24 @@ def mixed_report(net: Network) -> Report:
     return Report(
         properties=(
             result(always, Verdict.VERIFIED, subareas=1, time_s=0.01),
-            result(probe, Verdict.VIOLATED, cex=cex, safe=0.25, unsafe=0.5, subareas=7,
-                   boxes=(lo, hi, np.array([True, False, True]))),
-            result(maybe, Verdict.UNKNOWN, reason=Reason.TIMEOUT, safe=0.9, subareas=12345,
-                   boxes=(lo[:1] / 2, hi[:1] / 2, np.array([False])), time_s=60.0),
+            result(
+                probe,
+                Verdict.VIOLATED,
+                cex=cex,
+                safe=0.25,
+                unsafe=0.5,
+                subareas=7,
+                boxes=(lo, hi, np.array([True, False, True])),
+            ),
+            result(
+                maybe,
+                Verdict.UNKNOWN,
+                reason=Reason.TIMEOUT,
+                safe=0.9,
+                subareas=12345,
+                boxes=(lo[:1] / 2, hi[:1] / 2, np.array([False])),
+                time_s=60.0,
+            ),
         ),
         model_sha256=net.sha256,
         options={"mode": "decide", "timeout": 60.0},

@@ -27,10 +27,13 @@ HEADER = """\
 inputs pos in [-2, 2] -> [-1, 1], vel in [-1, 1]
 outputs left, stay, right
 """
-HARD = HEADER + """
+HARD = (
+    HEADER
+    + """
 property never_left_when_behind "true, but not provable on the whole box at once":
     pos in [-2, 0] and vel in [-1, 0.2] => argmax != left
 """
+)
 
 
 def write(tmp_path: Path, name: str, text: str) -> Path:
@@ -57,12 +60,17 @@ def test_violated_exits_1_with_table_and_plain_progress(cli, snapshot, model, pr
     assert call.code == ExitCode.VIOLATED
     snapshot("check_quickstart", call)
     rows = {line.split()[0]: line for line in call.out.splitlines()[2:6]}
-    assert set(rows) == {"far_left_pushes_right", "far_right_pushes_left",
-                         "never_left_when_left", "centred_stays"}
+    assert set(rows) == {
+        "far_left_pushes_right",
+        "far_right_pushes_left",
+        "never_left_when_left",
+        "centred_stays",
+    }
     assert "VIOLATED" in rows["centred_stays"]
     assert re.search(r"pos=-?[\d.]+(e-?\d+)?, vel=-?[\d.]+", rows["centred_stays"])
-    assert re.search(r"4 properties: 3 verified, 1 violated, 0 unknown; model loaded in \S+\n\Z",
-                     call.out)
+    assert re.search(
+        r"4 properties: 3 verified, 1 violated, 0 unknown; model loaded in \S+\n\Z", call.out
+    )
     # piped: plain lines, no carriage return, no colour or cursor codes
     assert "\r" not in call.err and "\x1b" not in call.err and "\x1b" not in call.out
     assert "[1/4] far_left_pushes_right: checking" in call.err
@@ -72,8 +80,9 @@ def test_all_verified_exits_0(cli, snapshot, model, props):
     call = cli("check", model, props, "--property", "far_*", "-p", "never_left_when_left")
     assert call.code == ExitCode.OK
     snapshot("check_verified", call)
-    assert re.search(r"3 properties: 3 verified, 0 violated, 0 unknown; model loaded in \S+\n\Z",
-                     call.out)
+    assert re.search(
+        r"3 properties: 3 verified, 0 violated, 0 unknown; model loaded in \S+\n\Z", call.out
+    )
 
 
 def test_unknown_exits_2(cli, snapshot, model, tmp_path):
@@ -88,8 +97,21 @@ def test_unknown_exits_2(cli, snapshot, model, tmp_path):
 
 def test_tolerated_violation_passes(cli, model, props, tmp_path):
     out = tmp_path / "r.json"
-    call = cli("check", model, props, "-p", "centred_stays", "--max-violation-rate", "0.9",
-               "--timeout", "2", "--max-depth", "10", "--json", out)
+    call = cli(
+        "check",
+        model,
+        props,
+        "-p",
+        "centred_stays",
+        "--max-violation-rate",
+        "0.9",
+        "--timeout",
+        "2",
+        "--max-depth",
+        "10",
+        "--json",
+        out,
+    )
     assert call.code == ExitCode.OK, call.out + call.err
     assert "VIOLATED tolerated" in call.out
     assert "(1 tolerated)" in call.out
@@ -99,8 +121,20 @@ def test_tolerated_violation_passes(cli, model, props, tmp_path):
     assert 0 < prop["failure_rate"] <= 0.9
     assert data["options"]["max_violation_rate"] == 0.9
     # a stricter rate does not tolerate it
-    strict = cli("check", model, props, "-p", "centred_stays", "--max-violation-rate", "0.01",
-                 "--timeout", "2", "--max-depth", "10", "--quiet")
+    strict = cli(
+        "check",
+        model,
+        props,
+        "-p",
+        "centred_stays",
+        "--max-violation-rate",
+        "0.01",
+        "--timeout",
+        "2",
+        "--max-depth",
+        "10",
+        "--quiet",
+    )
     assert strict.code == ExitCode.VIOLATED
 
 
@@ -136,8 +170,20 @@ def test_terminal_rendering_and_ci(monkeypatch, model, props, ci):
 
 def test_uniform_is_a_measure_run(cli, model, props, tmp_path):
     out = tmp_path / "r.json"
-    call = cli("check", model, props, "-p", "centred_stays", "--uniform", "16", "--quiet",
-               "--json", out, "--unsafe-areas", tmp_path / "a.npz")
+    call = cli(
+        "check",
+        model,
+        props,
+        "-p",
+        "centred_stays",
+        "--uniform",
+        "16",
+        "--quiet",
+        "--json",
+        out,
+        "--unsafe-areas",
+        tmp_path / "a.npz",
+    )
     assert call.code == ExitCode.VIOLATED
     (prop,) = json.loads(out.read_text())["properties"]
     assert prop["subareas"] == 16
@@ -150,8 +196,9 @@ def test_quiet_prints_only_the_summary(cli, snapshot, model, props):
     call = cli("check", model, props, "--quiet")
     assert call.code == ExitCode.VIOLATED
     snapshot("check_quiet", call)
-    assert re.fullmatch(r"4 properties: 3 verified, 1 violated, 0 unknown; model loaded in \S+\n",
-                        call.out)
+    assert re.fullmatch(
+        r"4 properties: 3 verified, 1 violated, 0 unknown; model loaded in \S+\n", call.out
+    )
     assert call.err == ""
 
 
@@ -205,9 +252,22 @@ def test_ctrl_c_stops_cleanly_and_reports(cli, monkeypatch, model, props, tmp_pa
 
 def test_uniform_with_a_timeout_reports_exact_undecided(cli, model, props, tmp_path):
     out = tmp_path / "r.json"
-    call = cli("check", model, props, "-p", "far_left_pushes_right", "--uniform",
-               str(MAX_UNIFORM), "--timeout", "0.5", "--quiet", "--json", out,
-               "--unsafe-areas", tmp_path / "a.npz")
+    call = cli(
+        "check",
+        model,
+        props,
+        "-p",
+        "far_left_pushes_right",
+        "--uniform",
+        str(MAX_UNIFORM),
+        "--timeout",
+        "0.5",
+        "--quiet",
+        "--json",
+        out,
+        "--unsafe-areas",
+        tmp_path / "a.npz",
+    )
     assert call.code == ExitCode.UNKNOWN, call.err
     prop = json.loads(out.read_text())["properties"][0]
     volume = prop["volume"]
@@ -220,13 +280,16 @@ def test_uniform_with_a_timeout_reports_exact_undecided(cli, model, props, tmp_p
 # --- bad input: exit 3 with a clear message -----------------------------------------------
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--mode", "fast"], "argument --mode: invalid choice: 'fast'"),
-    (["--jobs", "0"], "argument --jobs/-j: expected a positive number, got 0"),
-    (["--timeout", "soon"], "argument --timeout: expected seconds, got 'soon'"),
-    (["--max-violation-rate", "2"], "expected a fraction in [0, 1], got 2"),
-    (["--frobnicate"], "unrecognized arguments: --frobnicate"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--mode", "fast"], "argument --mode: invalid choice: 'fast'"),
+        (["--jobs", "0"], "argument --jobs/-j: expected a positive number, got 0"),
+        (["--timeout", "soon"], "argument --timeout: expected seconds, got 'soon'"),
+        (["--max-violation-rate", "2"], "expected a fraction in [0, 1], got 2"),
+        (["--frobnicate"], "unrecognized arguments: --frobnicate"),
+    ],
+)
 def test_bad_flags_exit_3(cli, model, props, argv, message):
     call = cli("check", model, props, *argv)
     assert call.code == ExitCode.BAD_INPUT
@@ -256,18 +319,24 @@ def test_unmatched_property_exits_3(cli, snapshot, model, props):
 
 
 def test_spec_that_does_not_fit_the_model_exits_3(cli, snapshot, model, tmp_path):
-    spec = write(tmp_path, "wide.ivs", """\
+    spec = write(
+        tmp_path,
+        "wide.ivs",
+        """\
 inputs x[3] in [0, 1]
 outputs y[3]
 property p: x0 in [0, 1] => y0 < [y1, y2]
-""")
+""",
+    )
     call = cli("check", model, spec)
     assert call.code == ExitCode.BAD_INPUT
     snapshot("check_size_mismatch", call)
     assert "Traceback" not in call.err
     assert re.search(r"3 inputs.*network has 2", call.err), call.err
-    spec.write_text(HEADER.replace("left, stay, right", "left, right") +
-                    "property q: pos in [-2, 0] => left < right\n")
+    spec.write_text(
+        HEADER.replace("left, stay, right", "left, right")
+        + "property q: pos in [-2, 0] => left < right\n"
+    )
     call = cli("check", model, spec)
     assert call.code == ExitCode.BAD_INPUT
     assert re.search(r"2 outputs.*network has 3", call.err), call.err
@@ -296,9 +365,26 @@ def test_unwritable_report_exits_3(cli, model, props, tmp_path):
 
 def test_every_report_and_every_counterexample_replays(cli, model, props, tmp_path):
     paths = {k: tmp_path / f"out.{k}" for k in ("json", "xml", "csv", "npz", "txt")}
-    call = cli("check", model, props, "--mode", "measure", "--max-depth", "12", "--quiet",
-               "--json", paths["json"], "--junit", paths["xml"], "--counterexamples",
-               paths["csv"], "--unsafe-areas", paths["npz"], "--vnncomp", paths["txt"])
+    call = cli(
+        "check",
+        model,
+        props,
+        "--mode",
+        "measure",
+        "--max-depth",
+        "12",
+        "--quiet",
+        "--json",
+        paths["json"],
+        "--junit",
+        paths["xml"],
+        "--counterexamples",
+        paths["csv"],
+        "--unsafe-areas",
+        paths["npz"],
+        "--vnncomp",
+        paths["txt"],
+    )
     assert call.code == ExitCode.VIOLATED
     data = json.loads(paths["json"].read_text())
     jsonschema.validate(data, SCHEMA)
@@ -324,8 +410,14 @@ def test_every_report_and_every_counterexample_replays(cli, model, props, tmp_pa
     text = paths["txt"].read_text()
     assert text.startswith("sat\n((X_0 ")
     values = dict(re.findall(r"\(([XY]_\d+) ([^()\s]+)\)", text))
-    replay_violates(model, props, "centred_stays", [float(values["X_0"]), float(values["X_1"])],
-                    [float(values[f"Y_{j}"]) for j in range(3)], 0)
+    replay_violates(
+        model,
+        props,
+        "centred_stays",
+        [float(values["X_0"]), float(values["X_1"])],
+        [float(values[f"Y_{j}"]) for j in range(3)],
+        0,
+    )
 
     suite = ET.parse(paths["xml"]).getroot().find("testsuite")
     assert (suite.get("tests"), suite.get("failures"), suite.get("errors")) == ("4", "1", "0")
@@ -365,16 +457,21 @@ def test_vnncomp_unsat_and_timeout(cli, model, props, tmp_path):
 # --- VNN-COMP instances with known answers ---------------------------------------------------
 
 
-@pytest.mark.parametrize("onnx_name, vnnlib_name", [
-    ("cartpole", "cartpole_case_safe_14"),
-    ("cartpole", "cartpole_case_unsafe_36"),
-])
+@pytest.mark.parametrize(
+    "onnx_name, vnnlib_name",
+    [
+        ("cartpole", "cartpole_case_safe_14"),
+        ("cartpole", "cartpole_case_unsafe_36"),
+    ],
+)
 def test_vnncomp_file_matches_ground_truth(cli, tmp_path, onnx_name, vnnlib_name):
     from tests.conftest import require_shared
 
     root = require_shared("benchmarks", "rl")
-    truth = {(row["onnx"], row["vnnlib"]): row["expected"]
-             for row in csv.DictReader((root / "ground_truth.csv").open())}
+    truth = {
+        (row["onnx"], row["vnnlib"]): row["expected"]
+        for row in csv.DictReader((root / "ground_truth.csv").open())
+    }
     model = root / "onnx" / f"{onnx_name}.onnx"
     spec = root / "vnnlib" / f"{vnnlib_name}.vnnlib"
     expected = truth[(f"onnx/{onnx_name}.onnx", f"vnnlib/{vnnlib_name}.vnnlib")]
@@ -391,8 +488,9 @@ def test_vnncomp_file_matches_ground_truth(cli, tmp_path, onnx_name, vnnlib_name
         (problem,) = open_problems(spec, net.n_inputs, net.n_outputs)
         out_y = net.run_onnx(np.asarray(x))
         assert np.array_equal(out_y[0], y)
-        assert any(case.contains(np.asarray(x))[0] and not case.holds(out_y)[0]
-                   for case in problem.cases)
+        assert any(
+            case.contains(np.asarray(x))[0] and not case.holds(out_y)[0] for case in problem.cases
+        )
 
 
 def test_quickstart_spec_lints_clean_and_is_canonical(cli, props):
@@ -402,8 +500,11 @@ def test_quickstart_spec_lints_clean_and_is_canonical(cli, props):
 
 
 def test_spec_warnings_are_shown_unless_quiet(cli, model, tmp_path):
-    spec = write(tmp_path, "clip.ivs", HEADER + (
-        "property p: pos in [-3, -1.6] and vel in [-0.3, 0.3] => argmax == right\n"))
+    spec = write(
+        tmp_path,
+        "clip.ivs",
+        HEADER + ("property p: pos in [-3, -1.6] and vel in [-0.3, 0.3] => argmax == right\n"),
+    )
     call = cli("check", model, spec)
     assert call.code == ExitCode.OK
     assert "clip.ivs:3:13: warning[" in call.err and "clipped" in call.err

@@ -38,7 +38,7 @@ def workflow_commands(path: Path) -> list[str]:
             continue
         indent = len(line) - len(line.lstrip())
         block = []
-        for following in lines[i + 1:]:
+        for following in lines[i + 1 :]:
             if following.strip() and len(following) - len(following.lstrip()) <= indent:
                 break
             block.append(following.strip())
@@ -70,8 +70,9 @@ def project(tmp_path: Path) -> Path:
 
 def shell(command: str, cwd: Path, **env: str) -> subprocess.CompletedProcess:
     environ = {**os.environ, "PATH": f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", **env}
-    return subprocess.run(["bash", "-c", command], cwd=cwd, env=environ, capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        ["bash", "-c", command], cwd=cwd, env=environ, capture_output=True, text=True, timeout=300
+    )
 
 
 def test_github_workflow_steps_run_and_write_their_reports(project: Path) -> None:

@@ -26,8 +26,9 @@ from tests.cli.conftest import QUICK, REPO
 
 SCHEMA = json.loads((REPO / "docs" / "report.schema.json").read_text())
 HEADER = "inputs pos in [-2, 2] -> [-1, 1], vel in [-1, 1]\noutputs left, stay, right\n"
-VERIFIED = (HEADER + "\nproperty p:\n"
-            "    pos in [-2, -1.6] and vel in [-0.3, 0.3] => argmax == right\n")
+VERIFIED = (
+    HEADER + "\nproperty p:\n    pos in [-2, -1.6] and vel in [-0.3, 0.3] => argmax == right\n"
+)
 VIOLATED = HEADER + "\nproperty p:\n    pos in [-0.5, 0.5] => argmax == stay\n"
 
 
@@ -103,9 +104,12 @@ def test_check_refuses_a_device_without_a_spec_suffix(cli, no_engine, deadline, 
 def test_a_fifo_as_model_is_refused_unopened(cli, no_engine, deadline, props, tmp_path, command):
     pipe = tmp_path / "model.onnx"
     os.mkfifo(pipe)
-    argv = {"check": ["check", pipe, props], "info": ["info", pipe],
-            "export": ["export", props, "--vnnlib", tmp_path / "out", "--model", pipe],
-            "evaluate": ["evaluate", pipe]}[command]
+    argv = {
+        "check": ["check", pipe, props],
+        "info": ["info", pipe],
+        "export": ["export", props, "--vnnlib", tmp_path / "out", "--model", pipe],
+        "evaluate": ["evaluate", pipe],
+    }[command]
     call = cli(*argv)
     assert call.code == ExitCode.BAD_INPUT
     assert "error[M001]: cannot read model" in call.err and "not a regular file" in call.err
@@ -149,8 +153,17 @@ def test_max_spec_size_is_a_flag(cli, model, tmp_path):
     assert call.code == ExitCode.OK, call.err
 
 
-@pytest.mark.parametrize("text, value", [("1", 1), ("65536", 65536), ("64M", 64 * 2**20),
-                                         ("2k", 2048), ("1G", 2**30), ("8MiB", 8 * 2**20)])
+@pytest.mark.parametrize(
+    "text, value",
+    [
+        ("1", 1),
+        ("65536", 65536),
+        ("64M", 64 * 2**20),
+        ("2k", 2048),
+        ("1G", 2**30),
+        ("8MiB", 8 * 2**20),
+    ],
+)
 def test_byte_count(text, value):
     assert byte_count(text) == value
 
@@ -245,16 +258,34 @@ def test_stdin_has_the_same_cap(cli, monkeypatch):
 def test_sigterm_stops_cleanly_and_writes_every_report(tmp_path):
     """A slow measure run receives SIGTERM once it is checking: every report is written
     with what was decided, and the exit code follows the usual rule."""
-    reports = {flag: tmp_path / name for flag, name in [
-        ("--json", "r.json"), ("--junit", "r.xml"), ("--counterexamples", "c.csv"),
-        ("--unsafe-areas", "u.npz"), ("--vnncomp", "v.txt")]}
-    argv = [sys.executable, "-m", "ivspec", "check", str(QUICK / "model.onnx"),
-            str(QUICK / "props.ivs"), "--mode", "measure", "--timeout", "600"]
+    reports = {
+        flag: tmp_path / name
+        for flag, name in [
+            ("--json", "r.json"),
+            ("--junit", "r.xml"),
+            ("--counterexamples", "c.csv"),
+            ("--unsafe-areas", "u.npz"),
+            ("--vnncomp", "v.txt"),
+        ]
+    }
+    argv = [
+        sys.executable,
+        "-m",
+        "ivspec",
+        "check",
+        str(QUICK / "model.onnx"),
+        str(QUICK / "props.ivs"),
+        "--mode",
+        "measure",
+        "--timeout",
+        "600",
+    ]
     for flag, path in reports.items():
         argv += [flag, str(path)]
     env = {**os.environ, "CI": "1"}
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=REPO)
+    proc = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=REPO
+    )
     started = time.monotonic()
     seen = ""
     while "checking" not in seen:  # plain progress: "[1/4] name: checking (budget ...)"
@@ -283,13 +314,16 @@ def test_sigterm_stops_cleanly_and_writes_every_report(tmp_path):
 def test_sigterm_outside_the_engine_acts_like_ctrl_c(props):
     """Before the engine starts (or in any other command) SIGTERM is a KeyboardInterrupt:
     the usual message and exit 2, not a death by signal."""
-    code = ("import signal, sys\n"
-            "import ivspec.cli.lint as lint\n"
-            "from ivspec.cli import main\n"
-            "lint.lint_file = lambda *a: signal.raise_signal(signal.SIGTERM)\n"
-            f"sys.exit(int(main(['lint', {str(props)!r}])))\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=60, cwd=REPO)
+    code = (
+        "import signal, sys\n"
+        "import ivspec.cli.lint as lint\n"
+        "from ivspec.cli import main\n"
+        "lint.lint_file = lambda *a: signal.raise_signal(signal.SIGTERM)\n"
+        f"sys.exit(int(main(['lint', {str(props)!r}])))\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=60, cwd=REPO
+    )
     assert proc.returncode == ExitCode.UNKNOWN, proc.stderr
     assert "interrupted: nothing decided is reported" in proc.stderr
 
@@ -318,8 +352,9 @@ def test_interrupt_handles_sigterm_and_restores_handlers():
 # --- item 4: an empty report path ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("flag", ["--json", "--junit", "--counterexamples", "--unsafe-areas",
-                                  "--vnncomp"])
+@pytest.mark.parametrize(
+    "flag", ["--json", "--junit", "--counterexamples", "--unsafe-areas", "--vnncomp"]
+)
 def test_an_empty_report_path_is_named_so(cli, no_engine, model, props, flag):
     call = cli("check", model, props, flag, "")
     assert call.code == ExitCode.BAD_INPUT
@@ -327,10 +362,14 @@ def test_an_empty_report_path_is_named_so(cli, no_engine, model, props, flag):
     assert "folder" not in call.err
 
 
-@pytest.mark.parametrize("argv", [["plot", "{model}", "{props}", "-p", "centred_stays",
-                                   "--dims", "pos,vel", "-o", ""],
-                                  ["export", "{props}", "--vnnlib", ""],
-                                  ["evaluate", "{model}", "--json", ""]])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["plot", "{model}", "{props}", "-p", "centred_stays", "--dims", "pos,vel", "-o", ""],
+        ["export", "{props}", "--vnnlib", ""],
+        ["evaluate", "{model}", "--json", ""],
+    ],
+)
 def test_other_empty_output_paths(cli, no_engine, model, props, argv):
     call = cli(*[a.format(model=model, props=props) for a in argv])
     assert call.code == ExitCode.BAD_INPUT
@@ -344,8 +383,20 @@ def test_shared_names_are_qualified_in_every_report(cli, model, tmp_path):
     a = write(tmp_path / "a.ivs", VERIFIED)
     b = write(tmp_path / "b.ivs", VIOLATED)
     out = {name: tmp_path / name for name in ("r.json", "r.xml", "c.csv", "v.txt")}
-    call = cli("check", model, a, b, "--json", out["r.json"], "--junit", out["r.xml"],
-               "--counterexamples", out["c.csv"], "--vnncomp", out["v.txt"])
+    call = cli(
+        "check",
+        model,
+        a,
+        b,
+        "--json",
+        out["r.json"],
+        "--junit",
+        out["r.xml"],
+        "--counterexamples",
+        out["c.csv"],
+        "--vnncomp",
+        out["v.txt"],
+    )
     assert call.code == ExitCode.VIOLATED, call.err
     rows = [line.split()[0] for line in call.out.splitlines()[2:4]]
     assert rows == ["a.ivs::p", "b.ivs::p"]
@@ -354,8 +405,10 @@ def test_shared_names_are_qualified_in_every_report(cli, model, tmp_path):
     assert [p["name"] for p in data["properties"]] == ["a.ivs::p", "b.ivs::p"]
     assert [Path(p["spec"]).name for p in data["properties"]] == ["a.ivs", "b.ivs"]
     cases = ET.parse(out["r.xml"]).getroot().iter("testcase")
-    assert [(c.get("classname"), c.get("name")) for c in cases] == [("a", "a.ivs::p"),
-                                                                   ("b", "b.ivs::p")]
+    assert [(c.get("classname"), c.get("name")) for c in cases] == [
+        ("a", "a.ivs::p"),
+        ("b", "b.ivs::p"),
+    ]
     with out["c.csv"].open() as handle:
         assert {row["property"] for row in csv.DictReader(handle)} == {"b.ivs::p"}
     assert out["v.txt"].read_text().startswith("sat\n")  # the VNN-COMP file names none

@@ -19,12 +19,24 @@ def test_slice_keeps_only_what_meets_it():
     assert len(whole.lo) == 3 and whole.at == {}
     prob = reports.problem("p3", [-1, -1], [1, 1], [-1, 1, 0])
     prob3 = reports.Problem(
-        name="p3", cases=(reports.Case(np.array([[-1, -1, 0.0]]), np.array([[1, 1, 1.0]]),
-                                       prob.cases[0].coeffs, prob.cases[0].consts,
-                                       prob.cases[0].strict, prob.cases[0].formula),),
-        input_names=("pos", "vel", "z"), output_names=reports.OUTPUTS,
-        input_scale=np.ones(3), input_offset=np.zeros(3), output_scale=np.ones(3),
-        output_offset=np.zeros(3))
+        name="p3",
+        cases=(
+            reports.Case(
+                np.array([[-1, -1, 0.0]]),
+                np.array([[1, 1, 1.0]]),
+                prob.cases[0].coeffs,
+                prob.cases[0].consts,
+                prob.cases[0].strict,
+                prob.cases[0].formula,
+            ),
+        ),
+        input_names=("pos", "vel", "z"),
+        output_names=reports.OUTPUTS,
+        input_scale=np.ones(3),
+        input_offset=np.zeros(3),
+        output_scale=np.ones(3),
+        output_offset=np.zeros(3),
+    )
     lo = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.5]])
     hi = np.array([[1.0, 1.0, 0.5], [1.0, 1.0, 1.0]])
     result = reports.result(prob3, Verdict.UNKNOWN, boxes=(lo, hi, np.array([True, False])))
@@ -39,19 +51,35 @@ def test_slice_keeps_only_what_meets_it():
 def test_plot_writes_a_png(cli, model, props, tmp_path):
     pytest.importorskip("matplotlib")
     out = tmp_path / "map.png"
-    call = cli("plot", model, props, "--property", "centred_stays", "--dims", "pos,vel",
-               "-o", out, "--timeout", "1", "--max-depth", "10")
+    call = cli(
+        "plot",
+        model,
+        props,
+        "--property",
+        "centred_stays",
+        "--dims",
+        "pos,vel",
+        "-o",
+        out,
+        "--timeout",
+        "1",
+        "--max-depth",
+        "10",
+    )
     assert call.code == ExitCode.OK, call.err
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert call.out.startswith(f"{out}: centred_stays VIOLATED; slice shows ")
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--dims", "pos"], "--dims needs two inputs"),
-    (["--dims", "pos,speed"], "no input named 'speed'"),
-    (["--dims", "pos,vel", "--at", "pos=1"], "a plotted input"),
-    (["--dims", "pos,vel", "--property", "far_*"], "matches 2 properties"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--dims", "pos"], "--dims needs two inputs"),
+        (["--dims", "pos,speed"], "no input named 'speed'"),
+        (["--dims", "pos,vel", "--at", "pos=1"], "a plotted input"),
+        (["--dims", "pos,vel", "--property", "far_*"], "matches 2 properties"),
+    ],
+)
 def test_plot_bad_arguments_exit_3(cli, model, props, tmp_path, argv, message):
     base = ["plot", model, props, "-o", tmp_path / "m.png"]
     if "--property" not in argv:
@@ -65,8 +93,21 @@ def test_plot_without_matplotlib_says_so(cli, monkeypatch, model, props, tmp_pat
     import sys
 
     monkeypatch.setitem(sys.modules, "matplotlib", None)  # makes `import matplotlib` fail
-    call = cli("plot", model, props, "--property", "centred_stays", "--dims", "pos,vel",
-               "-o", tmp_path / "m.png", "--timeout", "1", "--max-depth", "4")
+    call = cli(
+        "plot",
+        model,
+        props,
+        "--property",
+        "centred_stays",
+        "--dims",
+        "pos,vel",
+        "-o",
+        tmp_path / "m.png",
+        "--timeout",
+        "1",
+        "--max-depth",
+        "4",
+    )
     assert call.code == ExitCode.BAD_INPUT
     assert "plotting needs matplotlib" in call.err and "ivspec[plot]" in call.err
     assert not (tmp_path / "m.png").exists()

@@ -17,8 +17,16 @@ class Terminal(io.StringIO):
 
 
 def snap(index: int, subareas: int, decided: float, t: float, name: str = "p") -> Progress:
-    return Progress(property=name, index=index, total=2, subareas=subareas, decided=decided,
-                    counterexamples=1 if decided > 0.5 else 0, elapsed_s=t, budget_s=60.0)
+    return Progress(
+        property=name,
+        index=index,
+        total=2,
+        subareas=subareas,
+        decided=decided,
+        counterexamples=1 if decided > 0.5 else 0,
+        elapsed_s=t,
+        budget_s=60.0,
+    )
 
 
 class Clock:
@@ -35,8 +43,12 @@ def finished(name: str):
 
 
 def feed(renderer: ProgressRenderer, clock: Clock) -> None:
-    for t, p in [(0, snap(0, 0, 0, 0)), (0.5, snap(0, 1000, 0.25, 0.5)),
-                 (0.55, snap(0, 1100, 0.3, 0.55)), (1.0, snap(0, 4096, 1.0, 1.0))]:
+    for t, p in [
+        (0, snap(0, 0, 0, 0)),
+        (0.5, snap(0, 1000, 0.25, 0.5)),
+        (0.55, snap(0, 1100, 0.3, 0.55)),
+        (1.0, snap(0, 4096, 1.0, 1.0)),
+    ]:
         clock.now = t
         assert renderer(p) is True
     renderer.done(finished("p"), 0, 2)
@@ -45,13 +57,15 @@ def feed(renderer: ProgressRenderer, clock: Clock) -> None:
     renderer.finish()
 
 
-DONE = ("[1/2] p: VERIFIED, safe 100%, unsafe 0%, undecided 0%, failure rate 0%, "
-        "4,096 sub-areas, 1.00s")
+DONE = (
+    "[1/2] p: VERIFIED, safe 100%, unsafe 0%, undecided 0%, failure rate 0%, 4,096 sub-areas, 1.00s"
+)
 
 
 def test_describe():
     assert describe(snap(0, 1234, 0.875, 1.23)) == (
-        "[1/2] p  1,234 sub-areas  87.5% decided  1 counterexample  1.2s / 60.0s")
+        "[1/2] p  1,234 sub-areas  87.5% decided  1 counterexample  1.2s / 60.0s"
+    )
 
 
 def test_style_follows_the_terminal_and_ci(monkeypatch):
@@ -71,8 +85,11 @@ def test_tty_rewrites_one_line_per_property():
     assert len(lines) == 3 and lines[2] == ""  # one finished line per property
     first = lines[0].split("\r")[1:]
     # shown at start, at 0.5 s, throttled at 0.55 s, at 1.0 s, then the result over it
-    assert [s.split("  ")[1] for s in first[:-1]] == ["0 sub-areas", "1,000 sub-areas",
-                                                      "4,096 sub-areas"]
+    assert [s.split("  ")[1] for s in first[:-1]] == [
+        "0 sub-areas",
+        "1,000 sub-areas",
+        "4,096 sub-areas",
+    ]
     assert first[-1] == DONE
     # the live line of q was left open by the run's end and is closed by finish()
     assert lines[1].startswith("\r[2/2] q  0 sub-areas")
@@ -83,7 +100,10 @@ def test_plain_has_no_cursor_movement():
     stream, clock = io.StringIO(), Clock()
     feed(ProgressRenderer(stream, "plain", clock=clock), clock)
     assert stream.getvalue().splitlines() == [
-        "[1/2] p: checking (budget 60.0s)", DONE, "[2/2] q: checking (budget 60.0s)"]
+        "[1/2] p: checking (budget 60.0s)",
+        DONE,
+        "[2/2] q: checking (budget 60.0s)",
+    ]
     assert "\r" not in stream.getvalue()
 
 

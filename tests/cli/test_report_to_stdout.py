@@ -26,10 +26,13 @@ def test_junit_to_stdout(cli, model, props):
     assert "1 properties" in call.err or "1 property" in call.err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["--json", "-", "--junit", "-"], "only one report can go to stdout"),
-    (["--unsafe-areas", "-"], "binary .npz"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["--json", "-", "--junit", "-"], "only one report can go to stdout"),
+        (["--unsafe-areas", "-"], "binary .npz"),
+    ],
+)
 def test_stdout_misuse_exits_3(cli, no_engine, model, props, argv, message):
     call = cli("check", model, props, *argv)
     assert call.code == ExitCode.BAD_INPUT and "E906" in call.err and message in call.err

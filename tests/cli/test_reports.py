@@ -49,9 +49,21 @@ def violated(report: Report):
 def test_table_rows_columns_and_raw_counterexample(report):
     text = table(report)
     lines = text.splitlines()
-    assert lines[0].split() == ["property", "verdict", "safe", "unsafe", "undecided", "fail",
-                                "rate", "sub-areas", "time", "first", "counterexample", "(raw",
-                                "units)"]
+    assert lines[0].split() == [
+        "property",
+        "verdict",
+        "safe",
+        "unsafe",
+        "undecided",
+        "fail",
+        "rate",
+        "sub-areas",
+        "time",
+        "first",
+        "counterexample",
+        "(raw",
+        "units)",
+    ]
     assert set(lines[1]) <= {"-", " "}
     assert len(lines) == 2 + 3
     assert re.match(r"always +VERIFIED +100% +0% +0% +0% +1 +0\.01s$", lines[2])
@@ -73,15 +85,19 @@ def test_table_colour_only_when_asked(report):
 
 def test_lines_and_summary(report):
     line = property_line(report.properties[2], 2, 3)
-    assert line == ("[3/3] maybe: UNKNOWN (timeout), safe 90.0%, unsafe 0%, undecided 10.0%, "
-                    "failure rate 10.0%, 12,345 sub-areas, 60.0s")
+    assert line == (
+        "[3/3] maybe: UNKNOWN (timeout), safe 90.0%, unsafe 0%, undecided 10.0%, "
+        "failure rate 10.0%, 12,345 sub-areas, 60.0s"
+    )
     assert "; counterexample pos=" in property_line(violated(report), 1, 3)
     assert summary_line(report) == "3 properties: 1 verified, 1 violated, 1 unknown"
     assert summary_line(report, not_run=2).endswith("1 unknown (2 not run)")
 
 
-@pytest.mark.parametrize("fraction, text", [(0, "0%"), (1, "100%"), (1e-9, "<0.1%"),
-                                            (1 - 1e-9, ">99.9%"), (0.5, "50.0%")])
+@pytest.mark.parametrize(
+    "fraction, text",
+    [(0, "0%"), (1, "100%"), (1e-9, "<0.1%"), (1 - 1e-9, ">99.9%"), (0.5, "50.0%")],
+)
 def test_percent_never_rounds_to_a_false_zero_or_one(fraction, text):
     assert percent(fraction) == text
 
@@ -90,23 +106,34 @@ def test_json_validates_and_carries_everything(report, tmp_path):
     spec = tmp_path / "props.ivs"
     spec.write_text("# spec\n")
     names = tuple(r.name for r in report.properties)
-    data = report_dict(report, model=SourceFile("m.onnx", report.model_sha256),
-                       specs=[SourceFile.read(spec, names)])
+    data = report_dict(
+        report,
+        model=SourceFile("m.onnx", report.model_sha256),
+        specs=[SourceFile.read(spec, names)],
+    )
     jsonschema.validate(data, SCHEMA)
     assert data["report_version"] == 1
     assert data["model"] == {"path": "m.onnx", "sha256": report.model_sha256}
     assert len(data["specs"][0]["sha256"]) == 64
-    assert data["summary"] == {"verified": 1, "violated": 1, "unknown": 1, "tolerated": 0,
-                               "passed": False, "not_run": []}
+    assert data["summary"] == {
+        "verified": 1,
+        "violated": 1,
+        "unknown": 1,
+        "tolerated": 0,
+        "passed": False,
+        "not_run": [],
+    }
     verdicts = [(p["name"], p["verdict"], p["reason"]) for p in data["properties"]]
-    assert verdicts == [("always", "verified", None), ("stay_over_left", "violated", None),
-                        ("maybe", "unknown", "timeout")]
+    assert verdicts == [
+        ("always", "verified", None),
+        ("stay_over_left", "violated", None),
+        ("maybe", "unknown", "timeout"),
+    ]
     bad = data["properties"][1]
     assert bad["spec"] == str(spec) and bad["subareas"] == 7 and bad["unsafe_subareas"] == 3
     assert bad["volume"] == {"safe": 0.25, "unsafe": 0.5, "undecided": 0.25}
     assert bad["input_names"] == ["pos", "vel"]
-    for written, cex in zip(bad["counterexamples"], violated(report).counterexamples,
-                            strict=True):
+    for written, cex in zip(bad["counterexamples"], violated(report).counterexamples, strict=True):
         assert np.array_equal(written["input"], cex.input)
         assert np.array_equal(written["raw_input"], cex.raw_input)
 
@@ -134,8 +161,14 @@ def test_junit_parses_with_one_case_per_property(report):
 
 def test_junit_tolerated_property_passes(net):
     prob = reports.problem("p", [-1, -1], [1, 1], [-1, 1, 0])
-    tolerated = reports.result(prob, Verdict.VIOLATED, cex=reports.violations(net, prob),
-                               safe=0.99, unsafe=0.01, tolerated=True)
+    tolerated = reports.result(
+        prob,
+        Verdict.VIOLATED,
+        cex=reports.violations(net, prob),
+        safe=0.99,
+        unsafe=0.01,
+        tolerated=True,
+    )
     root = ET.fromstring(junit_xml(Report((tolerated,), net.sha256)))
     case = root.find("testsuite/testcase")
     assert case.find("failure") is None
@@ -179,8 +212,9 @@ def test_csv_replays_and_violates(net, report):
 
 def test_csv_without_counterexamples_has_a_header(report):
     text = counterexamples_csv(Report(report.properties[:1], ""))
-    assert text.splitlines() == ["property,case,raw:pos,raw:vel,input_0,input_1,output_0,"
-                                 "output_1,output_2"]
+    assert text.splitlines() == [
+        "property,case,raw:pos,raw:vel,input_0,input_1,output_0,output_1,output_2"
+    ]
 
 
 def test_unsafe_areas_npz(report, tmp_path):

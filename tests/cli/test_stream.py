@@ -16,18 +16,23 @@ from ivspec.engine.verify import interrupted_result
 from ivspec.lang import open_problems
 from ivspec.network import load_network
 
-NAMES = ["far_left_pushes_right", "far_right_pushes_left", "never_left_when_left",
-         "centred_stays"]
+NAMES = ["far_left_pushes_right", "far_right_pushes_left", "never_left_when_left", "centred_stays"]
 
 
 def _outcome(result) -> dict:
     """What a result records of its property, its time aside."""
     return {
-        "name": result.name, "verdict": result.verdict, "reason": result.reason,
-        "volume": result.volume, "failure_rate": result.failure_rate,
-        "subareas": result.subareas, "counterexamples": len(result.counterexamples),
-        "tolerated": result.tolerated, "lo": result.unsafe_lo.tolist(),
-        "hi": result.unsafe_hi.tolist(), "proven": result.unsafe_proven.tolist(),
+        "name": result.name,
+        "verdict": result.verdict,
+        "reason": result.reason,
+        "volume": result.volume,
+        "failure_rate": result.failure_rate,
+        "subareas": result.subareas,
+        "counterexamples": len(result.counterexamples),
+        "tolerated": result.tolerated,
+        "lo": result.unsafe_lo.tolist(),
+        "hi": result.unsafe_hi.tolist(),
+        "proven": result.unsafe_proven.tolist(),
         "case": result.unsafe_case.tolist(),
     }
 
@@ -57,8 +62,10 @@ def test_loading_errors_come_from_the_call_not_the_first_result(model, props, tm
 
 
 def test_property_patterns_select_what_runs(model, props):
-    names = [r.name for r in ivspec.iter_check(model, props, timeout=5,
-                                               properties=["far_*", "centred_stays"])]
+    names = [
+        r.name
+        for r in ivspec.iter_check(model, props, timeout=5, properties=["far_*", "centred_stays"])
+    ]
     assert names == [NAMES[0], NAMES[1], NAMES[3]]
 
 
@@ -77,8 +84,9 @@ def test_stop_before_a_property_leaves_it_and_the_rest_not_run(model, props):
         assert result.failure_rate == 1.0 and result.subareas == 0
 
 
-def test_an_interrupt_in_the_engine_and_before_the_property_record_the_same(model, props,
-                                                                            monkeypatch):
+def test_an_interrupt_in_the_engine_and_before_the_property_record_the_same(
+    model, props, monkeypatch
+):
     """Stopped during its first search or never reached, a property records the same: its
     whole region undecided, its root boxes the unproven areas (they cover the failure
     rate 1, so a shield built from either report agrees)."""
@@ -93,15 +101,15 @@ def test_an_interrupt_in_the_engine_and_before_the_property_record_the_same(mode
     assert stopped_inside[0].reason is Reason.INTERRUPTED and stopped_inside[0].time_s > 0
     assert [_outcome(r) for r in stopped_inside] == [_outcome(r) for r in never_reached]
     net = load_network(model)
-    for result, problem in zip(never_reached, open_problems(props, net.n_inputs,
-                                                            net.n_outputs), strict=True):
+    for result, problem in zip(
+        never_reached, open_problems(props, net.n_inputs, net.n_outputs), strict=True
+    ):
         assert _outcome(result) == _outcome(interrupted_result(problem))
         boxes = np.concatenate([c.lo for c in problem.cases])
         assert np.array_equal(result.unsafe_lo, boxes) and not result.unsafe_proven.any()
 
 
-def test_ctrl_c_between_properties_lists_the_rest_not_run(cli, monkeypatch, model, props,
-                                                          tmp_path):
+def test_ctrl_c_between_properties_lists_the_rest_not_run(cli, monkeypatch, model, props, tmp_path):
     """Ctrl-C while a property's result line is shown: that property keeps its verdict, the
     later ones are not run, and their areas (the whole region) are in the .npz."""
     from ivspec.cli.progress import ProgressRenderer

@@ -20,8 +20,13 @@ RL = [
     "lunarlander_case_unsafe_28",  # sat
 ]
 ACAS = [
-    ("1_7", "3"), ("1_9", "4"), ("2_1", "2"), ("5_8", "2"),  # sat: found by the search
-    ("2_7", "3"), ("3_3", "4"), ("4_6", "4"),  # unsat: proven in a few sub-areas
+    ("1_7", "3"),
+    ("1_9", "4"),
+    ("2_1", "2"),
+    ("5_8", "2"),  # sat: found by the search
+    ("2_7", "3"),
+    ("3_3", "4"),
+    ("4_6", "4"),  # unsat: proven in a few sub-areas
 ]
 
 
@@ -30,8 +35,11 @@ def _truth(family: str) -> dict[str, tuple[str, str]]:
     out = {}
     with open(folder / "ground_truth.csv", newline="") as fh:
         for rec in csv.DictReader(fh):
-            key = (f"{rec['net']}/{rec['prop']}" if "net" in rec
-                   else rec["vnnlib"].rsplit("/", 1)[-1].removesuffix(".vnnlib"))
+            key = (
+                f"{rec['net']}/{rec['prop']}"
+                if "net" in rec
+                else rec["vnnlib"].rsplit("/", 1)[-1].removesuffix(".vnnlib")
+            )
             out[key] = (str(folder / rec["onnx"]), str(folder / rec["vnnlib"]), rec["expected"])
     return out
 

@@ -134,13 +134,22 @@ class Recorder(bs.Hooks):
 def _task(bounder, strict=(False,), formula=None, lo=((0.0, 0.0),), hi=((1.0, 1.0),)):
     formula = AtomRef(0) if formula is None else formula
     lo, hi = np.array(lo), np.array(hi)
-    return bs.CaseTask(0, bounder, formula, np.array(strict), lo, hi,
-                       np.full(lo.shape[0], 1.0 / lo.shape[0]))
+    return bs.CaseTask(
+        0, bounder, formula, np.array(strict), lo, hi, np.full(lo.shape[0], 1.0 / lo.shape[0])
+    )
 
 
 def _run(task, **kw):
-    args = dict(n_inputs=task.lo.shape[1], timeout=30.0, max_depth=12, max_subareas=10**6,
-                batch=64, split_rule="influence", decide=False, hooks=bs.Hooks())
+    args = dict(
+        n_inputs=task.lo.shape[1],
+        timeout=30.0,
+        max_depth=12,
+        max_subareas=10**6,
+        batch=64,
+        split_rule="influence",
+        decide=False,
+        hooks=bs.Hooks(),
+    )
     args.update(kw)
     return bs.bisect([task], **args)
 
@@ -243,7 +252,8 @@ def test_grid_range_boxes_tile_the_cells_exactly(grid):
             inside = np.all((blo[None] <= clo[:, None]) & (chi[:, None] <= bhi[None]), axis=2)
             assert np.all(inside.sum(axis=1) == 1)
             assert np.prod(bhi - blo, axis=1).sum() == pytest.approx(
-                np.prod(chi - clo, axis=1).sum())
+                np.prod(chi - clo, axis=1).sum()
+            )
 
 
 def test_uniform_huge_grid_stopped_early_stays_small():

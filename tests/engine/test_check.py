@@ -20,10 +20,26 @@ LOW, HIGH = float(_D.min()), float(_D.max())
 
 def _problem(name, const, lo=(0.0, 0.0, 0.0), hi=(1.0, 1.0, 1.0), strict=True, cases=None):
     if cases is None:
-        cases = [Case(np.array([lo]), np.array([hi]), np.array([[1.0, -1.0]]), [const], [strict],
-                      AtomRef(0))]
-    return Problem(name, tuple(cases), ("a", "b", "c"), ("u", "v"), np.ones(3), np.zeros(3),
-                   np.ones(2), np.zeros(2))
+        cases = [
+            Case(
+                np.array([lo]),
+                np.array([hi]),
+                np.array([[1.0, -1.0]]),
+                [const],
+                [strict],
+                AtomRef(0),
+            )
+        ]
+    return Problem(
+        name,
+        tuple(cases),
+        ("a", "b", "c"),
+        ("u", "v"),
+        np.ones(3),
+        np.zeros(3),
+        np.ones(2),
+        np.zeros(2),
+    )
 
 
 def _easy():  # y0 - y1 - LOW + margin > 0 everywhere
@@ -82,11 +98,22 @@ def test_uniform_failure_rate_is_the_fraction_of_cells():
 
 
 def test_pinned_input_and_several_cases():
-    c1 = Case(np.array([[0.0, 0.5, 0.0]]), np.array([[1.0, 0.5, 1.0]]), np.array([[1.0, -1.0]]),
-              [-LOW + 1.0], [False], AtomRef(0))
-    c2 = Case(np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.5]]), np.array([[0.5, 0.5, 0.5],
-              [1.0, 1.0, 1.0]]), np.array([[1.0, -1.0], [-1.0, 1.0]]), [-LOW + 1.0, HIGH + 1.0],
-              [True, True], Or((AtomRef(0), AtomRef(1))))
+    c1 = Case(
+        np.array([[0.0, 0.5, 0.0]]),
+        np.array([[1.0, 0.5, 1.0]]),
+        np.array([[1.0, -1.0]]),
+        [-LOW + 1.0],
+        [False],
+        AtomRef(0),
+    )
+    c2 = Case(
+        np.array([[0.0, 0.0, 0.0], [0.5, 0.5, 0.5]]),
+        np.array([[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]]),
+        np.array([[1.0, -1.0], [-1.0, 1.0]]),
+        [-LOW + 1.0, HIGH + 1.0],
+        [True, True],
+        Or((AtomRef(0), AtomRef(1))),
+    )
     r = ivspec.check(NET, _problem("multi", 0.0, cases=[c1, c2])).properties[0]
     assert r.verdict is Verdict.VERIFIED
     bad = Case(c1.lo, c1.hi, c1.coeffs, [-HIGH - 1.0], [False], AtomRef(0))
@@ -114,13 +141,18 @@ def test_progress_callback_and_interruption():
 @pytest.mark.parametrize(("method", "budget"), [("interval", 20000), ("symbolic", 9000)])
 def test_results_independent_of_jobs(method, budget):
     p = _problem("half", -(0.5 * (LOW + HIGH)))
-    a, b = [ivspec.check(NET, p, mode="measure", max_subareas=budget, jobs=j, batch=8192,
-                         method=method, seed=3).properties[0] for j in (1, 2)]
+    a, b = [
+        ivspec.check(
+            NET, p, mode="measure", max_subareas=budget, jobs=j, batch=8192, method=method, seed=3
+        ).properties[0]
+        for j in (1, 2)
+    ]
     assert (a.subareas, a.volume, a.verdict) == (b.subareas, b.volume, b.verdict)
     assert np.array_equal(a.unsafe_lo, b.unsafe_lo)
     assert np.array_equal(a.unsafe_proven, b.unsafe_proven)
-    assert [c.input.tolist() for c in a.counterexamples] == \
-        [c.input.tolist() for c in b.counterexamples]
+    assert [c.input.tolist() for c in a.counterexamples] == [
+        c.input.tolist() for c in b.counterexamples
+    ]
 
 
 def test_budget_reason():
@@ -150,6 +182,9 @@ def test_spec_text_and_property_patterns():
     spec = ivspec.parse_spec(spec)
     report = ivspec.check(NET, spec, timeout=20)
     assert [p.verdict for p in report.properties] == [
-        Verdict.VERIFIED, Verdict.VERIFIED, Verdict.VIOLATED]
+        Verdict.VERIFIED,
+        Verdict.VERIFIED,
+        Verdict.VIOLATED,
+    ]
     only = ivspec.check(NET, spec, properties="wide*", timeout=20)
     assert [p.name for p in only.properties] == ["wide", "wide_too"]

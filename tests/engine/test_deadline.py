@@ -26,10 +26,19 @@ def _deep(layers: int, width: int = 8, seed: int = 0):
 
 
 def _problem(n_in: int, const: float) -> Problem:
-    case = Case(np.zeros((1, n_in)), np.ones((1, n_in)), np.array([[-1.0]]), [const], [True],
-                AtomRef(0))
-    return Problem("deep", (case,), tuple(f"x{i}" for i in range(n_in)), ("y",),
-                   np.ones(n_in), np.zeros(n_in), np.ones(1), np.zeros(1))
+    case = Case(
+        np.zeros((1, n_in)), np.ones((1, n_in)), np.array([[-1.0]]), [const], [True], AtomRef(0)
+    )
+    return Problem(
+        "deep",
+        (case,),
+        tuple(f"x{i}" for i in range(n_in)),
+        ("y",),
+        np.ones(n_in),
+        np.zeros(n_in),
+        np.ones(1),
+        np.zeros(1),
+    )
 
 
 def test_a_bound_call_stops_at_its_deadline():
@@ -66,13 +75,29 @@ def bs_bounds(lower, upper, influence):
 
 @pytest.mark.parametrize("uniform", [False, True])
 def test_boxes_of_a_call_past_the_deadline_stay_undecided(uniform):
-    task = bs.CaseTask(0, _StopsAfter(3), AtomRef(0), np.array([True]), np.zeros((1, 2)),
-                       np.ones((1, 2)), np.ones(1))
+    task = bs.CaseTask(
+        0,
+        _StopsAfter(3),
+        AtomRef(0),
+        np.array([True]),
+        np.zeros((1, 2)),
+        np.ones((1, 2)),
+        np.ones(1),
+    )
     if uniform:
         out = bs.uniform([task], n=64, timeout=60, batch=8, hooks=bs.Hooks())
     else:
-        out = bs.bisect([task], n_inputs=2, timeout=60, max_depth=20, max_subareas=10**6,
-                        batch=4, split_rule="width", decide=True, hooks=bs.Hooks())
+        out = bs.bisect(
+            [task],
+            n_inputs=2,
+            timeout=60,
+            max_depth=20,
+            max_subareas=10**6,
+            batch=4,
+            split_rule="width",
+            decide=True,
+            hooks=bs.Hooks(),
+        )
     assert out.stop is Reason.TIMEOUT
     assert out.safe == 0.0 and out.undecided == pytest.approx(1.0)
     lo, hi, proven, _ = out.leaves.arrays(2)
@@ -126,9 +151,12 @@ def test_kernels_are_loaded_before_the_clock_starts():
     from ivspec.engine import kernels
     from ivspec.engine.bounds import warm_kernels
 
-    dispatchers = {name: d for name in dir(kernels)
-                   if hasattr(d := getattr(kernels, name), "signatures")
-                   and d.targetoptions.get("inline") != "always"}  # inlined into the others
+    dispatchers = {
+        name: d
+        for name in dir(kernels)
+        if hasattr(d := getattr(kernels, name), "signatures")
+        and d.targetoptions.get("inline") != "always"
+    }  # inlined into the others
     if not dispatchers:
         pytest.skip("numba JIT disabled")
     warm_kernels()
@@ -140,7 +168,16 @@ def test_kernels_are_loaded_before_the_clock_starts():
 
 
 def _problem_2() -> Problem:
-    case = Case(np.zeros((1, 3)), np.ones((1, 3)), np.array([[1.0, -1.0]]), [0.0], [True],
-                AtomRef(0))
-    return Problem("two", (case,), ("a", "b", "c"), ("u", "v"), np.ones(3), np.zeros(3),
-                   np.ones(2), np.zeros(2))
+    case = Case(
+        np.zeros((1, 3)), np.ones((1, 3)), np.array([[1.0, -1.0]]), [0.0], [True], AtomRef(0)
+    )
+    return Problem(
+        "two",
+        (case,),
+        ("a", "b", "c"),
+        ("u", "v"),
+        np.ones(3),
+        np.zeros(3),
+        np.ones(2),
+        np.zeros(2),
+    )

@@ -27,8 +27,9 @@ def _problem(cases: list[Case]) -> Problem:
 
 
 def _case(lo, hi) -> Case:
-    return Case(lo=lo, hi=hi, coeffs=[[1.0, -1.0]], consts=[0.0], strict=[False],
-                formula=AtomRef(0))
+    return Case(
+        lo=lo, hi=hi, coeffs=[[1.0, -1.0]], consts=[0.0], strict=[False], formula=AtomRef(0)
+    )
 
 
 def test_a_box_pinned_where_another_is_free_weighs_nothing():

@@ -24,11 +24,24 @@ LOW, HIGH = float(_D.min()), float(_D.max())
 
 
 def _problem(coeffs, const, n_in=3, n_out=2, strict=True, name="p"):
-    case = Case(np.zeros((1, n_in)), np.ones((1, n_in)), np.array([coeffs], dtype=float),
-                [const], [strict], AtomRef(0))
-    return Problem(name, (case,), tuple(f"x{i}" for i in range(n_in)),
-                   tuple(f"y{i}" for i in range(n_out)), np.ones(n_in), np.zeros(n_in),
-                   np.ones(n_out), np.zeros(n_out))
+    case = Case(
+        np.zeros((1, n_in)),
+        np.ones((1, n_in)),
+        np.array([coeffs], dtype=float),
+        [const],
+        [strict],
+        AtomRef(0),
+    )
+    return Problem(
+        name,
+        (case,),
+        tuple(f"x{i}" for i in range(n_in)),
+        tuple(f"y{i}" for i in range(n_out)),
+        np.ones(n_in),
+        np.zeros(n_in),
+        np.ones(n_out),
+        np.zeros(n_out),
+    )
 
 
 def _check(network, problem, **options):
@@ -52,8 +65,7 @@ def test_atom_bounds_are_the_scaled_bounds():
     # bounds of 2**400 * atom are 2**400 times the bounds of the atom, exactly
     box = (np.zeros((4, 3)), np.full((4, 3), 0.5))
     plain = make_bounder(NET, np.array([[1.0, -1.0]]), np.array([0.25])).bound(*box)
-    big = make_bounder(NET, np.array([[2.0**400, -(2.0**400)]]),
-                       np.array([2.0**398])).bound(*box)
+    big = make_bounder(NET, np.array([[2.0**400, -(2.0**400)]]), np.array([2.0**398])).bound(*box)
     assert np.array_equal(big.lower, plain.lower * 2.0**400)
     assert np.array_equal(big.upper, plain.upper * 2.0**400)
 
@@ -79,15 +91,15 @@ def test_weights_near_float32_max_are_never_proven_safe():
     # whose outputs leave the float32 range there. Nothing may be proven about that corner.
     w = np.array([[2e38, 2e38]], dtype=np.float32)
     net = mlp_network([w], [np.zeros(1)])
-    r = _check(net, _problem([-1.0], 1e39, n_in=2, n_out=1), mode="measure",
-               max_subareas=2000)  # 1e39 - y0 > 0
+    r = _check(
+        net, _problem([-1.0], 1e39, n_in=2, n_out=1), mode="measure", max_subareas=2000
+    )  # 1e39 - y0 > 0
     assert r.verdict is not Verdict.VERIFIED
     assert r.volume.safe < 1.0
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         b = make_bounder(net, np.array([[-1.0]]), np.array([1e39]))
-        bounds = b.bound(np.array([[0.99, 0.99], [0.0, 0.0]]), np.array([[1.0, 1.0],
-                                                                       [1e-3, 1e-3]]))
+        bounds = b.bound(np.array([[0.99, 0.99], [0.0, 0.0]]), np.array([[1.0, 1.0], [1e-3, 1e-3]]))
     assert bounds.lower[0, 0] == -np.inf and bounds.upper[0, 0] == np.inf  # may overflow
     assert np.isfinite(bounds.lower[1, 0]) and bounds.lower[1, 0] > 0  # far from it: proven
 
@@ -106,8 +118,17 @@ def test_deep_growth_overflows_the_bounds_without_a_wrong_answer(method):
         assert r.reason in (Reason.BUDGET, Reason.DEPTH, Reason.TIMEOUT)
 
 
-_MINE = ("bisect.py", "bounds.py", "verify.py", "kernels.py", "reference.py", "onnx_loader.py",
-         "ops.py", "check.py", "network.py")
+_MINE = (
+    "bisect.py",
+    "bounds.py",
+    "verify.py",
+    "kernels.py",
+    "reference.py",
+    "onnx_loader.py",
+    "ops.py",
+    "check.py",
+    "network.py",
+)
 
 
 @pytest.mark.parametrize("uniform", [None, 64])
@@ -116,14 +137,15 @@ def test_boxes_at_the_ends_of_the_float_range(lo, hi, uniform):
     # widths, midpoints and volumes past the float range: no warning from the engine, and
     # never VERIFIED where the network's values overflow (y < 1e9 fails for x ~ 1e308)
     net = random_mlp([2, 8, 1], seed=0)
-    case = Case(np.full((1, 2), lo), np.full((1, 2), hi), np.array([[-1.0]]), [1e9], [True],
-                AtomRef(0))
-    p = Problem("p", (case,), ("a", "b"), ("y",), np.ones(2), np.zeros(2), np.ones(1),
-                np.zeros(1))
+    case = Case(
+        np.full((1, 2), lo), np.full((1, 2), hi), np.array([[-1.0]]), [1e9], [True], AtomRef(0)
+    )
+    p = Problem("p", (case,), ("a", "b"), ("y",), np.ones(2), np.zeros(2), np.ones(1), np.zeros(1))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        r = ivspec.check(net, p, timeout=10, mode="measure", max_subareas=2000,
-                         uniform=uniform).properties[0]
+        r = ivspec.check(
+            net, p, timeout=10, mode="measure", max_subareas=2000, uniform=uniform
+        ).properties[0]
     ours = [w for w in caught if w.filename.endswith(_MINE)]
     assert not ours, [str(w.message) + " " + w.filename for w in ours]
     if hi < 1:
@@ -138,15 +160,23 @@ def test_volume_weights_of_boxes_past_the_float_range():
     lo = np.zeros((2, 2))
     hi = np.array([[1e200, 1e200], [2e200, 2e200]])  # volumes 1e400 and 4e400
     case = Case(lo, hi, np.array([[1.0]]), [0.0], [True], AtomRef(0))
-    p = Problem("p", (case,), ("a", "b"), ("y",), np.ones(2), np.zeros(2), np.ones(1),
-                np.zeros(1))
+    p = Problem("p", (case,), ("a", "b"), ("y",), np.ones(2), np.zeros(2), np.ones(1), np.zeros(1))
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         (w,) = box_weights(p)
-        case2 = Case(np.full((1, 2), -1.7e308), np.full((1, 2), 1.7e308), np.array([[1.0]]),
-                     [0.0], [True], AtomRef(0))
-        (w2,) = box_weights(Problem("q", (case2,), ("a", "b"), ("y",), np.ones(2),
-                                    np.zeros(2), np.ones(1), np.zeros(1)))
+        case2 = Case(
+            np.full((1, 2), -1.7e308),
+            np.full((1, 2), 1.7e308),
+            np.array([[1.0]]),
+            [0.0],
+            [True],
+            AtomRef(0),
+        )
+        (w2,) = box_weights(
+            Problem(
+                "q", (case2,), ("a", "b"), ("y",), np.ones(2), np.zeros(2), np.ones(1), np.zeros(1)
+            )
+        )
     assert w == pytest.approx([0.2, 0.8]) and w2 == pytest.approx([1.0])
 
 

@@ -21,11 +21,19 @@ from ivspec.problem import And, AtomRef, Case, Or, Problem
 
 def _problem(net, lo, hi, coeffs, consts, strict, formula, name="p"):
     n, m = net.n_inputs, net.n_outputs
-    case = Case(np.atleast_2d(lo), np.atleast_2d(hi), np.atleast_2d(coeffs), consts, strict,
-                formula)
-    return Problem(name, (case,), tuple(f"x{i}" for i in range(n)),
-                   tuple(f"y{j}" for j in range(m)), np.full(n, 2.0), np.full(n, 1.0),
-                   np.ones(m), np.zeros(m))
+    case = Case(
+        np.atleast_2d(lo), np.atleast_2d(hi), np.atleast_2d(coeffs), consts, strict, formula
+    )
+    return Problem(
+        name,
+        (case,),
+        tuple(f"x{i}" for i in range(n)),
+        tuple(f"y{j}" for j in range(m)),
+        np.full(n, 2.0),
+        np.full(n, 1.0),
+        np.ones(m),
+        np.zeros(m),
+    )
 
 
 def test_to_precision_lands_inside_the_box():
@@ -107,8 +115,9 @@ def test_descent_finds_a_thin_violation():
     y = net.forward(np.random.default_rng(1).random((20000, 4)))
     worst = float((y[:, 0] - y[:, 1]).min())
     # violated only right at the minimum: random points rarely hit it
-    p = _problem(net, np.zeros(4), np.ones(4), [[1.0, -1.0]], [-(worst - 1e-3)], [False],
-                 AtomRef(0))
+    p = _problem(
+        net, np.zeros(4), np.ones(4), [[1.0, -1.0]], [-(worst - 1e-3)], [False], AtomRef(0)
+    )
     f = Falsifier(net, p, np.random.default_rng(0))
     f.search_boxes(0, p.cases[0].lo, p.cases[0].hi, 64, 16, 30)
     assert f.found
@@ -163,9 +172,17 @@ def test_a_problem_of_inputs_as_written_confirms_only_points_of_its_boxes():
     lo, hi = np.array([[0.5 + 2**-30]]), np.array([[0.5 + 2**-25]])  # no float32 inside
     for as_written, found in ((False, 1), (True, 0)):
         base = _problem(net, lo, hi, [[0.0]], [0.0], [True], AtomRef(0))  # 0 > 0: never holds
-        problem = Problem(base.name, base.cases, base.input_names, base.output_names,
-                          base.input_scale, base.input_offset, base.output_scale,
-                          base.output_offset, inputs_as_written=as_written)
+        problem = Problem(
+            base.name,
+            base.cases,
+            base.input_names,
+            base.output_names,
+            base.input_scale,
+            base.input_offset,
+            base.output_scale,
+            base.output_offset,
+            inputs_as_written=as_written,
+        )
         falsifier = Falsifier(net, problem, np.random.default_rng(0))
         assert falsifier.confirm(0, 0.5 * (lo + hi), lo, hi) == found
 

@@ -72,7 +72,7 @@ def _milp_clause(weights, biases, lo, hi, coeffs, consts, clause):
 
     def affine_row(w_row, start, size):
         row = np.zeros(nvar)
-        row[start:start + size] = w_row
+        row[start : start + size] = w_row
         return row
 
     for layer, h in enumerate(sizes):
@@ -112,9 +112,13 @@ def _milp_clause(weights, biases, lo, hi, coeffs, consts, clause):
         rows.append(r), lbs.append(-np.inf), ubs.append(-(coeffs[i] @ b + consts[i]))
     c = np.zeros(nvar)
     c[-1] = -1  # maximise t
-    res = milp(c, constraints=LinearConstraint(np.array(rows), lbs, ubs),
-               integrality=integrality, bounds=Bounds(lower, upper),
-               options={"mip_rel_gap": 1e-9, "time_limit": 20})
+    res = milp(
+        c,
+        constraints=LinearConstraint(np.array(rows), lbs, ubs),
+        integrality=integrality,
+        bounds=Bounds(lower, upper),
+        options={"mip_rel_gap": 1e-9, "time_limit": 20},
+    )
     assert res.status == 0, res.message
     return -res.fun
 
@@ -145,16 +149,32 @@ def _instance(seed):
     else:  # likely broken somewhere
         consts = -np.quantile(values, rng.uniform(0.02, 0.98), axis=0)
     strict = rng.random(m) < 0.5
-    clauses = [[0]] if m == 1 else (
-        [list(range(m))] if rng.random() < 0.5 else [[i] for i in range(m)])
-    formula = (And(tuple(Or(tuple(AtomRef(i) for i in c)) if len(c) > 1 else AtomRef(c[0])
-                         for c in clauses)) if len(clauses) > 1
-               else (Or(tuple(AtomRef(i) for i in clauses[0])) if len(clauses[0]) > 1
-                     else AtomRef(clauses[0][0])))
+    clauses = (
+        [[0]] if m == 1 else ([list(range(m))] if rng.random() < 0.5 else [[i] for i in range(m)])
+    )
+    formula = (
+        And(
+            tuple(
+                Or(tuple(AtomRef(i) for i in c)) if len(c) > 1 else AtomRef(c[0]) for c in clauses
+            )
+        )
+        if len(clauses) > 1
+        else (
+            Or(tuple(AtomRef(i) for i in clauses[0]))
+            if len(clauses[0]) > 1
+            else AtomRef(clauses[0][0])
+        )
+    )
     problem = Problem(
-        f"rand{seed}", (Case(lo[None], hi[None], coeffs, consts, strict, formula),),
-        tuple(f"x{i}" for i in range(n_in)), tuple(f"y{j}" for j in range(n_out)),
-        np.ones(n_in), np.zeros(n_in), np.ones(n_out), np.zeros(n_out))
+        f"rand{seed}",
+        (Case(lo[None], hi[None], coeffs, consts, strict, formula),),
+        tuple(f"x{i}" for i in range(n_in)),
+        tuple(f"y{j}" for j in range(n_out)),
+        np.ones(n_in),
+        np.zeros(n_in),
+        np.ones(n_out),
+        np.zeros(n_out),
+    )
     return net, problem, weights, biases, lo, hi, coeffs, consts, clauses
 
 

@@ -114,5 +114,6 @@ def test_nearer_posture_distance_follows_the_arm():
     np.testing.assert_array_equal(d, [60.0, 60.0])  # each row nearer a different posture
     # a miss is charged: 1 cm at 3000 deg/m is 30 degrees
     d = nearer_posture_distance(q, facing, mirrored, np.array([0.01, 0.0]), zero, 30.0, 3000.0)
-    np.testing.assert_allclose(d[0], min(joint_distance(q[:1], 30.0)[0] + 30.0,
-                                         joint_distance(q[:1] - 60.0, 30.0)[0]))
+    np.testing.assert_allclose(
+        d[0], min(joint_distance(q[:1], 30.0)[0] + 30.0, joint_distance(q[:1] - 60.0, 30.0)[0])
+    )

@@ -96,8 +96,11 @@ def run_cli(argv: list[str]) -> Outcome:
     code: int | None = None
     caught: list = []
     try:
-        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err), \
-                warnings.catch_warnings(record=True) as caught:
+        with (
+            contextlib.redirect_stdout(out),
+            contextlib.redirect_stderr(err),
+            warnings.catch_warnings(record=True) as caught,
+        ):
             warnings.simplefilter("always")
             code = int(main(argv))
     except HardStop as exc:
@@ -105,11 +108,19 @@ def run_cli(argv: list[str]) -> Outcome:
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
-    outcome = Outcome(argv[0], argv, code, out.getvalue(), err.getvalue(),
-                      time.perf_counter() - start, _peak_mb() - before)
+    outcome = Outcome(
+        argv[0],
+        argv,
+        code,
+        out.getvalue(),
+        err.getvalue(),
+        time.perf_counter() - start,
+        _peak_mb() - before,
+    )
     outcome.problems = judge(outcome)
-    outcome.warned = sorted({f"{w.category.__name__}: {w.message} "
-                             f"({Path(w.filename).name}:{w.lineno})" for w in caught})
+    outcome.warned = sorted(
+        {f"{w.category.__name__}: {w.message} ({Path(w.filename).name}:{w.lineno})" for w in caught}
+    )
     return outcome
 
 
@@ -131,8 +142,7 @@ def judge(outcome: Outcome) -> list[str]:
 
 
 _FRAME = re.compile(r'File "([^"]+)", line (\d+), in (\S+)')
-_EXC = re.compile(r"^([A-Za-z_][\w.]*(?:Error|Exception|Warning|Exit|Interrupt|Stop)\w*)\b",
-                  re.M)
+_EXC = re.compile(r"^([A-Za-z_][\w.]*(?:Error|Exception|Warning|Exit|Interrupt|Stop)\w*)\b", re.M)
 
 
 def signature(outcome: Outcome) -> str:
@@ -157,14 +167,19 @@ def signature(outcome: Outcome) -> str:
 COMMANDS = ("lint", "fmt", "check")
 
 
-REPORTS = {"json": "report.json", "junit": "report.xml", "counterexamples": "cex.csv",
-           "vnncomp": "vnncomp.txt"}
+REPORTS = {
+    "json": "report.json",
+    "junit": "report.xml",
+    "counterexamples": "cex.csv",
+    "vnncomp": "vnncomp.txt",
+}
 
 
 def argv_for(command: str, path: Path, model: Path) -> list[str]:
     if command == "check":  # with every report, so that the writers see the input too
-        reports = [a for kind, name in REPORTS.items()
-                   for a in (f"--{kind}", str(path.parent / name))]
+        reports = [
+            a for kind, name in REPORTS.items() for a in (f"--{kind}", str(path.parent / name))
+        ]
         return ["check", str(model), str(path), "--timeout", "2", *reports]
     return [command, str(path)]
 
@@ -183,8 +198,9 @@ def check_reports(outcome: Outcome, folder: Path) -> None:
         outcome.problems.append(f"the JUnit report is malformed: {exc}")
 
 
-def exercise(data: bytes, suffix: str, model: Path, folder: Path,
-             commands=COMMANDS) -> list[Outcome]:
+def exercise(
+    data: bytes, suffix: str, model: Path, folder: Path, commands=COMMANDS
+) -> list[Outcome]:
     """Write ``data`` to a file and run each command on it; stops at the first failing one."""
     path = folder / f"input{suffix}"
     path.write_bytes(data)
@@ -203,16 +219,26 @@ def exercise(data: bytes, suffix: str, model: Path, folder: Path,
 def build_model(path: Path) -> Path:
     """A 3-8-2 ReLU network (seeded), written to ``path``."""
     rng = np.random.default_rng(18)
-    inits = {"W1": rng.normal(size=(N_IN, 8)), "b1": rng.normal(size=8) * 0.1,
-             "W2": rng.normal(size=(8, N_OUT)), "b2": rng.normal(size=N_OUT) * 0.1}
-    nodes = [node("MatMul", ["x", "W1"], ["h"]), node("Add", ["h", "b1"], ["h1"]),
-             node("Relu", ["h1"], ["r"]), node("MatMul", ["r", "W2"], ["o"]),
-             node("Add", ["o", "b2"], ["y"])]
+    inits = {
+        "W1": rng.normal(size=(N_IN, 8)),
+        "b1": rng.normal(size=8) * 0.1,
+        "W2": rng.normal(size=(8, N_OUT)),
+        "b2": rng.normal(size=N_OUT) * 0.1,
+    }
+    nodes = [
+        node("MatMul", ["x", "W1"], ["h"]),
+        node("Add", ["h", "b1"], ["h1"]),
+        node("Relu", ["h1"], ["r"]),
+        node("MatMul", ["r", "W2"], ["o"]),
+        node("Add", ["o", "b2"], ["y"]),
+    ]
     path.write_bytes(model_bytes(nodes, inits, [1, N_IN], [1, N_OUT]))
     return path
 
 
 def report(outcome: Outcome, data: bytes) -> str:
     tail = "\n".join(outcome.err.strip().splitlines()[-8:])
-    return (f"ivspec {' '.join(outcome.argv)}: {'; '.join(outcome.problems)}\n"
-            f"input ({len(data)} bytes): {data[:300]!r}\n--- stderr tail\n{tail}")
+    return (
+        f"ivspec {' '.join(outcome.argv)}: {'; '.join(outcome.problems)}\n"
+        f"input ({len(data)} bytes): {data[:300]!r}\n--- stderr tail\n{tail}"
+    )

@@ -15,13 +15,30 @@ from hypothesis import strategies as st
 
 N_IN, N_OUT = 3, 2  # the fuzz model's sizes (tests/fuzz/harness.py builds it)
 
-KEYWORDS = ("inputs", "outputs", "let", "property", "for", "in", "not", "and", "or", "any", "all",
-            "argmax", "argmin", "except", "If", "if")
+KEYWORDS = (
+    "inputs",
+    "outputs",
+    "let",
+    "property",
+    "for",
+    "in",
+    "not",
+    "and",
+    "or",
+    "any",
+    "all",
+    "argmax",
+    "argmin",
+    "except",
+    "If",
+    "if",
+)
 IN_NAMES = ("x", "pos", "vel", "joint", "a", "speed")
 OUT_NAMES = ("y", "q", "act", "left", "right", "t")
 
 
 # ---- pieces -------------------------------------------------------------------------------
+
 
 def _number_text(value: float, style: int) -> str:
     """``value`` written as an integer, a decimal or in scientific notation."""
@@ -35,12 +52,15 @@ def _number_text(value: float, style: int) -> str:
 @st.composite
 def number(draw, lo: float = -2.0, hi: float = 2.0) -> tuple[float, str]:
     """A number in [lo, hi] and its text (non-negative text; a minus sign in front if negative)."""
-    value = draw(st.one_of(
-        st.sampled_from([v for v in (0.0, 0.25, 0.5, 1.0, -1.0, 0.1, 2.0, -0.5) if lo <= v <= hi]
-                        or [lo]),
-        _grid(lo, hi),
-        st.floats(lo, hi, allow_nan=False, allow_infinity=False),
-    ))
+    value = draw(
+        st.one_of(
+            st.sampled_from(
+                [v for v in (0.0, 0.25, 0.5, 1.0, -1.0, 0.1, 2.0, -0.5) if lo <= v <= hi] or [lo]
+            ),
+            _grid(lo, hi),
+            st.floats(lo, hi, allow_nan=False, allow_infinity=False),
+        )
+    )
     return value, _number_text(value, draw(st.integers(0, 2)))
 
 
@@ -59,16 +79,23 @@ def _sym(draw, ascii_text: str, unicode_text: str) -> str:
 @st.composite
 def _groups(draw, names: tuple[str, ...], total: int, inputs: bool) -> list[dict]:
     """Groups whose sizes sum to ``total``: name, size, elements, domain and scaling text."""
-    cuts = sorted(draw(st.lists(st.integers(1, total - 1), max_size=2, unique=True))) \
-        if total > 1 else []
+    cuts = (
+        sorted(draw(st.lists(st.integers(1, total - 1), max_size=2, unique=True)))
+        if total > 1
+        else []
+    )
     sizes = [b - a for a, b in zip([0, *cuts], [*cuts, total], strict=True)]
-    chosen = draw(st.lists(st.sampled_from(names), min_size=len(sizes), max_size=len(sizes),
-                           unique=True))
+    chosen = draw(
+        st.lists(st.sampled_from(names), min_size=len(sizes), max_size=len(sizes), unique=True)
+    )
     groups = []
     for name, size in zip(chosen, sizes, strict=True):
         scalar = size == 1 and draw(st.booleans())
-        elements = [name] if scalar else [draw(st.sampled_from([f"{name}{i}", f"{name}[{i}]"]))
-                                          for i in range(size)]
+        elements = (
+            [name]
+            if scalar
+            else [draw(st.sampled_from([f"{name}{i}", f"{name}[{i}]"])) for i in range(size)]
+        )
         lo, hi = sorted([draw(number(-2, 1))[0], draw(number(-1, 2))[0]])
         if hi - lo < 1e-3:
             hi = lo + 1
@@ -85,8 +112,16 @@ def _groups(draw, names: tuple[str, ...], total: int, inputs: bool) -> list[dict
             text += f" {_sym(draw, 'in', '∈')} {domain_text}"
             if draw(st.integers(0, 3)) == 0:
                 text += draw(st.sampled_from([" -> [0, 1]", " -> [-1, 1]", " -> [0, 2]"]))
-        groups.append({"name": name, "size": size, "elements": elements, "domain": domain,
-                       "text": text, "scalar": scalar})
+        groups.append(
+            {
+                "name": name,
+                "size": size,
+                "elements": elements,
+                "domain": domain,
+                "text": text,
+                "scalar": scalar,
+            }
+        )
     return groups
 
 
@@ -102,6 +137,7 @@ def _interval(draw, lo: float, hi: float) -> tuple[float, float]:
 
 
 # ---- the precondition ----------------------------------------------------------------------
+
 
 @st.composite
 def _pre_atom(draw, groups: list[dict], consts: dict) -> str:
@@ -153,6 +189,7 @@ def _pre_atom(draw, groups: list[dict], consts: dict) -> str:
 @st.composite
 def precondition(draw, groups: list[dict], consts: dict) -> str:
     """A union of boxes: atoms joined by ``and``, ``or`` and parentheses."""
+
     def conj() -> str:
         atoms = draw(st.lists(_pre_atom(groups, consts), min_size=1, max_size=3))
         text = f" {_sym(draw, 'and', '∧')} ".join(atoms)
@@ -167,6 +204,7 @@ def precondition(draw, groups: list[dict], consts: dict) -> str:
 
 # ---- the postcondition ---------------------------------------------------------------------
 
+
 @st.composite
 def _sum(draw, outs: list[str]) -> str:
     """A linear sum of terms: ``y0``, ``2*y1``, ``y0/2``, ``0.5*(y0 - y1)``, constants."""
@@ -175,8 +213,21 @@ def _sum(draw, outs: list[str]) -> str:
         y, z = draw(st.sampled_from(outs)), draw(st.sampled_from(outs))
         c = draw(number(0.1, 4))[1]
         implicit = [f"{c}{y}"] if "[" not in y else []  # `2y0` (NUMBER NAME), not `2y[0]`
-        term = draw(st.sampled_from([y, f"{c}*{y}", f"{y}/{c}", f"{c}*({y} - {z})", c,
-                                     f"-{y}", f"({y} + {z})", f"{c} * -{y}", *implicit]))
+        term = draw(
+            st.sampled_from(
+                [
+                    y,
+                    f"{c}*{y}",
+                    f"{y}/{c}",
+                    f"{c}*({y} - {z})",
+                    c,
+                    f"-{y}",
+                    f"({y} + {z})",
+                    f"{c} * -{y}",
+                    *implicit,
+                ]
+            )
+        )
         sign = "" if i == 0 else draw(st.sampled_from([" + ", " - "]))
         terms.append(sign + term)
     return "".join(terms)
@@ -215,10 +266,19 @@ def _post_atom(draw, out_groups: list[dict]) -> str:
         return draw(st.sampled_from([f"{q}({lst}) {lt} {side}", f"{side} {lt} {q}({lst})"]))
     if kind == 7:
         d = draw(st.sampled_from(["argmax", "argmin"]))
-        return draw(st.sampled_from([f"{d} == {y0}", f"{d} {_sym(draw, '!=', '≠')} {y0}",
-                                     f"{d} in [{lst}]", f"{d} not in [{lst}]",
-                                     f"{d} ∉ [{lst}]", f"{d}({y0}, {lst}) == {y0}",
-                                     f"{d}({lst}, {y0}) != {y0}"]))
+        return draw(
+            st.sampled_from(
+                [
+                    f"{d} == {y0}",
+                    f"{d} {_sym(draw, '!=', '≠')} {y0}",
+                    f"{d} in [{lst}]",
+                    f"{d} not in [{lst}]",
+                    f"{d} ∉ [{lst}]",
+                    f"{d}({y0}, {lst}) == {y0}",
+                    f"{d}({lst}, {y0}) != {y0}",
+                ]
+            )
+        )
     return f"{y0} {lt} {_fmt(draw(number(-5, 5))[0])}"
 
 
@@ -239,6 +299,7 @@ def postcondition(draw, out_groups: list[dict], depth: int = 2) -> str:
 
 # ---- whole specs ---------------------------------------------------------------------------
 
+
 @st.composite
 def _lets(draw) -> tuple[list[str], dict]:
     lines, consts = [], {}
@@ -254,8 +315,9 @@ def _lets(draw) -> tuple[list[str], dict]:
             lines.append(f"let {name} = [{other} - 0.25, {other} + 0.25]")
             consts[name] = (consts[other] - 0.25, consts[other] + 0.25)
         elif kind == 1 and consts:
-            other = draw(st.sampled_from([c for c in consts if not isinstance(consts[c], tuple)]
-                                         or ["1"]))
+            other = draw(
+                st.sampled_from([c for c in consts if not isinstance(consts[c], tuple)] or ["1"])
+            )
             lines.append(f"let {name} = ({other} + 1) / 4 - 2 * 0.125")
             consts[name] = 0.0
         else:
@@ -277,12 +339,25 @@ def _family(draw, groups: list[dict], out_groups: list[dict]) -> str:
     x = draw(st.sampled_from([f"{gn}{{j}}", f"{gn}[{{j}}]"])) if not g["scalar"] else gn
     y = draw(st.sampled_from([f"{on}{{j}}", f"{on}[{{j}}]"])) if not o["scalar"] else on
     other = f"{on}{{{o['size']} - 1 - j}}" if not o["scalar"] else on
-    post = draw(st.sampled_from([f"{y} < [{other}]", f"{y} >= {other} - 1",
-                                 f"argmax != {y}", f"{y} <= {_fmt(draw(number(0, 3))[0])}"]))
-    pre = draw(st.sampled_from([f"{x} in [{_fmt(lo)}, {_fmt(hi)}]",
-                                f"{x} <= {_fmt(lo)} + (j + 1) * {_fmt((hi - lo) / (k + 2))}"]))
-    body = (f"property fam_{{j}} \"family member {{j}} of {{{k} + 1}}\":\n"
-            f"        {pre} => {post}")
+    post = draw(
+        st.sampled_from(
+            [
+                f"{y} < [{other}]",
+                f"{y} >= {other} - 1",
+                f"argmax != {y}",
+                f"{y} <= {_fmt(draw(number(0, 3))[0])}",
+            ]
+        )
+    )
+    pre = draw(
+        st.sampled_from(
+            [
+                f"{x} in [{_fmt(lo)}, {_fmt(hi)}]",
+                f"{x} <= {_fmt(lo)} + (j + 1) * {_fmt((hi - lo) / (k + 2))}",
+            ]
+        )
+    )
+    body = f'property fam_{{j}} "family member {{j}} of {{{k} + 1}}":\n        {pre} => {post}'
     if draw(st.integers(0, 4)) == 0:
         body = f"for i in 0..1:\n        {body.replace('fam_{j}', 'fam_{j}_{i}')}"
     return f"for j in 0..{k}:\n    {body}"
@@ -296,15 +371,20 @@ def valid_spec(draw) -> str:
     groups = draw(_groups(IN_NAMES, n_in, True))
     out_groups = draw(_groups(OUT_NAMES, n_out, False))
     let_lines, consts = draw(_lets())
-    decls = [f"inputs {', '.join(g['text'] for g in groups)}",
-             f"outputs {', '.join(g['text'] for g in out_groups)}"]
+    decls = [
+        f"inputs {', '.join(g['text'] for g in groups)}",
+        f"outputs {', '.join(g['text'] for g in out_groups)}",
+    ]
     if draw(st.booleans()):
         decls.reverse()
     lines = ["# generated by tests/fuzz/strategies.py", *decls, *let_lines, ""]
     names = set()
     for _ in range(draw(st.integers(1, 3))):
-        name = draw(st.from_regex(r"[a-z][a-z0-9_]{0,8}", fullmatch=True)
-                    .filter(lambda s: s not in KEYWORDS and not s.startswith("fam_")))
+        name = draw(
+            st.from_regex(r"[a-z][a-z0-9_]{0,8}", fullmatch=True).filter(
+                lambda s: s not in KEYWORDS and not s.startswith("fam_")
+            )
+        )
         if name in names:
             continue
         names.add(name)
@@ -320,18 +400,112 @@ def valid_spec(draw) -> str:
 
 # ---- mutations -----------------------------------------------------------------------------
 
-_TOKEN = re.compile(r"\s+|#[^\n]*|\"[^\"\n]*\"|[A-Za-z_][A-Za-z0-9_]*"
-                    r"|\d+(?:\.\d+)?(?:[eE][+-]?\d+)?|\.\.|=>|->|<=|>=|==|!=|.", re.S)
-GRAMMAR_TOKENS = (*KEYWORDS, "∈", "∉", "∧", "∨", "¬", "⇒", "≤", "≥", "≠", "=>", "->", "<=", ">=",
-                  "<", ">", "==", "!=", "=", "+", "-", "*", "/", "(", ")", "[", "]", "{", "}",
-                  ",", ":", "..", "x0", "y0", "y1", "0", "1", "1e308", "1e400", "-0", "0.5",
-                  "\"doc\"", "#", "\n", "x[3]", "x999", "{j}", "j")
-WEIRD_CHARS = ("\u200b", "\u200d", "\ufeff", "\u0301", "\u0000", "\u202e", "\u2028", "\u00a0",
-               "\u3000", "１", "０", "．", "٣", "߃", "²", "½", "ℌ", "𝟙", "Ⅻ", "ｘ", "ｙ", "—", "−",
-               "\r", "\t", "\x0b", "\x0c", "\x7f", "😀", "\U0010ffff", "\ufffd", "é", "ǅ", "ß",
-               "İ", "K")
-BAD_BYTES = (b"\xff", b"\xfe", b"\xc0\x80", b"\xed\xa0\x80", b"\xed\xbf\xbf", b"\xf4\x90\x80\x80",
-             b"\x80", b"\xe2\x88", b"\xef\xbb\xbf", b"\x00", b"\xff\xfe")
+_TOKEN = re.compile(
+    r"\s+|#[^\n]*|\"[^\"\n]*\"|[A-Za-z_][A-Za-z0-9_]*"
+    r"|\d+(?:\.\d+)?(?:[eE][+-]?\d+)?|\.\.|=>|->|<=|>=|==|!=|.",
+    re.S,
+)
+GRAMMAR_TOKENS = (
+    *KEYWORDS,
+    "∈",
+    "∉",
+    "∧",
+    "∨",
+    "¬",
+    "⇒",
+    "≤",
+    "≥",
+    "≠",
+    "=>",
+    "->",
+    "<=",
+    ">=",
+    "<",
+    ">",
+    "==",
+    "!=",
+    "=",
+    "+",
+    "-",
+    "*",
+    "/",
+    "(",
+    ")",
+    "[",
+    "]",
+    "{",
+    "}",
+    ",",
+    ":",
+    "..",
+    "x0",
+    "y0",
+    "y1",
+    "0",
+    "1",
+    "1e308",
+    "1e400",
+    "-0",
+    "0.5",
+    '"doc"',
+    "#",
+    "\n",
+    "x[3]",
+    "x999",
+    "{j}",
+    "j",
+)
+WEIRD_CHARS = (
+    "\u200b",
+    "\u200d",
+    "\ufeff",
+    "\u0301",
+    "\u0000",
+    "\u202e",
+    "\u2028",
+    "\u00a0",
+    "\u3000",
+    "１",
+    "０",
+    "．",
+    "٣",
+    "߃",
+    "²",
+    "½",
+    "ℌ",
+    "𝟙",
+    "Ⅻ",
+    "ｘ",
+    "ｙ",
+    "—",
+    "−",
+    "\r",
+    "\t",
+    "\x0b",
+    "\x0c",
+    "\x7f",
+    "😀",
+    "\U0010ffff",
+    "\ufffd",
+    "é",
+    "ǅ",
+    "ß",
+    "İ",
+    "K",
+)
+BAD_BYTES = (
+    b"\xff",
+    b"\xfe",
+    b"\xc0\x80",
+    b"\xed\xa0\x80",
+    b"\xed\xbf\xbf",
+    b"\xf4\x90\x80\x80",
+    b"\x80",
+    b"\xe2\x88",
+    b"\xef\xbb\xbf",
+    b"\x00",
+    b"\xff\xfe",
+)
 
 
 @st.composite
@@ -357,9 +531,16 @@ def mutated(draw, base: st.SearchStrategy[str]) -> bytes:
             at = draw(st.integers(0, len(tokens[i])))
             tokens[i] = tokens[i][:at] + draw(st.sampled_from(WEIRD_CHARS)) + tokens[i][at:]
         elif op == 6:  # replace ASCII digits by look-alikes
-            tokens[i] = tokens[i].translate(str.maketrans(
-                "0123456789", draw(st.sampled_from(["０１２３４５６７８９", "٠١٢٣٤٥٦٧٨٩",
-                                                   "߀߁߂߃߄߅߆߇߈߉", "𝟎𝟏𝟐𝟑𝟒𝟓𝟔𝟕𝟖𝟗"]))))
+            tokens[i] = tokens[i].translate(
+                str.maketrans(
+                    "0123456789",
+                    draw(
+                        st.sampled_from(
+                            ["０１２３４５６７８９", "٠١٢٣٤٥٦٧٨٩", "߀߁߂߃߄߅߆߇߈߉", "𝟎𝟏𝟐𝟑𝟒𝟓𝟔𝟕𝟖𝟗"]
+                        )
+                    ),
+                )
+            )
         else:
             tokens[i] = tokens[i] * draw(st.integers(2, 40))
     out = "".join(tokens)
@@ -375,8 +556,12 @@ def mutated(draw, base: st.SearchStrategy[str]) -> bytes:
 # ---- deep nesting and long inputs ------------------------------------------------------------
 
 HEADER = "inputs x[3] in [0, 1]\noutputs y[2]\n"
-DEPTH = st.one_of(st.integers(50, 300), st.integers(300, 3000), st.integers(90, 110),
-                  st.sampled_from([999, 1000, 3000]))
+DEPTH = st.one_of(
+    st.integers(50, 300),
+    st.integers(300, 3000),
+    st.integers(90, 110),
+    st.sampled_from([999, 1000, 3000]),
+)
 
 
 @st.composite
@@ -415,38 +600,67 @@ def deep_spec(draw) -> str:
         lets = "let c0 = 2\n" + "".join(f"let c{i + 1} = c{i} * c{i}\n" for i in range(n))
         return HEADER + lets + f"property p: x0 <= c{n} => y0 < y1\n"
     if kind == 11:  # nested braces in a template
-        return HEADER + (f"for j in 0..1:\n  property p_{{j}}: x0 <= 0.5 => "
-                         f"y{'{' * n}j{'}' * n} < y1\n")
+        return HEADER + (
+            f"for j in 0..1:\n  property p_{{j}}: x0 <= 0.5 => y{'{' * n}j{'}' * n} < y1\n"
+        )
     if kind == 12:  # many properties or a long name / doc
         props = "".join(f"property p{i}: x0 <= 0.5 => y0 < y1\n" for i in range(n))
         long_name = f"property {'p' * n * 10}: {pre} => y0 < y1\n"
-        long_doc = f"property p \"{'d' * n * 30}\": {pre} => y0 < y1\n"
+        long_doc = f'property p "{"d" * n * 30}": {pre} => y0 < y1\n'
         return HEADER + draw(st.sampled_from([props, long_name, long_doc]))
     # mixed nesting of parentheses, not and and/or
     inner = "y0 < y1"
     for i in range(n):
-        inner = draw(st.sampled_from([f"({inner})", f"not {inner}", f"({inner} or y1 > y0)",
-                                      f"(y0 >= -9 and {inner})"])) if i < 40 else f"({inner})"
+        inner = (
+            draw(
+                st.sampled_from(
+                    [
+                        f"({inner})",
+                        f"not {inner}",
+                        f"({inner} or y1 > y0)",
+                        f"(y0 >= -9 and {inner})",
+                    ]
+                )
+            )
+            if i < 40
+            else f"({inner})"
+        )
     return HEADER + f"property p: {pre} => {inner}\n"
 
 
 @st.composite
 def edge_spec(draw) -> str:
     """Hand-picked edge values: huge or tiny numbers, sizes, ranges, indices and templates."""
-    big = draw(st.sampled_from(["1e308", "1e309", "1e-400", "-1e308",
-                                "17976931348623157" + "0" * 292, "9" * 400,
-                                "0." + "0" * 400 + "1", "1e99999999999",
-                                "123456789" * 5]))
-    size = draw(st.sampled_from(["0", "1", "3", "1000001", "99999999999999999999", "2.5", "-1",
-                                 "1e3", "3.0", "10**3"]))
+    big = draw(
+        st.sampled_from(
+            [
+                "1e308",
+                "1e309",
+                "1e-400",
+                "-1e308",
+                "17976931348623157" + "0" * 292,
+                "9" * 400,
+                "0." + "0" * 400 + "1",
+                "1e99999999999",
+                "123456789" * 5,
+            ]
+        )
+    )
+    size = draw(
+        st.sampled_from(
+            ["0", "1", "3", "1000001", "99999999999999999999", "2.5", "-1", "1e3", "3.0", "10**3"]
+        )
+    )
     kind = draw(st.integers(0, 10))
     if kind in (9, 10):  # limits that multiply: many family members, each with many boxes
         members = draw(st.sampled_from([10, 100, 1000, 10000, 100000]))
         ors = " and ".join(["(x0 <= 0.1 or x0 >= 0.2)"] * draw(st.integers(1, 12)))
         if kind == 10:  # the same through nested families
-            side = int(members ** 0.5)
-            return HEADER + (f"for i in 0..{side - 1}:\n for j in 0..{side - 1}:\n"
-                             f"  property p_{{i}}_{{j}}: {ors} => y0 < y1\n")
+            side = int(members**0.5)
+            return HEADER + (
+                f"for i in 0..{side - 1}:\n for j in 0..{side - 1}:\n"
+                f"  property p_{{i}}_{{j}}: {ors} => y0 < y1\n"
+            )
         return HEADER + f"for j in 0..{members - 1}:\n  property p_{{j}}: {ors} => y0 < y1\n"
     if kind == 0:
         return f"inputs x[{size}] in [0, 1]\noutputs y[2]\nproperty p: x0 <= 0.5 => y0 < y1\n"
@@ -457,8 +671,10 @@ def edge_spec(draw) -> str:
     if kind == 3:
         return f"inputs x[3] in [-{big}, {big}]\noutputs y[2]\nproperty p: x0 <= 0.5 => y0 < y1\n"
     if kind == 4:
-        return (f"inputs x[3] in [0, 1] -> [0, {big}]\noutputs y[2] in [0, 1] -> [{big}, 1]\n"
-                "property p: x0 <= 0.5 => y0 < y1\n")
+        return (
+            f"inputs x[3] in [0, 1] -> [0, {big}]\noutputs y[2] in [0, 1] -> [{big}, 1]\n"
+            "property p: x0 <= 0.5 => y0 < y1\n"
+        )
     if kind == 5:
         hi = draw(st.sampled_from(["2", "100000", "100001", "10000000", big, "-1", "1.5"]))
         return HEADER + f"for j in 0..{hi}:\n  property p_{{j}}: x0 <= 0.5 => y0 < y1\n"
@@ -466,16 +682,44 @@ def edge_spec(draw) -> str:
         idx = draw(st.sampled_from(["3", "-1", "99999999999999999999", "1.5", big, "{j}", "2..0"]))
         return HEADER + f"property p: x[{idx}] <= 0.5 => y0 < y[{idx}]\n"
     if kind == 7:
-        expr = draw(st.sampled_from(["j / 0", "j * 1e308 * 10", "2 ** j", "j - 5", "j / 2",
-                                     "1e308 * 1e308", "-j", "j..j", "[j]"]))
+        expr = draw(
+            st.sampled_from(
+                [
+                    "j / 0",
+                    "j * 1e308 * 10",
+                    "2 ** j",
+                    "j - 5",
+                    "j / 2",
+                    "1e308 * 1e308",
+                    "-j",
+                    "j..j",
+                    "[j]",
+                ]
+            )
+        )
         return HEADER + f"for j in 0..1:\n  property p_{{{expr}}}: x0 <= 0.5 => y{{{expr}}} < y1\n"
-    pre = draw(st.sampled_from(["x0 in [0.5, 0.5]", "x0 in [1, 0]", "x0 == 2", "x0 <= -1",
-                                "x0 in [-0, 0]", "x0 in [0, 1e-320]", "x0 >= 1 and x0 <= 0",
-                                "x0 < 0.5", "x0 != 0.5", "0.5 >= x0 >= 0.1", "x0 in [nan, 1]"]))
+    pre = draw(
+        st.sampled_from(
+            [
+                "x0 in [0.5, 0.5]",
+                "x0 in [1, 0]",
+                "x0 == 2",
+                "x0 <= -1",
+                "x0 in [-0, 0]",
+                "x0 in [0, 1e-320]",
+                "x0 >= 1 and x0 <= 0",
+                "x0 < 0.5",
+                "x0 != 0.5",
+                "0.5 >= x0 >= 0.1",
+                "x0 in [nan, 1]",
+            ]
+        )
+    )
     return HEADER + f"property p: {pre} => y0 < y1\n"
 
 
 # ---- VNN-LIB ---------------------------------------------------------------------------------
+
 
 def _vnn_num(draw, lo: float = -2, hi: float = 2) -> str:
     value = draw(number(lo, hi))[0]
@@ -506,8 +750,9 @@ def _vnn_out(draw, n_out: int, depth: int = 2) -> str:
         if kind == 9:
             return draw(st.sampled_from(["true", "false"]))
         if kind == 8:  # chained
-            return (f"({op} {draw(_vnn_term(n_out))} {draw(_vnn_term(n_out))} "
-                    f"{draw(_vnn_term(n_out))})")
+            return (
+                f"({op} {draw(_vnn_term(n_out))} {draw(_vnn_term(n_out))} {draw(_vnn_term(n_out))})"
+            )
         return f"({op} {draw(_vnn_term(n_out))} {draw(_vnn_term(n_out))})"
     op = draw(st.sampled_from(["and", "or", "not"]))
     if op == "not":
@@ -545,19 +790,23 @@ def valid_vnnlib(draw) -> str:
         lines += [b if b.startswith(";") else f"(assert {b})" for b in bounds()]
         lines.append(f"(assert {draw(_vnn_out(n_out))})")
     else:
-        boxes = [f"(and {' '.join(bounds())} {draw(_vnn_out(n_out))})"
-                 for _ in range(draw(st.integers(1, 3)))]
+        boxes = [
+            f"(and {' '.join(bounds())} {draw(_vnn_out(n_out))})"
+            for _ in range(draw(st.integers(1, 3)))
+        ]
         lines.append(f"(assert (or {' '.join(boxes)}))")
     if draw(st.integers(0, 3)) == 0:
         lines.append("(check-sat)")
     return "\n".join(lines) + "\n"
 
 
-VNN_HEADER = "(declare-const X_0 Real)\n(declare-const X_1 Real)\n(declare-const X_2 Real)\n" \
-             "(declare-const Y_0 Real)\n(declare-const Y_1 Real)\n" \
-             "(assert (>= X_0 0))\n(assert (<= X_0 1))\n" \
-             "(assert (>= X_1 0))\n(assert (<= X_1 1))\n" \
-             "(assert (>= X_2 0))\n(assert (<= X_2 1))\n"
+VNN_HEADER = (
+    "(declare-const X_0 Real)\n(declare-const X_1 Real)\n(declare-const X_2 Real)\n"
+    "(declare-const Y_0 Real)\n(declare-const Y_1 Real)\n"
+    "(assert (>= X_0 0))\n(assert (<= X_0 1))\n"
+    "(assert (>= X_1 0))\n(assert (<= X_1 1))\n"
+    "(assert (>= X_2 0))\n(assert (<= X_2 1))\n"
+)
 
 
 @st.composite
@@ -585,6 +834,7 @@ def deep_vnnlib(draw) -> str:
 
 # ---- the strategies the tests draw from -------------------------------------------------------
 
+
 def _utf8(s: st.SearchStrategy[str]) -> st.SearchStrategy[bytes]:
     return s.map(lambda t: t.encode("utf-8"))
 
@@ -596,10 +846,12 @@ IVS_EDGE = _utf8(edge_spec())
 RANDOM_BYTES = st.one_of(
     st.binary(max_size=2000),
     st.text(max_size=500).map(lambda t: t.encode("utf-8", "surrogatepass")),
-    st.lists(st.sampled_from(list(GRAMMAR_TOKENS) + list(WEIRD_CHARS)), max_size=80)
-    .map(lambda ts: " ".join(ts).encode("utf-8")),
-    st.sampled_from(["utf-16", "utf-32", "utf-8-sig", "latin-1"])
-    .flatmap(lambda enc: valid_spec().map(lambda t: t.replace("∈", "in").encode(enc, "replace"))),
+    st.lists(st.sampled_from(list(GRAMMAR_TOKENS) + list(WEIRD_CHARS)), max_size=80).map(
+        lambda ts: " ".join(ts).encode("utf-8")
+    ),
+    st.sampled_from(["utf-16", "utf-32", "utf-8-sig", "latin-1"]).flatmap(
+        lambda enc: valid_spec().map(lambda t: t.replace("∈", "in").encode(enc, "replace"))
+    ),
 )
 VNN_VALID = _utf8(valid_vnnlib())
 VNN_MUTATED = mutated(valid_vnnlib())

@@ -17,8 +17,21 @@ def test_shrink_keeps_only_what_the_failure_needs():
 
 
 def test_smoke_run_writes_a_summary(tmp_path, capsys):
-    code = BENCH["main"](["--examples", "3", "--only", "ivs_valid", "vnnlib_valid",
-                          "--seed", "0", "--out", str(tmp_path), "--shrink-s", "5"])
+    code = BENCH["main"](
+        [
+            "--examples",
+            "3",
+            "--only",
+            "ivs_valid",
+            "vnnlib_valid",
+            "--seed",
+            "0",
+            "--out",
+            str(tmp_path),
+            "--shrink-s",
+            "5",
+        ]
+    )
     out = capsys.readouterr().out
     assert code in (0, 1)
     assert "ivs_valid: 3 examples" in out and "vnnlib_valid: 3 examples" in out

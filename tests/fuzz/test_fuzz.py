@@ -24,10 +24,17 @@ from tests.fuzz.harness import build_model, exercise, report, run_cli
 
 EXAMPLES = int(os.environ.get("IVSPEC_FUZZ_EXAMPLES", "0"))
 _QUIET = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
-settings.register_profile("fuzz-suite", max_examples=20, deadline=None, derandomize=True,
-                          database=None, suppress_health_check=_QUIET)
-settings.register_profile("fuzz-long", max_examples=max(EXAMPLES, 1), deadline=None,
-                          suppress_health_check=_QUIET)
+settings.register_profile(
+    "fuzz-suite",
+    max_examples=20,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=_QUIET,
+)
+settings.register_profile(
+    "fuzz-long", max_examples=max(EXAMPLES, 1), deadline=None, suppress_health_check=_QUIET
+)
 PROFILE = settings.get_profile("fuzz-long" if EXAMPLES else "fuzz-suite")
 
 _CLASSES: dict[str, type[AssertionError]] = {}
@@ -117,8 +124,7 @@ def outcome_lines(export) -> list[str]:
 
 
 def _contradictions(a: dict[str, str], b: dict[str, str]) -> list[str]:
-    return [name for name in a.keys() & b.keys()
-            if {a[name], b[name]} == {"verified", "violated"}]
+    return [name for name in a.keys() & b.keys() if {a[name], b[name]} == {"verified", "violated"}]
 
 
 @settings(PROFILE, max_examples=max(PROFILE.max_examples // 3, 1))
@@ -128,13 +134,27 @@ def test_verdicts_agree_across_methods_modes_and_vnnlib_export(data, fuzz_model,
     decide or measure mode, the .ivs file or its VNN-LIB export (UNKNOWN agrees with both)."""
     path = workdir / "agree.ivs"
     path.write_bytes(data)
-    runs = {"symbolic": [], "interval": ["--method", "interval"],
-            "measure": ["--mode", "measure", "--max-subareas", "2000"]}
+    runs = {
+        "symbolic": [],
+        "interval": ["--method", "interval"],
+        "measure": ["--mode", "measure", "--max-subareas", "2000"],
+    }
     verdicts = {}
     for label, extra in runs.items():
         out = workdir / f"{label}.json"
-        outcome = run_cli(["check", str(fuzz_model), str(path), "--timeout", "2", "--quiet",
-                           "--json", str(out), *extra])
+        outcome = run_cli(
+            [
+                "check",
+                str(fuzz_model),
+                str(path),
+                "--timeout",
+                "2",
+                "--quiet",
+                "--json",
+                str(out),
+                *extra,
+            ]
+        )
         assert not outcome.problems, report(outcome, data)
         if outcome.code == 3:
             return  # not a spec for this model
@@ -144,14 +164,16 @@ def test_verdicts_agree_across_methods_modes_and_vnnlib_export(data, fuzz_model,
     export = run_cli(["export", str(path), "--vnnlib", str(exported), "--model", str(fuzz_model)])
     assert export.code == 0 and not export.problems, report(export, data)
     out = workdir / "vnnlib.json"
-    outcome = run_cli(["check", str(fuzz_model), str(exported), "--timeout", "2", "--quiet",
-                       "--json", str(out)])
+    outcome = run_cli(
+        ["check", str(fuzz_model), str(exported), "--timeout", "2", "--quiet", "--json", str(out)]
+    )
     assert outcome.code in (0, 1, 2) and not outcome.problems, report(outcome, data)
     by_stem = _verdicts(out)
     stems = [Path(line).stem for line in outcome_lines(export)]
     assert len(stems) == len(verdicts["symbolic"]), (export.out, verdicts)
-    verdicts["vnnlib"] = {name: by_stem[stem] for name, stem in zip(verdicts["symbolic"], stems,
-                                                                   strict=True)}
+    verdicts["vnnlib"] = {
+        name: by_stem[stem] for name, stem in zip(verdicts["symbolic"], stems, strict=True)
+    }
     for label, found in verdicts.items():
         bad = _contradictions(verdicts["symbolic"], found)
         assert not bad, f"{label} contradicts symbolic on {bad}: {verdicts}\n{data.decode()}"
@@ -159,8 +181,16 @@ def test_verdicts_agree_across_methods_modes_and_vnnlib_export(data, fuzz_model,
 
 # ---- soundness: a VERIFIED linear property holds on samples through onnxruntime ----------------
 
-_BOUNDS = [(0.0, 1.0), (-1.0, 1.0), (-1e6, 1e6), (0.0, 1e-30), (-1e30, 1e30), (5.0, 5.0 + 1e-9),
-           (-3.4e38, 3.4e38), (1e-300, 2e-300)]
+_BOUNDS = [
+    (0.0, 1.0),
+    (-1.0, 1.0),
+    (-1e6, 1e6),
+    (0.0, 1e-30),
+    (-1e30, 1e30),
+    (5.0, 5.0 + 1e-9),
+    (-3.4e38, 3.4e38),
+    (1e-300, 2e-300),
+]
 _COEFFS = [0.0, 1.0, -1.0, 0.5, 1e-300, -1e-300, 1e300, 3.4e38, -7.0, 1e-30]
 
 
@@ -177,14 +207,25 @@ def linear_cases(draw):
     img = draw(st.sampled_from([None, (0.0, 1.0), (-1.0, 1.0), (0.0, 1e-6), (-5.0, 5.0)]))
     if dom[0] == dom[1] and img is not None:
         img = None
-    out = draw(st.sampled_from([None, ((0.0, 1.0), (-1.0, 1.0)), ((-1e6, 1e6), (0.0, 1.0)),
-                                ((0.0, 1e-300), (0.0, 1.0)), ((0.0, 1.0), (0.0, 1e-30))]))
+    out = draw(
+        st.sampled_from(
+            [
+                None,
+                ((0.0, 1.0), (-1.0, 1.0)),
+                ((-1e6, 1e6), (0.0, 1.0)),
+                ((0.0, 1e-300), (0.0, 1.0)),
+                ((0.0, 1.0), (0.0, 1e-30)),
+            ]
+        )
+    )
     a, b, c = (draw(st.sampled_from(_COEFFS)) for _ in range(3))
     op = draw(st.sampled_from(["<", "<=", ">", ">="]))
     scale = f" -> [{img[0]!r}, {img[1]!r}]" if img else ""
     outs = f" in [{out[0][0]!r}, {out[0][1]!r}] -> [{out[1][0]!r}, {out[1][1]!r}]" if out else ""
-    text = (f"inputs x[3] in [{dom[0]!r}, {dom[1]!r}]{scale}\noutputs y[2]{outs}\n"
-            f"property p: x0 >= {dom[0]!r} => {a!r}*y0 + {b!r}*y1 + {c!r} {op} 0\n")
+    text = (
+        f"inputs x[3] in [{dom[0]!r}, {dom[1]!r}]{scale}\noutputs y[2]{outs}\n"
+        f"property p: x0 >= {dom[0]!r} => {a!r}*y0 + {b!r}*y1 + {c!r} {op} 0\n"
+    )
     lo, hi = sorted([_raw_to_net(dom[0], dom, img), _raw_to_net(dom[1], dom, img)])
     return text, (lo, hi), out, (a, b, c, op)
 
@@ -200,8 +241,9 @@ def test_verified_linear_property_holds_on_onnxruntime_samples(case, fuzz_model,
     text, (lo, hi), out, (a, b, c, op) = case
     path, result = workdir / "sound.ivs", workdir / "sound.json"
     path.write_text(text, encoding="utf-8")
-    outcome = run_cli(["check", str(fuzz_model), str(path), "--timeout", "2", "--quiet",
-                       "--json", str(result)])
+    outcome = run_cli(
+        ["check", str(fuzz_model), str(path), "--timeout", "2", "--quiet", "--json", str(result)]
+    )
     assert not outcome.problems, report(outcome, text.encode())
     if outcome.code != 0:
         return
@@ -217,6 +259,7 @@ def test_verified_linear_property_holds_on_onnxruntime_samples(case, fuzz_model,
     with np.errstate(all="ignore"):
         value = a * y[:, 0] + b * y[:, 1] + c
     slack = 1e-9 * (abs(a) * np.abs(y[:, 0]) + abs(b) * np.abs(y[:, 1]) + abs(c))
-    bad = {"<": value >= slack, "<=": value > slack, ">": value <= -slack,
-           ">=": value < -slack}[op] & np.isfinite(value)
+    bad = {"<": value >= slack, "<=": value > slack, ">": value <= -slack, ">=": value < -slack}[
+        op
+    ] & np.isfinite(value)
     assert not bad.any(), f"VERIFIED, yet violated at {x[np.argmax(bad)]}\n{text}"

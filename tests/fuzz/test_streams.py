@@ -37,13 +37,16 @@ def _run(argv: list[str], closed: str) -> int:
         os.close(w)
 
 
-@pytest.mark.parametrize(("command", "spec", "closed"), [
-    ("lint", "bad", "stderr"),
-    ("lint", "bad", "both"),
-    ("check", "verified", "stderr"),
-    ("check", "violated", "stdout"),
-    ("check", "verified", "both"),
-])
+@pytest.mark.parametrize(
+    ("command", "spec", "closed"),
+    [
+        ("lint", "bad", "stderr"),
+        ("lint", "bad", "both"),
+        ("check", "verified", "stderr"),
+        ("check", "violated", "stdout"),
+        ("check", "verified", "both"),
+    ],
+)
 def test_closed_stream_gives_the_outcome_or_bad_input(tmp_path: Path, command, spec, closed):
     path = tmp_path / "props.ivs"
     path.write_text(SPECS[spec], encoding="utf-8")

@@ -23,8 +23,9 @@ def action(post: str, head: str = H4):
     return problem.action
 
 
-@pytest.mark.parametrize("post", ["y1 < [y0..y2]", "y1 < [y]", "y1 < any(y0, y1, y2)",
-                                  "y1 < [y0, y2]"])
+@pytest.mark.parametrize(
+    "post", ["y1 < [y0..y2]", "y1 < [y]", "y1 < any(y0, y1, y2)", "y1 < [y0, y2]"]
+)
 def test_action_is_set_when_the_list_includes_the_output(post):
     (problem,) = problems(H + f"property p: x0 in [0, 1] => {post}\n")
     assert problem.action == 1

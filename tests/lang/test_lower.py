@@ -145,8 +145,12 @@ def test_text_a_file_and_a_spec_lower_alike(tmp_path):
     path = tmp_path / "p.ivs"
     path.write_text(text, encoding="utf-8")
     spec = open_spec(path)
-    loaded = [load_problems(text, 3, 4), load_problems(spec, 3, 4), open_problems(path, 3, 4),
-              open_problems(str(path), 3, 4)]
+    loaded = [
+        load_problems(text, 3, 4),
+        load_problems(spec, 3, 4),
+        open_problems(path, 3, 4),
+        open_problems(str(path), 3, 4),
+    ]
     keys = [[q.key() for q in problems] for problems in loaded]
     assert all(k == keys[0] for k in keys)
     with pytest.raises(SpecError, match="E311|network has 5"):

@@ -73,8 +73,12 @@ def test_a_plain_docstring_costs_no_memory_per_character():
 
 def test_the_benchmark_runs_at_a_tiny_size():
     bench = Path(__file__).resolve().parents[2] / "bench" / "parse_scaling.py"
-    out = subprocess.run([sys.executable, str(bench), "--sizes", "0.004,0.008", "--stress",
-                          "0.004"], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, str(bench), "--sizes", "0.004,0.008", "--stress", "0.004"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
     rows = [line.split() for line in out.splitlines()]
     assert [r[0] for r in rows] == ["properties", "properties", "docstring", "sum"]
     assert all("s/MB" in line and "peak RSS" in line for line in out.splitlines())

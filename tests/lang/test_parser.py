@@ -41,70 +41,160 @@ POST = [
     ("chain", "0 <= y0 < 1", ast.Compare((N(0), R("y0"), N(1)), ("<=", "<"))),
     ("member", "y0 in [0, 1]", ast.Member((R("y0"),), ast.ListExpr((N(0), N(1))))),
     ("member_unicode", "y0 ∈ [0, 1]", ast.Member((R("y0"),), ast.ListExpr((N(0), N(1))))),
-    ("not_member", "y0 not in [0, 1]",
-     ast.Member((R("y0"),), ast.ListExpr((N(0), N(1))), True)),
-    ("not_member_unicode", "y0 ∉ [0, 1]",
-     ast.Member((R("y0"),), ast.ListExpr((N(0), N(1))), True)),
-    ("seq", "y0, y1..y2 in [0, 1]",
-     ast.Member((R("y0"), ast.Range(R("y1"), R("y2"))), ast.ListExpr((N(0), N(1))))),
-    ("and", "y0 > 0 and y1 > 0",
-     ast.And((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))))),
-    ("and_unicode", "y0 > 0 ∧ y1 > 0",
-     ast.And((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))))),
-    ("and_chain", "y0 > 0 and y1 > 0 and y2 > 0",
-     ast.And(tuple(ast.Compare((R(f"y{i}"), N(0)), (">",)) for i in range(3)))),
-    ("or", "y0 > 0 or y1 > 0",
-     ast.Or((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))))),
-    ("or_unicode", "y0 > 0 ∨ y1 > 0",
-     ast.Or((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",))))),
-    ("or_chain", "y0 > 0 or y1 > 0 ∨ y2 > 0",
-     ast.Or(tuple(ast.Compare((R(f"y{i}"), N(0)), (">",)) for i in range(3)))),
+    ("not_member", "y0 not in [0, 1]", ast.Member((R("y0"),), ast.ListExpr((N(0), N(1))), True)),
+    ("not_member_unicode", "y0 ∉ [0, 1]", ast.Member((R("y0"),), ast.ListExpr((N(0), N(1))), True)),
+    (
+        "seq",
+        "y0, y1..y2 in [0, 1]",
+        ast.Member((R("y0"), ast.Range(R("y1"), R("y2"))), ast.ListExpr((N(0), N(1)))),
+    ),
+    (
+        "and",
+        "y0 > 0 and y1 > 0",
+        ast.And((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))),
+    ),
+    (
+        "and_unicode",
+        "y0 > 0 ∧ y1 > 0",
+        ast.And((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))),
+    ),
+    (
+        "and_chain",
+        "y0 > 0 and y1 > 0 and y2 > 0",
+        ast.And(tuple(ast.Compare((R(f"y{i}"), N(0)), (">",)) for i in range(3))),
+    ),
+    (
+        "or",
+        "y0 > 0 or y1 > 0",
+        ast.Or((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))),
+    ),
+    (
+        "or_unicode",
+        "y0 > 0 ∨ y1 > 0",
+        ast.Or((ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))),
+    ),
+    (
+        "or_chain",
+        "y0 > 0 or y1 > 0 ∨ y2 > 0",
+        ast.Or(tuple(ast.Compare((R(f"y{i}"), N(0)), (">",)) for i in range(3))),
+    ),
     ("not", "not y0 > 0", ast.Not(ast.Compare((R("y0"), N(0)), (">",)))),
     ("not_unicode", "¬(y0 > 0)", ast.Not(ast.Compare((R("y0"), N(0)), (">",)))),
-    ("precedence", "y0 > 0 or y1 > 0 and not y2 > 0",
-     ast.Or((ast.Compare((R("y0"), N(0)), (">",)),
-             ast.And((ast.Compare((R("y1"), N(0)), (">",)),
-                      ast.Not(ast.Compare((R("y2"), N(0)), (">",)))))))),
-    ("paren", "(y0 > 0 or y1 > 0) and y2 > 0",
-     ast.And((ast.Or((ast.Compare((R("y0"), N(0)), (">",)),
-                      ast.Compare((R("y1"), N(0)), (">",)))),
-              ast.Compare((R("y2"), N(0)), (">",))))),
-    ("paren_chain", "(y0 > 0 and y1 > 0) and y2 > 0",
-     ast.And((ast.And((ast.Compare((R("y0"), N(0)), (">",)),
-                       ast.Compare((R("y1"), N(0)), (">",)))),
-              ast.Compare((R("y2"), N(0)), (">",))))),
-    ("add_sub", "y0 - y1 + 0.5 > 0",
-     ast.Compare((ast.Sum((R("y0"), R("y1"), N(0.5)), ("-", "+")), N(0)), (">",))),
-    ("paren_sum", "(y0 - y1) + y2 > 0",
-     ast.Compare((ast.Sum((ast.Sum((R("y0"), R("y1")), ("-",)), R("y2")), ("+",)), N(0)),
-                 (">",))),
-    ("mul_div", "2*y3/4 > 0",
-     ast.Compare((ast.BinOp("/", ast.BinOp("*", N(2), R("y3")), N(4)), N(0)), (">",))),
-    ("paren_arith", "2*(y3 - y4) > 0",
-     ast.Compare((ast.BinOp("*", N(2), ast.Sum((R("y3"), R("y4")), ("-",))), N(0)), (">",))),
+    (
+        "precedence",
+        "y0 > 0 or y1 > 0 and not y2 > 0",
+        ast.Or(
+            (
+                ast.Compare((R("y0"), N(0)), (">",)),
+                ast.And(
+                    (
+                        ast.Compare((R("y1"), N(0)), (">",)),
+                        ast.Not(ast.Compare((R("y2"), N(0)), (">",))),
+                    )
+                ),
+            )
+        ),
+    ),
+    (
+        "paren",
+        "(y0 > 0 or y1 > 0) and y2 > 0",
+        ast.And(
+            (
+                ast.Or(
+                    (ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))
+                ),
+                ast.Compare((R("y2"), N(0)), (">",)),
+            )
+        ),
+    ),
+    (
+        "paren_chain",
+        "(y0 > 0 and y1 > 0) and y2 > 0",
+        ast.And(
+            (
+                ast.And(
+                    (ast.Compare((R("y0"), N(0)), (">",)), ast.Compare((R("y1"), N(0)), (">",)))
+                ),
+                ast.Compare((R("y2"), N(0)), (">",)),
+            )
+        ),
+    ),
+    (
+        "add_sub",
+        "y0 - y1 + 0.5 > 0",
+        ast.Compare((ast.Sum((R("y0"), R("y1"), N(0.5)), ("-", "+")), N(0)), (">",)),
+    ),
+    (
+        "paren_sum",
+        "(y0 - y1) + y2 > 0",
+        ast.Compare(
+            (ast.Sum((ast.Sum((R("y0"), R("y1")), ("-",)), R("y2")), ("+",)), N(0)), (">",)
+        ),
+    ),
+    (
+        "mul_div",
+        "2*y3/4 > 0",
+        ast.Compare((ast.BinOp("/", ast.BinOp("*", N(2), R("y3")), N(4)), N(0)), (">",)),
+    ),
+    (
+        "paren_arith",
+        "2*(y3 - y4) > 0",
+        ast.Compare((ast.BinOp("*", N(2), ast.Sum((R("y3"), R("y4")), ("-",))), N(0)), (">",)),
+    ),
     ("neg_pos", "-y0 > +1", ast.Compare((ast.Neg(R("y0")), N(1)), (">",))),
-    ("numbers", "y0 > 1.5e-3 + .5 + 2E2",
-     ast.Compare((R("y0"), ast.Sum((N(0.0015), N(0.5), N(200.0)), ("+", "+"))), (">",))),
-    ("list_any", "y0 < [y1..y11]", ast.Compare((R("y0"), ast.ListExpr(
-        (ast.Range(R("y1"), R("y11")),))), ("<",))),
-    ("list_all", "[y1, y2] <= y0",
-     ast.Compare((ast.ListExpr((R("y1"), R("y2"))), R("y0")), ("<=",))),
-    ("except", "y0 < [y except y0, y1]",
-     ast.Compare((R("y0"), ast.ListExpr((R("y"),), (R("y0"), R("y1")))), ("<",))),
-    ("any", "any(y0, y1) > y2",
-     ast.Compare((ast.Quant("any", (R("y0"), R("y1"))), R("y2")), (">",))),
-    ("all", "all(y1..y3 except y2) < y0",
-     ast.Compare((ast.Quant("all", (ast.Range(R("y1"), R("y3")),), (R("y2"),)), R("y0")),
-                 ("<",))),
-    ("argmax_in", "argmax in [y1, y2]",
-     ast.Member((ast.Decision("argmax"),), ast.ListExpr((R("y1"), R("y2"))))),
-    ("argmin_not_in", "argmin not in [y1]",
-     ast.Member((ast.Decision("argmin"),), ast.ListExpr((R("y1"),)), True)),
-    ("argmax_of", "argmax(y0..y3) == y1",
-     ast.Compare((ast.Decision("argmax", (ast.Range(R("y0"), R("y3")),)), R("y1")), ("==",))),
+    (
+        "numbers",
+        "y0 > 1.5e-3 + .5 + 2E2",
+        ast.Compare((R("y0"), ast.Sum((N(0.0015), N(0.5), N(200.0)), ("+", "+"))), (">",)),
+    ),
+    (
+        "list_any",
+        "y0 < [y1..y11]",
+        ast.Compare((R("y0"), ast.ListExpr((ast.Range(R("y1"), R("y11")),))), ("<",)),
+    ),
+    (
+        "list_all",
+        "[y1, y2] <= y0",
+        ast.Compare((ast.ListExpr((R("y1"), R("y2"))), R("y0")), ("<=",)),
+    ),
+    (
+        "except",
+        "y0 < [y except y0, y1]",
+        ast.Compare((R("y0"), ast.ListExpr((R("y"),), (R("y0"), R("y1")))), ("<",)),
+    ),
+    (
+        "any",
+        "any(y0, y1) > y2",
+        ast.Compare((ast.Quant("any", (R("y0"), R("y1"))), R("y2")), (">",)),
+    ),
+    (
+        "all",
+        "all(y1..y3 except y2) < y0",
+        ast.Compare(
+            (ast.Quant("all", (ast.Range(R("y1"), R("y3")),), (R("y2"),)), R("y0")), ("<",)
+        ),
+    ),
+    (
+        "argmax_in",
+        "argmax in [y1, y2]",
+        ast.Member((ast.Decision("argmax"),), ast.ListExpr((R("y1"), R("y2")))),
+    ),
+    (
+        "argmin_not_in",
+        "argmin not in [y1]",
+        ast.Member((ast.Decision("argmin"),), ast.ListExpr((R("y1"),)), True),
+    ),
+    (
+        "argmax_of",
+        "argmax(y0..y3) == y1",
+        ast.Compare((ast.Decision("argmax", (ast.Range(R("y0"), R("y3")),)), R("y1")), ("==",)),
+    ),
     ("index", "y[3] > y[{1}]", ast.Compare((R("y", N(3)), R("y", ast.Brace(N(1)))), (">",))),
-    ("index_range", "y0 < [y[1..11]]",
-     ast.Compare((R("y0"), ast.ListExpr((R("y", ast.Range(N(1), N(11))),))), ("<",))),
+    (
+        "index_range",
+        "y0 < [y[1..11]]",
+        ast.Compare((R("y0"), ast.ListExpr((R("y", ast.Range(N(1), N(11))),))), ("<",)),
+    ),
     ("whole_group", "y0 < [y]", ast.Compare((R("y0"), ast.ListExpr((R("y"),))), ("<",))),
 ]
 
@@ -115,14 +205,18 @@ def test_postcondition_productions(text, expected):
 
 
 def test_precondition_forms():
-    assert pre("If x0 ∈ [1, 1] ∧ x1..x8 ∈ D") == ast.And((
-        ast.Member((R("x0"),), ast.ListExpr((N(1), N(1)))),
-        ast.Member((ast.Range(R("x1"), R("x8")),), R("D")),
-    ))
-    assert pre("x0 == 1 and 0 <= x1 <= 1") == ast.And((
-        ast.Compare((R("x0"), N(1)), ("==",)),
-        ast.Compare((N(0), R("x1"), N(1)), ("<=", "<=")),
-    ))
+    assert pre("If x0 ∈ [1, 1] ∧ x1..x8 ∈ D") == ast.And(
+        (
+            ast.Member((R("x0"),), ast.ListExpr((N(1), N(1)))),
+            ast.Member((ast.Range(R("x1"), R("x8")),), R("D")),
+        )
+    )
+    assert pre("x0 == 1 and 0 <= x1 <= 1") == ast.And(
+        (
+            ast.Compare((R("x0"), N(1)), ("==",)),
+            ast.Compare((N(0), R("x1"), N(1)), ("<=", "<=")),
+        )
+    )
     assert pre("x1, x2, x3 in D") == ast.Member((R("x1"), R("x2"), R("x3")), R("D"))
 
 
@@ -150,9 +244,11 @@ def test_declarations():
 
 
 def test_property_with_doc_and_family_templates():
-    spec = parse_ast(H + 'for j in 0..5:\n  for k in 0..1:\n'
-                     '    property theta_{j}L_{k} "joint {j}, {{k}} \\"q\\"": '
-                     'x{j} in [1, 1] and x[{2*j+1}] in [0, 1] => y{2j} < [y except y{2*j}]\n')
+    spec = parse_ast(
+        H + "for j in 0..5:\n  for k in 0..1:\n"
+        '    property theta_{j}L_{k} "joint {j}, {{k}} \\"q\\"": '
+        "x{j} in [1, 1] and x[{2*j+1}] in [0, 1] => y{2j} < [y except y{2*j}]\n"
+    )
     fam = spec.statements[-1]
     assert isinstance(fam, ast.Family) and fam.var == "j"
     assert fam.domain == ast.Range(N(0), N(5))
@@ -163,11 +259,14 @@ def test_property_with_doc_and_family_templates():
     assert prop.name == ast.Name(("theta_", j, "L_", R("k")))
     assert prop.doc == ast.Doc(("joint ", j, ', {k} "q"'))
     two_j = ast.BinOp("*", N(2), j)
-    assert prop.pre == ast.And((
-        ast.Member((ast.Ref(ast.Name(("x", j))),), ast.ListExpr((N(1), N(1)))),
-        ast.Member((R("x", ast.Brace(ast.Sum((two_j, N(1)), ("+",)))),),
-                   ast.ListExpr((N(0), N(1)))),
-    ))
+    assert prop.pre == ast.And(
+        (
+            ast.Member((ast.Ref(ast.Name(("x", j))),), ast.ListExpr((N(1), N(1)))),
+            ast.Member(
+                (R("x", ast.Brace(ast.Sum((two_j, N(1)), ("+",)))),), ast.ListExpr((N(0), N(1)))
+            ),
+        )
+    )
     assert prop.post == ast.Compare(
         (ast.Ref(ast.Name(("y", two_j))),
          ast.ListExpr((R("y"),), (ast.Ref(ast.Name(("y", two_j))),))), ("<",))  # fmt: skip

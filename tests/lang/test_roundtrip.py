@@ -50,19 +50,31 @@ def _trees(templates: bool):
         return st.one_of(
             st.builds(ast.Ref, name, index),
             st.builds(ast.BinOp, st.sampled_from("*/"), arith, arith),
-            st.builds(lambda terms, ops: ast.Sum(tuple(terms), tuple(ops[:len(terms) - 1])),
-                      st.lists(arith, min_size=2, max_size=4),
-                      st.lists(st.sampled_from("+-"), min_size=3, max_size=3)),
+            st.builds(
+                lambda terms, ops: ast.Sum(tuple(terms), tuple(ops[: len(terms) - 1])),
+                st.lists(arith, min_size=2, max_size=4),
+                st.lists(st.sampled_from("+-"), min_size=3, max_size=3),
+            ),
             st.builds(ast.Neg, arith),
             *([st.builds(ast.Brace, arith)] if templates else []),
             st.builds(ast.ListExpr, items, excepts),
             st.builds(ast.Quant, st.sampled_from(["any", "all"]), items, excepts),
-            st.builds(ast.Decision, st.sampled_from(["argmax", "argmin"]),
-                      st.one_of(st.just(()), items)),  # fmt: skip
-            st.builds(ast.Compare, st.lists(arith, min_size=2, max_size=2).map(tuple),
-                      st.sampled_from(["<", "<=", ">", ">=", "==", "!="]).map(lambda o: (o,))),
-            st.builds(lambda a, b, c, o1, o2: ast.Compare((a, b, c), (o1, o2)), arith, arith,
-                      arith, st.sampled_from(["<", "<="]), st.sampled_from([">", ">="])),
+            st.builds(
+                ast.Decision, st.sampled_from(["argmax", "argmin"]), st.one_of(st.just(()), items)
+            ),  # fmt: skip
+            st.builds(
+                ast.Compare,
+                st.lists(arith, min_size=2, max_size=2).map(tuple),
+                st.sampled_from(["<", "<=", ">", ">=", "==", "!="]).map(lambda o: (o,)),
+            ),
+            st.builds(
+                lambda a, b, c, o1, o2: ast.Compare((a, b, c), (o1, o2)),
+                arith,
+                arith,
+                arith,
+                st.sampled_from(["<", "<="]),
+                st.sampled_from([">", ">="]),
+            ),
             st.builds(ast.Member, items, arith, st.booleans()),
             st.builds(ast.And, st.lists(arith, min_size=2, max_size=3).map(tuple)),
             st.builds(ast.Or, st.lists(arith, min_size=2, max_size=3).map(tuple)),

@@ -46,8 +46,9 @@ def test_missing_file_is_m001(tmp_path):
 
 
 def test_file_over_the_size_cap_is_m006_before_reading(tmp_path):
-    data = model_bytes([node("MatMul", ["x", "W"], ["y"])], {"W": np.ones((3, 2))},
-                       ["batch", 3], ["batch", 2])
+    data = model_bytes(
+        [node("MatMul", ["x", "W"], ["y"])], {"W": np.ones((3, 2))}, ["batch", 3], ["batch", 2]
+    )
     path = tmp_path / "m.onnx"
     path.write_bytes(data)
     with pytest.raises(ModelTooLargeError) as info:
@@ -61,7 +62,8 @@ def test_file_over_the_size_cap_is_m006_before_reading(tmp_path):
 
 
 def test_load_seconds_is_recorded(tmp_path):
-    data = model_bytes([node("MatMul", ["x", "W"], ["y"])], {"W": np.ones((3, 2))},
-                       ["batch", 3], ["batch", 2])
+    data = model_bytes(
+        [node("MatMul", ["x", "W"], ["y"])], {"W": np.ones((3, 2))}, ["batch", 3], ["batch", 2]
+    )
     network = load_network(data)
     assert network.load_seconds is not None and 0 < network.load_seconds < 60

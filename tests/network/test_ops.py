@@ -26,11 +26,16 @@ def agree(data: bytes, n_in: int, dtype=np.float32, rows: int = 16):
 
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_matmul_add_relu_fuses_into_dense_layers(dtype):
-    nodes = [node("MatMul", ["x", "W1"], ["h"]), node("Add", ["h", "B1"], ["z"]),
-             node("Relu", ["z"], ["a"]), node("MatMul", ["a", "W2"], ["h2"]),
-             node("Add", ["h2", "B2"], ["y"])]
-    data = model_bytes(nodes, {"W1": W1, "B1": B1, "W2": W2, "B2": B2}, ["batch", 4],
-                       ["batch", 3], dtype=dtype)
+    nodes = [
+        node("MatMul", ["x", "W1"], ["h"]),
+        node("Add", ["h", "B1"], ["z"]),
+        node("Relu", ["z"], ["a"]),
+        node("MatMul", ["a", "W2"], ["h2"]),
+        node("Add", ["h2", "B2"], ["y"]),
+    ]
+    data = model_bytes(
+        nodes, {"W1": W1, "B1": B1, "W2": W2, "B2": B2}, ["batch", 4], ["batch", 3], dtype=dtype
+    )
     net = agree(data, 4, dtype)
     assert [layer.relu for layer in net.layers] == [True, False]
     assert net.dtype == np.dtype(dtype)
@@ -63,9 +68,13 @@ def test_gemm_without_bias_opset_13():
 @pytest.mark.parametrize("dtype", [np.float32, np.float64])
 def test_normalisation_mul_div_sub_fuse_into_one_layer(dtype):
     mean, std, scale = RNG.normal(size=4), RNG.uniform(0.5, 2, size=4), RNG.normal(size=6)
-    nodes = [node("Sub", ["x", "mean"], ["c"]), node("Div", ["c", "std"], ["n"]),
-             node("MatMul", ["n", "W1"], ["h"]), node("Mul", ["h", "scale"], ["m"]),
-             node("Sub", ["offset", "m"], ["y"])]  # constant - tensor
+    nodes = [
+        node("Sub", ["x", "mean"], ["c"]),
+        node("Div", ["c", "std"], ["n"]),
+        node("MatMul", ["n", "W1"], ["h"]),
+        node("Mul", ["h", "scale"], ["m"]),
+        node("Sub", ["offset", "m"], ["y"]),
+    ]  # constant - tensor
     inits = {"mean": mean, "std": std, "W1": W1, "scale": scale, "offset": B1}
     net = agree(model_bytes(nodes, inits, ["batch", 4], ["batch", 6], dtype=dtype), 4, dtype)
     assert len(net.layers) == 1 and not net.layers[0].relu
@@ -91,10 +100,14 @@ def test_shape_ops_and_constants(opset):
     axes_in = [] if opset < 13 else ["ax2"]
     nodes = [
         const_node("W", W1),
-        node("Squeeze", ["x", *axes_in], ["s"], **axes),              # [1, 4]
-        node("Unsqueeze", ["s", *(["ax0"] if opset >= 13 else [])], ["u"],
-             **({"axes": [0]} if opset < 13 else {})),               # [1, 1, 4]
-        node("Reshape", ["u", "shape"], ["r"]),                       # [1, 4]
+        node("Squeeze", ["x", *axes_in], ["s"], **axes),  # [1, 4]
+        node(
+            "Unsqueeze",
+            ["s", *(["ax0"] if opset >= 13 else [])],
+            ["u"],
+            **({"axes": [0]} if opset < 13 else {}),
+        ),  # [1, 1, 4]
+        node("Reshape", ["u", "shape"], ["r"]),  # [1, 4]
         node("Identity", ["r"], ["i"]),
         node("MatMul", ["i", "W"], ["h"]),
         node("Dropout", ["h"], ["d"]),
@@ -103,8 +116,14 @@ def test_shape_ops_and_constants(opset):
         node("Flatten", ["a"], ["f"], axis=1),
         node("Gemm", ["f", "W2t", "B2"], ["y"], transB=1),
     ]
-    inits = {"B1": B1, "W2t": W2.T, "B2": B2, "shape": np.array([1, -1], dtype=np.int64),
-             "ax2": np.array([2], dtype=np.int64), "ax0": np.array([0], dtype=np.int64)}
+    inits = {
+        "B1": B1,
+        "W2t": W2.T,
+        "B2": B2,
+        "shape": np.array([1, -1], dtype=np.int64),
+        "ax2": np.array([2], dtype=np.int64),
+        "ax0": np.array([0], dtype=np.int64),
+    }
     net = agree(model_bytes(nodes, inits, [1, 4, 1], [1, 3], opset=opset), 4)
     assert net.opset == opset and len(net.layers) == 2
     assert "Constant" in net.ops and "Dropout" in net.ops
@@ -119,28 +138,45 @@ def test_extra_unit_dimensions_like_acasxu_and_mnist():
 
 def test_batchnorm_folds_before_and_after_relu():
     c = 6
-    bn = {f"{k}{i}": v for i in (0, 1) for k, v in (
-        ("s", RNG.normal(size=c if i else 4)), ("b", RNG.normal(size=c if i else 4)),
-        ("m", RNG.normal(size=c if i else 4)), ("v", RNG.uniform(0.2, 3, size=c if i else 4)))}
-    nodes = [node("BatchNormalization", ["x", "s0", "b0", "m0", "v0"], ["n"], epsilon=1e-3),
-             node("MatMul", ["n", "W1"], ["h"]), node("Relu", ["h"], ["a"]),
-             node("BatchNormalization", ["a", "s1", "b1", "m1", "v1"], ["n2"]),
-             node("MatMul", ["n2", "W2"], ["y"])]
-    net = agree(model_bytes(nodes, {**bn, "W1": W1, "W2": W2}, ["batch", 4], ["batch", 3],
-                            opset=15), 4)
+    bn = {
+        f"{k}{i}": v
+        for i in (0, 1)
+        for k, v in (
+            ("s", RNG.normal(size=c if i else 4)),
+            ("b", RNG.normal(size=c if i else 4)),
+            ("m", RNG.normal(size=c if i else 4)),
+            ("v", RNG.uniform(0.2, 3, size=c if i else 4)),
+        )
+    }
+    nodes = [
+        node("BatchNormalization", ["x", "s0", "b0", "m0", "v0"], ["n"], epsilon=1e-3),
+        node("MatMul", ["n", "W1"], ["h"]),
+        node("Relu", ["h"], ["a"]),
+        node("BatchNormalization", ["a", "s1", "b1", "m1", "v1"], ["n2"]),
+        node("MatMul", ["n2", "W2"], ["y"]),
+    ]
+    net = agree(
+        model_bytes(nodes, {**bn, "W1": W1, "W2": W2}, ["batch", 4], ["batch", 3], opset=15), 4
+    )
     assert len(net.layers) == 2
 
 
 def test_double_relu_is_one_layer_boundary_and_trailing_relu():
-    nodes = [node("MatMul", ["x", "W1"], ["h"]), node("Relu", ["h"], ["a"]),
-             node("Relu", ["a"], ["y"])]
+    nodes = [
+        node("MatMul", ["x", "W1"], ["h"]),
+        node("Relu", ["h"], ["a"]),
+        node("Relu", ["a"], ["y"]),
+    ]
     net = agree(model_bytes(nodes, {"W1": W1}, ["batch", 4], ["batch", 6]), 4)
     assert [layer.relu for layer in net.layers] == [True]
 
 
 def test_constant_folding_of_constant_arithmetic():
-    nodes = [node("Mul", ["s", "t"], ["st"]), node("Mul", ["x", "st"], ["m"]),
-             node("MatMul", ["m", "W1"], ["y"])]
+    nodes = [
+        node("Mul", ["s", "t"], ["st"]),
+        node("Mul", ["x", "st"], ["m"]),
+        node("MatMul", ["m", "W1"], ["y"]),
+    ]
     inits = {"s": np.full(4, 0.5), "t": RNG.normal(size=4), "W1": W1}
     agree(model_bytes(nodes, inits, ["batch", 4], ["batch", 6]), 4)
 
@@ -162,20 +198,33 @@ def test_constant_on_the_left_of_a_column_input_like_mnist_fc():
     # input [1, 6, 1]: W @ x + b with column biases, as some VNN-COMP exports do
     w1, b1 = RNG.normal(size=(5, 6)), RNG.normal(size=(5, 1))
     w2, b2 = RNG.normal(size=(3, 5)), RNG.normal(size=(3, 1))
-    nodes = [node("MatMul", ["W1", "x"], ["h"]), node("Add", ["h", "B1"], ["z"]),
-             node("Relu", ["z"], ["a"]), node("MatMul", ["W2", "a"], ["h2"]),
-             node("Add", ["h2", "B2"], ["y"])]
-    net = agree(model_bytes(nodes, {"W1": w1, "B1": b1, "W2": w2, "B2": b2}, [1, 6, 1],
-                            [1, 3, 1]), 6)
+    nodes = [
+        node("MatMul", ["W1", "x"], ["h"]),
+        node("Add", ["h", "B1"], ["z"]),
+        node("Relu", ["z"], ["a"]),
+        node("MatMul", ["W2", "a"], ["h2"]),
+        node("Add", ["h2", "B2"], ["y"]),
+    ]
+    net = agree(
+        model_bytes(nodes, {"W1": w1, "B1": b1, "W2": w2, "B2": b2}, [1, 6, 1], [1, 3, 1]), 6
+    )
     assert (net.n_inputs, net.n_outputs) == (6, 3)
 
 
 def test_image_input_normalised_by_scalars_then_reshaped():
     w = RNG.normal(size=(16, 4))
-    nodes = [node("Sub", ["x", "mean"], ["c"]), node("Div", ["c", "std"], ["n"]),
-             node("Reshape", ["n", "shape"], ["f"]), node("MatMul", ["f", "W"], ["y"])]
-    inits = {"mean": np.array(0.1307), "std": np.array(0.3081), "W": w,
-             "shape": np.array([-1, 16], dtype=np.int64)}
+    nodes = [
+        node("Sub", ["x", "mean"], ["c"]),
+        node("Div", ["c", "std"], ["n"]),
+        node("Reshape", ["n", "shape"], ["f"]),
+        node("MatMul", ["f", "W"], ["y"]),
+    ]
+    inits = {
+        "mean": np.array(0.1307),
+        "std": np.array(0.3081),
+        "W": w,
+        "shape": np.array([-1, 16], dtype=np.int64),
+    }
     net = agree(model_bytes(nodes, inits, [1, 1, 4, 4], [1, 4]), 16)
     assert net.input_shape == (1, 1, 4, 4) and len(net.layers) == 1
 

@@ -22,16 +22,21 @@ def _overflow(data: bytes) -> ModelOverflowError:
 
 
 def test_composed_float64_weights_beyond_the_range():
-    nodes = [node("Mul", ["x", "s"], ["h"], name="scale"),
-             node("MatMul", ["h", "W"], ["y"], name="dense")]
+    nodes = [
+        node("Mul", ["x", "s"], ["h"], name="scale"),
+        node("MatMul", ["h", "W"], ["y"], name="dense"),
+    ]
     inits = {"s": np.full(4, 1e200), "W": np.full((4, 3), 1e200)}
     err = _overflow(model_bytes(nodes, inits, ["batch", 4], ["batch", 3], dtype=np.float64))
     assert "'dense'" in str(err) and "(MatMul)" in str(err)
 
 
 def test_float32_weights_near_the_maximum_overflow_in_onnxruntime():
-    nodes = [node("MatMul", ["x", "W"], ["h"]), node("Relu", ["h"], ["r"]),
-             node("MatMul", ["r", "V"], ["y"])]
+    nodes = [
+        node("MatMul", ["x", "W"], ["h"]),
+        node("Relu", ["h"], ["r"]),
+        node("MatMul", ["r", "V"], ["y"]),
+    ]
     inits = {"W": np.full((4, 3), 3e38), "V": np.ones((3, 2))}
     err = _overflow(model_bytes(nodes, inits, ["batch", 4], ["batch", 2]))
     assert "layer 0 ('r')" in str(err) and "onnxruntime" in str(err)

@@ -43,8 +43,11 @@ def _chain(seed: int, n_in: int):
             if rng.random() < 0.3:
                 c = np.array(float(c[0]))
             inits[f"c{k}"] = c
-            args = [f"c{k}", cur] if op in ("Add", "Mul", "Sub") and rng.random() < 0.3 \
+            args = (
+                [f"c{k}", cur]
+                if op in ("Add", "Mul", "Sub") and rng.random() < 0.3
                 else [cur, f"c{k}"]
+            )
             nodes.append(node(op, args, [out]))
         elif kind == "matmul":
             new = int(rng.integers(2, 7))
@@ -57,16 +60,33 @@ def _chain(seed: int, n_in: int):
             w = rng.normal(size=(width, new))
             inits[f"w{k}"] = w.T if trans_b else w
             inits[f"b{k}"] = rng.normal(size=new)
-            nodes.append(node("Gemm", [cur, f"w{k}", f"b{k}"], [out], transB=trans_b,
-                              alpha=float(rng.choice([1.0, 0.5, -2.0])),
-                              beta=float(rng.choice([1.0, 3.0]))))
+            nodes.append(
+                node(
+                    "Gemm",
+                    [cur, f"w{k}", f"b{k}"],
+                    [out],
+                    transB=trans_b,
+                    alpha=float(rng.choice([1.0, 0.5, -2.0])),
+                    beta=float(rng.choice([1.0, 3.0])),
+                )
+            )
             width = new
         elif kind == "bn":
-            for name, value in (("s", rng.uniform(0.5, 2, width)), ("o", rng.normal(size=width)),
-                                ("m", rng.normal(size=width)), ("v", rng.uniform(0.1, 2, width))):
+            for name, value in (
+                ("s", rng.uniform(0.5, 2, width)),
+                ("o", rng.normal(size=width)),
+                ("m", rng.normal(size=width)),
+                ("v", rng.uniform(0.1, 2, width)),
+            ):
                 inits[f"{name}{k}"] = value
-            nodes.append(node("BatchNormalization", [cur] + [f"{n}{k}" for n in "somv"], [out],
-                              epsilon=float(rng.choice([1e-5, 1e-3]))))
+            nodes.append(
+                node(
+                    "BatchNormalization",
+                    [cur] + [f"{n}{k}" for n in "somv"],
+                    [out],
+                    epsilon=float(rng.choice([1e-5, 1e-3])),
+                )
+            )
         elif kind == "relu":
             nodes.append(node("Relu", [cur], [out]))
         elif kind == "shape":

@@ -63,15 +63,22 @@ def test_division_by_the_input():
 
 
 def test_branching_graph():
-    nodes = [node("MatMul", ["x", "W"], ["h"]), node("Relu", ["h"], ["a"]),
-             node("Add", ["a", "B"], ["s"]), node("Sub", ["h", "B"], ["y"], name="skip")]
+    nodes = [
+        node("MatMul", ["x", "W"], ["h"]),
+        node("Relu", ["h"], ["a"]),
+        node("Add", ["a", "B"], ["s"]),
+        node("Sub", ["h", "B"], ["y"], name="skip"),
+    ]
     err = refused(model_bytes(nodes, {"W": W, "B": np.ones(3)}, ["batch", 4], ["batch", 3]))
     assert "branches" in str(err) and err.node == "skip"
 
 
 def test_dropout_mask_used():
-    nodes = [node("MatMul", ["x", "W"], ["h"]), node("Dropout", ["h"], ["d", "mask"], name="dr"),
-             node("Mul", ["d", "mask"], ["y"])]
+    nodes = [
+        node("MatMul", ["x", "W"], ["h"]),
+        node("Dropout", ["h"], ["d", "mask"], name="dr"),
+        node("Mul", ["d", "mask"], ["y"]),
+    ]
     err = refused(model_bytes(nodes, {"W": W}, ["batch", 4], ["batch", 3]))
     assert err.node == "dr" and "mask" in str(err)
 
@@ -93,9 +100,16 @@ def test_opset_out_of_range(opset):
 def test_weight_of_another_precision():
     from onnx import numpy_helper
 
-    nodes = [helper.make_node("Constant", [], ["W"], name="w64",
-                              value=numpy_helper.from_array(W.astype(np.float64), "W")),
-             node("MatMul", ["x", "W"], ["y"], name="mm")]
+    nodes = [
+        helper.make_node(
+            "Constant",
+            [],
+            ["W"],
+            name="w64",
+            value=numpy_helper.from_array(W.astype(np.float64), "W"),
+        ),
+        node("MatMul", ["x", "W"], ["y"], name="mm"),
+    ]
     err = refused(model_bytes(nodes, {}, ["batch", 4], ["batch", 3]))
     assert err.node == "mm" and "float64" in str(err)
 

@@ -31,8 +31,12 @@ def exact_affine(layer: AffineLayer, a: np.ndarray) -> np.ndarray:
     out = []
     for row in a.tolist():
         r = [Fraction(v) for v in row]
-        out.append([float(sum((wi * ri for wi, ri in zip(wrow, r, strict=False)), bi))
-                    for wrow, bi in zip(w, b, strict=False)])
+        out.append(
+            [
+                float(sum((wi * ri for wi, ri in zip(wrow, r, strict=False)), bi))
+                for wrow, bi in zip(w, b, strict=False)
+            ]
+        )
     return np.asarray(out)
 
 
@@ -72,21 +76,34 @@ def fused_chain(dtype, n: int = 16) -> bytes:
     big = RNG.normal(size=(n, n)) * 50
     big[:, 1] = -big[:, 0] * (1 + 1e-6)  # near-cancelling columns
     inits = {
-        "mean": RNG.normal(size=n) * 10, "std": RNG.uniform(0.1, 3, n), "s": RNG.normal(size=n),
-        "W1": big, "b1": RNG.normal(size=n) * 100, "c": RNG.uniform(-2, 2, n),
-        "W2": RNG.normal(size=(8, n)), "b2": RNG.normal(size=8),
-        "bs": RNG.normal(size=8), "bb": RNG.normal(size=8), "bm": RNG.normal(size=8),
+        "mean": RNG.normal(size=n) * 10,
+        "std": RNG.uniform(0.1, 3, n),
+        "s": RNG.normal(size=n),
+        "W1": big,
+        "b1": RNG.normal(size=n) * 100,
+        "c": RNG.uniform(-2, 2, n),
+        "W2": RNG.normal(size=(8, n)),
+        "b2": RNG.normal(size=8),
+        "bs": RNG.normal(size=8),
+        "bb": RNG.normal(size=8),
+        "bm": RNG.normal(size=8),
         "bv": RNG.uniform(0.01, 4, 8),
-        "W3": RNG.normal(size=(8, 5)) * 3, "b3": RNG.normal(size=5), "d": RNG.uniform(0.2, 5, 5),
+        "W3": RNG.normal(size=(8, 5)) * 3,
+        "b3": RNG.normal(size=5),
+        "d": RNG.uniform(0.2, 5, 5),
     }
     nodes = [
-        node("Sub", ["x", "mean"], ["t0"]), node("Div", ["t0", "std"], ["t1"]),
-        node("Mul", ["t1", "s"], ["t2"]), node("MatMul", ["t2", "W1"], ["t3"]),
-        node("Add", ["t3", "b1"], ["t4"]), node("Mul", ["c", "t4"], ["t5"]),
+        node("Sub", ["x", "mean"], ["t0"]),
+        node("Div", ["t0", "std"], ["t1"]),
+        node("Mul", ["t1", "s"], ["t2"]),
+        node("MatMul", ["t2", "W1"], ["t3"]),
+        node("Add", ["t3", "b1"], ["t4"]),
+        node("Mul", ["c", "t4"], ["t5"]),
         node("Gemm", ["t5", "W2", "b2"], ["t6"], alpha=0.3, beta=1.7, transB=1),
         node("BatchNormalization", ["t6", "bs", "bb", "bm", "bv"], ["t7"], epsilon=1e-4),
         node("Relu", ["t7"], ["a1"]),
-        node("MatMul", ["a1", "W3"], ["t8"]), node("Add", ["t8", "b3"], ["t9"]),
+        node("MatMul", ["a1", "W3"], ["t8"]),
+        node("Add", ["t8", "b3"], ["t9"]),
         node("Div", ["t9", "d"], ["y"]),
     ]
     return model_bytes(nodes, inits, ["batch", n], ["batch", 5], dtype=dtype, opset=15)

@@ -35,16 +35,29 @@ def _mlp(n_in: int, norm: bool, batchnorm: bool, dtype) -> torch.nn.Module:
         bn.running_var.uniform_(0.5, 2)
         bn.weight.data.uniform_(0.5, 1.5)
         parts.append(bn)
-    parts += [torch.nn.ReLU(), torch.nn.Linear(32, 16), torch.nn.ReLU(), torch.nn.Dropout(0.1),
-              torch.nn.Linear(16, 3)]
+    parts += [
+        torch.nn.ReLU(),
+        torch.nn.Linear(32, 16),
+        torch.nn.ReLU(),
+        torch.nn.Dropout(0.1),
+        torch.nn.Linear(16, 3),
+    ]
     return torch.nn.Sequential(*parts).to(dtype).eval()
 
 
 def _export(net, n_in: int, dtype, opset: int, dynamic: bool) -> bytes:
     buffer = io.BytesIO()
     kwargs = {"dynamic_axes": {"x": {0: "batch"}, "y": {0: "batch"}}} if dynamic else {}
-    torch.onnx.export(net, torch.zeros(1, n_in, dtype=dtype), buffer, opset_version=opset,
-                      input_names=["x"], output_names=["y"], dynamo=False, **kwargs)
+    torch.onnx.export(
+        net,
+        torch.zeros(1, n_in, dtype=dtype),
+        buffer,
+        opset_version=opset,
+        input_names=["x"],
+        output_names=["y"],
+        dynamo=False,
+        **kwargs,
+    )
     return buffer.getvalue()
 
 

@@ -20,11 +20,25 @@ def never_chosen(name: str, lo, hi, action: int | None) -> Problem:
     for row, j in enumerate(others):
         coeffs[row, j], coeffs[row, k] = 1.0, -1.0
     formula = Or(tuple(AtomRef(i) for i in range(len(others))))
-    case = Case(np.atleast_2d(lo), np.atleast_2d(hi), coeffs, np.zeros(len(others)),
-                np.array([j > k for j in others]), formula)
-    return Problem(name, (case,), tuple(f"x{i}" for i in range(N_IN)),
-                   tuple(f"y{j}" for j in range(N_OUT)), np.ones(N_IN), np.zeros(N_IN),
-                   np.ones(N_OUT), np.zeros(N_OUT), action=action)
+    case = Case(
+        np.atleast_2d(lo),
+        np.atleast_2d(hi),
+        coeffs,
+        np.zeros(len(others)),
+        np.array([j > k for j in others]),
+        formula,
+    )
+    return Problem(
+        name,
+        (case,),
+        tuple(f"x{i}" for i in range(N_IN)),
+        tuple(f"y{j}" for j in range(N_OUT)),
+        np.ones(N_IN),
+        np.zeros(N_IN),
+        np.ones(N_OUT),
+        np.zeros(N_OUT),
+        action=action,
+    )
 
 
 def result(problem: Problem, lo, hi, failure_rate: float, proven=None) -> PropertyResult:
@@ -34,10 +48,19 @@ def result(problem: Problem, lo, hi, failure_rate: float, proven=None) -> Proper
     proven = np.zeros(k, bool) if proven is None else np.asarray(proven, bool)
     verdict = Verdict.VERIFIED if k == 0 else Verdict.UNKNOWN
     return PropertyResult(
-        name=problem.name, verdict=verdict, reason=None, counterexamples=(),
-        volume=Volume(1 - failure_rate, 0.0, failure_rate), failure_rate=failure_rate,
-        subareas=max(k, 1), time_s=0.0, unsafe_lo=lo, unsafe_hi=hi, unsafe_proven=proven,
-        unsafe_case=np.zeros(k, np.int64), problem=problem,
+        name=problem.name,
+        verdict=verdict,
+        reason=None,
+        counterexamples=(),
+        volume=Volume(1 - failure_rate, 0.0, failure_rate),
+        failure_rate=failure_rate,
+        subareas=max(k, 1),
+        time_s=0.0,
+        unsafe_lo=lo,
+        unsafe_hi=hi,
+        unsafe_proven=proven,
+        unsafe_case=np.zeros(k, np.int64),
+        problem=problem,
     )
 
 

@@ -10,12 +10,39 @@ from ivspec.report.areas import UnsafeAreas
 from ivspec.shield import Shield
 from tests.shield.helpers import N_IN, N_OUT, never_chosen, pinned_region, quadrants, report, result
 
-REPORT_KEYS = ["lo", "hi", "raw_lo", "raw_hi", "proven", "case", "property", "property_names",
-               "verdicts", "input_names", "input_scale", "input_offset", "actions",
-               "failure_rate", "region_lo", "region_hi", "region_property", "n_outputs"]
+REPORT_KEYS = [
+    "lo",
+    "hi",
+    "raw_lo",
+    "raw_hi",
+    "proven",
+    "case",
+    "property",
+    "property_names",
+    "verdicts",
+    "input_names",
+    "input_scale",
+    "input_offset",
+    "actions",
+    "failure_rate",
+    "region_lo",
+    "region_hi",
+    "region_property",
+    "n_outputs",
+]
 """The keys of an ``--unsafe-areas`` file, as files written before this type have them."""
-SHIELD_KEYS = ["lo", "hi", "proven", "property", "property_names", "actions", "region_lo",
-               "region_hi", "region_property", "n_outputs"]
+SHIELD_KEYS = [
+    "lo",
+    "hi",
+    "proven",
+    "property",
+    "property_names",
+    "actions",
+    "region_lo",
+    "region_hi",
+    "region_property",
+    "n_outputs",
+]
 
 
 @pytest.fixture(scope="module")
@@ -23,8 +50,9 @@ def two_properties():
     lo, hi = pinned_region(0, 1.0)
     qlo, qhi = quadrants(lo, hi)
     forbids = result(never_chosen("forbids_0", lo, hi, 0), qlo[:2], qhi[:2], 0.5, [True, False])
-    other = result(never_chosen("no_action", np.zeros(N_IN), np.ones(N_IN), None),
-                   qlo[3:], qhi[3:], 0.25)
+    other = result(
+        never_chosen("no_action", np.zeros(N_IN), np.ones(N_IN), None), qlo[3:], qhi[3:], 0.25
+    )
     return report(forbids, other)
 
 
@@ -51,21 +79,39 @@ def test_a_shield_saves_its_own_columns(two_properties, tmp_path) -> None:
     shield = Shield.from_report(two_properties)
     assert list(shield.areas().arrays()) == SHIELD_KEYS
     assert list(Shield.from_report(two_properties, widen_ulps=2).areas().arrays()) == [
-        *SHIELD_KEYS, "widen_ulps"]
+        *SHIELD_KEYS,
+        "widen_ulps",
+    ]
 
 
 def test_the_required_columns_alone_load_with_defaults() -> None:
-    areas = UnsafeAreas.from_arrays({
-        "lo": np.zeros((2, 3)), "hi": np.ones((2, 3)), "property": [0, 0], "actions": [4],
-        "region_lo": np.zeros((1, 3)), "region_hi": np.ones((1, 3)), "region_property": [0],
-        "unknown_key": np.zeros(7)})
+    areas = UnsafeAreas.from_arrays(
+        {
+            "lo": np.zeros((2, 3)),
+            "hi": np.ones((2, 3)),
+            "property": [0, 0],
+            "actions": [4],
+            "region_lo": np.zeros((1, 3)),
+            "region_hi": np.ones((1, 3)),
+            "region_property": [0],
+            "unknown_key": np.zeros(7),
+        }
+    )
     assert areas.proven.tolist() == [False, False]
     assert areas.property_names.tolist() == ["property_0"]
     assert areas.n_outputs is None and areas.raw_lo is None
     assert "unknown_key" not in areas.arrays()
-    empty = UnsafeAreas.from_arrays({
-        "lo": np.zeros(0), "hi": np.zeros(0), "property": [], "actions": [1],
-        "region_lo": np.zeros((1, 3)), "region_hi": np.ones((1, 3)), "region_property": [0]})
+    empty = UnsafeAreas.from_arrays(
+        {
+            "lo": np.zeros(0),
+            "hi": np.zeros(0),
+            "property": [],
+            "actions": [1],
+            "region_lo": np.zeros((1, 3)),
+            "region_hi": np.ones((1, 3)),
+            "region_property": [0],
+        }
+    )
     assert empty.lo.shape == (0, 3) and empty.proven.shape == (0,)
 
 

@@ -11,9 +11,21 @@ from tests.conftest import REPO
 def test_bench_small_run_writes_its_table(tmp_path) -> None:
     out = tmp_path / "results.md"
     proc = subprocess.run(
-        [sys.executable, str(REPO / "bench" / "shield_latency.py"), "--small", "--queries", "60",
-         "--repeats", "1", "--out", str(out)],
-        capture_output=True, text=True, timeout=120, cwd=REPO,
+        [
+            sys.executable,
+            str(REPO / "bench" / "shield_latency.py"),
+            "--small",
+            "--queries",
+            "60",
+            "--repeats",
+            "1",
+            "--out",
+            str(out),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
     )
     assert proc.returncode == 0, proc.stderr
     table = out.read_text(encoding="utf-8")

@@ -25,8 +25,10 @@ def setting():
 
 
 RUNS = pytest.mark.parametrize(
-    "options", [dict(mode="measure", timeout=20, max_subareas=4000), dict(uniform=1024)],
-    ids=["measure", "uniform"])
+    "options",
+    [dict(mode="measure", timeout=20, max_subareas=4000), dict(uniform=1024)],
+    ids=["measure", "uniform"],
+)
 
 
 @RUNS
@@ -50,15 +52,17 @@ def test_shield_forbids_every_sampled_choice_of_the_action(setting, options) -> 
 
 @RUNS
 def test_sub_areas_measure_the_failure_rate_where_a_pinned_box_meets_a_free_one(
-        setting, options) -> None:
+    setting, options
+) -> None:
     """The plane x0 == 1 beside the band x0 in [0.9, 1]: the plane has no volume (the
     engine weighs it 0), and the shield's check measures the sub-areas as the engine does."""
     net = setting[0]
     plane_lo, plane_hi = pinned_region(0, 1.0)
     band_lo, band_hi = np.zeros(9), np.ones(9)
     band_lo[0] = 0.9
-    problem = never_chosen("mixed", np.vstack([plane_lo, band_lo]),
-                           np.vstack([plane_hi, band_hi]), ACTION)
+    problem = never_chosen(
+        "mixed", np.vstack([plane_lo, band_lo]), np.vstack([plane_hi, band_hi]), ACTION
+    )
     report = check(net, [problem], **options)
     result = report.properties[0]
     assert 0.0 < result.failure_rate < 1.0
@@ -72,16 +76,24 @@ def test_shield_from_the_shipped_panda_spec_has_its_regions(setting) -> None:
     from tests.conftest import REPO
 
     net = setting[0]
-    report = check(net, REPO / "specs" / "panda_workspace.ivs", uniform=16,
-                   properties=["theta_0L", "band_0L", "theta_0R"])
+    report = check(
+        net,
+        REPO / "specs" / "panda_workspace.ivs",
+        uniform=16,
+        properties=["theta_0L", "band_0L", "theta_0R"],
+    )
     shield = Shield.from_report(report)
     assert shield.property_names == ("theta_0L", "theta_0R", "band_0L")  # spec order
     assert shield.property_actions == (0, 1, 0)
     edge = shield.region_lo[shield.region_property == 2][0, 0]  # the band's lower face
     assert abs(edge - (1 - 2 / 240)) < 1e-12
     x = np.full(9, 0.5)
-    for value, expected in ((1.0, [True, False]), (edge, [True, False]),
-                            (np.nextafter(edge, 0.0), [False, False]), (0.0, [False, True])):
+    for value, expected in (
+        (1.0, [True, False]),
+        (edge, [True, False]),
+        (np.nextafter(edge, 0.0), [False, False]),
+        (0.0, [False, True]),
+    ):
         x[0] = value
         np.testing.assert_array_equal(shield.in_region(x)[:2], expected)
         assert not shield.in_region(x)[2:].any()

@@ -56,8 +56,9 @@ def test_bisection_leaves_agree_and_cover_the_cube(seed: int) -> None:
     labels = rng.integers(0, 12, lo.shape[0])
     index = BoxIndex.build(lo, hi, labels, 12)
     # points on faces of the partition: coordinates snapped to a dyadic grid
-    xs = np.vstack([rng.random((300, D)), np.round(rng.random((300, D)) * 8) / 8, lo[:200],
-                    hi[:200]])
+    xs = np.vstack(
+        [rng.random((300, D)), np.round(rng.random((300, D)) * 8) / 8, lo[:200], hi[:200]]
+    )
     got = index.hits(xs)
     np.testing.assert_array_equal(got, reference.hits(lo, hi, labels, 12, xs))
     assert got.any(axis=1).all()  # a partition of the closed cube: every point is in a box
@@ -116,8 +117,10 @@ def test_pure_python_kernels_match_the_compiled_ones() -> None:
     labels = rng.integers(0, 4, 60)
     build = getattr(K._build, "py_func", K._build)  # the plain function (also without JIT)
     node_i, splits, items = build(lo, hi, 2, K.MAX_DEPTH, 10_000)
-    args = (np.column_stack([node_i, splits]),
-            np.column_stack([lo[items], hi[items], labels[items]]).astype(np.float64))
+    args = (
+        np.column_stack([node_i, splits]),
+        np.column_stack([lo[items], hi[items], labels[items]]).astype(np.float64),
+    )
     xs = probe_points(rng, lo, hi)[::5]
     expected = reference.hits(lo, hi, labels, 4, xs)
     for x, want in zip(xs, expected, strict=True):
@@ -134,13 +137,16 @@ coord = st.integers(0, 4).map(lambda i: i / 4)
 @st.composite
 def box_sets(draw):
     n = draw(st.integers(0, 40))
-    a = np.array(draw(st.lists(st.lists(coord, min_size=D, max_size=D), min_size=n,
-                               max_size=n))).reshape(n, D)
-    b = np.array(draw(st.lists(st.lists(coord, min_size=D, max_size=D), min_size=n,
-                               max_size=n))).reshape(n, D)
+    a = np.array(
+        draw(st.lists(st.lists(coord, min_size=D, max_size=D), min_size=n, max_size=n))
+    ).reshape(n, D)
+    b = np.array(
+        draw(st.lists(st.lists(coord, min_size=D, max_size=D), min_size=n, max_size=n))
+    ).reshape(n, D)
     labels = np.array(draw(st.lists(st.integers(0, 2), min_size=n, max_size=n)), dtype=np.int64)
-    points = np.array(draw(st.lists(st.lists(coord, min_size=D, max_size=D), min_size=1,
-                                    max_size=20)))
+    points = np.array(
+        draw(st.lists(st.lists(coord, min_size=D, max_size=D), min_size=1, max_size=20))
+    )
     return np.minimum(a, b), np.maximum(a, b), labels, points
 
 

@@ -42,8 +42,12 @@ def panda_like():
     lo1, hi1 = pinned_region(0, 0.0)
     q1lo, q1hi = quadrants(lo1, hi1)
     right = result(never_chosen("theta0R", lo1, hi1, 1), q1lo[1:3], q1hi[1:3], 0.5)
-    other = result(never_chosen("no_action", np.zeros(N_IN), np.ones(N_IN), None),
-                   np.zeros((1, N_IN)), np.ones((1, N_IN)), 1.0)
+    other = result(
+        never_chosen("no_action", np.zeros(N_IN), np.ones(N_IN), None),
+        np.zeros((1, N_IN)),
+        np.ones((1, N_IN)),
+        1.0,
+    )
     rep = report(limit, other, band, right)
     return rep, Shield.from_report(rep)
 
@@ -110,8 +114,9 @@ def test_substitute_is_best_by_q_among_actions_whose_region_excludes_obs(panda_l
     rep, _ = panda_like
     # a property forbidding action 2 on all of x0 == 1, proven safe everywhere (no sub-area)
     lo, hi = pinned_region(0, 1.0)
-    proven_safe = result(never_chosen("theta1L", lo, hi, 2), np.zeros((0, N_IN)),
-                         np.zeros((0, N_IN)), 0.0)
+    proven_safe = result(
+        never_chosen("theta1L", lo, hi, 2), np.zeros((0, N_IN)), np.zeros((0, N_IN)), 0.0
+    )
     shield = Shield.from_report(report(*rep.properties, proven_safe))
     x = point(x0=1.0, x1=0.2, x2=0.2)
     assert shield.allowed(x)[2]  # the verifier proved the policy never picks 2 here ...
@@ -128,8 +133,9 @@ def test_substitute_is_best_by_q_among_actions_whose_region_excludes_obs(panda_l
 def test_fallback_when_every_region_contains_obs_and_unshielded_when_all_forbidden() -> None:
     lo, hi = np.zeros(N_IN), np.ones(N_IN)
     qlo, qhi = quadrants(lo, hi)
-    results = [result(never_chosen(f"p{k}", lo, hi, k), qlo[:2], qhi[:2], 0.5)
-               for k in range(N_OUT - 1)]  # actions 0..10 forbidden on x1 < 0.5
+    results = [
+        result(never_chosen(f"p{k}", lo, hi, k), qlo[:2], qhi[:2], 0.5) for k in range(N_OUT - 1)
+    ]  # actions 0..10 forbidden on x1 < 0.5
     last = result(never_chosen("p11", lo, hi, 11), qlo[:1], qhi[:1], 0.25)  # 11: x1,x2 < .5
     shield = Shield.from_report(report(*results, last))
     q = np.linspace(1, 0, N_OUT)
@@ -187,8 +193,9 @@ def test_coverage_weighs_a_box_pinned_beside_a_free_one_as_the_engine_does() -> 
     pinned_lo, pinned_hi = pinned_region(0, 1.0)
     free_lo, free_hi = np.zeros(N_IN), np.ones(N_IN)
     free_hi[0] = 0.5
-    problem = never_chosen("mixed", np.vstack([pinned_lo, free_lo]),
-                           np.vstack([pinned_hi, free_hi]), 0)
+    problem = never_chosen(
+        "mixed", np.vstack([pinned_lo, free_lo]), np.vstack([pinned_hi, free_hi]), 0
+    )
     assert [w.tolist() for w in box_weights(problem)] == [[0.0, 1.0]]
     qlo, qhi = quadrants(free_lo, free_hi)
     shield = Shield.from_report(report(result(problem, qlo[:2], qhi[:2], 0.5)))
@@ -198,8 +205,12 @@ def test_coverage_weighs_a_box_pinned_beside_a_free_one_as_the_engine_does() -> 
 
 
 def test_a_report_without_actions_is_a_user_error() -> None:
-    other = result(never_chosen("no_action", np.zeros(N_IN), np.ones(N_IN), None),
-                   np.zeros((0, N_IN)), np.zeros((0, N_IN)), 0.0)
+    other = result(
+        never_chosen("no_action", np.zeros(N_IN), np.ones(N_IN), None),
+        np.zeros((0, N_IN)),
+        np.zeros((0, N_IN)),
+        0.0,
+    )
     with pytest.raises(IvspecError) as err:
         Shield.from_report(report(other))
     assert err.value.diagnostics[0].code == "E803"
@@ -258,15 +269,28 @@ def test_npz_without_shield_keys_or_unreadable_is_a_user_error(panda_like, tmp_p
 
 
 def test_from_arrays_rejects_boxes_of_the_wrong_width() -> None:
-    good = dict(n_actions=N_OUT, property_names=["p"], property_actions=[0],
-                unsafe_lo=np.zeros((8, N_IN)), unsafe_hi=np.ones((8, N_IN)),
-                unsafe_property=np.zeros(8), region_lo=np.zeros((1, N_IN)),
-                region_hi=np.ones((1, N_IN)), region_property=[0])
+    good = dict(
+        n_actions=N_OUT,
+        property_names=["p"],
+        property_actions=[0],
+        unsafe_lo=np.zeros((8, N_IN)),
+        unsafe_hi=np.ones((8, N_IN)),
+        unsafe_property=np.zeros(8),
+        region_lo=np.zeros((1, N_IN)),
+        region_hi=np.ones((1, N_IN)),
+        region_property=[0],
+    )
     assert Shield.from_arrays(**good).unsafe_lo.shape == (8, N_IN)
     with pytest.raises(ValueError, match="unsafe_lo must be"):
         Shield.from_arrays(**{**good, "unsafe_lo": np.zeros((9, N_IN - 1))})
     with pytest.raises(ValueError, match="without a region box"):
-        Shield.from_arrays(**{**good, "region_property": [], "region_lo": np.zeros((0, N_IN)),
-                              "region_hi": np.zeros((0, N_IN))})
+        Shield.from_arrays(
+            **{
+                **good,
+                "region_property": [],
+                "region_lo": np.zeros((0, N_IN)),
+                "region_hi": np.zeros((0, N_IN)),
+            }
+        )
     with pytest.raises(ValueError, match="actions must lie"):
         Shield.from_arrays(**{**good, "property_actions": [N_OUT]})

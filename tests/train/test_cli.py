@@ -40,16 +40,38 @@ def run_dir(tmp_path_factory):
 
 
 def test_train_then_evaluate_then_curves(cli, run_dir, tmp_path):
-    code, out, err = cli("train", "panda", "--variant", "b", "--episodes", "16", "--seed", "2",
-                         "--n-envs", "8", "--max-steps", "30", "--log-every", "8",
-                         "--controller-share", "0.5",
-                         "--out", run_dir)
+    code, out, err = cli(
+        "train",
+        "panda",
+        "--variant",
+        "b",
+        "--episodes",
+        "16",
+        "--seed",
+        "2",
+        "--n-envs",
+        "8",
+        "--max-steps",
+        "30",
+        "--log-every",
+        "8",
+        "--controller-share",
+        "0.5",
+        "--out",
+        run_dir,
+    )
     assert code == ExitCode.OK, err
     assert out.startswith(f"model: {run_dir / 'model.onnx'}\n")
     assert "trained B (seed 2): 16 episodes" in out
     assert [line.split()[1] for line in err.splitlines()] == ["8/16", "16/16"]  # piped: lines
-    for name in ("model.onnx", "train_log.csv", "checkpoint.pt", "config.json", "result.json",
-                 "curve.png"):
+    for name in (
+        "model.onnx",
+        "train_log.csv",
+        "checkpoint.pt",
+        "config.json",
+        "result.json",
+        "curve.png",
+    ):
         assert (run_dir / name).is_file(), name
     config = json.loads((run_dir / "config.json").read_text())
     assert config["gamma_schedule"] is True and config["controller_share"] == 0.5
@@ -57,31 +79,36 @@ def test_train_then_evaluate_then_curves(cli, run_dir, tmp_path):
     assert json.loads((run_dir / "panda.json").read_text())["max_steps"] == 30
 
     report = tmp_path / "eval.json"
-    code, out, err = cli("evaluate", run_dir / "model.onnx", "--episodes", "3", "--max-steps",
-                         "20", "--json", report)
+    code, out, err = cli(
+        "evaluate", run_dir / "model.onnx", "--episodes", "3", "--max-steps", "20", "--json", report
+    )
     assert code == ExitCode.OK, err
     assert "3 greedy episodes, tolerance 0.05 m, without the fine approach" in out
     assert "success rate" in out and "limit violations" in out
     summary = json.loads(report.read_text())
     assert summary["episodes"] == 3 and summary["mean_steps"] <= 20
 
-    code, out, err = cli("train", "curves", run_dir, run_dir / "train_log.csv", "--out",
-                         tmp_path / "c.png")
+    code, out, err = cli(
+        "train", "curves", run_dir, run_dir / "train_log.csv", "--out", tmp_path / "c.png"
+    )
     assert code == ExitCode.OK, err
     assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
 
 
-@pytest.mark.parametrize("argv", [
-    ("train", "panda", "--variant", "C", "--out", "x"),
-    ("train", "panda", "--variant", "A"),
-    ("train", "panda", "--variant", "A", "--episodes", "0", "--out", "x"),
-    ("evaluate", "m.onnx", "--tolerance", "-1"),
-    ("train", "panda", "--variant", "B", "--controller-share", "2", "--out", "x"),
-    ("train", "panda", "--variant", "A", "--hidden", "0,x", "--out", "x"),
-    ("train", "panda", "--variant", "A", "--hidden", "64,0", "--out", "x"),
-    ("train", "panda", "--variant", "A", "--hidden", "", "--out", "x"),
-    ("train", "panda", "--variant", "A", "--hidden", "64,,64", "--out", "x"),
-])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ("train", "panda", "--variant", "C", "--out", "x"),
+        ("train", "panda", "--variant", "A"),
+        ("train", "panda", "--variant", "A", "--episodes", "0", "--out", "x"),
+        ("evaluate", "m.onnx", "--tolerance", "-1"),
+        ("train", "panda", "--variant", "B", "--controller-share", "2", "--out", "x"),
+        ("train", "panda", "--variant", "A", "--hidden", "0,x", "--out", "x"),
+        ("train", "panda", "--variant", "A", "--hidden", "64,0", "--out", "x"),
+        ("train", "panda", "--variant", "A", "--hidden", "", "--out", "x"),
+        ("train", "panda", "--variant", "A", "--hidden", "64,,64", "--out", "x"),
+    ],
+)
 def test_bad_flags_exit_3(cli, argv):
     code, out, err = cli(*argv)
     assert code == ExitCode.BAD_INPUT
@@ -92,9 +119,25 @@ def test_hidden_sets_the_network_widths(cli, tmp_path):
     import onnx
 
     out = tmp_path / "wide"
-    code, _, err = cli("train", "panda", "--variant", "a", "--hidden", "128, 32", "--episodes",
-                       "8", "--n-envs", "8", "--max-steps", "10", "--log-every", "8",
-                       "--quiet", "--out", out)
+    code, _, err = cli(
+        "train",
+        "panda",
+        "--variant",
+        "a",
+        "--hidden",
+        "128, 32",
+        "--episodes",
+        "8",
+        "--n-envs",
+        "8",
+        "--max-steps",
+        "10",
+        "--log-every",
+        "8",
+        "--quiet",
+        "--out",
+        out,
+    )
     assert code == ExitCode.OK, err
     assert json.loads((out / "config.json").read_text())["hidden"] == [128, 32]
     weights = [t for t in onnx.load(str(out / "model.onnx")).graph.initializer if len(t.dims) == 2]
@@ -111,8 +154,9 @@ def test_missing_model_exit_3(cli, tmp_path):
 
 
 def test_bad_eval_every_is_a_user_error(cli, tmp_path):
-    code, _, err = cli("train", "panda", "--variant", "A", "--eval-every", "150", "--out",
-                       tmp_path / "r")
+    code, _, err = cli(
+        "train", "panda", "--variant", "A", "--eval-every", "150", "--out", tmp_path / "r"
+    )
     assert code == ExitCode.BAD_INPUT
     assert "eval_every must be a multiple of log_every" in err
 
@@ -126,9 +170,16 @@ class _Clock:
 
 
 def _progress(episodes: int, total: int = 300) -> TrainProgress:
-    return TrainProgress(episodes=episodes, total_episodes=total, env_steps=episodes * 100,
-                         wall_s=1.0 + episodes, success_rate=0.5, epsilon=0.3, gamma=0.95,
-                         greedy_success_rate=math.nan)
+    return TrainProgress(
+        episodes=episodes,
+        total_episodes=total,
+        env_steps=episodes * 100,
+        wall_s=1.0 + episodes,
+        success_rate=0.5,
+        epsilon=0.3,
+        gamma=0.95,
+        greedy_success_rate=math.nan,
+    )
 
 
 def test_renderer_plain_prints_a_line_per_window():
@@ -163,13 +214,38 @@ def test_set_parses_fields_by_their_type():
     from ivspec.train.panda import TrainConfig
 
     known = TrainConfig.field_defaults()
-    got = _settings(["learning_rate=1e-3", "n_step=5", "gamma-end=0.97",
-                     "mixed_exploration=off", "batch_size=512", "limit_penalty=2"], known)
-    assert got == {"learning_rate": 1e-3, "n_step": 5, "gamma_end": 0.97,
-                   "mixed_exploration": False, "batch_size": 512, "limit_penalty": 2.0}
+    got = _settings(
+        [
+            "learning_rate=1e-3",
+            "n_step=5",
+            "gamma-end=0.97",
+            "mixed_exploration=off",
+            "batch_size=512",
+            "limit_penalty=2",
+        ],
+        known,
+    )
+    assert got == {
+        "learning_rate": 1e-3,
+        "n_step": 5,
+        "gamma_end": 0.97,
+        "mixed_exploration": False,
+        "batch_size": 512,
+        "limit_penalty": 2.0,
+    }
     assert isinstance(got["n_step"], int)
-    for bad in ("nope=1", "n_step=2.5", "n_step", "gamma=x", "out_dir=/tmp", "hidden=8",
-                "dueling=on", "recycle_tau=0.1", "replay_focus=3", "reference_rule=target"):
+    for bad in (
+        "nope=1",
+        "n_step=2.5",
+        "n_step",
+        "gamma=x",
+        "out_dir=/tmp",
+        "hidden=8",
+        "dueling=on",
+        "recycle_tau=0.1",
+        "replay_focus=3",
+        "reference_rule=target",
+    ):
         with pytest.raises(IvspecError):
             _settings([bad], known)
 

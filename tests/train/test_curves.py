@@ -12,10 +12,22 @@ from ivspec.train.log import LogRow, LogWriter
 
 
 def _rows(rates):
-    return [LogRow(episodes=100 * (k + 1), env_steps=1000 * (k + 1), wall_s=float(k),
-                   success_rate=r, mean_return=0.0, mean_length=10.0, limit_violations=0.0,
-                   epsilon=0.1, gamma=0.99, loss=0.1, greedy_success_rate=float("nan"))
-            for k, r in enumerate(rates)]
+    return [
+        LogRow(
+            episodes=100 * (k + 1),
+            env_steps=1000 * (k + 1),
+            wall_s=float(k),
+            success_rate=r,
+            mean_return=0.0,
+            mean_length=10.0,
+            limit_violations=0.0,
+            epsilon=0.1,
+            gamma=0.99,
+            loss=0.1,
+            greedy_success_rate=float("nan"),
+        )
+        for k, r in enumerate(rates)
+    ]
 
 
 def _write_run(directory, label, rates):

@@ -37,9 +37,7 @@ def test_state_dependent_choice():
         online.weight.copy_(torch.tensor([[1.0, 0.0], [0.0, 1.0]]))
         target.weight.copy_(torch.tensor([[0.0, 2.0], [3.0, 0.0]]))
     next_obs = torch.tensor([[1.0, 0.5], [0.25, 1.0]])
-    y = double_dqn_targets(
-        online, target, torch.zeros(2), next_obs, torch.zeros(2), 1.0
-    )
+    y = double_dqn_targets(online, target, torch.zeros(2), next_obs, torch.zeros(2), 1.0)
     # row 0: online picks 0 -> target's value 2*0.5 = 1; row 1: picks 1 -> 3*0.25 = 0.75
     assert y.tolist() == pytest.approx([1.0, 0.75])
 

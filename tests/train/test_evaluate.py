@@ -45,8 +45,9 @@ def test_greedy_actions_follow_the_model(model, monkeypatch):
 def test_controller_with_fine_approach_reaches_a_millimetre():
     from ivspec.envs.panda import DirectionalController
 
-    result = evaluate_policy(DirectionalController(), episodes=12, tolerance=0.001, seed=0,
-                             fine_approach=True)
+    result = evaluate_policy(
+        DirectionalController(), episodes=12, tolerance=0.001, seed=0, fine_approach=True
+    )
     assert result.reached_fine > 0.3
     reached = result.final_distances <= 0.02
     assert result.fine_precision >= 0.9

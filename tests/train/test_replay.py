@@ -56,8 +56,16 @@ def test_store_step_truncation_bootstraps_from_final_obs():
     final = np.array([[7, 7], [8, 8], [9, 9]], dtype=np.float32)
     terminated = np.array([False, True, False])
     truncated = np.array([False, False, True])
-    store_step(buffer, obs, np.array([0, 1, 2]), np.array([0.0, 1.0, -1.0]), next_obs,
-               terminated, truncated, {"final_obs": final})
+    store_step(
+        buffer,
+        obs,
+        np.array([0, 1, 2]),
+        np.array([0.0, 1.0, -1.0]),
+        next_obs,
+        terminated,
+        truncated,
+        {"final_obs": final},
+    )
     assert buffer.next_obs[:3].tolist() == [[1, 1], [8, 8], [9, 9]]
     assert buffer.terminated[:3].tolist() == [0.0, 1.0, 0.0]  # truncation bootstraps
     assert buffer.rewards[:3].tolist() == [0.0, 1.0, -1.0]

@@ -43,8 +43,9 @@ def test_validate_names_every_problem():
     from ivspec.errors import IvspecError
 
     with pytest.raises(IvspecError) as info:
-        TrainConfig.for_variant("A", episodes=0, gamma=1.0, controller_share=1.5,
-                                step_deg=0.0).validate()
+        TrainConfig.for_variant(
+            "A", episodes=0, gamma=1.0, controller_share=1.5, step_deg=0.0
+        ).validate()
     message = str(info.value)
     assert "episodes" in message and "gamma" in message and "controller_share" in message
     assert "step_deg" in message  # the Panda recipe's problems in the same message
@@ -74,9 +75,16 @@ def test_the_optimiser_runs_at_the_scheduled_rate(monkeypatch):
 
     monkeypatch.setattr(ddqn, "gradient_step", recording_step)
     config = DDQNConfig(
-        episodes=16, n_envs=4, learning_starts=10, batch_size=8,
-        buffer_size=500, log_every=4, checkpoint_every=100, n_step=1,
-        learning_rate=1e-3, learning_rate_end=1e-5,
+        episodes=16,
+        n_envs=4,
+        learning_starts=10,
+        batch_size=8,
+        buffer_size=500,
+        log_every=4,
+        checkpoint_every=100,
+        n_step=1,
+        learning_rate=1e-3,
+        learning_rate_end=1e-5,
     )
     ddqn.train(config, FakeBatchedReach(4, max_steps=20))
     assert seen[0] == 1e-3 and seen[-1] < 1e-3 and sorted(seen, reverse=True) == seen

@@ -122,8 +122,16 @@ def test_reference_cache_overflow_keeps_every_answer(monkeypatch):
 def test_training_logs_the_environments_returns_not_the_progress_term():
     """Returns in the log stay sparse (+1 / -1 / 0 sums) whatever progress_reward is."""
     config = TrainConfig().with_fields(
-        episodes=4, n_envs=4, max_steps=20, learning_starts=10, batch_size=8,
-        buffer_size=200, log_every=4, checkpoint_every=100, progress_reward=10.0, n_step=3,
+        episodes=4,
+        n_envs=4,
+        max_steps=20,
+        learning_starts=10,
+        batch_size=8,
+        buffer_size=200,
+        log_every=4,
+        checkpoint_every=100,
+        progress_reward=10.0,
+        n_step=3,
     )
     result = train_panda(config)
     total = result.log[0].mean_return * config.ddqn.log_every
@@ -142,11 +150,14 @@ def test_soft_joint_distance_is_the_plain_one_far_away_and_smooth_near_zero():
     # its slope is tanh(e / s): the worth of a small step, per degree
     for x in (-25.0, -3.0, 4.0, 60.0):
         h = 1e-4
-        slope = (joint_distance(np.array([[x + h]]), s) - joint_distance(np.array([[x - h]]), s))
+        slope = joint_distance(np.array([[x + h]]), s) - joint_distance(np.array([[x - h]]), s)
         np.testing.assert_allclose(slope / (2 * h), np.tanh(x / s), atol=1e-7)
     # summed over joints, like the plain one; huge errors do not overflow
-    np.testing.assert_allclose(joint_distance(e, s), sum(
-        joint_distance(e[:, [j]], s) for j in range(e.shape[1])), rtol=1e-12)
+    np.testing.assert_allclose(
+        joint_distance(e, s),
+        sum(joint_distance(e[:, [j]], s) for j in range(e.shape[1])),
+        rtol=1e-12,
+    )
     assert np.isfinite(joint_distance(np.array([[1e6]]), 1e-3)).all()
 
 
@@ -175,8 +186,16 @@ def test_soft_reference_term_fades_near_the_reference_and_cancels_a_step_back():
     np.testing.assert_allclose((there + soft(nxt, back))[undone], 0.0, atol=1e-5)
 
 
-@pytest.mark.parametrize("name", ["progress_reward", "reference_reward", "reference_softness",
-                                  "reference_miss_penalty", "limit_penalty"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "progress_reward",
+        "reference_reward",
+        "reference_softness",
+        "reference_miss_penalty",
+        "limit_penalty",
+    ],
+)
 def test_negative_or_infinite_weights_are_refused(name):
     for bad in (-1.0, float("inf"), float("nan")):
         with pytest.raises(IvspecError, match=name):
@@ -209,8 +228,9 @@ def test_the_wrapper_changes_the_reward_only():
 def test_the_wrapper_adds_the_terms_of_the_step_actually_taken():
     """Where an episode ends, the terms are of the step to its final observation, not to
     the next episode's first."""
-    env = ShapedRewards(BatchedPandaReach(16, seed=2, max_steps=3), progress=10.0,
-                        reference=1.0, softness=30.0)
+    env = ShapedRewards(
+        BatchedPandaReach(16, seed=2, max_steps=3), progress=10.0, reference=1.0, softness=30.0
+    )
     progress = ProgressReward(10.0, env.env.params)
     reference = ReferenceReward(1.0, env.env.params, 30.0)
     obs = env.reset()
@@ -246,8 +266,16 @@ def test_the_log_counts_the_environments_reward_the_buffer_the_learned_one(monke
             super().add(obs, actions, rewards, *rest, **kwargs)
 
     monkeypatch.setattr(ddqn, "ReplayBuffer", RecordingBuffer)
-    config = DDQNConfig(episodes=16, n_envs=8, learning_starts=10_000, batch_size=8,
-                        buffer_size=2_000, log_every=8, checkpoint_every=100, n_step=1)
+    config = DDQNConfig(
+        episodes=16,
+        n_envs=8,
+        learning_starts=10_000,
+        batch_size=8,
+        buffer_size=2_000,
+        log_every=8,
+        checkpoint_every=100,
+        n_step=1,
+    )
     result = ddqn.train(config, Shaped(8, step_deg=6.0))
     np.testing.assert_array_equal(np.concatenate(stored), np.concatenate(steps))
     assert (np.concatenate(steps) < -1.5).any()  # the penalty was paid on some steps

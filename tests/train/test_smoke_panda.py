@@ -16,8 +16,17 @@ REPO = Path(__file__).resolve().parents[2]
 SPEC = REPO / "specs" / "panda_workspace.ivs"
 
 TINY = dict(
-    episodes=24, n_envs=8, max_steps=40, batch_size=32, buffer_size=4_000, learning_starts=100,
-    target_update_every=20, log_every=8, checkpoint_every=8, eval_every=8, eval_episodes=8,
+    episodes=24,
+    n_envs=8,
+    max_steps=40,
+    batch_size=32,
+    buffer_size=4_000,
+    learning_starts=100,
+    target_update_every=20,
+    log_every=8,
+    checkpoint_every=8,
+    eval_every=8,
+    eval_episodes=8,
 )
 
 

@@ -18,8 +18,15 @@ from ivspec.train.panda import TrainConfig
 from tests.train.fake_env import FakeBatchedReach
 
 TINY = dict(
-    episodes=60, n_envs=8, batch_size=32, buffer_size=5_000, learning_starts=200,
-    target_update_every=50, log_every=20, progress_every=10, checkpoint_every=40,
+    episodes=60,
+    n_envs=8,
+    batch_size=32,
+    buffer_size=5_000,
+    learning_starts=200,
+    target_update_every=50,
+    log_every=20,
+    progress_every=10,
+    checkpoint_every=40,
     eval_every=20,
 )
 
@@ -150,8 +157,7 @@ def test_the_panda_recipe_measures_at_eval_tolerance():
     ``eval_tolerance`` (0: the training tolerance), seeded apart from training's."""
     from ivspec.envs.panda.batched import BatchedPandaReach
 
-    recipe = TrainConfig.for_variant("B", tolerance=0.3, eval_tolerance=0.0,
-                                     eval_episodes=16).panda
+    recipe = TrainConfig.for_variant("B", tolerance=0.3, eval_tolerance=0.0, eval_episodes=16).panda
     plain = recipe.make_eval_env(seed=3)
     assert isinstance(plain, BatchedPandaReach)
     assert (plain.n_envs, plain.params.tolerance, plain.seed) == (16, 0.3, 3 + 10_007)

@@ -35,8 +35,7 @@ def test_every_shared_vnnlib_imports():
         problem = one(path.read_text())
         assert problem.input_names[0] == "X_0" and problem.output_names[0] == "Y_0"
         assert problem.cases and all(np.all(c.lo <= c.hi) for c in problem.cases)
-        assert problem.equivalent(parse_vnnlib(export_vnnlib(problem), "r.vnnlib", None,
-                                               None)[0])
+        assert problem.equivalent(parse_vnnlib(export_vnnlib(problem), "r.vnnlib", None, None)[0])
 
 
 def test_acasxu_property_1_is_the_negation():
@@ -56,8 +55,12 @@ def test_acasxu_property_1_is_the_negation():
 
 def _floats_near(c: Fraction) -> list[float]:
     f = float(c)
-    return [math.nextafter(math.nextafter(f, -math.inf), -math.inf),
-            math.nextafter(f, -math.inf), f, math.nextafter(f, math.inf)]
+    return [
+        math.nextafter(math.nextafter(f, -math.inf), -math.inf),
+        math.nextafter(f, -math.inf),
+        f,
+        math.nextafter(f, math.inf),
+    ]
 
 
 def _assert_tightest(bounds, written, lower: bool) -> None:
@@ -73,8 +76,10 @@ def _assert_tightest(bounds, written, lower: bool) -> None:
 
 
 def test_unsafe_le_between_outputs_becomes_strict_gt():
-    problem = one(HEADER + "(assert (<= X_0 1)) (assert (>= X_0 0))\n"
-                  "(assert (<= X_1 1e-1)) (assert (>= X_1 -1.5E+0))\n(assert (<= Y_0 Y_1))")
+    problem = one(
+        HEADER + "(assert (<= X_0 1)) (assert (>= X_0 0))\n"
+        "(assert (<= X_1 1e-1)) (assert (>= X_1 -1.5E+0))\n(assert (<= Y_0 Y_1))"
+    )
     (case,) = problem.cases
     np.testing.assert_array_equal(case.coeffs, [[1.0, -1.0, 0.0]])
     assert case.consts.tolist() == [0.0] and case.strict.tolist() == [True]
@@ -87,8 +92,9 @@ def test_unsafe_le_between_outputs_becomes_strict_gt():
 
 
 def test_strict_unsafe_becomes_non_strict_safe():
-    problem = one(HEADER + "(assert (and (<= X_0 1) (>= X_0 0) (<= X_1 0) (>= X_1 0)))\n"
-                  "(assert (< Y_2 -0.5))")
+    problem = one(
+        HEADER + "(assert (and (<= X_0 1) (>= X_0 0) (<= X_1 0) (>= X_1 0)))\n(assert (< Y_2 -0.5))"
+    )
     (case,) = problem.cases
     assert case.strict.tolist() == [False]
     assert case.holds(np.array([[0, 0, -0.5]])).all()  # Y_2 = -0.5 is not unsafe
@@ -96,12 +102,15 @@ def test_strict_unsafe_becomes_non_strict_safe():
 
 
 def test_disjunction_of_boxes_with_their_own_conditions():
-    text = HEADER + """
+    text = (
+        HEADER
+        + """
 (assert (or
   (and (>= X_0 0) (<= X_0 1) (>= X_1 0) (<= X_1 1) (>= Y_0 Y_1) (>= Y_0 Y_2))
   (and (>= X_0 2) (<= X_0 3) (>= X_1 0) (<= X_1 1) (> Y_1 (+ Y_0 (* 2 Y_2) 0.5)))
   (and (>= X_0 0) (<= X_0 1) (>= X_1 0) (<= X_1 1) (<= Y_2 -1))
 ))"""
+    )
     problem = one(text)
     assert len(problem.cases) == 2  # the first and third share their box
     by_lo = {tuple(c.lo[0]): c for c in problem.cases}
@@ -116,10 +125,13 @@ def test_disjunction_of_boxes_with_their_own_conditions():
 
 
 def test_input_disjunction_with_one_condition_is_one_case_of_two_boxes():
-    text = HEADER + """
+    text = (
+        HEADER
+        + """
 (assert (or (and (>= X_0 0) (<= X_0 1)) (and (>= X_0 2) (<= X_0 3))))
 (assert (>= X_1 0.5)) (assert (<= X_1 0.5))
 (assert (or (<= Y_0 Y_1) (<= Y_0 Y_2)))"""
+    )
     (case,) = one(text).cases
     assert case.lo.shape == (2, 2) and sorted(case.lo[:, 0].tolist()) == [0.0, 2.0]
     assert isinstance(case.formula, And)  # not (a or b) = not a and not b
@@ -146,18 +158,21 @@ def test_sizes_must_match_the_model():
         one(text, 5, 3)
 
 
-@pytest.mark.parametrize("body,code,line,col,words", [
-    ("(assert (<= X_0 1)", "V001", 7, 1, "unclosed"),
-    ("(assert (<= X_0 1)))", "V001", 7, 20, "unbalanced"),
-    ("(assert (<= X_5 1))", "V003", 7, 13, "not declared"),
-    ("(assert (<= Z 1))", "V003", 7, 13, "unknown name"),
-    ("(assert (<= (* X_0 X_1) 1))", "V004", 7, 13, "not linear"),
-    ("(assert (<= X_0 Y_0))", "V004", 7, 9, "mixes inputs and outputs"),
-    ("(assert (<= (+ X_0 X_1) 1))", "V004", 7, 9, "single inputs"),
-    ("(push 1)", "V002", 7, 2, "unknown command"),
-    ("(assert (>= X_0 0) (>= X_1 0))", "V001", 7, 1, "one formula"),
-    ("(assert (and (<= X_0 1) (>= X_0 0) (<= X_1 1) (<= Y_0 0)))", "V006", 7, 14, "X_1 has no"),
-])
+@pytest.mark.parametrize(
+    "body,code,line,col,words",
+    [
+        ("(assert (<= X_0 1)", "V001", 7, 1, "unclosed"),
+        ("(assert (<= X_0 1)))", "V001", 7, 20, "unbalanced"),
+        ("(assert (<= X_5 1))", "V003", 7, 13, "not declared"),
+        ("(assert (<= Z 1))", "V003", 7, 13, "unknown name"),
+        ("(assert (<= (* X_0 X_1) 1))", "V004", 7, 13, "not linear"),
+        ("(assert (<= X_0 Y_0))", "V004", 7, 9, "mixes inputs and outputs"),
+        ("(assert (<= (+ X_0 X_1) 1))", "V004", 7, 9, "single inputs"),
+        ("(push 1)", "V002", 7, 2, "unknown command"),
+        ("(assert (>= X_0 0) (>= X_1 0))", "V001", 7, 1, "one formula"),
+        ("(assert (and (<= X_0 1) (>= X_0 0) (<= X_1 1) (<= Y_0 0)))", "V006", 7, 14, "X_1 has no"),
+    ],
+)
 def test_malformed_files_have_line_and_column(body, code, line, col, words):
     with pytest.raises(SpecError) as info:
         one(HEADER + body)
@@ -176,18 +191,37 @@ def test_declared_twice_and_gaps():
 
 def _problem(cases) -> Problem:
     n_in, n_out = cases[0].lo.shape[1], cases[0].coeffs.shape[1]
-    return Problem("p", tuple(cases), tuple(f"x{i}" for i in range(n_in)),
-                   tuple(f"y{j}" for j in range(n_out)), np.ones(n_in), np.zeros(n_in),
-                   np.ones(n_out), np.zeros(n_out))
+    return Problem(
+        "p",
+        tuple(cases),
+        tuple(f"x{i}" for i in range(n_in)),
+        tuple(f"y{j}" for j in range(n_out)),
+        np.ones(n_in),
+        np.zeros(n_in),
+        np.ones(n_out),
+        np.zeros(n_out),
+    )
 
 
 def test_round_trip_of_constructed_problems():
     rng = np.random.default_rng(3)
     lo = rng.uniform(-1, 0, (2, 3)) / 3
-    c1 = Case(lo, lo + 0.1, rng.normal(size=(3, 4)) / 7, rng.normal(size=3) / 3,
-              [True, False, True], Or((AtomRef(0), And((AtomRef(1), AtomRef(2))))))
-    c2 = Case([[0.0, 0.0, 0.0]], [[0.0, 1e-300, 1.5e10]], [[1.0, -1.0, 0, 0], [0, 0, 1.0, 0]],
-              [0.0, -2.5], [False, True], And((AtomRef(0), AtomRef(1))))
+    c1 = Case(
+        lo,
+        lo + 0.1,
+        rng.normal(size=(3, 4)) / 7,
+        rng.normal(size=3) / 3,
+        [True, False, True],
+        Or((AtomRef(0), And((AtomRef(1), AtomRef(2))))),
+    )
+    c2 = Case(
+        [[0.0, 0.0, 0.0]],
+        [[0.0, 1e-300, 1.5e10]],
+        [[1.0, -1.0, 0, 0], [0, 0, 1.0, 0]],
+        [0.0, -2.5],
+        [False, True],
+        And((AtomRef(0), AtomRef(1))),
+    )
     original = _problem([c1, c2])
     text = export_vnnlib(original)
     back = parse_vnnlib(text, "out/p.vnnlib", 3, 4)[0]
@@ -223,8 +257,16 @@ def test_round_trip_of_random_problems(seed):
         lo = rng.normal(size=(k, n_in)) * 10.0 ** rng.integers(-8, 8)
         hi = lo + rng.uniform(0, 1, size=(k, n_in)) * (rng.random() < 0.8)
         coeffs = rng.normal(size=(m, n_out)) * (rng.random((m, n_out)) < 0.7)
-        cases.append(Case(lo, hi, coeffs, rng.normal(size=m) * (rng.random(m) < 0.5),
-                          rng.random(m) < 0.5, _random_formula(rng, m, 3)))
+        cases.append(
+            Case(
+                lo,
+                hi,
+                coeffs,
+                rng.normal(size=m) * (rng.random(m) < 0.5),
+                rng.random(m) < 0.5,
+                _random_formula(rng, m, 3),
+            )
+        )
     original = _problem(cases)
     back = parse_vnnlib(export_vnnlib(original), "r.vnnlib", n_in, n_out)[0]
     assert original.equivalent(back)

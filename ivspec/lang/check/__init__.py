@@ -24,5 +24,15 @@ from ivspec.lang.check.model import (
 )
 from ivspec.lang.check.statements import check
 
-__all__ = ["BYTES_PER_BOX", "MAX_BOUNDS", "MAX_BOXES", "MAX_ELEMENTS", "MAX_FILE_BOXES",
-           "MAX_INSTANCES", "CheckedProperty", "Group", "Spec", "check"]
+__all__ = [
+    "BYTES_PER_BOX",
+    "MAX_BOUNDS",
+    "MAX_BOXES",
+    "MAX_ELEMENTS",
+    "MAX_FILE_BOXES",
+    "MAX_INSTANCES",
+    "CheckedProperty",
+    "Group",
+    "Spec",
+    "check",
+]

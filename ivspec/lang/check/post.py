@@ -67,8 +67,12 @@ class Postconditions:
                     s.fail("E302", "expected outputs before 'in'", item)
                 indices = list(v.indices)
                 if v.kind != "output":
-                    s.fail("E305", "inputs cannot appear in the postcondition", item,
-                           help="conditions on inputs go before '=>'")
+                    s.fail(
+                        "E305",
+                        "inputs cannot appear in the postcondition",
+                        item,
+                        help="conditions on inputs go before '=>'",
+                    )
             iv = s.interval(e.target)
             for i in indices:
                 f = And((Atom(((i, 1.0),), -iv.lo, False), Atom(((i, -1.0),), iv.hi, False)))
@@ -107,16 +111,24 @@ class Postconditions:
             f = self.decision(dec, ov.indices[0], node)
             return negate(f) if op == "!=" else f
         if op in ("==", "!="):
-            s.fail("E307", f"'{op}' between outputs has measure zero", e,
-                   help="use two inequalities, or a bound 'y0 in [a, b]'")
+            s.fail(
+                "E307",
+                f"'{op}' between outputs has measure zero",
+                e,
+                help="use two inequalities, or a bound 'y0 in [a, b]'",
+            )
         # the list forms
         if isinstance(left, ast.ListExpr) or isinstance(right, ast.ListExpr):
             list_form_ok = op in ("<", "<=") and not (
                 isinstance(left, ast.ListExpr) and isinstance(right, ast.ListExpr)
             )
             if not list_form_ok:
-                s.fail("E304", "a bare list is only allowed as 'y0 < [L]' or '[L] < y0'", e,
-                       help="write any(...) or all(...) for other comparisons with a list")
+                s.fail(
+                    "E304",
+                    "a bare list is only allowed as 'y0 < [L]' or '[L] < y0'",
+                    e,
+                    help="write any(...) or all(...) for other comparisons with a list",
+                )
             if isinstance(left, ast.ListExpr):
                 lv = self.quant_list(left, "all")
             else:
@@ -135,8 +147,12 @@ class Postconditions:
             # (y1 < [y0..y2]) or a family member (y{j} < y1 at j = 1) folds it silently
             if not terms and not expanded and not s.env:
                 truth = "true" if out.constant else "false"
-                s.warn("W305", f"the comparison is always {truth} (its outputs cancel)", e,
-                       help="compare different outputs, or drop the comparison")
+                s.warn(
+                    "W305",
+                    f"the comparison is always {truth} (its outputs cancel)",
+                    e,
+                    help="compare different outputs, or drop the comparison",
+                )
             return out
 
         rows = []
@@ -148,8 +164,12 @@ class Postconditions:
     def quant_list(self, node: ast.ListExpr, kind: str) -> Quant:
         v = self.scope.list_value(node)
         if isinstance(v, Interval):
-            self.scope.fail("E302", "an interval where a number belongs", node,
-                            help="compare with each end, or use 'in [a, b]'")
+            self.scope.fail(
+                "E302",
+                "an interval where a number belongs",
+                node,
+                help="compare with each end, or use 'in [a, b]'",
+            )
         return Quant(kind, v.indices, v.kind)
 
     def sides(self, v, node: ast.Expr) -> tuple[str, list[Lin]]:
@@ -164,6 +184,10 @@ class Postconditions:
                 lins = [as_lin(s.linear(node))]
         for lin in lins:
             if lin.kind == "input":
-                s.fail("E305", "inputs cannot appear in the postcondition", node,
-                       help="conditions on inputs go before '=>'")
+                s.fail(
+                    "E305",
+                    "inputs cannot appear in the postcondition",
+                    node,
+                    help="conditions on inputs go before '=>'",
+                )
         return ("any" if not isinstance(v, Quant) else v.kind, lins)

@@ -42,8 +42,12 @@ class Preconditions:
             case ast.Or():
                 boxes = [box for part in e.parts for box in self.boxes(part)]
                 if len(boxes) > MAX_BOXES:
-                    s.fail("E314", f"the precondition makes more than {MAX_BOXES} boxes", e,
-                           help="split the property, or write fewer 'or's")
+                    s.fail(
+                        "E314",
+                        f"the precondition makes more than {MAX_BOXES} boxes",
+                        e,
+                        help="split the property, or write fewer 'or's",
+                    )
             case ast.And():
                 boxes = self.product([self.boxes(part) for part in e.parts], e)
             case ast.Not():
@@ -66,8 +70,12 @@ class Preconditions:
         boxes: list[Bounds] = [{}]
         for union in unions:
             if len(boxes) * len(union) > MAX_BOXES:
-                self.scope.fail("E314", f"the precondition makes more than {MAX_BOXES} boxes", e,
-                                help="split the property, or write fewer 'or's")
+                self.scope.fail(
+                    "E314",
+                    f"the precondition makes more than {MAX_BOXES} boxes",
+                    e,
+                    help="split the property, or write fewer 'or's",
+                )
             boxes = [_meet(a, b) for a in boxes for b in union]
         return boxes
 
@@ -76,8 +84,12 @@ class Preconditions:
         out = []
         for i, (lo, hi, span) in box.items():
             if lo == hi:
-                self.scope.fail("E306", "a negated equality is not a box", e,
-                                help="bound the element from both sides instead")
+                self.scope.fail(
+                    "E306",
+                    "a negated equality is not a box",
+                    e,
+                    help="bound the element from both sides instead",
+                )
             if math.isfinite(lo):
                 out.append({i: (-math.inf, lo, span)})
             if math.isfinite(hi):
@@ -96,13 +108,21 @@ class Preconditions:
                 if isinstance(v, Decision):
                     s.fail("E305", f"{v.kind} belongs in the postcondition", item)
                 if not isinstance(v, Elems):
-                    s.fail("E306", "a precondition bounds elements one at a time", item,
-                           help="write 'x0 in [a, b]', 'x0 <= c' or 'a <= x0 <= b'")
+                    s.fail(
+                        "E306",
+                        "a precondition bounds elements one at a time",
+                        item,
+                        help="write 'x0 in [a, b]', 'x0 <= c' or 'a <= x0 <= b'",
+                    )
                 pairs = [(i, v.kind) for i in v.indices]
             for i, kind in pairs:
                 if kind != "input":
-                    s.fail("E305", "outputs cannot appear in the precondition", item,
-                           help="PRE bounds inputs; conditions on outputs go after '=>'")
+                    s.fail(
+                        "E305",
+                        "outputs cannot appear in the precondition",
+                        item,
+                        help="PRE bounds inputs; conditions on outputs go after '=>'",
+                    )
                 out.append(i)
         return out
 
@@ -117,19 +137,35 @@ class Preconditions:
                 v = Elems(v.kind, tuple(v.terms), True)
             match v:
                 case Interval():
-                    s.fail("E302", "an interval where a number belongs", operand,
-                           help="write 'x in [a, b]' for an interval")
+                    s.fail(
+                        "E302",
+                        "an interval where a number belongs",
+                        operand,
+                        help="write 'x in [a, b]' for an interval",
+                    )
                 case Lin() | Quant() | Decision() | Elems(kind="output"):
                     if isinstance(v, Elems | Lin) and v.kind == "output":
-                        s.fail("E305", "outputs cannot appear in the precondition", operand,
-                               help="PRE bounds inputs; conditions on outputs go after '=>'")
-                    s.fail("E306", "a precondition bounds elements one at a time", operand,
-                           help="write 'x0 in [a, b]', 'x0 <= c' or 'a <= x0 <= b'")
+                        s.fail(
+                            "E305",
+                            "outputs cannot appear in the precondition",
+                            operand,
+                            help="PRE bounds inputs; conditions on outputs go after '=>'",
+                        )
+                    s.fail(
+                        "E306",
+                        "a precondition bounds elements one at a time",
+                        operand,
+                        help="write 'x0 in [a, b]', 'x0 <= c' or 'a <= x0 <= b'",
+                    )
             values.append(v)
         ops = e.ops
         if "!=" in ops:
-            s.fail("E306", "'!=' is not allowed in a precondition", e,
-                   help="a precondition is a union of boxes")
+            s.fail(
+                "E306",
+                "'!=' is not allowed in a precondition",
+                e,
+                help="a precondition is a union of boxes",
+            )
         if len(ops) == 2:
             s.one_way(e)
             if not (isinstance(values[1], Elems) and isinstance(values[0], Const)
@@ -177,8 +213,12 @@ class Preconditions:
                         da, db = g.domains[k]
                         reaches = (math.isfinite(a) and a < da) or (math.isfinite(b) and b > db)
                         if span is not None and reaches and not (b < da or a > db):
-                            s.warn("W301", f"the bound on {g.element(k)} reaches outside its "
-                                   f"domain [{num(da)}, {num(db)}] and is clipped", span)
+                            s.warn(
+                                "W301",
+                                f"the bound on {g.element(k)} reaches outside its "
+                                f"domain [{num(da)}, {num(db)}] and is clipped",
+                                span,
+                            )
                         a, b = max(a, da), min(b, db)
                         if a > b:
                             empty = True
@@ -193,14 +233,26 @@ class Preconditions:
         if dropped:  # one warning for the property, however many boxes
             what = "a box" if dropped == 1 else f"{dropped:,} boxes"
             verb = "is" if dropped == 1 else "are"
-            s.warn("W302", f"{what} of property '{name}' {verb} empty and {verb} dropped",
-                   prop.pre, help="its bounds contradict each other or the domain")
+            s.warn(
+                "W302",
+                f"{what} of property '{name}' {verb} empty and {verb} dropped",
+                prop.pre,
+                help="its bounds contradict each other or the domain",
+            )
         if unbounded:
             listed = ", ".join(unbounded[:4]) + (", ..." if len(unbounded) > 4 else "")
             verb = "is" if len(unbounded) == 1 else "are"
-            s.fail("E309", f"{listed} {verb} unbounded in property '{name}'", where,
-                   help="give the group a domain (inputs x[9] in [0, 1]) or bound it in PRE")
+            s.fail(
+                "E309",
+                f"{listed} {verb} unbounded in property '{name}'",
+                where,
+                help="give the group a domain (inputs x[9] in [0, 1]) or bound it in PRE",
+            )
         if not out:
-            s.fail("E310", f"property '{name}' has no box left", where,
-                   help="every box of its precondition is empty")
+            s.fail(
+                "E310",
+                f"property '{name}' has no box left",
+                where,
+                help="every box of its precondition is empty",
+            )
         return tuple(out)

@@ -77,8 +77,12 @@ class Checker:
         if decl.name in s.lets:
             spans = [sp for sp in (decl.span, s.lets[decl.name].span) if sp is not None]
             later = max(spans, key=lambda sp: (sp.line, sp.column)) if spans else None
-            s.error("E202", f"'{decl.name}' is already defined", later,
-                    help="groups, constants and family variables share one namespace")
+            s.error(
+                "E202",
+                f"'{decl.name}' is already defined",
+                later,
+                help="groups, constants and family variables share one namespace",
+            )
             s.broken.add(decl.name)
             return
         family = s.inputs if kind == "input" else s.outputs
@@ -92,9 +96,13 @@ class Checker:
             return
         n = 1 if size is None else size
         if offset + n > MAX_ELEMENTS:
-            s.error("E321", f"the {kind}s would have {offset + n:,} elements, more than the "
-                    f"{MAX_ELEMENTS:,} allowed", decl.size or decl,
-                    help="no network this tool checks has that many; is the size a typo?")
+            s.error(
+                "E321",
+                f"the {kind}s would have {offset + n:,} elements, more than the "
+                f"{MAX_ELEMENTS:,} allowed",
+                decl.size or decl,
+                help="no network this tool checks has that many; is the size a typo?",
+            )
             s.broken.add(decl.name)
             return
         try:
@@ -115,25 +123,36 @@ class Checker:
         s = self.scope
         targets = s.intervals(decl.scale, n)
         if domains is None:
-            s.fail("E315", f"'{decl.name}' is scaled but has no domain", decl.scale,
-                   help="write the raw domain first: name[n] in [lo, hi] -> [a, b]")
+            s.fail(
+                "E315",
+                f"'{decl.name}' is scaled but has no domain",
+                decl.scale,
+                help="write the raw domain first: name[n] in [lo, hi] -> [a, b]",
+            )
         scales = []
         for (lo, hi), target in zip(domains, targets, strict=True):
             if hi == lo or target.hi == target.lo:
-                s.fail("E315", f"the scaling of '{decl.name}' is degenerate", decl.scale,
-                       help="both intervals need two different ends")
+                s.fail(
+                    "E315",
+                    f"the scaling of '{decl.name}' is degenerate",
+                    decl.scale,
+                    help="both intervals need two different ends",
+                )
             factor = (target.hi - target.lo) / (hi - lo)
             shift = target.lo - factor * lo
             if not (math.isfinite(factor) and factor != 0 and math.isfinite(shift)):
-                s.fail("E315", f"the scaling of '{decl.name}' overflows (its factor is "
-                       f"{factor:g})", decl.scale,
-                       help="the two intervals' widths must have a finite, non-zero ratio")
+                s.fail(
+                    "E315",
+                    f"the scaling of '{decl.name}' overflows (its factor is {factor:g})",
+                    decl.scale,
+                    help="the two intervals' widths must have a finite, non-zero ratio",
+                )
             scales.append((factor, shift))
         return tuple(scales)
 
     def check_ambiguity(self) -> None:
         for a, b in itertools.permutations(self.scope.groups.values(), 2):
-            if b.name.startswith(a.name) and b.name[len(a.name):].isdigit() and a.size is not None:
+            if b.name.startswith(a.name) and b.name[len(a.name) :].isdigit() and a.size is not None:
                 self.scope.error(
                     "E204", f"groups '{a.name}' and '{b.name}' make '{b.name}' ambiguous", b,
                     help=f"'{b.name}' could be element {b.name[len(a.name):]} of '{a.name}'; "
@@ -142,8 +161,12 @@ class Checker:
     def define_let(self, stmt: ast.Let) -> None:
         s = self.scope
         if stmt.name in s.lets:
-            s.error("E202", f"'{stmt.name}' is already defined", stmt,
-                    help="groups, constants and family variables share one namespace")
+            s.error(
+                "E202",
+                f"'{stmt.name}' is already defined",
+                stmt,
+                help="groups, constants and family variables share one namespace",
+            )
             return
         s.lets[stmt.name] = stmt
 
@@ -161,8 +184,12 @@ class Checker:
     def family(self, stmt: ast.Family) -> None:
         s = self.scope
         if stmt.var in s.groups or stmt.var in s.lets or stmt.var in s.env:
-            s.error("E202", f"family variable '{stmt.var}' is already defined", stmt,
-                    help="groups, constants and family variables share one namespace")
+            s.error(
+                "E202",
+                f"family variable '{stmt.var}' is already defined",
+                stmt,
+                help="groups, constants and family variables share one namespace",
+            )
             return
         dom = stmt.domain
         if not isinstance(dom, ast.Range):
@@ -178,8 +205,12 @@ class Checker:
         self.instances += max(0, hi - lo + 1)
         if self.instances > MAX_INSTANCES:
             self.instances = -1
-            s.error("E321", f"the families make more than {MAX_INSTANCES:,} properties", dom,
-                    help="split the file, or use shorter ranges")
+            s.error(
+                "E321",
+                f"the families make more than {MAX_INSTANCES:,} properties",
+                dom,
+                help="split the file, or use shorter ranges",
+            )
             return
         if hi < lo:
             s.warn("W303", f"the family over {stmt.var} in {lo}..{hi} makes no property", dom,
@@ -201,8 +232,12 @@ class Checker:
         if prop.doc is not None:
             doc = "".join(p if isinstance(p, str) else num(s.const(p)) for p in prop.doc.parts)
         if name in self.property_names:
-            s.error("E206", f"property '{name}' is defined twice", prop.name,
-                    help="property names must be unique (after family expansion)")
+            s.error(
+                "E206",
+                f"property '{name}' is defined twice",
+                prop.name,
+                help="property names must be unique (after family expansion)",
+            )
             return
         self.property_names[name] = prop.name.span
         if self.instances < 0:  # a limit was hit and reported: check nothing more
@@ -244,5 +279,12 @@ def check(spec_file: ast.SpecFile, source: str | None = None, file: str = "<stri
     if errors:
         raise SpecError(errors + [d for d in diagnostics if d not in errors], sources)
     s = checker.scope
-    return Spec(spec_file, tuple(s.inputs), tuple(s.outputs), tuple(checker.properties),
-                tuple(diagnostics), source, file)
+    return Spec(
+        spec_file,
+        tuple(s.inputs),
+        tuple(s.outputs),
+        tuple(checker.properties),
+        tuple(diagnostics),
+        source,
+        file,
+    )

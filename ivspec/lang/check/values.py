@@ -166,8 +166,12 @@ class Scope:
         try:
             value = self.value(stmt.value)
             if not isinstance(value, Const | Interval):
-                self.fail("E318", f"'{name}' is not a constant", stmt.value,
-                          help="a let names a number or an interval [a, b]")
+                self.fail(
+                    "E318",
+                    f"'{name}' is not a constant",
+                    stmt.value,
+                    help="a let names a number or an interval [a, b]",
+                )
         except Bail:
             self.let_values[name] = FAILED
             raise
@@ -305,8 +309,12 @@ class Scope:
                 except OverflowError:  # an integer written with more than 308 digits
                     number = math.inf
                 if not math.isfinite(number):
-                    self.fail("E322", "the number is too large (it is not finite)", e,
-                              help=f"numbers go up to about {sys.float_info.max:.3g}")
+                    self.fail(
+                        "E322",
+                        "the number is too large (it is not finite)",
+                        e,
+                        help=f"numbers go up to about {sys.float_info.max:.3g}",
+                    )
                 return Const(number)
             case ast.Ref():
                 return self.ref(e)
@@ -334,8 +342,12 @@ class Scope:
                     self.fail("E313", f"{e.kind}(...) chooses among outputs", e)
                 return Decision(e.kind, among)
             case ast.Range():
-                self.fail("E302", "a range is not a number", e,
-                          help="ranges go in lists [...], any(...), all(...) or before 'in'")
+                self.fail(
+                    "E302",
+                    "a range is not a number",
+                    e,
+                    help="ranges go in lists [...], any(...), all(...) or before 'in'",
+                )
         self.fail("E302", "a condition is not a number", e)
 
     def linear(self, e: ast.Expr) -> Const | Lin:
@@ -347,11 +359,19 @@ class Scope:
             case Elems() if len(v.indices) == 1:
                 return Lin(v.kind, {v.indices[0]: 1.0}, 0.0)
             case Interval():
-                self.fail("E302", "an interval where a number belongs", e,
-                          help="compare with each end, or use 'in [a, b]'")
+                self.fail(
+                    "E302",
+                    "an interval where a number belongs",
+                    e,
+                    help="compare with each end, or use 'in [a, b]'",
+                )
             case Elems():
-                self.fail("E302", "several elements where one number belongs", e,
-                          help="use any(...) or all(...) to compare a list")
+                self.fail(
+                    "E302",
+                    "several elements where one number belongs",
+                    e,
+                    help="use any(...) or all(...) to compare a list",
+                )
             case Quant():
                 self.fail("E302", f"{v.kind}(...) must stand alone on one side of a comparison",
                           e)  # fmt: skip
@@ -360,8 +380,12 @@ class Scope:
     def finite(self, v: Const | Lin, e: ast.Expr) -> Const | Lin:
         numbers = [v.value] if isinstance(v, Const) else [v.const, *v.terms.values()]
         if not all(map(math.isfinite, numbers)):
-            self.fail("E322", "the arithmetic overflows (the result is not finite)", e,
-                      help=f"numbers go up to about {sys.float_info.max:.3g}")
+            self.fail(
+                "E322",
+                "the arithmetic overflows (the result is not finite)",
+                e,
+                help=f"numbers go up to about {sys.float_info.max:.3g}",
+            )
         return v
 
     def sum(self, e: ast.Sum) -> Const | Lin:
@@ -407,8 +431,12 @@ class Scope:
                     self.fail("E303", f"an interval has two ends, found {len(values)}", e)
                 lo, hi = values[0].value, values[1].value
                 if lo > hi:
-                    self.fail("E301", f"the interval [{num(lo)}, {num(hi)}] is empty", e,
-                              help="write [low, high]")
+                    self.fail(
+                        "E301",
+                        f"the interval [{num(lo)}, {num(hi)}] is empty",
+                        e,
+                        help="write [low, high]",
+                    )
                 return Interval(lo, hi)
         indices, kind = self.elements(e.items, e.excepts, e)
         return Elems(kind, indices, False)
@@ -433,8 +461,7 @@ class Scope:
             self.fail("E305", "a list mixes inputs and outputs", node)
         out = [i for i in out if i not in removed]
         if not out:
-            self.fail("E320", "the list is empty", node,
-                      help="'except' removed every element")
+            self.fail("E320", "the list is empty", node, help="'except' removed every element")
         return tuple(out), kinds.pop()
 
     def list_item(self, item: ast.Expr) -> list[tuple[int, str]]:
@@ -452,9 +479,13 @@ class Scope:
         v = self.value(item)
         if isinstance(v, Elems):
             return [(i, v.kind) for i in v.indices]
-        self.fail("E302", "a list holds elements, not numbers", item,
-                  help="name elements only, like [y1, y2]; to compare with a number, "
-                  "write it beside the list: 'y0 < [y1, y2] or y0 < 3'")
+        self.fail(
+            "E302",
+            "a list holds elements, not numbers",
+            item,
+            help="name elements only, like [y1, y2]; to compare with a number, "
+            "write it beside the list: 'y0 < [y1, y2] or y0 < 3'",
+        )
 
     def same_group(self, i: int, j: int, kind: str) -> bool:
         family = self.inputs if kind == "input" else self.outputs
