@@ -110,8 +110,13 @@ def ik_oracle(episodes: int, tolerance: float) -> dict[str, float]:
 
 
 def dense_reward_oracle(
-    episodes: int, tolerance: float, reference: float, progress: float, softness: float = 0.0,
-    nearer: bool = False, progress_softness: float = 0.0,
+    episodes: int,
+    tolerance: float,
+    reference: float,
+    progress: float,
+    softness: float = 0.0,
+    nearer: bool = False,
+    progress_softness: float = 0.0,
 ) -> dict[str, float]:
     """Greedy on the dense reward's exact one-step values; ``nearer``: the reference
     potential to the nearer of the two postures (``nearer_posture_distance``) instead of
@@ -130,14 +135,16 @@ def dense_reward_oracle(
     def best_dense_reward(batch: BatchedPandaReach) -> np.ndarray:
         q, target = batch.q_deg, batch.target_position
         here = flange_potential(
-            np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1),
-            progress_softness)
+            np.linalg.norm(forward_kinematics(np.radians(q))[0] - target, axis=1), progress_softness
+        )
         before = potential(q[:, :N_ACTIVE])
         reward = np.empty((episodes, N_ACTIONS))
         for action, _, moved in one_step_moves(q, p):
             gained_deg = before - potential(moved[:, :N_ACTIVE])
-            there = flange_potential(np.linalg.norm(
-                forward_kinematics(np.radians(moved))[0] - target, axis=1), progress_softness)
+            there = flange_potential(
+                np.linalg.norm(forward_kinematics(np.radians(moved))[0] - target, axis=1),
+                progress_softness,
+            )
             reward[:, action] = reference * gained_deg / p.step_deg + progress * (here - there)
         return reward.argmax(axis=1)
 
@@ -156,8 +163,10 @@ def main(argv: list[str] | None = None) -> dict[str, dict[str, float]]:
     start = time.perf_counter()
     results = {"nearest-IK joint-space oracle": ik_oracle(args.episodes, 0.05)}
     for reference, progress, softness in DENSE_WEIGHTS:
-        name = (f"greedy on the dense reward (reference={reference:g}, progress={progress:g}"
-                f"{f', softness={softness:g}' if softness else ''})")
+        name = (
+            f"greedy on the dense reward (reference={reference:g}, progress={progress:g}"
+            f"{f', softness={softness:g}' if softness else ''})"
+        )
         results[name] = dense_reward_oracle(args.episodes, 0.05, reference, progress, softness)
     name = "greedy on the dense reward (reference=1, progress=50, softness=30, nearer posture)"
     results[name] = dense_reward_oracle(args.episodes, 0.05, 1.0, 50.0, 30.0, nearer=True)

@@ -163,8 +163,12 @@ class RelativeTarget(nn.Module):
     def __init__(self, params) -> None:
         super().__init__()
         self.q1 = (float(params.lo[0]), float(params.span[0]))
-        self.box = (float(params.box_lo[0]), float(params.box_span[0]),
-                    float(params.box_lo[1]), float(params.box_span[1]))
+        self.box = (
+            float(params.box_lo[0]),
+            float(params.box_span[0]),
+            float(params.box_lo[1]),
+            float(params.box_span[1]),
+        )
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         q1 = torch.deg2rad(self.q1[0] + obs[:, 0] * self.q1[1])
@@ -182,11 +186,24 @@ def greedy_success(net: nn.Module, episodes: int = 1000) -> float:
 
 
 def run(
-    labels: Labels, width: int, steps: int, eval_every: int, centred: bool = False,
-    seed: int = 0, batch_size: int = 512, lr_end: float | None = None, tolerance: float = 0.05,
-    onnx_path: str | None = None, rank: str = "none", rank_weight: float = 1.0,
-    rank_scale: float = 0.1, focus: str = "none", focus_strength: float = 1.0,
-    recycle: float = 0.0, relative_target: bool = False, ema: float = 0.0,
+    labels: Labels,
+    width: int,
+    steps: int,
+    eval_every: int,
+    centred: bool = False,
+    seed: int = 0,
+    batch_size: int = 512,
+    lr_end: float | None = None,
+    tolerance: float = 0.05,
+    onnx_path: str | None = None,
+    rank: str = "none",
+    rank_weight: float = 1.0,
+    rank_scale: float = 0.1,
+    focus: str = "none",
+    focus_strength: float = 1.0,
+    recycle: float = 0.0,
+    relative_target: bool = False,
+    ema: float = 0.0,
 ) -> list[dict]:
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -276,12 +293,21 @@ def run(
         if average is not None:
             update_average(average, net, ema)
         if step % eval_every == 0 or step == steps:
-            row = {"step": step, "greedy_success": greedy_success(net), "loss": loss.item(),
-                   "states": len(x), "wall_s": time.perf_counter() - start}
+            row = {
+                "step": step,
+                "greedy_success": greedy_success(net),
+                "loss": loss.item(),
+                "states": len(x),
+                "wall_s": time.perf_counter() - start,
+            }
             if average is not None:
                 row["ema_success"] = greedy_success(average)
-            print(", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}"
-                            for k, v in row.items()), flush=True)
+            print(
+                ", ".join(
+                    f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in row.items()
+                ),
+                flush=True,
+            )
             rows.append(row)
     if onnx_path:
         export_onnx(model, onnx_path)
@@ -300,67 +326,116 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--batch", type=int, default=512, help="states per gradient step")
     parser.add_argument("--seed", type=int, default=0, help="torch, exploration and states")
     parser.add_argument(
-        "--softness", type=float, default=Labels.softness,
+        "--softness",
+        type=float,
+        default=Labels.softness,
         help="the reference term's softness in degrees (PandaRecipe.reference_softness; "
         "default: the recipe's)",
     )
     parser.add_argument(
-        "--reference", choices=("target", "nearer"), default=Labels.rule,
+        "--reference",
+        choices=("target", "nearer"),
+        default=Labels.rule,
         help="target: the trainer's reference configuration, a posture chosen by the target; "
         "nearer: the nearer of the facing and mirrored solutions to the arm (default: the "
         "recipe's)",
     )
     parser.add_argument(
-        "--miss-penalty", type=float, default=Labels.miss_penalty,
+        "--miss-penalty",
+        type=float,
+        default=Labels.miss_penalty,
         help="with --reference nearer: degrees per metre a posture's flange misses the target",
     )
     parser.add_argument(
-        "--lr-end", type=float, default=None,
+        "--lr-end",
+        type=float,
+        default=None,
         help="Adam's step size falls linearly from 1e-3 to this over the second half "
         "(default: 3e-4 from the middle on)",
     )
     parser.add_argument(
-        "--tolerance", type=float, default=0.05,
+        "--tolerance",
+        type=float,
+        default=0.05,
         help="metres: where the episodes that collect training states end (the trainer's "
         "PandaRecipe.tolerance); the greedy measurement stays at 5 cm",
     )
     parser.add_argument(
-        "--progress-softness", type=float, default=Labels.progress_softness,
+        "--progress-softness",
+        type=float,
+        default=Labels.progress_softness,
         help="metres: the progress term's potential is sqrt(d^2 + c^2) - c instead of d",
     )
-    parser.add_argument("--progress-weight", type=float, default=Labels.progress_weight,
-                        help="the progress term's weight (default: the recipe's)")
-    parser.add_argument("--reference-weight", type=float, default=Labels.reference_weight,
-                        help="the reference term's weight (default: the recipe's)")
+    parser.add_argument(
+        "--progress-weight",
+        type=float,
+        default=Labels.progress_weight,
+        help="the progress term's weight (default: the recipe's)",
+    )
+    parser.add_argument(
+        "--reference-weight",
+        type=float,
+        default=Labels.reference_weight,
+        help="the reference term's weight (default: the recipe's)",
+    )
     parser.add_argument("--onnx", metavar="PATH", help="export the fitted network here")
-    parser.add_argument("--rank", choices=("none", "ce", "margin"), default="none",
-                        help="add a loss on the actions' ranking (see rank_loss)")
+    parser.add_argument(
+        "--rank",
+        choices=("none", "ce", "margin"),
+        default="none",
+        help="add a loss on the actions' ranking (see rank_loss)",
+    )
     parser.add_argument("--rank-weight", type=float, default=1.0, help="its weight")
-    parser.add_argument("--rank-scale", type=float, default=0.1,
-                        help="ce: the temperature; margin: the margin")
-    parser.add_argument("--focus", choices=("none", "regret", "error", "near"), default="none",
-                        help="sample states by the greedy action's regret (1 + k regret / 0.1), "
-                        "by the fit's error (PER-like, error ** k), reweighted every 10,000 "
-                        "steps, or by nearness to the target (1 + k exp(-d / 0.1 m))")
+    parser.add_argument(
+        "--rank-scale", type=float, default=0.1, help="ce: the temperature; margin: the margin"
+    )
+    parser.add_argument(
+        "--focus",
+        choices=("none", "regret", "error", "near"),
+        default="none",
+        help="sample states by the greedy action's regret (1 + k regret / 0.1), "
+        "by the fit's error (PER-like, error ** k), reweighted every 10,000 "
+        "steps, or by nearness to the target (1 + k exp(-d / 0.1 m))",
+    )
     parser.add_argument("--focus-strength", type=float, default=1.0, help="k")
-    parser.add_argument("--relative-target", action="store_true",
-                        help="diagnostic, not the issue's network: the target's x, y in joint "
-                        "1's frame (RelativeTarget)")
-    parser.add_argument("--recycle", type=float, default=0.0, metavar="TAU",
-                        help="every 10,000 steps re-initialise the hidden units whose mean "
-                        "activation is under TAU of their layer's (ReDo; 0: never)")
-    parser.add_argument("--ema", type=float, default=0.0, metavar="DECAY",
-                        help="also measure an exponential moving average of the weights "
-                        "(each step keeps DECAY of it; 0: none; --onnx still exports the "
-                        "live weights)")
+    parser.add_argument(
+        "--relative-target",
+        action="store_true",
+        help="diagnostic, not the issue's network: the target's x, y in joint "
+        "1's frame (RelativeTarget)",
+    )
+    parser.add_argument(
+        "--recycle",
+        type=float,
+        default=0.0,
+        metavar="TAU",
+        help="every 10,000 steps re-initialise the hidden units whose mean "
+        "activation is under TAU of their layer's (ReDo; 0: never)",
+    )
+    parser.add_argument(
+        "--ema",
+        type=float,
+        default=0.0,
+        metavar="DECAY",
+        help="also measure an exponential moving average of the weights "
+        "(each step keeps DECAY of it; 0: none; --onnx still exports the "
+        "live weights)",
+    )
     args = parser.parse_args(argv)
     if not 0.0 <= args.ema < 1.0:
         parser.error("--ema needs 0 <= DECAY < 1")
     if args.relative_target and args.onnx:
         parser.error("--onnx exports the issue's network; --relative-target changes its inputs")
     torch.set_num_threads(1)
-    labels = Labels(args.labels, args.softness, args.reference, args.miss_penalty,
-                    args.progress_weight, args.reference_weight, args.progress_softness)
+    labels = Labels(
+        args.labels,
+        args.softness,
+        args.reference,
+        args.miss_penalty,
+        args.progress_weight,
+        args.reference_weight,
+        args.progress_softness,
+    )
     extras = [f"{args.steps} steps", f"batch {args.batch}", f"seed {args.seed}"]
     if args.lr_end is not None:
         extras.append(f"lr 1e-3 -> {args.lr_end:g}")
@@ -376,14 +451,30 @@ def main(argv: list[str] | None = None) -> list[dict]:
         extras.append(f"recycle at {args.recycle:g}")
     if args.ema:
         extras.append(f"weights averaged at {args.ema:g}")
-    print(f"network 9-{args.width}-{args.width}-12{' centred' if args.centred else ''}, "
-          f"{', '.join(extras)}; {labels}")
-    return run(labels, args.width, args.steps, args.eval_every, args.centred, seed=args.seed,
-               batch_size=args.batch, lr_end=args.lr_end, tolerance=args.tolerance,
-               onnx_path=args.onnx, rank=args.rank, rank_weight=args.rank_weight,
-               rank_scale=args.rank_scale, focus=args.focus,
-               focus_strength=args.focus_strength, recycle=args.recycle,
-               relative_target=args.relative_target, ema=args.ema)
+    print(
+        f"network 9-{args.width}-{args.width}-12{' centred' if args.centred else ''}, "
+        f"{', '.join(extras)}; {labels}"
+    )
+    return run(
+        labels,
+        args.width,
+        args.steps,
+        args.eval_every,
+        args.centred,
+        seed=args.seed,
+        batch_size=args.batch,
+        lr_end=args.lr_end,
+        tolerance=args.tolerance,
+        onnx_path=args.onnx,
+        rank=args.rank,
+        rank_weight=args.rank_weight,
+        rank_scale=args.rank_scale,
+        focus=args.focus,
+        focus_strength=args.focus_strength,
+        recycle=args.recycle,
+        relative_target=args.relative_target,
+        ema=args.ema,
+    )
 
 
 if __name__ == "__main__":

@@ -87,8 +87,9 @@ def solve_ik(
     return q, miss
 
 
-def solve_references(targets: np.ndarray, rule: str = "target",
-                     limits: str = "paper") -> np.ndarray:
+def solve_references(
+    targets: np.ndarray, rule: str = "target", limits: str = "paper"
+) -> np.ndarray:
     """What the reference potential needs per target (n, 3): the reference configuration's
     6 active angles ("target"), or :func:`ivspec.train.shaping.solve_postures`' 14 numbers
     ("nearer")."""
@@ -98,8 +99,13 @@ def solve_references(targets: np.ndarray, rule: str = "target",
     return solve_postures(targets, limits)
 
 
-def reference_potential(q_deg: np.ndarray, solved: np.ndarray, rule: str = "target",
-                        softness: float = 0.0, miss_penalty: float = 3000.0) -> np.ndarray:
+def reference_potential(
+    q_deg: np.ndarray,
+    solved: np.ndarray,
+    rule: str = "target",
+    softness: float = 0.0,
+    miss_penalty: float = 3000.0,
+) -> np.ndarray:
     """The reference term's potential (B,) in degrees at active angles ``q_deg`` (B, 6),
     from :func:`solve_references`' rows ``solved``."""
     if rule == "target":

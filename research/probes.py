@@ -90,8 +90,10 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     start = time.perf_counter()
     results = one_step_oracle(args.episodes, 0.05)
     print(f"episodes: {args.episodes} (seeds 0..{args.episodes - 1}), random starts")
-    print("one-step distance oracle (exact kinematics), tolerance 5 cm: "
-          + ", ".join(f"{k}={v:.4g}" for k, v in results.items()))
+    print(
+        "one-step distance oracle (exact kinematics), tolerance 5 cm: "
+        + ", ".join(f"{k}={v:.4g}" for k, v in results.items())
+    )
     print(f"wall time: {time.perf_counter() - start:.1f} s")
     return results
 

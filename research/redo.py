@@ -9,7 +9,7 @@ activation over a batch of states, divided by the mean over its layer) is at mos
 gets fresh incoming weights and a zero outgoing weight, so the network's outputs are
 unchanged at that moment and the unit can learn again. Adam's moments of the weights
 touched are cleared too. In the trainer (``recycle_tau=0.1``) it moved the greedy success
-by -0.5 and +0.4 points (``bench/results_train.md``, seventh session), so it was dropped
+by -0.5 and +0.4 points (``research/training-runs.md``, seventh session), so it was dropped
 from ``ivspec.train``; the learnability probe still offers it (``--recycle``).
 """
 

@@ -41,14 +41,30 @@ def test_ik_oracle_tiny(capsys):
     assert "nearest-IK joint-space oracle" in out and "softness=30" in out
 
 
-@pytest.mark.parametrize(("rule", "kind", "extra"), [
-    ("target", "reference", []),
-    ("nearer", "recipe", ["--progress-softness", "0.1", "--reference-weight", "2"]),
-    ("nearer", "recipe", ["--rank", "margin", "--relative-target", "--ema", "0.9"]),
-])
+@pytest.mark.parametrize(
+    ("rule", "kind", "extra"),
+    [
+        ("target", "reference", []),
+        ("nearer", "recipe", ["--progress-softness", "0.1", "--reference-weight", "2"]),
+        ("nearer", "recipe", ["--rank", "margin", "--relative-target", "--ema", "0.9"]),
+    ],
+)
 def test_learnability_probe_tiny(capsys, tmp_path, rule, kind, extra):
-    args = ["--labels", kind, "--steps", "40", "--eval-every", "40", "--batch", "64",
-            "--lr-end", "1e-4", "--reference", rule, *extra]
+    args = [
+        "--labels",
+        kind,
+        "--steps",
+        "40",
+        "--eval-every",
+        "40",
+        "--batch",
+        "64",
+        "--lr-end",
+        "1e-4",
+        "--reference",
+        rule,
+        *extra,
+    ]
     exported = "--progress-softness" in extra
     if exported:
         args += ["--onnx", str(tmp_path / "probe.onnx")]
