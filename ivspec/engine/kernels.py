@@ -14,6 +14,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT
+
 _OPTS = {"cache": True, "nogil": True, "fastmath": False}
 
 
@@ -55,7 +57,8 @@ def _widen_relu32(c, r, relu):  # pragma: no cover - compiled
         return c, r
     if c <= -r:
         return np.float32(0.0), np.float32(0.0)
-    h = ((c + r) * np.float32(1.0 + 4.0 * 2.0**-24) + np.float32(2.0**-126)) * np.float32(0.5)
+    grow = np.float32(1.0 + 4.0 * FLOAT32_UNIT)
+    h = ((c + r) * grow + np.float32(FLOAT32_TINY)) * np.float32(0.5)
     return h, h
 
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ivspec.floats import FLOAT64_TINY, FLOAT64_UNIT
+from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT, FLOAT64_TINY, FLOAT64_UNIT
 
 
 def enclose_box(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -72,7 +72,7 @@ def interval_hidden32(cz, rz, bias, const, widen, s1, s2, relu):
     c = (cz + bias).astype(f)
     r = ((rz + const).astype(f) * f(widen)).astype(f)
     if relu:
-        h = (((c + r) * f(1.0 + 4.0 * 2.0**-24) + f(2.0**-126)) * f(0.5)).astype(f)
+        h = (((c + r) * f(1.0 + 4.0 * FLOAT32_UNIT) + f(FLOAT32_TINY)) * f(0.5)).astype(f)
         pos = c >= r
         neg = c <= -r
         c, r = (
