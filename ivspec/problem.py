@@ -38,6 +38,10 @@ class Atom:
 
     The linear comparison of outputs that the language and VNN-LIB import build, in the
     units they were written in; lowering numbers the atoms of a case (:class:`AtomRef`).
+    Terms ``j >= 0`` are outputs. While it parses, VNN-LIB import also writes constraints
+    on inputs as atoms, with term ``~i`` (``-1 - i``) for input ``X_i`` and exact
+    :class:`~fractions.Fraction` numbers; they become boxes before lowering, which sees
+    output terms only.
     """
 
     terms: tuple[tuple[int, float], ...]

@@ -26,6 +26,7 @@ from ivspec.errors import Diagnostic, Span, SpecError
 from ivspec.lang.lower import Interface, Stated, lower_stated
 from ivspec.problem import (
     FALSE,
+    TRUE,
     And,
     Atom,
     AtomRef,
@@ -214,10 +215,6 @@ def _inputs_of(atom: Atom) -> dict[int, Fraction]:
 
 def _constrains_outputs(atom: Atom) -> bool:
     return any(t >= 0 for t, _ in atom.terms)
-
-
-_HOLDS = Atom((), 1.0, False)
-"""``1 >= 0``: true, as import writes it (``true``, an empty unsafe region)."""
 
 
 class _Parser:
@@ -585,12 +582,12 @@ def _output_atom(atom: Atom, parser: _Parser) -> Atom:
     if exact:
         return made({j: _float(v, parser, span) for j, v in cy.items()}, float(const) + 0.0, strict)
     if not cy:  # a constant: decided exactly, as 1 >= 0 (true) or 0 > 0 (false)
-        return _HOLDS if (const > 0 if strict else const >= 0) else FALSE
+        return TRUE if (const > 0 if strict else const >= 0) else FALSE
     if len(cy) == 1:
         ((j, a),) = cy.items()
         t = -const / a  # a y + const > 0 (>= 0): y above t when a > 0, below when a < 0
         if abs(t) > _MAX:  # no finite float64 output reaches t: true (1 >= 0) or false
-            return _HOLDS if (t < 0) == (a > 0) else FALSE
+            return TRUE if (t < 0) == (a > 0) else FALSE
         bound = _up(t, strict) if a > 0 else _down(t, strict)
         if not math.isfinite(bound):  # beyond the largest float64: no output gets there
             return FALSE  # 0 > 0
@@ -633,7 +630,7 @@ def parse_vnnlib(
         key = (tuple(lo.tolist()), tuple(hi.tolist()))
         by_box.setdefault(key, []).append(conj(outs) if outs else None)
     if not by_box:  # the unsafe region is empty: proven, on the closure of a dropped box
-        cases = [([hull], _HOLDS)]
+        cases = [([hull], TRUE)]
     else:  # safe: no unsafe output condition of the box holds
         cases = [
             ([(lo, hi)], conj([_safe(o, parser) for o in outs]))
@@ -717,7 +714,7 @@ def export_vnnlib(problem: Problem) -> str:
     lines.append("")
     terms = []
     for case in problem.cases:
-        unsafe = _write_unsafe(case, case.formula)
+        unsafe = _write_unsafe(case)
         for lo, hi in zip(case.lo, case.hi, strict=False):
             terms.append((_bounds(lo, hi), unsafe))
     if len(terms) == 1:
@@ -748,28 +745,42 @@ def _bounds(lo: np.ndarray, hi: np.ndarray) -> list[str]:
     return out
 
 
-def _write_unsafe(case: Case, f: Formula) -> str:
-    """``not f`` in VNN-LIB syntax (NNF: And and Or swap, atoms flip)."""
-    if isinstance(f, AtomRef):
-        return _unsafe_atom(
-            case.coeffs[f.index], float(case.consts[f.index]), bool(case.strict[f.index])
-        )
-    op = "or" if isinstance(f, And) else "and"
-    return f"({op} {' '.join(_write_unsafe(case, k) for k in f.children)})"
+def _write_unsafe(case: Case) -> str:
+    """``not formula`` of a case in VNN-LIB syntax: its atoms as :class:`Atom`, negated by
+    :func:`~ivspec.problem.negate`, then written."""
+
+    def atom(ref: AtomRef) -> Atom:
+        row = case.coeffs[ref.index].tolist()
+        terms = tuple((j, c) for j, c in enumerate(row) if c != 0)
+        return Atom(terms, float(case.consts[ref.index]), bool(case.strict[ref.index]))
+
+    return _write(negate(map_leaves(case.formula, atom)))
 
 
-def _unsafe_atom(coeffs: np.ndarray, const: float, strict: bool) -> str:
-    # safe: c.y + d > 0 (strict) / >= 0; unsafe: c.y + d <= 0 / < 0, written as (op E -d)
-    op = "<=" if strict else "<"
-    nz = [(j, float(c)) for j, c in enumerate(coeffs.tolist()) if c != 0]
-    if len(nz) == 2 and const == 0 and sorted(c for _, c in nz) == [-1.0, 1.0]:
+def _write(f: Formula) -> str:
+    match f:
+        case Atom():
+            return _atom_text(f)
+        case And(children=kids) | Or(children=kids):
+            op = "and" if isinstance(f, And) else "or"
+            return f"({op} {' '.join(_write(k) for k in kids)})"
+    raise TypeError(f"not a formula over atoms: {f!r}")
+
+
+def _atom_text(atom: Atom) -> str:
+    """``e.y + k > 0`` (``>= 0``) written as ``(< c.y k)`` (``<=``) with ``c = -e``: the
+    orientation VNN-LIB files use for an unsafe output constraint."""
+    op = "<" if atom.strict else "<="
+    nz = [(j, -c) for j, c in atom.terms]
+    bound = atom.const
+    if len(nz) == 2 and bound == 0 and sorted(c for _, c in nz) == [-1.0, 1.0]:
         pos = next(j for j, c in nz if c == 1.0)
         neg = next(j for j, c in nz if c == -1.0)
         return f"({op} Y_{pos} Y_{neg})"
     if len(nz) == 1 and nz[0][1] == 1.0:
-        return f"({op} Y_{nz[0][0]} {_num(-const)})"
+        return f"({op} Y_{nz[0][0]} {_num(bound)})"
     if not nz:
-        return f"({op} 0.0 {_num(-const)})"
+        return f"({op} 0.0 {_num(bound)})"
     parts = " ".join(f"(* {_num(c)} Y_{j})" for j, c in nz)
     expr = f"(+ {parts})" if len(nz) > 1 else parts
-    return f"({op} {expr} {_num(-const)})"
+    return f"({op} {expr} {_num(bound)})"
