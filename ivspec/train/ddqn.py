@@ -236,9 +236,10 @@ class BatchedEnv(Protocol):
 
     ``step`` returns ``(obs, reward, terminated, truncated, info)`` for all environments
     at once and resets the finished ones itself; ``info`` (attributes or a mapping of
-    arrays) has ``is_success``, ``final_obs`` (the finished episodes' last observations)
-    and ``limit_violation``, and may have ``env_reward``: the environment's own reward
-    where a wrapper changed the one returned (the log's returns are of that one).
+    arrays) has ``is_success`` and ``final_obs`` (the finished episodes' last
+    observations), and may have ``limit_violation`` (steps that broke a limit, counted in
+    the log; 0 without it) and ``env_reward``: the environment's own reward where a wrapper
+    changed the one returned (the log's returns are of that one).
     ``controller_actions()`` is needed under mixed exploration only."""
 
     single_observation_space: Any
@@ -368,8 +369,12 @@ def select_actions(
     return actions, source
 
 
-def info_field(info: Any, name: str) -> np.ndarray:
-    """``info.name`` (``BatchedStepInfo``) or ``info[name]`` (a dict of arrays)."""
+def info_field(info: Any, name: str, default: Any = None) -> np.ndarray:
+    """``info.name`` (``BatchedStepInfo``) or ``info[name]`` (a dict of arrays); ``default``
+    where ``info`` has no such field and a default is given."""
+    has = name in info if isinstance(info, Mapping) else hasattr(info, name)
+    if not has and default is not None:
+        return np.asarray(default)
     return np.asarray(info[name] if isinstance(info, Mapping) else getattr(info, name))
 
 
@@ -571,7 +576,7 @@ def train(
             next_obs, rewards, terminated, truncated, info = env.step(actions)
             next_obs = np.asarray(next_obs, dtype=np.float32)
             done = np.asarray(terminated, dtype=bool) | np.asarray(truncated, dtype=bool)
-            violation = info_field(info, "limit_violation").astype(np.int64)
+            violation = info_field(info, "limit_violation", np.zeros(len(actions))).astype(np.int64)
 
             # Store: one-step transitions, or n-step ones once a window is full.
             if nstep is None:
@@ -696,8 +701,7 @@ def train(
 def env_rewards(rewards: np.ndarray, info: Any) -> np.ndarray:
     """The environment's own rewards of a step: ``info``'s ``env_reward`` where a wrapper put
     it there (:class:`ivspec.train.shaping.ShapedRewards`), else ``rewards``."""
-    has = "env_reward" in info if isinstance(info, Mapping) else hasattr(info, "env_reward")
-    return info_field(info, "env_reward") if has else rewards
+    return info_field(info, "env_reward", rewards)
 
 
 def _row(window, episodes, env_steps, wall_s, epsilon, gamma, losses, greedy) -> LogRow:

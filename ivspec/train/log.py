@@ -37,7 +37,7 @@ class LogRow:
     """Mean Huber loss of the gradient steps since the previous row (nan before learning)."""
     greedy_success_rate: float
     """Success rate of the greedy policy on fresh episodes, when it was evaluated at this
-    row (``TrainConfig.eval_every``); nan otherwise."""
+    row (``DDQNConfig.eval_every``); nan otherwise."""
 
 
 FIELDS = tuple(f.name for f in fields(LogRow))

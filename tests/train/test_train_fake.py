@@ -97,6 +97,23 @@ def test_network_sizes_come_from_the_environment(tmp_path):
     _assert_same_values(result, policy)
 
 
+class _NoLimits(FakeBatchedReach):
+    """An environment without the Panda task's ``limit_violation`` info field."""
+
+    def step(self, actions):
+        obs, reward, terminated, truncated, info = super().step(actions)
+        del info["limit_violation"]
+        return obs, reward, terminated, truncated, info
+
+
+def test_an_environment_without_limit_violations_trains():
+    """``limit_violation`` is optional: without it the log counts no violation."""
+    config = _variant("A", seed=3, eval_every=0)
+    result = train(config, _NoLimits(8, seed=3))
+    assert result.episodes >= config.episodes
+    assert result.log and all(row.limit_violations == 0 for row in result.log)
+
+
 def test_same_seed_same_run_other_seed_other_run():
     config = _variant("A", seed=1, eval_every=0)
     first = train(config, FakeBatchedReach(8, seed=1))
