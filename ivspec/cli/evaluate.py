@@ -15,7 +15,8 @@ from pathlib import Path
 
 from ivspec.cli import ExitCode
 from ivspec.cli.argtypes import non_negative_int, positive_int
-from ivspec.cli.train import _pct, _style, metres
+from ivspec.cli.episodes import metres, percent
+from ivspec.cli.progress import choose_style
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> ExitCode:
         check_output_path("--json", args.json)  # before the episodes, not after
     from ivspec.train.evaluate import FINE_GOAL, FINE_RADIUS, evaluate
 
-    style = _style(sys.stderr, args.quiet)
+    style = choose_style(sys.stderr, args.quiet)
 
     def progress(done: int, total: int) -> None:
         if style == "tty" and (done % 10 == 0 or done == total):
@@ -90,7 +91,7 @@ def run(args: argparse.Namespace) -> ExitCode:
         f"{args.model}: {result.episodes:,} greedy episodes, tolerance {result.tolerance:g} m, "
         f"{fine} the fine approach"
     )
-    print(f"  success rate      {_pct(result.success_rate)}")
+    print(f"  success rate      {percent(result.success_rate)}")
     print(f"  mean steps        {result.mean_steps:.1f}")
     print(
         f"  final distance    mean {1000 * result.mean_final_distance:.1f} mm, "
@@ -98,12 +99,12 @@ def run(args: argparse.Namespace) -> ExitCode:
     )
     print(
         f"  limit violations  {result.limit_violations:,} steps, in "
-        f"{_pct(result.episodes_with_violation)} of episodes"
+        f"{percent(result.episodes_with_violation)} of episodes"
     )
     within = f"within {100 * FINE_RADIUS:g} cm".ljust(18)
-    line = f"  {within}{_pct(result.reached_fine)} of episodes"
+    line = f"  {within}{percent(result.reached_fine)} of episodes"
     if result.fine_approach and not math.isnan(result.fine_precision):
-        line += f", {_pct(result.fine_precision)} of them end within {1000 * FINE_GOAL:g} mm"
+        line += f", {percent(result.fine_precision)} of them end within {1000 * FINE_GOAL:g} mm"
     print(line)
     if args.json:
         summary = {

@@ -15,12 +15,10 @@ import time
 from typing import TextIO
 
 from ivspec.cli import ExitCode
-from ivspec.cli.argtypes import fraction, non_negative_int, positive_int, real
-from ivspec.cli.progress import Interrupt, signal_name
+from ivspec.cli.argtypes import fraction, non_negative_int, positive_int
+from ivspec.cli.episodes import metres, percent
+from ivspec.cli.progress import Interrupt, choose_style, signal_name
 from ivspec.errors import IvspecError
-
-metres = real(positive=True, noun="metres", expected="a positive distance in metres")
-"""A finite distance > 0 in metres (success radii)."""
 
 
 def hidden_widths(text: str) -> tuple[int, ...]:
@@ -227,7 +225,7 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
     config = run.ddqn
     with _TrainInterrupt(sys.stderr) as interrupt:
         renderer = TrainRenderer(
-            sys.stderr, _style(sys.stderr, args.quiet), config.log_every, interrupt=interrupt
+            sys.stderr, choose_style(sys.stderr, args.quiet), config.log_every, interrupt=interrupt
         )
         result = train_panda(run, renderer)
         renderer.finish()
@@ -251,9 +249,9 @@ def run_panda(args: argparse.Namespace) -> ExitCode:
         f"{result.env_steps:,} env steps in {_duration(result.wall_s)} "
         f"({result.env_steps_per_s:,.0f} steps/s)"
     )
-    line = f"success rate (last {config.log_every} episodes): {_pct(result.success_rate)}"
+    line = f"success rate (last {config.log_every} episodes): {percent(result.success_rate)}"
     if not math.isnan(result.greedy_success_rate):
-        line += f"; greedy: {_pct(result.greedy_success_rate)}"
+        line += f"; greedy: {percent(result.greedy_success_rate)}"
     if result.wall_to_95 is not None:
         line += f"; 95% first reached after {_duration(result.wall_to_95)}"
     print(line)
@@ -300,26 +298,15 @@ class _TrainInterrupt(Interrupt):
         )
 
 
-def _style(stream: TextIO, quiet: bool) -> str:
-    if quiet:
-        return "quiet"
-    isatty = getattr(stream, "isatty", None)
-    return "tty" if isatty is not None and isatty() and not os.environ.get("CI") else "plain"
-
-
-def _pct(x: float) -> str:
-    return "n/a" if math.isnan(x) else f"{100 * x:.1f}%"
-
-
 def _duration(seconds: float) -> str:
     return f"{seconds:.1f}s" if seconds < 120 else f"{seconds / 60:.1f}min"
 
 
 def describe(p) -> str:
     """``episodes 1,200/20,000  success 43.0%  greedy 51.0%  eps 0.89  gamma 0.985  ...``."""
-    text = f"episodes {p.episodes:,}/{p.total_episodes:,}  success {_pct(p.success_rate)}"
+    text = f"episodes {p.episodes:,}/{p.total_episodes:,}  success {percent(p.success_rate)}"
     if not math.isnan(p.greedy_success_rate):
-        text += f"  greedy {_pct(p.greedy_success_rate)}"
+        text += f"  greedy {percent(p.greedy_success_rate)}"
     rate = p.env_steps / p.wall_s if p.wall_s > 0 else 0.0
     return (
         text + f"  eps {p.epsilon:.2f}  gamma {p.gamma:.3f}  {p.env_steps:,} steps "
