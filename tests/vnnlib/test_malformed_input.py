@@ -1,4 +1,4 @@
-"""Any text given as VNN-LIB ends in a result or a clean V-error (issue 18): nesting,
+"""Any text given as VNN-LIB ends in a result or a clean V-error: nesting,
 width, numbers, odd characters, and random s-expressions through ``ivspec lint``."""
 
 from __future__ import annotations
