@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from bench.results import machine, replace_section  # noqa: E402
 from ivspec.envs.panda.batched import BatchedPandaReach  # noqa: E402
+from ivspec.envs.panda.constants import N_ACTIONS, OBS_DIM  # noqa: E402
 from ivspec.train.ddqn import (  # noqa: E402
     DDQNConfig,
     QNetwork,
@@ -42,7 +43,7 @@ def env_only(n_envs: int, steps: int, seed: int) -> float:
     env = BatchedPandaReach(n_envs, seed=seed)
     env.reset()
     rng = np.random.default_rng(seed)
-    actions = rng.integers(0, 12, size=(steps, n_envs))
+    actions = rng.integers(0, N_ACTIONS, size=(steps, n_envs))
     env.step(actions[0])
     start = time.perf_counter()
     for a in actions:
@@ -54,15 +55,18 @@ def env_only(n_envs: int, steps: int, seed: int) -> float:
 def gradient_only(config: DDQNConfig, steps: int) -> float:
     torch.manual_seed(config.seed)
     rng = np.random.default_rng(config.seed)
-    online, target = QNetwork.for_config(config, 9, 12), QNetwork.for_config(config, 9, 12)
+    online, target = (
+        QNetwork.for_config(config, OBS_DIM, N_ACTIONS),
+        QNetwork.for_config(config, OBS_DIM, N_ACTIONS),
+    )
     optimizer = make_optimizer(online, config)
-    buffer = ReplayBuffer(50_000, 9)
+    buffer = ReplayBuffer(50_000, OBS_DIM)
     n = 50_000
     buffer.add(
-        rng.random((n, 9), dtype=np.float32),
-        rng.integers(0, 12, n),
+        rng.random((n, OBS_DIM), dtype=np.float32),
+        rng.integers(0, N_ACTIONS, n),
         rng.choice([-1.0, 0.0, 1.0], n),
-        rng.random((n, 9), dtype=np.float32),
+        rng.random((n, OBS_DIM), dtype=np.float32),
         rng.random(n) < 0.01,
     )
     for _ in range(20):
