@@ -10,6 +10,9 @@ Method = Literal["symbolic", "interval"]
 Mode = Literal["decide", "measure"]
 Split = Literal["influence", "width"]
 
+DEFAULT_ESTIMATE = 100_000
+"""Uniform points of a measure run's sampled failure-rate estimate, unless set."""
+
 
 @dataclass(frozen=True)
 class CheckOptions:
@@ -40,6 +43,10 @@ class CheckOptions:
     max_violation_rate: float | None = None
     """If set, implies ``measure``: a property whose failure rate is at most this is
     tolerated (passes the exit code, keeps its verdict)."""
+    estimate: int | None = None
+    """Uniform points drawn for a sampled failure-rate estimate beside the proven bracket
+    (:mod:`ivspec.engine.estimate`); 0 turns it off; None: :data:`DEFAULT_ESTIMATE` in
+    measure mode, none in decide mode (see :attr:`estimate_points`)."""
 
     def __post_init__(self) -> None:
         if self.method not in ("symbolic", "interval"):
@@ -58,12 +65,21 @@ class CheckOptions:
             raise ValueError("uniform needs at least one sub-area")
         if self.max_violation_rate is not None and not 0 <= self.max_violation_rate <= 1:
             raise ValueError("max_violation_rate is a fraction in [0, 1]")
+        if self.estimate is not None and self.estimate < 0:
+            raise ValueError("estimate is a number of points >= 0")
 
     @property
     def effective_mode(self) -> Mode:
         if self.uniform is not None or self.max_violation_rate is not None:
             return "measure"
         return self.mode
+
+    @property
+    def estimate_points(self) -> int:
+        """Points of the sampled estimate this run draws per property (0: none)."""
+        if self.estimate is not None:
+            return self.estimate
+        return DEFAULT_ESTIMATE if self.effective_mode == "measure" else 0
 
     def as_dict(self) -> dict:
         return dataclasses.asdict(self)

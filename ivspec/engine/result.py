@@ -61,6 +61,32 @@ class Volume:
     undecided: float
 
 
+@dataclass(frozen=True)
+class Estimate:
+    """A sampled ESTIMATE of the failure rate (not a proof): ``failures`` of ``n`` uniform
+    points of the region broke the property on onnxruntime, with a two-sided interval.
+
+    See :mod:`ivspec.engine.estimate`. ``n < requested`` when the property's time budget
+    cut the sampling short (``n`` is what was actually drawn)."""
+
+    n: int
+    failures: int
+    rate: float
+    """``failures / n`` (0 when ``n`` is 0)."""
+    low: float
+    high: float
+    """The interval holding the true rate with probability at least ``confidence``."""
+    method: str
+    """How the interval is computed: ``clopper-pearson`` (exact binomial)."""
+    confidence: float
+    requested: int
+    """Points asked for (``CheckOptions.estimate_points``)."""
+
+    @property
+    def cut_short(self) -> bool:
+        return self.n < self.requested
+
+
 @dataclass(frozen=True, eq=False)
 class PropertyResult:
     name: str
@@ -92,6 +118,10 @@ class PropertyResult:
     ran: bool = True
     """False for a property the run was stopped before it began (Ctrl-C, a progress
     callback): UNKNOWN (INTERRUPTED), its whole region undecided, nothing computed."""
+    estimate: Estimate | None = None
+    """The sampled failure-rate estimate beside the proven bracket [``volume.unsafe``,
+    ``1 - volume.safe``]; None when none was drawn (decide mode by default, ``estimate=0``,
+    a region without a usable volume, an interrupted property)."""
 
     @property
     def passed(self) -> bool:

@@ -12,7 +12,9 @@ the process's start-up, done once before the first property's clock starts):
    and the undecided boxes nearest to failing give centres, random points and,
    every few batches, gradient steps;
 3. if bounds proved some sub-area unsafe but no point was confirmed, a last,
-   harder try on those sub-areas.
+   harder try on those sub-areas;
+4. the sampled failure-rate estimate, if asked (``CheckOptions.estimate_points``;
+   :mod:`ivspec.engine.estimate`).
 """
 
 from __future__ import annotations
@@ -24,9 +26,10 @@ from collections.abc import Callable
 import numpy as np
 
 from ivspec.engine import bisect as bs
+from ivspec.engine.estimate import estimate_for
 from ivspec.engine.falsify import Falsifier
 from ivspec.engine.options import CheckOptions
-from ivspec.engine.result import Progress, PropertyResult, Reason, Verdict, Volume
+from ivspec.engine.result import Estimate, Progress, PropertyResult, Reason, Verdict, Volume
 from ivspec.network.network import Network
 from ivspec.problem import Measure, Problem
 
@@ -234,11 +237,19 @@ def verify(
         close = getattr(task.bounder, "close", None)
         if close is not None:
             close()
-    return _result(problem, options, out, falsifier, time.perf_counter() - start)
+    estimate = None
+    if out.stop is not Reason.INTERRUPTED:  # the sampled estimate, within the budget
+        estimate = estimate_for(problem, network, options, deadline)
+    return _result(problem, options, out, falsifier, time.perf_counter() - start, estimate)
 
 
 def _result(
-    problem: Problem, options: CheckOptions, out: bs.Outcome, falsifier: Falsifier, elapsed: float
+    problem: Problem,
+    options: CheckOptions,
+    out: bs.Outcome,
+    falsifier: Falsifier,
+    elapsed: float,
+    estimate: Estimate | None = None,
 ) -> PropertyResult:
     lo, hi, proven, case = out.leaves.arrays(problem.n_inputs)
     complete = out.stop is None and out.leaves.count == 0 and not falsifier.found
@@ -279,6 +290,7 @@ def _result(
         unsafe_case=case,
         problem=problem,
         tolerated=bool(tolerated),
+        estimate=estimate,
     )
 
 
