@@ -33,6 +33,9 @@ from ivspec.report.sources import SourceFile
 STDOUT = "-"
 """A report path meaning standard output (the table then goes to stderr)."""
 
+MAX_ESTIMATE = 1_000_000_000
+"""Most points ``--estimate`` accepts (each runs through onnxruntime)."""
+
 REPORT_FLAGS = ("json", "junit", "counterexamples", "unsafe_areas", "vnncomp")
 """The report options, as argparse names them."""
 
@@ -47,12 +50,22 @@ def rendered(results: Iterable[PropertyResult], renderer, total: int) -> Iterato
 
 def exit_code(report: Report) -> ExitCode:
     """The worst property decides: 1 if any is VIOLATED (and not tolerated), else 2 if any is
-    UNKNOWN (not tolerated; a property not run is UNKNOWN), else 0."""
+    UNKNOWN (not tolerated; a property not run is UNKNOWN), else 0. Above all, 4 if a
+    sampled estimate contradicts its proven bracket (:func:`estimate_conflicts`): a bug."""
+    if estimate_conflicts(report):
+        return ExitCode.INTERNAL
     if any(r.verdict is Verdict.VIOLATED and not r.tolerated for r in report.properties):
         return ExitCode.VIOLATED
     if any(not r.passed for r in report.properties):
         return ExitCode.UNKNOWN
     return ExitCode.OK
+
+
+def estimate_conflicts(report: Report) -> list[str]:
+    """Why each property's sampled estimate contradicts its proven bracket (none: [])."""
+    from ivspec.engine.estimate import conflict
+
+    return [why for why in map(conflict, report.properties) if why is not None]
 
 
 def _colour(stream) -> bool:
@@ -167,6 +180,8 @@ def run(args: argparse.Namespace) -> ExitCode:
             file=stderr,
         )
     write_outputs(args, report, model, selection.specs, not_run)
+    for why in estimate_conflicts(report):
+        print(f"internal error in ivspec (please report it): {why}", file=stderr)
     return exit_code(report)
 
 
@@ -193,6 +208,14 @@ def register(subparsers) -> None:
         metavar="R",
         help="implies measure: a property failing on at most this fraction of "
         "its region is tolerated (passes the exit code)",
+    )
+    parser.add_argument(
+        "--estimate",
+        type=argtypes.integer(0, MAX_ESTIMATE),
+        metavar="N",
+        help="uniform points run through onnxruntime for a sampled failure-rate ESTIMATE "
+        "beside the proven bracket (default 100,000 in measure mode, none in decide "
+        "mode; 0: none)",
     )
     parser.add_argument(
         "--quiet", "-q", action="store_true", help="print only the summary and errors"

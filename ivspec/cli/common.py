@@ -39,8 +39,9 @@ _OPTION_FLAGS = (
     "uniform",
     "split",
     "max_violation_rate",
+    "estimate",
 )
-"""CheckOptions fields that have a flag of the same name."""
+"""CheckOptions fields that have a flag of the same name (``estimate``: ``check`` only)."""
 
 
 def add_model_and_specs(parser: argparse.ArgumentParser, specs_help: str) -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ivspec.engine.result import Counterexample, PropertyResult, Verdict
+from ivspec.engine.result import Counterexample, Estimate, PropertyResult, Verdict
 from ivspec.problem import Problem
 
 
@@ -30,6 +30,31 @@ def percent(fraction: float) -> str:
     if text == "100.0":
         return ">99.9%"
     return f"{text}%"
+
+
+def fine_percent(fraction: float) -> str:
+    """A sampled rate as a percentage to 3 significant digits (``0.0172%``); never rounds a
+    fraction in (0, 1) to 0 or 1."""
+    fraction = float(fraction)
+    if fraction <= 0:
+        return "0%"
+    if fraction >= 1:
+        return "100%"
+    text = f"{100.0 * fraction:#.3g}".rstrip(".")
+    return ">99.9%" if text == "100" else f"{text}%"
+
+
+def estimate_interval(estimate: Estimate) -> str:
+    """``0.017% [0.0099%, 0.0272%]``: the sampled rate and its interval."""
+    e = estimate
+    return f"{fine_percent(e.rate)} [{fine_percent(e.low)}, {fine_percent(e.high)}]"
+
+
+def estimate_points(estimate: Estimate) -> str:
+    """``17 of 100,000 points``, and ``, cut short: 100,000 asked`` when the budget ran out."""
+    e = estimate
+    text = f"{e.failures:,} of {e.n:,} point{'' if e.n == 1 else 's'}"
+    return text + (f", cut short: {e.requested:,} asked" if e.cut_short else "")
 
 
 def verdict_word(result: PropertyResult) -> str:

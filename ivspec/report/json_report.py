@@ -7,12 +7,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from ivspec.engine.result import PropertyResult, Report, Verdict
+from ivspec.engine.result import Estimate, PropertyResult, Report, Verdict
 from ivspec.report.common import floats
 from ivspec.report.sources import SourceFile
 
-REPORT_VERSION = 1
-"""Bumped on any change that is not a pure addition of fields."""
+REPORT_VERSION = 2
+"""Bumped on any change that is not a pure addition of fields (2: every property has an
+``estimate``, the sampled failure-rate estimate or null)."""
 
 
 def _plain(value):
@@ -28,6 +29,22 @@ def _plain(value):
     if value is None or isinstance(value, (bool, int, float, str)):
         return value
     return str(value)
+
+
+def _estimate(estimate: Estimate | None) -> dict | None:
+    if estimate is None:
+        return None
+    return {
+        "kind": "sampled",
+        "n": int(estimate.n),
+        "requested": int(estimate.requested),
+        "failures": int(estimate.failures),
+        "rate": float(estimate.rate),
+        "low": float(estimate.low),
+        "high": float(estimate.high),
+        "confidence": float(estimate.confidence),
+        "method": estimate.method,
+    }
 
 
 def _property(result: PropertyResult, spec: str | None) -> dict:
@@ -49,6 +66,7 @@ def _property(result: PropertyResult, spec: str | None) -> dict:
         },
         "failure_rate": float(result.failure_rate),
         "unsafe_subareas": int(len(result.unsafe_lo)),
+        "estimate": _estimate(result.estimate),
         "input_names": list(problem.input_names),
         "output_names": list(problem.output_names),
         "counterexamples": [

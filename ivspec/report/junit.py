@@ -3,7 +3,8 @@
 VERIFIED passes; VIOLATED is a ``<failure>`` carrying the counterexamples; UNKNOWN is an
 ``<error>`` (the property could not be decided: not a pass, not a proven failure), which
 matches the run's exit code 2 failing the job. A tolerated property passes, with its
-verdict and failure rate in ``<system-out>``.
+verdict and failure rate in ``<system-out>``, where every test case also carries its
+details (and the sampled failure-rate estimate, labelled as one, when there is one).
 """
 
 from __future__ import annotations
@@ -12,7 +13,14 @@ import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 
 from ivspec.engine.result import PropertyResult, Report, Verdict
-from ivspec.report.common import number, percent, raw_point, verdict_word
+from ivspec.report.common import (
+    estimate_interval,
+    estimate_points,
+    number,
+    percent,
+    raw_point,
+    verdict_word,
+)
 
 
 def _details(result: PropertyResult) -> str:
@@ -23,6 +31,12 @@ def _details(result: PropertyResult) -> str:
         f"failure rate: {percent(result.failure_rate)}",
         f"sub-areas: {result.subareas}",
     ]
+    if result.estimate is not None:
+        e = result.estimate
+        lines.append(
+            f"failure rate ESTIMATE (sampled, not proven): {estimate_interval(e)}, "
+            f"{e.confidence:.0%} {e.method} interval, {estimate_points(e)}"
+        )
     for k, cex in enumerate(result.counterexamples):
         names = result.problem.output_names
         out = ", ".join(f"{n}={number(v)}" for n, v in zip(names, cex.output, strict=True))

@@ -5,7 +5,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from ivspec.engine.result import PropertyResult, Report, Verdict
-from ivspec.report.common import percent, raw_point, verdict_word
+from ivspec.report.common import (
+    estimate_interval,
+    estimate_points,
+    percent,
+    raw_point,
+    verdict_word,
+)
 
 _COLOURS = {Verdict.VERIFIED: "32", Verdict.VIOLATED: "31", Verdict.UNKNOWN: "33"}
 _HEADER = (
@@ -21,6 +27,9 @@ _HEADER = (
 )
 _RIGHT = {2, 3, 4, 5, 6, 7}
 """Columns aligned right (the numbers)."""
+ESTIMATE_HEADER = "sampled estimate (95%)"
+"""The column shown after the failure rate when some property has a sampled estimate."""
+ESTIMATE_AT = 6
 
 
 def seconds(value: float) -> str:
@@ -52,24 +61,41 @@ def _row(result: PropertyResult) -> tuple[str, ...]:
     )
 
 
+def _estimate_cell(result: PropertyResult) -> str:
+    e = result.estimate
+    if e is None:
+        return ""
+    return estimate_interval(e) + (f" n={e.n:,}" if e.cut_short else "")
+
+
 def table(report: Report, *, colour: bool = False) -> str:
     """One row per property: verdict, volumes, failure rate, sub-areas, time, first counterexample.
 
-    ``colour`` adds ANSI colours to the verdicts (for terminals only).
+    When some property has a sampled estimate, a column after the failure rate shows it
+    (rate [interval]; ``n=`` the points drawn when the budget cut it short). ``colour``
+    adds ANSI colours to the verdicts (for terminals only).
     """
-    rows = [_row(r) for r in report.properties]
-    widths = [max(len(cells[c]) for cells in [_HEADER, *rows]) for c in range(len(_HEADER))]
+    header, rows, right = _HEADER, [_row(r) for r in report.properties], _RIGHT
+    if any(r.estimate is not None for r in report.properties):
+        at = ESTIMATE_AT
+        header = (*header[:at], ESTIMATE_HEADER, *header[at:])
+        rows = [
+            (*cells[:at], _estimate_cell(r), *cells[at:])
+            for cells, r in zip(rows, report.properties, strict=True)
+        ]
+        right = {c if c < at else c + 1 for c in right}
+    widths = [max(len(cells[c]) for cells in [header, *rows]) for c in range(len(header))]
 
     def line(cells: Sequence[str], results: PropertyResult | None = None) -> str:
         out = []
         for c, cell in enumerate(cells):
-            text = cell.rjust(widths[c]) if c in _RIGHT else cell.ljust(widths[c])
+            text = cell.rjust(widths[c]) if c in right else cell.ljust(widths[c])
             if c == 1 and colour and results is not None:
                 text = f"\x1b[{_COLOURS[results.verdict]}m{text}\x1b[0m"
             out.append(text)
         return "  ".join(out).rstrip()
 
-    lines = [line(_HEADER), line(["-" * w for w in widths])]
+    lines = [line(header), line(["-" * w for w in widths])]
     lines += [line(cells, result) for cells, result in zip(rows, report.properties, strict=True)]
     return "\n".join(lines)
 
@@ -86,6 +112,9 @@ def property_line(
         f"sub-area{'' if result.subareas == 1 else 's'}, "
         f"{seconds(result.time_s)}"
     )
+    if result.estimate is not None:
+        e = result.estimate
+        text += f"; sampled estimate {estimate_interval(e)} (95%, {estimate_points(e)})"
     if result.counterexamples:
         text += f"; counterexample {raw_point(result.problem, result.counterexamples[0])}"
     return text

@@ -112,7 +112,7 @@ def test_json_validates_and_carries_everything(report, tmp_path):
         specs=[SourceFile.read(spec, names)],
     )
     jsonschema.validate(data, SCHEMA)
-    assert data["report_version"] == 1
+    assert data["report_version"] == 2
     assert data["model"] == {"path": "m.onnx", "sha256": report.model_sha256}
     assert len(data["specs"][0]["sha256"]) == 64
     assert data["summary"] == {
