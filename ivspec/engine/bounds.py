@@ -34,6 +34,7 @@ from ivspec.floats import (
     up32,
 )
 from ivspec.network.network import Network
+from ivspec.problem import AtomRef, Case, Or, flatten
 
 METHODS = ("symbolic", "interval")
 CHUNK = 4096
@@ -53,6 +54,27 @@ def _check(deadline: float | None) -> None:
 
 
 @dataclass(frozen=True, eq=False)
+class LinearBounds:
+    """For box b and row i, for every real x in box [lo_b, hi_b] (network units):
+         lower_coef[b, i] @ x + lower_const[b, i]  <=  v_i(x)
+         v_i(x)  <=  upper_coef[b, i] @ x + upper_const[b, i]
+    where v_i(x) is row i's value on the outputs onnxruntime returns for the model fed the
+    model-precision rounding of x, and the two sides are meant in EXACT real arithmetic
+    (every rounding — the engine's own, onnxruntime's, the float32 rounding of x — is
+    already folded into the constants; docs/soundness.md §6). A void box (overflow) has
+    coefficients 0 and constants (-inf, +inf)."""
+
+    lower_coef: np.ndarray
+    """(B, m, n_in) float64."""
+    lower_const: np.ndarray
+    """(B, m) float64."""
+    upper_coef: np.ndarray
+    """(B, m, n_in) float64."""
+    upper_const: np.ndarray
+    """(B, m) float64."""
+
+
+@dataclass(frozen=True, eq=False)
 class AtomBounds:
     """Bounds of every atom on every box, and where the gap comes from."""
 
@@ -63,6 +85,9 @@ class AtomBounds:
     influence: np.ndarray
     """(B, n_in) >= 0: each input's share of the bound gap (for choosing the split);
     zero for zero-width inputs."""
+    linear: LinearBounds | None = None
+    """The linear functions behind ``lower``/``upper`` (``bound(..., linear=True)`` and
+    ``bound_margin``), else None."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -363,8 +388,26 @@ class Bounder:
             upper = np.maximum(np.ldexp(upper, self._exponent), -big)
         return lower, upper
 
-    def bound(self, lo: np.ndarray, hi: np.ndarray) -> AtomBounds:
-        """Bounds on each box ``[lo[i], hi[i]]`` (float64, network units, ``lo <= hi``)."""
+    def _unscale_linear(self, fn: LinearBounds, lower: np.ndarray, upper: np.ndarray):
+        """Linear functions of the scaled atoms -> of the atoms: times ``2**e``, exact; a row
+        where that is not exact (underflow, overflow) falls back to (0, its bound)."""
+        if not self._exponent.any():
+            return fn
+        e = self._exponent
+
+        def unscale(coef, const, bound):
+            with np.errstate(over="ignore", invalid="ignore"):
+                c2, k2 = np.ldexp(coef, e[None, :, None]), np.ldexp(const, e[None, :])
+                exact = (np.ldexp(c2, -e[None, :, None]) == coef).all(axis=2)
+                exact &= np.ldexp(k2, -e[None, :]) == const
+            return _or_constant(np.where(exact[:, :, None], c2, np.nan), k2, bound)
+
+        return LinearBounds(
+            *unscale(fn.lower_coef, fn.lower_const, lower),
+            *unscale(fn.upper_coef, fn.upper_const, upper),
+        )
+
+    def _boxes(self, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         lo = np.atleast_2d(np.asarray(lo, dtype=np.float64))
         hi = np.atleast_2d(np.asarray(hi, dtype=np.float64))
         n_in = self.network.n_inputs
@@ -372,21 +415,71 @@ class Bounder:
             raise ValueError(f"lo and hi must both be (B, {n_in}), got {lo.shape}, {hi.shape}")
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi)) and np.all(lo <= hi)):
             raise ValueError("boxes must be finite with lo <= hi")
-        n = lo.shape[0]
-        lower = np.empty((n, self.n_atoms))
-        upper = np.empty((n, self.n_atoms))
+        return lo, hi
+
+    def bound(self, lo: np.ndarray, hi: np.ndarray, linear: bool = False) -> AtomBounds:
+        """Bounds on each box ``[lo[i], hi[i]]`` (float64, network units, ``lo <= hi``).
+
+        With ``linear``, ``AtomBounds.linear`` holds the linear functions of the input behind
+        them (rows = atoms; docs/soundness.md §6): the backward pass's for ``symbolic``,
+        coefficients 0 and the bounds themselves for ``interval``. ``lower``/``upper`` do not
+        depend on ``linear``.
+        """
+        lo, hi = self._boxes(lo, hi)
+        return self._run(
+            lo, hi, self.n_atoms, linear, lambda s: self._bound_chunk(lo[s], hi[s], linear)
+        )
+
+    def bound_margin(self, lo: np.ndarray, hi: np.ndarray, weights: np.ndarray) -> AtomBounds:
+        """Bounds of the one combined function ``sum_i weights[b, i] * atom_i`` on each box
+        (one row), with its linear functions (``.linear``, as in :meth:`bound`).
+
+        The combination is folded into the last layer before the backward pass (per-box
+        start rows, docs/soundness.md §8), so it keeps the correlation between the atoms; it
+        is not a combination of the atoms' bounds. The bounds hold for any finite weights;
+        :func:`margin_weights` picks weights >= 0 summing to 1, which is what makes a positive
+        lower bound prove an ``Or`` of the atoms. Symbolic method only. A box whose scaled
+        weights (atoms scaled by ``2**-e``, §7) are not exact is void.
+        """
+        if self.method != "symbolic":
+            raise ValueError("bound_margin needs the symbolic method")
+        lo, hi = self._boxes(lo, hi)
+        weights = np.asarray(weights, dtype=np.float64)
+        if weights.shape != (lo.shape[0], self.n_atoms) or not np.all(np.isfinite(weights)):
+            raise ValueError(f"weights must be finite and ({lo.shape[0]}, {self.n_atoms})")
+        e = self._exponent
+        with np.errstate(over="ignore", under="ignore"):  # atom i is bounded as 2**-e_i atom_i
+            lam = np.ldexp(weights, e)
+            ok = np.isfinite(lam).all(axis=1) & (np.ldexp(lam, -e) == weights).all(axis=1)
+        lam = np.where(ok[:, None], lam, 0.0)
+        return self._run(lo, hi, 1, True, lambda s: self._margin_chunk(lo[s], hi[s], lam[s], ok[s]))
+
+    def _run(self, lo, hi, n_rows: int, linear: bool, chunk_bounds) -> AtomBounds:
+        """``chunk_bounds(slice)`` over chunks of the boxes (threads when ``jobs > 1``)."""
+        n, n_in = lo.shape
+        lower = np.empty((n, n_rows))
+        upper = np.empty((n, n_rows))
         influence = np.empty((n, n_in))
+        if linear:
+            fn = LinearBounds(
+                np.empty((n, n_rows, n_in)),
+                np.empty((n, n_rows)),
+                np.empty((n, n_rows, n_in)),
+                np.empty((n, n_rows)),
+            )
         chunk = self._chunk
         starts = range(0, n, chunk)
 
         def work(start: int) -> None:
             _check(self.deadline)
-            stop = min(start + chunk, n)
+            rows = slice(start, min(start + chunk, n))
             with np.errstate(over="ignore", invalid="ignore"):  # overflow voids a box
-                lw, up, inf = self._bound_chunk(lo[start:stop], hi[start:stop])
-                lw, up = self._unscale(lw, up)
+                lw, up, inf, part = chunk_bounds(rows)
                 inf = np.where(np.isfinite(inf), inf, np.finfo(np.float64).max)
-            lower[start:stop], upper[start:stop], influence[start:stop] = lw, up, inf
+            lower[rows], upper[rows], influence[rows] = lw, up, inf
+            if linear:
+                fn.lower_coef[rows], fn.lower_const[rows] = part.lower_coef, part.lower_const
+                fn.upper_coef[rows], fn.upper_const[rows] = part.upper_coef, part.upper_const
 
         if self.jobs == 1 or n <= chunk:
             with _single_threaded_blas():
@@ -394,7 +487,7 @@ class Bounder:
                     work(start)
         else:
             list(self._executor().map(work, starts))
-        return AtomBounds(lower, upper, influence)
+        return AtomBounds(lower, upper, influence, fn if linear else None)
 
     def _executor(self) -> ThreadPoolExecutor:
         if self._pool is None:
@@ -411,20 +504,76 @@ class Bounder:
     def __del__(self) -> None:
         self.close()
 
-    def _bound_chunk(self, lo: np.ndarray, hi: np.ndarray):
+    def _bound_chunk(self, lo: np.ndarray, hi: np.ndarray, linear: bool = False):
+        """(lower, upper, influence, LinearBounds or None) of the atoms on a chunk of boxes."""
         width = hi - lo
         deadline, limit = self.deadline, self._limit
         if self._layers32 is not None:  # float32 models: float32 GEMMs, u = 2^-24 widening
             lower, upper = interval32(self._layers32, lo, hi, fed32=True, deadline=deadline)
             if self.method == "interval":
-                return lower, upper, width * self._sensitivity
+                return self._constant(lower, upper, width * self._sensitivity, linear)
         flo, fhi = fed_box(lo, hi, self.network.dtype)
         if self._layers32 is None:
             lower, upper = interval_reference(self.layers, flo, fhi, deadline=deadline, limit=limit)
             if self.method == "interval":
-                return lower, upper, width * self._sensitivity
-        sym_lo, sym_hi, lam = symbolic_bounds(self.layers, flo, fhi, deadline=deadline, limit=limit)
-        return np.maximum(lower, sym_lo), np.minimum(upper, sym_hi), lam * width
+                return self._constant(lower, upper, width * self._sensitivity, linear)
+        if not linear:
+            sym_lo, sym_hi, lam = symbolic_bounds(
+                self.layers, flo, fhi, deadline=deadline, limit=limit
+            )
+            lower, upper = self._unscale(np.maximum(lower, sym_lo), np.minimum(upper, sym_hi))
+            return lower, upper, lam * width, None
+        sym_lo, sym_hi, lam, fn = symbolic_linear(
+            self.layers, flo, fhi, deadline=deadline, limit=limit
+        )
+        lower, upper = self._unscale(np.maximum(lower, sym_lo), np.minimum(upper, sym_hi))
+        fn = self._unscale_linear(self._in_x(fn, lo, hi, flo, fhi), lower, upper)
+        return lower, upper, lam * width, fn
+
+    def _constant(self, lower, upper, influence, linear: bool):
+        """Interval results: the bounds, and as linear functions coefficients 0."""
+        lower, upper = self._unscale(lower, upper)
+        if not linear:
+            return lower, upper, influence, None
+        zero = np.zeros((*lower.shape, influence.shape[1]))
+        return lower, upper, influence, LinearBounds(zero, lower, zero, upper)
+
+    def _margin_chunk(self, lo, hi, lam, ok):
+        """``bound_margin`` on a chunk: the backward pass from ``lam @ z_L`` alone."""
+        flo, fhi = fed_box(lo, hi, self.network.dtype)
+        low, up, lam_in, fn = symbolic_linear(
+            self.layers, flo, fhi, start=lam, deadline=self.deadline, limit=self._limit
+        )
+        low, up = np.where(ok[:, None], low, -np.inf), np.where(ok[:, None], up, np.inf)
+        fn = self._in_x(fn, lo, hi, flo, fhi)
+        fn = LinearBounds(
+            *_or_constant(fn.lower_coef, fn.lower_const, low),
+            *_or_constant(fn.upper_coef, fn.upper_const, up),
+        )
+        return low, up, lam_in * (hi - lo), fn
+
+    def _in_x(self, fn: LinearBounds, lo, hi, flo, fhi) -> LinearBounds:
+        """Functions of the fed input x' (the model-precision rounding of x, in the fed box
+        ``[flo, fhi]``) -> functions of x itself: ``|x'_j - x_j| <= d_j`` on the box, so
+        ``sum_j |coef_j| d_j`` (rounded up) moves each constant outward (§6)."""
+        if self.network.dtype == np.float32:
+            unit, sub = FLOAT32_UNIT, 2.0**-149
+        else:
+            unit, sub = FLOAT64_UNIT, 2.0**-1073
+        x_max = np.maximum(np.abs(lo), np.abs(hi))
+        d = np.minimum(bump(fhi - flo, 1), bump(unit * x_max + sub, 2))
+        n0 = lo.shape[1]
+        allowance = (n0 + 2) * FLOAT64_TINY  # products that underflow
+
+        def shift(coef):
+            return bump(np.einsum("brn,bn->br", np.abs(coef), d) + allowance, n0 + 1)
+
+        return LinearBounds(
+            fn.lower_coef,
+            np.nextafter(fn.lower_const - shift(fn.lower_coef), -np.inf),
+            fn.upper_coef,
+            np.nextafter(fn.upper_const + shift(fn.upper_coef), np.inf),
+        )
 
 
 def interval_reference(
@@ -568,9 +717,19 @@ def _backward(
     network error bound. ``select`` (B, R): bound only these neurons of layer k on each
     box (all if None).
     """
-    layer = layers[k]
-    b = c0.shape[0]
-    weight = layer.weight[:, relaxed[k - 1].live]  # columns of inactive neurons are 0
+    rows = _unit_rows(layers[k], _live_before(relaxed, layers[k]), eps_k, c0.shape[0], select)
+    return _walk(layers, relaxed, k, rows, c0, r0, fused)[:3]
+
+
+def _live_before(relaxed: list[_Relaxed], layer: EngineLayer) -> np.ndarray:
+    """The columns of ``layer`` that can carry a nonzero input (the live neurons before)."""
+    return relaxed[-1].live if relaxed else np.arange(layer.n_in)
+
+
+def _unit_rows(layer: EngineLayer, live, eps_k, b: int, select=None):
+    """Start rows ``+-`` each neuron of ``layer`` (exact: a unit row times ``W`` is ``W``'s
+    row), their constants, and the network error ``eps_k`` (§5)."""
+    weight = layer.weight[:, live]  # columns of inactive neurons are 0
     if select is None:
         n = layer.n_out
         w = np.concatenate([weight, -weight])  # rows: +z, then -z (exact)
@@ -583,9 +742,33 @@ def _backward(
         bias = layer.bias[select]
         kappa = np.concatenate([bias, -bias], axis=1)
         eps_k = np.take_along_axis(eps_k, select, axis=1)
-    k_abs = np.abs(kappa)
-    err = np.concatenate([eps_k, eps_k], axis=1)
-    steps = 1
+    return m, kappa, np.abs(kappa), np.concatenate([eps_k, eps_k], axis=1), n, 1
+
+
+def _combined_rows(layer: EngineLayer, live, eta, tiny, lam):
+    """Start rows ``+-lam[b] @ z`` per box (a combination of the folded atoms, §8): one
+    computed affine step ``M = fl(lam W)``, ``fl(lam . b)``, whose rounding and the network
+    error ``|lam| . eta`` (``eta``: this layer's error per unit ``|Lambda|``), plus the
+    underflow allowance ``tiny`` (B,), start the error."""
+    weight = layer.weight[:, live]
+    row = lam @ weight  # (B, n_live)
+    const = lam @ layer.bias
+    err = bump(np.einsum("bm,bm->b", np.abs(lam), eta), lam.shape[1]) + tiny
+    m = np.stack([row, -row], axis=1)
+    kappa = np.stack([const, -const], axis=1)
+    return m, kappa, np.abs(kappa), np.stack([err, err], axis=1), 1, 2
+
+
+def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
+    """Walk start ``rows`` (``_unit_rows``/``_combined_rows``) back to the input.
+
+    Returns (lower, upper, |Lambda| summed over rows, linear) where, with ``linear``,
+    ``linear = (M, K)``: for every fed input x' of the box, each lower row (the first
+    ``n``) satisfies ``row(x') >= M x' + K`` in exact arithmetic, and so does each upper
+    row with signs flipped (§6); otherwise ``linear`` is None.
+    """
+    m, kappa, k_abs, err, n, steps = rows
+    b = c0.shape[0]
     relax = kernels.relax_rows if fused else ref.relax_rows
     for j in range(k - 1, -1, -1):
         rel = relaxed[j]
@@ -594,13 +777,15 @@ def _backward(
         kappa = kappa + d_kappa
         k_abs = k_abs + d_abs
         err = err + d_err + rel.tiny[:, None]
-        rows = lam.shape[1]
-        m = (lam.reshape(b * rows, -1) @ rel.weight).reshape(b, rows, -1)
+        n_rows = lam.shape[1]
+        m = (lam.reshape(b * n_rows, -1) @ rel.weight).reshape(b, n_rows, -1)
         steps += 2
     abs_m = np.abs(m)
     n0 = c0.shape[1]
     lin = np.einsum("brn,bn->br", m, c0) - np.einsum("brn,bn->br", abs_m, r0)
     mag = np.einsum("brn,bn->br", abs_m, np.abs(c0) + r0)
+    # total >= the error eps of the invariant plus |computed kappa - exact sum of its terms|,
+    # plus the rounding of lin and of the final sum: kappa - total is a sound constant (§6)
     total = bump(
         bump(err, 4 * steps + max(lay.n_in for lay in layers))
         + gamma(n0 + 3, FLOAT64_UNIT) * mag
@@ -609,7 +794,8 @@ def _backward(
         4,
     )
     low = np.nextafter(kappa + lin - total, -np.inf)
-    return low[:, :n], -low[:, n:], abs_m.sum(axis=1)
+    fn = (np.array(m), np.nextafter(kappa - total, -np.inf)) if linear else None
+    return low[:, :n], -low[:, n:], abs_m.sum(axis=1), fn
 
 
 def _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused):
@@ -651,16 +837,39 @@ def symbolic_bounds(
     """
     limit = overflow_limit(np.float64) if limit is None else limit
     with np.errstate(over="ignore", invalid="ignore"):
-        return _symbolic(layers, lo, hi, fused, deadline, limit)
+        return _symbolic(layers, lo, hi, fused, deadline, limit)[:3]
 
 
-def _symbolic(layers, lo, hi, fused, deadline, limit):
+def symbolic_linear(
+    layers: list[EngineLayer],
+    lo: np.ndarray,
+    hi: np.ndarray,
+    start: np.ndarray | None = None,
+    fused: bool = True,
+    deadline: float | None = None,
+    limit: float | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, LinearBounds]:
+    """As :func:`symbolic_bounds`, with the linear functions behind the bounds, valid for
+    every point of the box ``[lo, hi]`` itself (for the Bounder: the fed box; §6).
+
+    ``start`` (B, m): bound one row per box, the combination ``start[b] @ z`` of the last
+    layer's outputs, folded in before the backward pass (§8), instead of every output.
+    The lower and upper bounds are then the backward pass's alone. Void boxes get
+    coefficients 0 and constants (-inf, +inf).
+    """
+    limit = overflow_limit(np.float64) if limit is None else limit
+    with np.errstate(over="ignore", invalid="ignore"):
+        return _symbolic(layers, lo, hi, fused, deadline, limit, True, start)
+
+
+def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None):
     bad = np.zeros(lo.shape[0], dtype=bool)
     c0, r0 = ref.enclose_box(lo, hi)
     x_max = np.maximum(np.abs(lo), np.abs(hi))
     relaxed: list[_Relaxed] = []
     a_lo, a_hi, a_max = lo, hi, x_max
     lam_in = None
+    last = len(layers) - 1
     for k, layer in enumerate(layers):
         _check(deadline)  # each layer walks back through all before it: O(depth^2) a bound
         n_out = layer.n_out
@@ -668,20 +877,37 @@ def _symbolic(layers, lo, hi, fused, deadline, limit):
         ilo, ihi = _interval_step(layer, a_lo, a_hi)
         z_max = np.maximum(np.abs(ilo), np.abs(ihi))
         eps, eta = _errors(layer, a_max, z_max)
-        if k == 0:
+        fn = None
+        if k == last and (k > 0 or linear):
+            live = _live_before(relaxed, layer)
+            if start is None:
+                rows = _unit_rows(layer, live, eps, lo.shape[0])
+            else:
+                spread = 1.0 + a_max.sum(axis=1) + z_max.sum(axis=1)
+                tiny = bump((layer.n_in + 2 * n_out + 4) * FLOAT64_TINY * spread, 4)
+                rows = _combined_rows(layer, live, eta, tiny, start)
+            clo, chi, lam_in, fn = _walk(layers, relaxed, k, rows, c0, r0, fused, linear)
+            if start is not None:
+                zlo, zhi = clo, chi
+            elif k > 0:
+                zlo, zhi = np.maximum(ilo, clo), np.minimum(ihi, chi)
+            else:  # a network of one layer: the interval step, as without ``linear``
+                zlo, zhi = ilo, ihi
+                lam_in = np.abs(layer.weight).sum(axis=0) * np.ones_like(lo) * 2.0
+        elif k == 0:
             zlo, zhi = ilo, ihi
             lam_in = np.abs(layer.weight).sum(axis=0) * np.ones_like(lo) * 2.0
-        elif k == len(layers) - 1:
-            clo, chi, lam_in = _backward(layers, relaxed, k, eps, c0, r0, fused)
-            zlo, zhi = np.maximum(ilo, clo), np.minimum(ihi, chi)
         else:
             zlo, zhi = _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused)
         # a bound that is not finite, or a gap hi - lo that overflows (the ReLU slope would
         # be 0): the box is void; NaN bounds never reach a decision
         bad |= ~np.isfinite(zhi - zlo).all(axis=1)
-        if k == len(layers) - 1:
+        if k == last:
             zlo, zhi = _void(zlo, zhi, bad)
-            return zlo, zhi, np.where(bad[:, None], 1.0, lam_in)
+            lam_in = np.where(bad[:, None], 1.0, lam_in)
+            if not linear:
+                return zlo, zhi, lam_in, None
+            return zlo, zhi, lam_in, _linear_rows(*fn, zlo.shape[1], zlo, zhi)
         rel = _relax(layer, zlo, zhi)
         z_max = np.maximum(np.abs(zlo), np.abs(zhi))
         rel.eta = _errors(layer, a_max, z_max)[1]
@@ -698,6 +924,25 @@ def _symbolic(layers, lo, hi, fused, deadline, limit):
         a_lo = np.maximum(zlo, 0.0) if layer.relu else zlo
         a_hi = np.maximum(zhi, 0.0) if layer.relu else zhi
     raise AssertionError("unreachable")
+
+
+def _linear_rows(m, const, n, lower, upper) -> LinearBounds:
+    """``_walk``'s (M, K) as lower and upper functions; a row that is not finite (a void
+    box among them) falls back to coefficients 0 and the constant bound (sound by itself)."""
+    lo_coef, lo_const = m[:, :n], const[:, :n]
+    up_coef, up_const = -m[:, n:], -const[:, n:]
+    return LinearBounds(
+        *_or_constant(lo_coef, lo_const, lower), *_or_constant(up_coef, up_const, upper)
+    )
+
+
+def _or_constant(coef: np.ndarray, const: np.ndarray, bound: np.ndarray):
+    """(coef, const), with rows that are not all finite (or whose bound is not) replaced by
+    (0, bound)."""
+    ok = np.isfinite(const) & np.isfinite(bound) & np.isfinite(coef).all(axis=2)
+    if ok.all():
+        return coef, const
+    return np.where(ok[:, :, None], coef, 0.0), np.where(ok, const, bound)
 
 
 @dataclass(frozen=True, eq=False)
@@ -853,4 +1098,79 @@ def make_bounder(
     return Bounder(network, coeffs, consts, method=method, jobs=jobs)
 
 
-__all__ = ["AtomBounds", "Bounder", "DeadlinePassed", "EngineLayer", "FLOAT32_UNIT", "make_bounder"]
+def or_atoms(case: Case) -> np.ndarray:
+    """Indices of the atoms that are disjuncts of the case's formula at its top (a lone atom
+    counts as an ``Or`` of one): the atoms one combined margin can prove the formula with."""
+    f = flatten(case.formula)
+    parts = f.children if isinstance(f, Or) else (f,)
+    return np.array(sorted({p.index for p in parts if isinstance(p, AtomRef)}), dtype=np.int64)
+
+
+def margin_weights(
+    bounder_or_network: Bounder | Network,
+    case: Case,
+    lo,
+    hi,
+    lower: np.ndarray | None = None,
+) -> np.ndarray:
+    """(B, m) weights for :meth:`Bounder.bound_margin`, one row per box: >= 0, summing to 1
+    (up to rounding), nonzero only on the case's top-level ``Or`` atoms (:func:`or_atoms`).
+
+    The rule (a heuristic: soundness does not depend on it). Without ``lower``, from the
+    atom values ``v`` at the box's centre (the network's float64 forward pass): weight
+    proportional to ``max(0, v_i)`` where some atom is positive there, else a softmax of
+    ``v`` at temperature a quarter of their spread. With ``lower`` (B, m), the atoms' own
+    lower bounds on the boxes (``AtomBounds.lower`` of the per-atom test), a softmax of
+    those at temperature a sixteenth of their spread: on the Panda net (model B,
+    ``theta_0L``, boxes a tenth of the region wide) it proves the ``Or`` on about 1% more
+    boxes than the best single atom, the centre rule on about 0.02%.
+
+    Why a positive lower bound proves the ``Or``: ``bound_margin`` bounds
+    ``g(x) = sum_i w_i a_i(x)`` with ``a_i`` the exact atom values on onnxruntime's outputs
+    for the fed input. If ``g(x) >= L > 0`` and every ``a_i(x)`` with ``w_i > 0`` were
+    ``<= 0``, then ``g(x) <= 0`` (the weights are >= 0): so some atom of the ``Or`` has
+    ``a_i(x) > 0``, which satisfies it whether it is strict (``> 0``) or not (``>= 0``). This
+    holds at every point of the box even where the winning atom changes inside it. A lower
+    bound of exactly 0 proves nothing for strict atoms: ask for ``L > 0``.
+    """
+    network = getattr(bounder_or_network, "network", bounder_or_network)
+    atoms = or_atoms(case)
+    if not atoms.size:
+        raise ValueError("the case's formula has no Or of atoms to combine")
+    lo = np.atleast_2d(np.asarray(lo, dtype=np.float64))
+    hi = np.atleast_2d(np.asarray(hi, dtype=np.float64))
+    weights = np.zeros((lo.shape[0], case.coeffs.shape[0]))
+    if lower is not None:
+        weights[:, atoms] = _softmax(np.asarray(lower, dtype=np.float64)[:, atoms], 16.0)
+        return weights
+    with np.errstate(over="ignore", invalid="ignore"):
+        values = case.atom_values(network.forward((lo + hi) * 0.5)).T[:, atoms]
+    values = np.clip(np.nan_to_num(values, nan=0.0), -1e300, 1e300)
+    positive = np.maximum(values, 0.0)
+    total = positive.sum(axis=1, keepdims=True)
+    share = positive / np.where(total > 0.0, total, 1.0)
+    weights[:, atoms] = np.where(total > 0.0, share, _softmax(values, 4.0))
+    return weights
+
+
+def _softmax(values: np.ndarray, sharpness: float) -> np.ndarray:
+    """Row softmax at temperature ``spread / sharpness`` (uniform where a row is constant);
+    NaN counts as 0 and infinities as +-1e300."""
+    values = np.clip(np.nan_to_num(values, nan=0.0), -1e300, 1e300)
+    top = values.max(axis=1, keepdims=True)
+    spread = top - values.min(axis=1, keepdims=True)
+    temperature = np.where(spread > 0.0, spread / sharpness, 1.0)
+    soft = np.exp((values - top) / temperature)
+    return soft / soft.sum(axis=1, keepdims=True)
+
+
+__all__ = [
+    "AtomBounds",
+    "Bounder",
+    "DeadlinePassed",
+    "EngineLayer",
+    "FLOAT32_UNIT",
+    "LinearBounds",
+    "make_bounder",
+    "margin_weights",
+]
