@@ -40,7 +40,7 @@ bracket is tight (a region fully decided), the true rate is its end, and a 95% i
 misses it 5% of the time; at this level a correct engine is flagged once in 10^9."""
 BATCH_VALUES = 1 << 20
 """Most input coordinates per onnxruntime batch (points times inputs)."""
-BATCH_POINTS = 16_384
+BATCH_POINTS = 4096
 """Most points per batch: the budget is checked between batches (the first always runs)."""
 STREAM = 0x657374
 """Mixed into the seed, so the estimate's points are not the falsifier's."""
