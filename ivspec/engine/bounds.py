@@ -715,7 +715,7 @@ def _backward(
     over rows of ``|Lambda|`` at the input (B, n_in) for the split heuristic.
     ``relaxed[j]`` is hidden layer j's relaxation, j < k; ``eps_k`` is layer k's
     network error bound. ``select`` (B, R): bound only these neurons of layer k on each
-    box (all if None).
+    box, or (R,): these on every box (all if None).
     """
     rows = _unit_rows(layers[k], _live_before(relaxed, layers[k]), eps_k, c0.shape[0], select)
     return _walk(layers, relaxed, k, rows, c0, r0, fused)[:3]
@@ -735,6 +735,13 @@ def _unit_rows(layer: EngineLayer, live, eps_k, b: int, select=None):
         w = np.concatenate([weight, -weight])  # rows: +z, then -z (exact)
         m = np.broadcast_to(w, (b, 2 * n, w.shape[1]))
         kappa = np.broadcast_to(np.concatenate([layer.bias, -layer.bias]), (b, 2 * n)).copy()
+    elif select.ndim == 1:  # the same neurons on every box: one row block, broadcast
+        n = select.size
+        w = weight[select]
+        m = np.broadcast_to(np.concatenate([w, -w]), (b, 2 * n, w.shape[1]))
+        bias = layer.bias[select]
+        kappa = np.broadcast_to(np.concatenate([bias, -bias]), (b, 2 * n)).copy()
+        eps_k = eps_k[:, select]
     else:
         n = select.shape[1]
         w = weight[select]
@@ -794,7 +801,7 @@ def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
         4,
     )
     low = np.nextafter(kappa + lin - total, -np.inf)
-    fn = (np.array(m), np.nextafter(kappa - total, -np.inf)) if linear else None
+    fn = (np.ascontiguousarray(m), np.nextafter(kappa - total, -np.inf)) if linear else None
     return low[:, :n], -low[:, n:], abs_m.sum(axis=1), fn
 
 
@@ -811,8 +818,7 @@ def _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused):
     union = np.flatnonzero(np.any((ilo < 0.0) & (ihi > 0.0), axis=0))
     if not union.size:
         return ilo, ihi
-    select = np.broadcast_to(union, (ilo.shape[0], union.size))
-    clo, chi, _ = _backward(layers, relaxed, k, eps, c0, r0, fused, select)
+    clo, chi, _ = _backward(layers, relaxed, k, eps, c0, r0, fused, union)
     zlo, zhi = ilo.copy(), ihi.copy()
     zlo[:, union] = np.maximum(ilo[:, union], clo)
     zhi[:, union] = np.minimum(ihi[:, union], chi)
@@ -939,9 +945,9 @@ def _linear_rows(m, const, n, lower, upper) -> LinearBounds:
 def _or_constant(coef: np.ndarray, const: np.ndarray, bound: np.ndarray):
     """(coef, const), with rows that are not all finite (or whose bound is not) replaced by
     (0, bound)."""
-    ok = np.isfinite(const) & np.isfinite(bound) & np.isfinite(coef).all(axis=2)
-    if ok.all():
+    if _finite_rows(const, bound, coef.reshape(coef.shape[0], -1)).all():
         return coef, const
+    ok = np.isfinite(const) & np.isfinite(bound) & np.isfinite(coef).all(axis=2)
     return np.where(ok[:, :, None], coef, 0.0), np.where(ok, const, bound)
 
 
