@@ -1127,9 +1127,10 @@ def margin_weights(
     proportional to ``max(0, v_i)`` where some atom is positive there, else a softmax of
     ``v`` at temperature a quarter of their spread. With ``lower`` (B, m), the atoms' own
     lower bounds on the boxes (``AtomBounds.lower`` of the per-atom test), a softmax of
-    those at temperature a sixteenth of their spread: on the Panda net (model B,
-    ``theta_0L``, boxes a tenth of the region wide) it proves the ``Or`` on about 1% more
-    boxes than the best single atom, the centre rule on about 0.02%.
+    those at temperature a sixteenth of their spread. Measured on the Panda net (model B,
+    ``theta_0L``, 8,192 random boxes a tenth of the region wide, 64% of them proven by
+    some single atom): the margin proves 0.9% of the boxes that no single atom proves
+    with ``lower``, 0.02% with the centre rule.
 
     Why a positive lower bound proves the ``Or``: ``bound_margin`` bounds
     ``g(x) = sum_i w_i a_i(x)`` with ``a_i`` the exact atom values on onnxruntime's outputs

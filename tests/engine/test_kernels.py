@@ -112,3 +112,21 @@ def test_whole_bounds_agree_with_the_reference_path(sizes):
     slow = bounds.symbolic_bounds(layers, lo, hi, fused=False)
     for f, s in zip(fast, slow, strict=False):
         np.testing.assert_allclose(f, s, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("margin", [False, True])
+def test_linear_bounds_agree_with_the_reference_path(margin):
+    net = random_mlp([4, 10, 10, 3], seed=8)
+    coeffs = _rng(9).integers(-1, 2, (3, 3)).astype(np.float64)
+    layers = bounds.engine_layers(net, coeffs, np.zeros(3))
+    rng = _rng(10)
+    lo = rng.uniform(-1, 1, (30, 4))
+    hi = lo + rng.uniform(0, 0.3, lo.shape)
+    start = rng.dirichlet(np.ones(3), 30) if margin else None
+    fast = bounds.symbolic_linear(layers, lo, hi, start=start, fused=True)
+    slow = bounds.symbolic_linear(layers, lo, hi, start=start, fused=False)
+    for f, s in zip(fast[:3], slow[:3], strict=True):
+        np.testing.assert_allclose(f, s, rtol=1e-10, atol=1e-10)
+    for name in ("lower_coef", "lower_const", "upper_coef", "upper_const"):
+        got, want = getattr(fast[3], name), getattr(slow[3], name)
+        np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
