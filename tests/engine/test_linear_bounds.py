@@ -120,12 +120,14 @@ def test_the_linear_minimum_is_the_symbolic_bound(dtype):
         net, coeffs, consts, rng = tb._random_case(20 + seed, dtype)
         lo, hi = tb._boxes(rng, net.n_inputs, 16, np.float64)
         bounder = Bounder(net, coeffs, consts, "symbolic")
-        fn = bounder.bound(lo, hi, linear=True).linear
+        res = bounder.bound(lo, hi, linear=True)
+        fn = res.linear
         sym_lo, sym_hi, _ = bounds.symbolic_bounds(bounder.layers, *fed_box(lo, hi, dtype))
         low = _box_min(fn.lower_coef, fn.lower_const, lo, hi)
         high = -_box_min(-fn.upper_coef, -fn.upper_const, lo, hi)
         tol = (1e-5 if dtype == np.float32 else 1e-12) * (1.0 + np.abs(sym_lo) + np.abs(sym_hi))
         assert np.all(low <= sym_lo + tol) and np.all(high >= sym_hi - tol)
+        assert np.all(low <= res.lower + tol) and np.all(high >= res.upper - tol)
         matches += np.sum(low >= sym_lo - tol) + np.sum(high <= sym_hi + tol)
         total += 2 * low.size
     assert matches >= 0.8 * total
