@@ -41,11 +41,20 @@ def _elapsed(seconds: float) -> str:
 
 
 def describe(p: Progress) -> str:
-    """``[1/3] name  1,234 sub-areas  87.5% decided  0 counterexamples  1.2s / 60s``."""
-    decided = f"{100 * p.decided:.1f}%"
+    """``[1/3] name  1,234 sub-areas  87.5% decided  0 counterexamples  1.2s / 60s``; once
+    something is proven unsafe, the bracket: ``87.5% safe  0.4% unsafe  12.1% undecided``."""
+    if p.unsafe > 0:
+        safe = max(0.0, p.decided - p.unsafe)
+        undecided = max(0.0, 1.0 - p.decided)
+        decided = (
+            f"{100 * safe:.1f}% safe  {100 * p.unsafe:.1f}% unsafe  "
+            f"{100 * undecided:.1f}% undecided"
+        )
+    else:
+        decided = f"{100 * p.decided:.1f}% decided"
     cex = "counterexample" if p.counterexamples == 1 else "counterexamples"
     return (
-        f"[{p.index + 1}/{p.total}] {p.property}  {p.subareas:,} sub-areas  {decided} decided  "
+        f"[{p.index + 1}/{p.total}] {p.property}  {p.subareas:,} sub-areas  {decided}  "
         f"{p.counterexamples} {cex}  {_elapsed(p.elapsed_s)} / {_elapsed(p.budget_s)}"
     )
 

@@ -164,3 +164,5 @@ class Progress:
     elapsed_s: float
     budget_s: float
     """The per-property timeout."""
+    unsafe: float = 0.0
+    """Of ``decided``, the volume fraction proven unsafe (the rest is proven safe)."""

@@ -7,7 +7,9 @@ the process's start-up, done once before the first property's clock starts):
 
 1. a search on the region itself: centres and random points of every root box,
    then a few projected gradient steps from the most promising;
-2. bisection (or the uniform grid) with a bounder per case; after every batch the
+2. refinement with a bounder per case: bisection in decide mode, the measuring loop
+   (:mod:`ivspec.engine.measure`: best-first, partial credit) in measure mode, or the
+   uniform grid; after every batch the
    falsifier looks at it: centres of the boxes proven unsafe are confirmed at once,
    and the undecided boxes nearest to failing give centres, random points and,
    every few batches, gradient steps;
@@ -28,6 +30,7 @@ import numpy as np
 from ivspec.engine import bisect as bs
 from ivspec.engine.estimate import estimate_for
 from ivspec.engine.falsify import Falsifier
+from ivspec.engine.measure import measure
 from ivspec.engine.options import CheckOptions
 from ivspec.engine.result import Estimate, Progress, PropertyResult, Reason, Verdict, Volume
 from ivspec.network.network import Network
@@ -121,6 +124,7 @@ class _Hooks(bs.Hooks):
                 total=self.total,
                 subareas=outcome.subareas,
                 decided=min(1.0, outcome.safe + outcome.unsafe),
+                unsafe=outcome.unsafe,
                 counterexamples=len(self.f.found),
                 elapsed_s=elapsed,
                 budget_s=self.budget,
@@ -203,6 +207,18 @@ def verify(
     elif options.uniform is not None:
         out = bs.uniform(
             tasks, n=options.uniform, timeout=options.timeout, batch=batch, hooks=hooks, start=start
+        )
+    elif not decide:
+        out = measure(
+            tasks,
+            n_inputs=problem.n_inputs,
+            timeout=options.timeout,
+            max_depth=options.max_depth,
+            max_subareas=options.max_subareas,
+            batch=batch,
+            split_rule=options.split,
+            hooks=hooks,
+            start=start,
         )
     else:
         out = bs.bisect(

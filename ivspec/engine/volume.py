@@ -153,13 +153,18 @@ def _cdf(c: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     scale = np.abs(s)[:, None] + c.sum(axis=1, keepdims=True)
     delta = gamma(d + 2, u) * scale  # |base - exact| (sum, subtraction)
     pos = np.maximum(base, 0.0)
-    power = pos.copy()
-    for _ in range(d - 1):  # d - 1 multiplications: relative error gamma(d - 1)
-        power = power * pos
     top = pos + delta  # >= both the computed and the exact clipped base
-    top_pow = top ** (d - 1)
-    # |pos^d - exact^d| <= d delta top^(d-1) (the base's error) + gamma(d-1) top^d (powers)
-    term_err = np.where(base + delta > 0, d * delta * top_pow + gamma(d, u) * top_pow * top, 0.0)
+    power, top_pow = pos.copy(), top.copy()
+    for _ in range(d - 2):  # pos^(d-1) and top^(d-1): relative error gamma(d - 2) each
+        power *= pos
+        top_pow *= top
+    if d == 1:
+        top_pow = np.ones_like(top)
+    else:
+        power *= pos  # pos^d: gamma(d - 1)
+    # |pos^d - exact^d| <= d delta top^(d-1) (the base's error) + gamma(d-1) top^d (powers);
+    # top_pow's own rounding is covered by using gamma(d) and the final (1 + 4 g) factor
+    term_err = np.where(base + delta > 0, (d * delta + gamma(d, u) * top) * top_pow, 0.0)
     total = (sign * power).sum(axis=1)
     n_terms = vertices.shape[0]
     sum_err = gamma(n_terms, u) * power.sum(axis=1) + term_err.sum(axis=1)

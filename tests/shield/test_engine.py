@@ -43,7 +43,11 @@ def test_shield_forbids_every_sampled_choice_of_the_action(setting, options) -> 
     assert chosen.any()
     assert not (chosen & allowed[:, ACTION]).any()  # soundness: no chosen point slips through
     forbidden = 1.0 - allowed[:, ACTION].mean()
-    assert abs(forbidden - result.failure_rate) < 0.05  # the sub-areas are the reported ones
+    # the sub-areas are the reported ones: they cover the failure rate, exactly under uniform
+    # subdivision; measure mode keeps a partly credited sub-area whole, so it may cover more
+    assert forbidden >= result.failure_rate - 0.05
+    if "uniform" in options:
+        assert abs(forbidden - result.failure_rate) < 0.05
     assert allowed[:, [a for a in range(12) if a != ACTION]].all()
     policy = ShieldedPolicy(net.run_onnx, shield)
     taken = [policy(x) for x in xs[chosen][:20]]
@@ -68,7 +72,9 @@ def test_sub_areas_measure_the_failure_rate_where_a_pinned_box_meets_a_free_one(
     assert 0.0 < result.failure_rate < 1.0
     measure = Measure.of_problem(problem)
     covered = measure.volumes(result.unsafe_lo, result.unsafe_hi).sum() / measure.total
-    assert covered == pytest.approx(result.failure_rate, rel=1e-9)
+    assert covered >= result.failure_rate * (1 - 1e-9)  # partly credited sub-areas: whole
+    if "uniform" in options:
+        assert covered == pytest.approx(result.failure_rate, rel=1e-9)
     assert Shield.from_report(report).property_names == ("mixed",)
 
 

@@ -1,0 +1,332 @@
+"""Measure mode's loop: best-first refinement with partial credit, in one function.
+
+:func:`measure` owns its worklist (:class:`Pool`, one per case) and, batch after batch,
+in this order: pops the boxes of highest priority (undecided volume times what refining
+them is expected to decide, :func:`expected_gain`), bounds them (with linear
+functions of the input when the bounder gives them), classifies them with the case's
+formula (Kleene), credits the proven part of each undecided box, hands the batch to the
+falsifier, and splits the undecided boxes on the input of largest influence.
+
+Partial credit. A box carries its weight (volume share) and two sound lower bounds of the
+volume inside it known safe and known unsafe; its undecided volume is the rest, and
+``safe + unsafe + undecided = 1`` holds at every moment. On a box the formula leaves
+undecided, an atom i is *eligible* for safe credit when "atom i holds on a set" implies
+"the formula holds there", given what the Kleene statuses of the box already prove:
+
+- a formula that is the atom itself;
+- under ``Or``: any eligible atom of any child;
+- under ``And``: an eligible atom of a child whose siblings are all proven TRUE on the box.
+
+The set where atom i's lower linear function is positive is inside the set where the atom
+holds (strict or not), so its volume (:func:`~ivspec.engine.volume.positive_share`, a sound
+lower bound) is credited safe, for the best eligible atom. Unsafe credit is the dual: the
+set where an atom's upper function is negative makes it false, eligible atoms being the
+formula itself, any of an ``And``'s children, and a child of an ``Or`` whose siblings are
+all proven FALSE. A combined margin (a weighted sum of atoms) is not credited yet.
+
+A box's credit never shrinks as it is refined: a child inherits the share of its parent's
+best halfspace that falls inside it, and keeps the larger of that and its own. A partly
+credited box is never "proven safe": it stays an undecided sub-area in the result (whole),
+so the shield and ``--unsafe-areas`` treat all of it as not proven safe.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ivspec.engine import bisect as bs
+from ivspec.engine.result import Reason
+from ivspec.engine.volume import positive_share
+from ivspec.problem import KLEENE, MINMAX, AtomRef, Formula, Or, columns, evaluate
+
+CREDIT_SLACK = 1.0 - 2.0**-40
+"""Credited volume is ``weight * share * CREDIT_SLACK``: the product's rounding cannot push
+it past the exact share."""
+GAIN_RATE = 16.0
+"""Priority is undecided volume times ``exp(GAIN_RATE * r)`` (:func:`expected_gain`): on
+the Panda net at 40,000 sub-areas, rates 4 / 16 / 64 proved 5 / 12 / 9% of ``theta_0L``
+safe and 16 / 23 / 19% of ``theta_4L``; undecided volume alone (rate 0) 2 / 7% in 10 s runs
+of 37,000-49,000 sub-areas, and today's depth-first bisection 1.1 / 8.4% at 40,000.
+(2026-12-19, one core of a busy 2-core machine.)"""
+
+
+class Pool:
+    """One case's undecided boxes with their weight, credit, best halfspaces and depth."""
+
+    FIELDS = ("lo", "hi", "weight", "safe", "unsafe", "gain", "depth", "sc", "sk", "uc", "uk")
+
+    def __init__(self, n_inputs: int) -> None:
+        self.lo = np.empty((0, n_inputs))
+        self.hi = np.empty((0, n_inputs))
+        self.weight = np.empty(0)
+        self.safe = np.empty(0)
+        """Volume (weight units) known safe inside each box."""
+        self.unsafe = np.empty(0)
+        self.gain = np.empty(0)
+        """What refining each box is expected to decide, per unit of its undecided volume."""
+        self.depth = np.empty(0, dtype=np.int64)
+        self.sc = np.empty((0, n_inputs))
+        """Best safe halfspace ``sc . x + sk > 0`` (zeros: none)."""
+        self.sk = np.empty(0)
+        self.uc = np.empty((0, n_inputs))
+        """Best unsafe halfspace ``uc . x + uk > 0``."""
+        self.uk = np.empty(0)
+
+    def __len__(self) -> int:
+        return self.weight.shape[0]
+
+    @property
+    def open(self) -> np.ndarray:
+        return np.maximum(self.weight - self.safe - self.unsafe, 0.0)
+
+    @property
+    def priority(self) -> np.ndarray:
+        return self.open * self.gain
+
+    def top(self) -> float:
+        return float(self.priority.max()) if len(self) else -1.0
+
+    def push(self, **arrays: np.ndarray) -> None:
+        for name in self.FIELDS:
+            setattr(self, name, np.concatenate([getattr(self, name), arrays[name]]))
+
+    def pop(self, k: int) -> dict[str, np.ndarray]:
+        """The ``k`` boxes of highest priority (equal priorities: a fixed choice)."""
+        prio = self.priority
+        k = min(k, prio.size)
+        if k < prio.size:
+            pick = np.argpartition(-prio, k - 1, kind="introselect")[:k]
+            pick = np.sort(pick)
+        else:
+            pick = np.arange(prio.size)
+        keep = np.ones(prio.size, dtype=bool)
+        keep[pick] = False
+        out = {name: getattr(self, name)[pick] for name in self.FIELDS}
+        for name in self.FIELDS:
+            setattr(self, name, getattr(self, name)[keep])
+        return out
+
+
+@dataclass
+class Bracket:
+    """Running volumes: proven safe, proven unsafe, the rest undecided."""
+
+    safe: float = 0.0
+    unsafe: float = 0.0
+
+
+def eligible(f: Formula, atoms: np.ndarray, want: np.int8) -> np.ndarray:
+    """(B, m) bool: atom i is eligible on box b when its holding (``want`` TRUE) or failing
+    (``want`` FALSE) on a set makes the formula hold (fail) there, given the Kleene
+    statuses ``atoms`` (B, m) of the box (module docstring)."""
+    if isinstance(f, AtomRef):
+        out = np.zeros(atoms.shape, dtype=bool)
+        out[:, f.index] = True
+        return out
+    kids = [eligible(c, atoms, want) for c in f.children]
+    if isinstance(f, Or) == (want == bs.TRUE):  # Or for safe, And for unsafe: any child
+        return np.logical_or.reduce(kids)
+    status = [evaluate(c, columns(atoms), KLEENE) == want for c in f.children]
+    out = np.zeros(atoms.shape, dtype=bool)
+    for i, kid in enumerate(kids):
+        others = np.logical_and.reduce([s for j, s in enumerate(status) if j != i] or [True])
+        out |= kid & np.asarray(others)[:, None]
+    return out
+
+
+def best_halfspace(coef, const, ok, lo, hi) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For every box, the eligible atom whose halfspace ``coef . x + const > 0`` covers the
+    most of it: (share, coef, const). ``coef`` (B, m, n), ``const`` (B, m), ``ok`` (B, m).
+
+    Candidates are ranked by the halfspace's value at the box centre over its spread, and
+    the two best measured (on the Panda net, measuring all 11 atoms instead credited the
+    same to 4 digits)."""
+    centre = 0.5 * lo + 0.5 * hi
+    spread = np.einsum("bmn,bn->bm", np.abs(coef), hi - lo) + 1e-300
+    score = np.where(ok, (np.einsum("bmn,bn->bm", coef, centre) + const) / spread, -np.inf)
+    rows = np.arange(lo.shape[0])
+    share = np.zeros(lo.shape[0])
+    best_c = np.zeros(lo.shape)
+    best_k = np.zeros(lo.shape[0])
+    order = np.argsort(-score, axis=1, kind="stable")
+    for rank in range(min(2, coef.shape[1])):
+        pick = order[:, rank]
+        valid = np.isfinite(score[rows, pick])
+        c, k = coef[rows, pick], const[rows, pick]
+        s = np.where(valid, positive_share(c, k, lo, hi), 0.0)
+        better = s > share
+        share = np.where(better, s, share)
+        best_c[better], best_k[better] = c[better], k[better]
+    return share, best_c, best_k
+
+
+def measure(
+    tasks: list[bs.CaseTask],
+    *,
+    n_inputs: int,
+    timeout: float,
+    max_depth: int,
+    max_subareas: int,
+    batch: int,
+    split_rule: str,
+    hooks: bs.Hooks,
+    start: float | None = None,
+) -> bs.Outcome:
+    """Refine every case's boxes best-first (undecided volume times :func:`expected_gain`),
+    crediting partly decided boxes, until the pools are empty or a budget (timeout,
+    sub-areas, leaves, ``hooks`` saying stop, Ctrl-C) ends the run; the bracket reached is
+    the outcome's volumes."""
+    start = time.perf_counter() if start is None else start
+    out = bs.Outcome()
+    bracket = Bracket()
+    pools = []
+    for task in tasks:
+        pool = Pool(n_inputs)
+        k = task.lo.shape[0]
+        zeros = np.zeros((k, n_inputs))
+        pool.push(
+            lo=task.lo, hi=task.hi, weight=task.weight, safe=np.zeros(k), unsafe=np.zeros(k),
+            gain=np.ones(k), depth=np.zeros(k, dtype=np.int64),
+            sc=zeros, sk=np.zeros(k), uc=zeros, uk=np.zeros(k),
+        )  # fmt: skip
+        pools.append(pool)
+    total = float(sum(t.weight.sum() for t in tasks))
+    batch_no = 0
+    inflight = None
+    try:
+        while any(len(p) for p in pools):
+            out.safe, out.unsafe = bracket.safe, bracket.unsafe
+            out.undecided = max(0.0, total - bracket.safe - bracket.unsafe)
+            elapsed = time.perf_counter() - start
+            if elapsed >= timeout:
+                out.stop = Reason.TIMEOUT
+                break
+            if out.subareas >= max_subareas or out.leaves.count >= bs.LEAF_CAP:
+                out.stop = Reason.BUDGET
+                break
+            if not hooks.keep_going(out, elapsed):
+                out.stop = Reason.INTERRUPTED
+                break
+
+            # 1. pop: the case whose best box has the most undecided volume, its top boxes
+            c = int(np.argmax([p.top() for p in pools]))
+            task, pool = tasks[c], pools[c]
+            inflight = box = pool.pop(min(batch, max_subareas - out.subareas))
+            lo, hi, weight = box["lo"], box["hi"], box["weight"]
+            box = {name: a.copy() for name, a in box.items()}
+            before = float(box["safe"].sum()), float(box["unsafe"].sum())
+
+            # 2. bound
+            try:
+                bounds = task.bounder.bound(lo, hi, linear=True)
+            except bs.DeadlinePassed:
+                out.stop = Reason.TIMEOUT
+                break
+            out.subareas += lo.shape[0]
+
+            # 3. classify
+            atoms = bs.atom_status(bounds.lower, bounds.upper, task.strict)
+            status = evaluate(task.formula, columns(atoms), KLEENE)
+            safe, unsafe, open_ = status == bs.TRUE, status == bs.FALSE, status == bs.UNKNOWN
+            box["safe"][safe], box["unsafe"][safe] = weight[safe], 0.0
+            box["safe"][unsafe], box["unsafe"][unsafe] = 0.0, weight[unsafe]
+
+            # 4. credit the proven part of each undecided box
+            rows = np.flatnonzero(open_)
+            if rows.size and bounds.linear is not None:
+                credit(box, rows, task.formula, atoms[rows], bounds.linear)
+
+            box["gain"] = expected_gain(task.formula, bounds)
+
+            # 5. falsify
+            upper = evaluate(task.formula, columns(bounds.upper), MINMAX)
+            if hooks.on_batch(task, lo, hi, status, upper, batch_no):
+                out.found = True
+            batch_no += 1
+
+            # 6. split the undecided boxes with volume left to gain; the rest are leaves
+            dims = np.full(lo.shape[0], -1)
+            if open_.any():
+                influence = bs.split_influence(bounds, atoms, open_)
+                rule = split_rule if influence is not None else "width"
+                dims[open_] = bs.choose_split(lo[open_], hi[open_], influence, rule)
+            spent = weight - box["safe"] - box["unsafe"] <= 0
+            stuck = open_ & ((box["depth"] >= max_depth) | (dims < 0) | spent)
+            go = np.flatnonzero(open_ & ~stuck)
+            kids = children({n: a[go] for n, a in box.items()}, dims[go])
+            kept = ~open_ | stuck  # boxes that end here, with their credit
+            after = (
+                float(box["safe"][kept].sum() + kids["safe"].sum()),
+                float(box["unsafe"][kept].sum() + kids["unsafe"].sum()),
+            )
+
+            # 7. commit the batch: the bracket, the leaves, the children
+            bracket.safe, bracket.unsafe = (
+                bracket.safe + after[0] - before[0],
+                bracket.unsafe + after[1] - before[1],
+            )
+            out.false_boxes += int(unsafe.sum())
+            out.depth_limited += int((stuck & ~spent).sum())
+            out.leaves.add(lo[unsafe], hi[unsafe], True, task.index)
+            out.leaves.add(lo[stuck], hi[stuck], False, task.index)
+            pool.push(**kids)
+            inflight = None
+            out.peak_stack = max(out.peak_stack, sum(len(p) for p in pools))
+    except KeyboardInterrupt:
+        out.stop = Reason.INTERRUPTED
+    if inflight is not None:  # a batch cut short: its boxes stay whole and undecided
+        out.leaves.add(inflight["lo"], inflight["hi"], False, task.index)
+    for task, pool in zip(tasks, pools, strict=True):
+        out.leaves.add(pool.lo, pool.hi, False, task.index)
+    out.safe, out.unsafe = bracket.safe, bracket.unsafe
+    out.undecided = max(0.0, total - bracket.safe - bracket.unsafe)
+    return out
+
+
+def expected_gain(formula: Formula, bounds) -> np.ndarray:
+    """(B,) in (0, 1]: how near each box is to being decided, ``exp(GAIN_RATE * r)`` with
+    ``r <= 0`` the formula's margin read on the atoms' ``lower / (upper - lower)`` (0 when
+    proven)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        gap = bounds.upper - bounds.lower
+        ratio = np.where(gap > 0, bounds.lower / gap, 0.0)
+    ratio = np.clip(np.nan_to_num(ratio, nan=-50.0), -50.0, 0.0)
+    return np.exp(GAIN_RATE * evaluate(formula, columns(ratio), MINMAX))
+
+
+def credit(box, rows, formula, atoms, linear) -> None:
+    """Raise the safe and unsafe credit of boxes ``rows`` of ``box`` (in place) to the best
+    eligible atom's halfspace, and record that halfspace (module docstring)."""
+    lo, hi, weight = box["lo"][rows], box["hi"][rows], box["weight"][rows]
+    sides = (
+        ("safe", "sc", "sk", bs.TRUE, linear.lower_coef[rows], linear.lower_const[rows]),
+        ("unsafe", "uc", "uk", bs.FALSE, -linear.upper_coef[rows], -linear.upper_const[rows]),
+    )
+    for known, coef, const, want, a, b in sides:
+        share, cc, ck = best_halfspace(a, b, eligible(formula, atoms, want), lo, hi)
+        value = weight * share * CREDIT_SLACK
+        better = rows[value > box[known][rows]]
+        pick = value > box[known][rows]
+        box[known][better] = value[pick]
+        box[coef][better], box[const][better] = cc[pick], ck[pick]
+
+
+def children(box: dict[str, np.ndarray], dims: np.ndarray) -> dict[str, np.ndarray]:
+    """Both halves of every box, each with half the weight and the share of its parent's
+    best halfspaces that falls inside it (at most its parent's credit, all of it when the
+    halves' shares add up)."""
+    clo, chi = bs.split(box["lo"], box["hi"], dims)
+    kids = {name: np.repeat(box[name], 2, axis=0) for name in box}
+    kids["lo"], kids["hi"] = clo, chi
+    kids["weight"] = kids["weight"] * 0.5
+    kids["depth"] = kids["depth"] + 1
+    for known, coef, const in (("safe", "sc", "sk"), ("unsafe", "uc", "uk")):
+        has = np.flatnonzero(kids[known] > 0)
+        share = np.zeros(clo.shape[0])
+        if has.size:
+            share[has] = positive_share(kids[coef][has], kids[const][has], clo[has], chi[has])
+        kids[known] = np.minimum(kids["weight"] * share * CREDIT_SLACK, kids[known])
+    return kids

@@ -1,0 +1,253 @@
+"""The measuring loop: partial credit never beyond the truth, a bracket that always adds up.
+
+The bounder here is a stand-in with linear functions (a network with no hidden layer is
+linear, so its atoms are, up to onnxruntime's float32 rounding, which a generous margin
+covers); the truth is dense sampling through onnxruntime, with a binomial tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+import ivspec
+from ivspec.engine import bisect as bs
+from ivspec.engine.measure import eligible, measure
+from ivspec.engine.result import Reason
+from ivspec.network import random_mlp
+from ivspec.problem import And, AtomRef, Case, Measure, Or, Problem
+
+
+@dataclass(frozen=True, eq=False)
+class Linear:
+    lower_coef: np.ndarray
+    lower_const: np.ndarray
+    upper_coef: np.ndarray
+    upper_const: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class Bounds:
+    lower: np.ndarray
+    upper: np.ndarray
+    influence: np.ndarray
+    linear: Linear | None
+
+
+class LinearNetBounder:
+    """Sound linear bounds of the atoms of a network with no hidden layer."""
+
+    def __init__(self, network, coeffs, consts, with_linear=True, interrupt_at=None):
+        (layer,) = network.layers
+        self.coef = coeffs @ layer.weight  # (m, n)
+        self.const = coeffs @ layer.bias + consts
+        self.abs_c = np.abs(coeffs)
+        self.w, self.b = np.abs(layer.weight), np.abs(layer.bias)
+        self.with_linear = with_linear
+        self.calls, self.interrupt_at = 0, interrupt_at
+        self.deadline = None
+
+    def bound(self, lo, hi, linear=False):
+        self.calls += 1
+        if self.calls == self.interrupt_at:
+            raise KeyboardInterrupt
+        big = np.maximum(np.abs(lo), np.abs(hi))  # (B, n)
+        # float32 input rounding and onnxruntime's sums: far below 1e-5 of the magnitudes
+        eps = 1e-5 * ((big @ self.w.T + self.b) @ self.abs_c.T) + 1e-30  # (B, m)
+        const = self.const[None] - eps
+        coef = np.broadcast_to(self.coef, (lo.shape[0], *self.coef.shape))
+        spread = np.abs(coef) * (hi - lo)[:, None, :]
+        mid = (0.5 * lo + 0.5 * hi) @ self.coef.T
+        lower = mid + const - 0.5 * spread.sum(axis=2) - 1e-9 * (1 + np.abs(mid))
+        upper = mid + self.const[None] + eps + 0.5 * spread.sum(axis=2) + 1e-9 * (1 + np.abs(mid))
+        fn = Linear(coef, const, coef, self.const[None] + eps) if linear else None
+        return Bounds(lower, upper, spread.sum(axis=1), fn if self.with_linear else None)
+
+
+FORMULAS = {
+    "atom": AtomRef(0),
+    "or": Or((AtomRef(0), AtomRef(1))),
+    "and": And((AtomRef(0), AtomRef(1))),
+    "or of and": Or((And((AtomRef(0), AtomRef(1))), AtomRef(2))),
+}
+
+
+def _setup(seed, formula, **bounder):
+    net = random_mlp([3, 3], seed=seed)
+    rng = np.random.default_rng(seed)
+    coeffs = rng.normal(size=(3, 3))
+    consts = rng.normal(size=3) * 0.3
+    lo, hi = -np.ones((1, 3)), np.ones((1, 3))
+    case = Case(lo, hi, coeffs, consts, np.array([True, False, True]), formula)
+    b = LinearNetBounder(net, coeffs, consts, **bounder)
+    task = bs.CaseTask(0, b, formula, case.strict, lo, hi, np.ones(1))
+    return net, case, task
+
+
+def _run(task, hooks=None, **kw):
+    args = dict(n_inputs=3, timeout=60.0, max_depth=30, max_subareas=400, batch=16)
+    args.update(kw)
+    return measure([task], split_rule="influence", hooks=hooks or bs.Hooks(), **args)
+
+
+def _sampled_safe(net, case, points=200_000, seed=0):
+    x = np.random.default_rng(seed).uniform(case.lo[0], case.hi[0], (points, 3))
+    y = net.run_onnx(x.astype(np.float32).astype(np.float64))
+    return float(case.holds(y).mean()), points
+
+
+def _tolerance(p, n):
+    """Five binomial standard deviations (at least that of one point): a false alarm
+    about once in 3 million runs."""
+    return 5.0 * math.sqrt(max(p * (1 - p), 1.0 / n) / n)
+
+
+@pytest.mark.parametrize("shape", list(FORMULAS))
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_credit_never_exceeds_the_sampled_truth(shape, seed):
+    net, case, task = _setup(seed, FORMULAS[shape])
+    out = _run(task)
+    assert out.safe + out.unsafe + out.undecided == pytest.approx(1.0, abs=1e-12)
+    p, n = _sampled_safe(net, case)
+    tol = _tolerance(p, n)
+    assert out.safe <= p + tol
+    assert out.unsafe <= (1 - p) + tol
+
+
+def test_partial_credit_adds_to_whole_boxes():
+    _, _, with_fn = _setup(0, FORMULAS["or"])
+    _, _, without = _setup(0, FORMULAS["or"], with_linear=False)
+    a, b = _run(with_fn, max_subareas=200), _run(without, max_subareas=200)
+    assert a.safe + a.unsafe > b.safe + b.unsafe + 0.05
+
+
+def test_deterministic():
+    outs = [_run(_setup(3, FORMULAS["or of and"])[2]) for _ in range(2)]
+    assert outs[0].safe == outs[1].safe and outs[0].unsafe == outs[1].unsafe
+    for x, y in zip(outs[0].leaves.arrays(3), outs[1].leaves.arrays(3), strict=True):
+        assert np.array_equal(x, y)
+
+
+def _covers(out, case):
+    """The sub-areas not proven safe weigh at least the failure volume (unsafe + undecided)."""
+    lo, hi, _, _ = out.leaves.arrays(3)
+    weight = Measure.of_region([(case.lo, case.hi)])
+    covered = float(weight.volumes(lo, hi).sum() / weight.total)
+    return covered >= out.unsafe + out.undecided - 1e-12
+
+
+class StopAfter(bs.Hooks):
+    def __init__(self, calls):
+        self.calls = calls
+
+    def keep_going(self, outcome, elapsed):
+        self.calls -= 1
+        return self.calls > 0
+
+
+@pytest.mark.parametrize("how", ["progress", "timeout", "ctrl-c", "budget", "done"])
+def test_stopped_runs_report_a_consistent_bracket(how):
+    _, case, task = _setup(4, FORMULAS["or"], interrupt_at=5 if how == "ctrl-c" else None)
+    kw = {"max_subareas": 10**6, "max_depth": 12}
+    hooks = StopAfter(4) if how == "progress" else None
+    if how == "timeout":
+        kw["timeout"] = 1e-9
+    if how == "budget":
+        kw["max_subareas"] = 40
+    out = _run(task, hooks, **{**kw, **({"max_depth": 5} if how == "done" else {})})
+    expected = {
+        "progress": Reason.INTERRUPTED,
+        "timeout": Reason.TIMEOUT,
+        "ctrl-c": Reason.INTERRUPTED,
+        "budget": Reason.BUDGET,
+        "done": None,
+    }[how]
+    assert out.stop is expected
+    assert out.safe + out.unsafe + out.undecided == pytest.approx(1.0, abs=1e-12)
+    assert 0 <= out.safe and 0 <= out.unsafe and 0 <= out.undecided
+    assert _covers(out, case)
+
+
+def test_eligible_atoms_by_formula_shape():
+    t, u, f = bs.TRUE, bs.UNKNOWN, bs.FALSE
+    atoms = np.array([[u, t, u], [u, u, u], [u, f, f]], dtype=np.int8)
+    both = And((AtomRef(0), AtomRef(1)))
+    # safe: under And an atom counts only where its sibling is proven TRUE
+    assert eligible(both, atoms, t).tolist() == [
+        [True, False, False],
+        [False, False, False],
+        [False, False, False],
+    ]
+    either = Or((AtomRef(0), AtomRef(2)))
+    assert eligible(either, atoms, t)[:, [0, 2]].all()
+    # unsafe: the dual (under Or an atom counts where its siblings are proven FALSE)
+    assert eligible(either, atoms, f).tolist() == [
+        [False, False, False],
+        [False, False, False],
+        [True, False, False],
+    ]
+    assert eligible(both, atoms, f)[:, [0, 1]].all()
+
+
+def test_measure_mode_through_check(monkeypatch):
+    """verify routes measure mode to the loop; the result's areas cover its failure rate."""
+    from ivspec.engine import bounds
+
+    net, case, _ = _setup(5, FORMULAS["or"])
+    problem = Problem(
+        "p", (case,), ("a", "b", "c"), ("y0", "y1", "y2"), np.ones(3), np.zeros(3),
+        np.ones(3), np.zeros(3),
+    )  # fmt: skip
+    monkeypatch.setattr(
+        bounds, "make_bounder", lambda network, c, d, **kw: LinearNetBounder(network, c, d)
+    )
+    seen = []
+    r = ivspec.check(
+        net, problem, mode="measure", max_subareas=300, batch=16, progress=seen.append
+    ).properties[0]
+    v = r.volume
+    assert v.safe + v.unsafe + v.undecided == pytest.approx(1.0)
+    assert seen and all(0 <= s.unsafe <= s.decided <= 1 for s in seen)
+    assert r.failure_rate == pytest.approx(v.unsafe + v.undecided)
+    covered = Measure.of_problem(problem).volumes(r.unsafe_lo, r.unsafe_hi).sum() / 8.0
+    assert covered >= r.failure_rate - 1e-9
+    p, n = _sampled_safe(net, case)
+    assert v.safe <= p + _tolerance(p, n) and v.unsafe <= 1 - p + _tolerance(p, n)
+
+
+def test_progress_shows_the_bracket():
+    from ivspec.cli.progress import describe
+    from ivspec.engine.result import Progress
+
+    p = Progress("p", 0, 1, 100, decided=0.5, counterexamples=0, elapsed_s=1, budget_s=9)
+    assert "50.0% decided" in describe(p)
+    q = Progress("p", 0, 1, 100, 0.5, 0, 1, 9, unsafe=0.125)
+    assert "37.5% safe  12.5% unsafe  50.0% undecided" in describe(q)
+
+
+@pytest.mark.parametrize(
+    ("seed", "shape"),
+    [(2, "or"), (8, "or"), (4, "and"), (5, "and"), (0, "or of and"), (1, "atom")],
+)
+def test_real_bounder_credit_never_exceeds_the_sampled_truth(seed, shape):
+    """The symbolic bounder's linear functions on small ReLU nets, end to end (instances
+    where neither safe nor unsafe volume is all of the box)."""
+    net = random_mlp([3, 8, 8, 3], seed=seed)
+    rng = np.random.default_rng(seed)
+    formula = FORMULAS[shape]
+    case = Case(
+        -np.ones((1, 3)), np.ones((1, 3)), rng.normal(size=(3, 3)), rng.normal(size=3) * 0.3,
+        np.array([True, False, True]), formula,
+    )  # fmt: skip
+    problem = Problem(
+        "p", (case,), ("a", "b", "c"), ("y0", "y1", "y2"), np.ones(3), np.zeros(3),
+        np.ones(3), np.zeros(3),
+    )  # fmt: skip
+    r = ivspec.check(net, problem, mode="measure", max_subareas=1500, batch=64, estimate=0)
+    v = r.properties[0].volume
+    p, n = _sampled_safe(net, case)
+    assert v.safe <= p + _tolerance(p, n) and v.unsafe <= 1 - p + _tolerance(p, n)
+    assert v.safe > 0.04 and v.unsafe > 0.02  # both were credited: the test can fail
