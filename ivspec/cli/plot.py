@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> ExitCode:
     from ivspec import api
     from ivspec.report.plot import check_image_path, plot_verdict_map
 
-    fixed = {"mode": "measure"}
+    fixed = {"mode": "measure", "estimate": 0}  # a map shows sub-areas, not an estimate
     if args.timeout is None:
         fixed["timeout"] = PLOT_TIMEOUT_S
     if args.max_depth is None:

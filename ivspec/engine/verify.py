@@ -159,6 +159,9 @@ def make_tasks(
 
 
 FINAL_ROWS = 32
+ESTIMATE_SHARE = 0.25
+"""Most of a property's time budget the sampled estimate may take (it runs first); past it
+the estimate is labelled cut short with the points it drew."""
 """Proven-unsafe sub-areas replayed per step of the last try (the budget is checked between)."""
 
 
@@ -190,7 +193,11 @@ def verify(
     hooks = _Hooks(falsifier, decide, problem, progress, index, total, options.timeout, start)
 
     interrupted = False
+    estimate = None
     try:
+        # the sampled estimate first, within its share of the budget: the engine's loop
+        # refines until the deadline, and would leave it no time
+        estimate = estimate_for(problem, network, options, start + ESTIMATE_SHARE * options.timeout)
         for task in tasks:
             if time.perf_counter() >= deadline:
                 break
@@ -253,9 +260,8 @@ def verify(
         close = getattr(task.bounder, "close", None)
         if close is not None:
             close()
-    estimate = None
-    if out.stop is not Reason.INTERRUPTED:  # the sampled estimate, within the budget
-        estimate = estimate_for(problem, network, options, deadline)
+    if out.stop is Reason.INTERRUPTED:
+        estimate = None
     return _result(problem, options, out, falsifier, time.perf_counter() - start, estimate)
 
 
