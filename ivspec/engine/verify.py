@@ -215,31 +215,19 @@ def verify(
         out = bs.uniform(
             tasks, n=options.uniform, timeout=options.timeout, batch=batch, hooks=hooks, start=start
         )
-    elif not decide:
-        out = measure(
-            tasks,
-            n_inputs=problem.n_inputs,
-            timeout=options.timeout,
-            max_depth=options.max_depth,
-            max_subareas=options.max_subareas,
-            batch=batch,
-            split_rule=options.split,
-            hooks=hooks,
-            start=start,
-        )
     else:
-        out = bs.bisect(
-            tasks,
+        refine = dict(
             n_inputs=problem.n_inputs,
             timeout=options.timeout,
             max_depth=options.max_depth,
             max_subareas=options.max_subareas,
             batch=batch,
             split_rule=options.split,
-            decide=decide,
             hooks=hooks,
             start=start,
         )
+        # measure mode refines best-first with partial credit; decide mode bisects
+        out = bs.bisect(tasks, decide=True, **refine) if decide else measure(tasks, **refine)
     if out.false_boxes and not falsifier.found and out.stop is not Reason.INTERRUPTED:
         # the last try, in steps, while the budget lasts (the first step always runs)
         lo, hi, proven, case = out.leaves.arrays(problem.n_inputs)
