@@ -728,17 +728,20 @@ def _live_before(relaxed: list[_Relaxed], layer: EngineLayer) -> np.ndarray:
 
 def _unit_rows(layer: EngineLayer, live, eps_k, b: int, select=None):
     """Start rows ``+-`` each neuron of ``layer`` (exact: a unit row times ``W`` is ``W``'s
-    row), their constants, and the network error ``eps_k`` (§5)."""
+    row), their constants, the network error ``eps_k`` (§5), and the row block every box
+    shares (None for per-box ``select``)."""
     weight = layer.weight[:, live]  # columns of inactive neurons are 0
     if select is None:
         n = layer.n_out
         w = np.concatenate([weight, -weight])  # rows: +z, then -z (exact)
+        shared = w
         m = np.broadcast_to(w, (b, 2 * n, w.shape[1]))
         kappa = np.broadcast_to(np.concatenate([layer.bias, -layer.bias]), (b, 2 * n)).copy()
     elif select.ndim == 1:  # the same neurons on every box: one row block, broadcast
         n = select.size
         w = weight[select]
-        m = np.broadcast_to(np.concatenate([w, -w]), (b, 2 * n, w.shape[1]))
+        shared = np.concatenate([w, -w])
+        m = np.broadcast_to(shared, (b, 2 * n, w.shape[1]))
         bias = layer.bias[select]
         kappa = np.broadcast_to(np.concatenate([bias, -bias]), (b, 2 * n)).copy()
         eps_k = eps_k[:, select]
@@ -746,10 +749,11 @@ def _unit_rows(layer: EngineLayer, live, eps_k, b: int, select=None):
         n = select.shape[1]
         w = weight[select]
         m = np.concatenate([w, -w], axis=1)
+        shared = None
         bias = layer.bias[select]
         kappa = np.concatenate([bias, -bias], axis=1)
         eps_k = np.take_along_axis(eps_k, select, axis=1)
-    return m, kappa, np.abs(kappa), np.concatenate([eps_k, eps_k], axis=1), n, 1
+    return m, kappa, np.abs(kappa), np.concatenate([eps_k, eps_k], axis=1), n, 1, shared
 
 
 def _combined_rows(layer: EngineLayer, live, eta, tiny, lam):
@@ -763,7 +767,7 @@ def _combined_rows(layer: EngineLayer, live, eta, tiny, lam):
     err = bump(np.einsum("bm,bm->b", np.abs(lam), eta), lam.shape[1]) + tiny
     m = np.stack([row, -row], axis=1)
     kappa = np.stack([const, -const], axis=1)
-    return m, kappa, np.abs(kappa), np.stack([err, err], axis=1), 1, 2
+    return m, kappa, np.abs(kappa), np.stack([err, err], axis=1), 1, 2, None
 
 
 def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
@@ -774,23 +778,35 @@ def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
     ``n``) satisfies ``row(x') >= M x' + K`` in exact arithmetic, and so does each upper
     row with signs flipped (§6); otherwise ``linear`` is None.
     """
-    m, kappa, k_abs, err, n, steps = rows
+    m, kappa, k_abs, err, n, steps, shared = rows
     b = c0.shape[0]
     relax = kernels.relax_rows if fused else ref.relax_rows
     for j in range(k - 1, -1, -1):
         rel = relaxed[j]
         g_off = 2.0 * gamma(rel.offset.shape[1] + 3, FLOAT64_UNIT)
-        lam, d_kappa, d_abs, d_err = relax(m, *rel.compact_arrays, layers[j].bias[rel.live], g_off)
+        bias = layers[j].bias[rel.live]
+        # rows every box shares, many against the width behind: one GEMM (the reference
+        # path keeps the per-row form, which the tests compare it with)
+        first = fused and j == k - 1 and shared is not None
+        if first and 2 * (rel.weight.shape[1] + 3) <= shared.shape[0]:
+            m_t, d_kappa, d_abs, d_err = _shared_step(shared, rel, bias, g_off)
+            m = np.ascontiguousarray(m_t.transpose(0, 2, 1)) if j or linear else None
+        else:
+            lam, d_kappa, d_abs, d_err = relax(m, *rel.compact_arrays, bias, g_off)
+            n_rows = lam.shape[1]
+            m = (lam.reshape(b * n_rows, -1) @ rel.weight).reshape(b, n_rows, -1)
         kappa = kappa + d_kappa
         k_abs = k_abs + d_abs
         err = err + d_err + rel.tiny[:, None]
-        n_rows = lam.shape[1]
-        m = (lam.reshape(b * n_rows, -1) @ rel.weight).reshape(b, n_rows, -1)
         steps += 2
+    if m is None:  # the shared step's (B, n0, R) landed at the input: read it as it is
+        m, form = m_t, "bnr,bn->br"
+    else:
+        form = "brn,bn->br"
     abs_m = np.abs(m)
     n0 = c0.shape[1]
-    lin = np.einsum("brn,bn->br", m, c0) - np.einsum("brn,bn->br", abs_m, r0)
-    mag = np.einsum("brn,bn->br", abs_m, np.abs(c0) + r0)
+    lin = np.einsum(form, m, c0) - np.einsum(form, abs_m, r0)
+    mag = np.einsum(form, abs_m, np.abs(c0) + r0)
     # total >= the error eps of the invariant plus |computed kappa - exact sum of its terms|,
     # plus the rounding of lin and of the final sum: kappa - total is a sound constant (§6)
     total = bump(
@@ -802,7 +818,38 @@ def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
     )
     low = np.nextafter(kappa + lin - total, -np.inf)
     fn = (np.ascontiguousarray(m), np.nextafter(kappa - total, -np.inf)) if linear else None
-    return low[:, :n], -low[:, n:], abs_m.sum(axis=1), fn
+    return low[:, :n], -low[:, n:], abs_m.sum(axis=1 if form[1] == "r" else 2), fn
+
+
+def _shared_step(rows: np.ndarray, rel: _Relaxed, bias: np.ndarray, g_off: float):
+    """One backward step across ``rel``'s ReLU and affine map for start rows (R, n) that
+    every box shares, as a single GEMM whose right operand is the rows (§5, shared rows).
+
+    With ``R+ = max(R, 0)`` and ``R- = min(R, 0)`` the relaxed rows are
+    ``R+ diag(lower slope) + R- diag(upper slope)``, so each box's
+    ``M = R+ (s_lo W) + R- (s_up W)`` and its constants come from one product
+    ``[s_lo W, s_lo b, 0, s_lo eta; s_up W, s_up b, offset, -s_up eta].T @ [R+ R-].T``,
+    (B (n_prev + 3), 2n) @ (2n, R) with the boxes along the long side. No (B, R, n) array
+    exists. Returns (M transposed (B, n_prev, R), d_kappa, d_k_abs, d_err).
+    """
+    ls, us, offset, eta = rel.compact_arrays
+    weight_t = rel.weight.T
+    n, n_prev = rel.weight.shape
+    b = ls.shape[0]
+    x = np.empty((b, n_prev + 3, 2 * n))
+    for half, slope in ((x[:, :, :n], ls), (x[:, :, n:], us)):
+        np.multiply(slope[:, None, :], weight_t[None, :, :], out=half[:, :n_prev])
+        np.multiply(slope, bias, out=half[:, n_prev])
+    x[:, n_prev + 1, :n] = 0.0
+    x[:, n_prev + 1, n:] = offset
+    np.multiply(ls, eta, out=x[:, n_prev + 2, :n])
+    np.multiply(us, eta, out=x[:, n_prev + 2, n:])
+    np.negative(x[:, n_prev + 2, n:], out=x[:, n_prev + 2, n:])
+    right = np.concatenate([np.maximum(rows, 0.0), np.minimum(rows, 0.0)], axis=1).T
+    out = (x.reshape(b * (n_prev + 3), 2 * n) @ right).reshape(b, n_prev + 3, -1)
+    lb, off = out[:, n_prev], out[:, n_prev + 1]
+    d_err = out[:, n_prev + 2] + g_off * np.abs(off)
+    return out[:, :n_prev], off + lb, np.abs(off) + np.abs(lb), d_err
 
 
 def _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused):

@@ -130,3 +130,33 @@ def test_linear_bounds_agree_with_the_reference_path(margin):
     for name in ("lower_coef", "lower_const", "upper_coef", "upper_const"):
         got, want = getattr(fast[3], name), getattr(slow[3], name)
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
+
+
+@pytest.mark.parametrize("n_prev", [1, 9])
+def test_shared_step_matches_the_per_row_step(n_prev):
+    """The one-GEMM step for rows every box shares computes what the per-row step does
+    (relax_rows, then the GEMM with the weight), up to rounding."""
+    rng = _rng(11)
+    b, n = 13, 20
+    rows = rng.normal(0, 1, (2 * n, n))
+    rows[rng.random(rows.shape) < 0.2] = 0.0
+    rel = bounds._Relaxed(
+        lo=None,
+        hi=None,
+        a_max=None,
+        lower_slope=(rng.random((b, n)) < 0.5).astype(np.float64),
+        upper_slope=rng.uniform(0, 1, (b, n)),
+        offset=rng.uniform(0, 1, (b, n)),
+        eta=rng.uniform(0, 1e-6, (b, n)),
+    )
+    rel.live = np.arange(n)
+    rel.compact_arrays = rel.compact()
+    rel.weight = rng.normal(0, 1, (n, n_prev))
+    bias = rng.normal(0, 1, n)
+    m_t, d_kappa, d_abs, d_err = bounds._shared_step(rows, rel, bias, 1e-14)
+    lam, *want = ref.relax_rows(
+        np.broadcast_to(rows, (b, *rows.shape)), *rel.compact_arrays, bias, 1e-14
+    )
+    np.testing.assert_allclose(m_t.transpose(0, 2, 1), lam @ rel.weight, rtol=1e-12, atol=1e-12)
+    for g, w in zip((d_kappa, d_abs, d_err), want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13)
