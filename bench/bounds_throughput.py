@@ -1,26 +1,43 @@
-"""Throughput of the interval bound: boxes per second, ivspec's sound float32 path against a
-plain float64 numpy interval (no rounding care) over the same boxes, in chunks of 65,536;
-and the whole engine in the paper's uniform mode (``ivspec.check(..., uniform=N)``), as
-sub-areas per second of the report's ``time_s``.
+"""Throughput of the bounds: boxes per second.
+
+Interval: ivspec's sound float32 path against a plain float64 numpy interval (no rounding
+care) over the same boxes, in chunks of 65,536; and the whole engine in the paper's uniform
+mode (``ivspec.check(..., uniform=N)``), as sub-areas per second of the report's ``time_s``.
+
+Symbolic (the default method, which measure and decide mode use): boxes/s of
+``Bounder.bound`` with ``linear`` False and True on the Panda net (model B, ``theta_0L``,
+11 atoms) and on ACAS Xu 3_3 (property 2, 4 atoms), boxes a tenth of the region wide at
+random places, beside the FLOP ceiling (the backward passes' GEMM FLOPs per box against
+this machine's measured single-thread float64 GEMM rate, times the threads) and, with
+``--old REF`` (default with ``--write``), the same measurement of the code at git commit
+REF, extracted to a scratch folder and run in a child process.
 
     .venv/bin/python bench/bounds_throughput.py --write    # 2**20 boxes, 9-64-64-12, jobs=2
     .venv/bin/python bench/bounds_throughput.py --boxes 20000 --repeat 1   # smoke test
 
-The network is the paper's size (9 inputs, two hidden layers of 64, 12 outputs), random;
-the 12 atoms are y_j - y_0 (j = 1..11) and y_0. The boxes split [0, 1]^9 uniformly.
+The interval network is the paper's size (9 inputs, two hidden layers of 64, 12 outputs),
+random; the 12 atoms are y_j - y_0 (j = 1..11) and y_0. The boxes split [0, 1]^9 uniformly.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+REPO = Path(__file__).resolve().parents[1]
+# ``--tree PATH``: import ivspec from PATH (an older commit's files) instead of this repo
+_TREE = sys.argv[sys.argv.index("--tree") + 1] if "--tree" in sys.argv else None
+sys.path.insert(0, str(REPO))
+if _TREE:
+    sys.path.insert(0, _TREE)
 
 from bench.results import machine, replace_section  # noqa: E402
 from bench.scaling import problem  # noqa: E402
@@ -29,6 +46,16 @@ from ivspec.engine.bounds import Bounder  # noqa: E402
 from ivspec.network import random_mlp  # noqa: E402
 
 BASELINE_CHUNK = 65_536
+OLD_REF = "447079a"
+"""The commit before the symbolic bounder's throughput work (issue 20, item 2)."""
+SYMBOLIC = (
+    ("Panda model B, theta_0L", "examples/panda/model_b.onnx", "specs/panda_workspace.ivs"),
+    (
+        "ACAS Xu 3_3, property 2",
+        "../shared/benchmarks/acasxu/onnx/ACASXU_run2a_3_3_batch_2000.onnx",
+        "../shared/benchmarks/acasxu/vnnlib/prop_2.vnnlib",
+    ),
+)
 
 
 def uniform_boxes(n: int, n_in: int) -> tuple[np.ndarray, np.ndarray]:
@@ -68,6 +95,126 @@ def baseline(net, coeffs, consts, lo, hi):
     return lower, upper
 
 
+def symbolic_problem(onnx: str, spec: str, boxes: int, seed: int = 0):
+    """(network, case, lo, hi): the spec's first property, ``boxes`` random boxes a tenth
+    of its region wide in every free input."""
+    from ivspec.lang import open_problems
+    from ivspec.network import load_network
+
+    net = load_network(REPO / onnx)
+    case = open_problems(REPO / spec, net.n_inputs, net.n_outputs)[0].cases[0]
+    rng = np.random.default_rng(seed)
+    span = case.hi[0] - case.lo[0]
+    lo = case.lo[0] + rng.random((boxes, span.size)) * span * 0.9
+    return net, case, lo, lo + span * 0.1
+
+
+def symbolic_rates(boxes: int, jobs: int, repeat: int) -> dict:
+    """{net: {"jobs=J linear=L": boxes/s}} for this process's ivspec (best of ``repeat``)."""
+    out = {}
+    for (name, onnx, spec), share in zip(SYMBOLIC, (1, 4), strict=True):
+        n = max(1, boxes // share)  # ACAS Xu: a quarter as many (7 layers of backward passes)
+        net, case, lo, hi = symbolic_problem(onnx, spec, n)
+        rates = {}
+        for j in sorted({1, jobs}):
+            bounder = Bounder(net, case.coeffs, case.consts, jobs=j)
+            for linear in (False, True):
+                bounder.bound(lo[:64], hi[:64], linear=linear)  # load the kernels
+                best = np.inf
+                for _ in range(repeat):
+                    t = time.perf_counter()
+                    bounder.bound(lo, hi, linear=linear)
+                    best = min(best, time.perf_counter() - t)
+                rates[f"jobs={j} linear={linear}"] = n / best
+            bounder.close()
+        out[name] = rates
+    return out
+
+
+def gemm_flops(sizes: list[int], n_atoms: int) -> int:
+    """FLOPs per box of the symbolic bound's backward GEMMs, every neuron unstable: a pass
+    per hidden layer after the first (2 n rows) and one for the atoms (2 m rows), each
+    walking back to the input, ``2 R n_j n_(j-1)`` across layer j (multiply-add = 2)."""
+    total = 0
+    for k in range(1, len(sizes) - 1):
+        rows = 2 * (sizes[k + 1] if k < len(sizes) - 2 else n_atoms)
+        total += sum(2 * rows * sizes[j + 1] * sizes[j] for j in range(k))
+    return total
+
+
+def gemm_peak() -> float:
+    """Single-thread float64 GEMM FLOP/s of this machine (best of 5, 512 x 512)."""
+    from ivspec.engine.bounds import _single_threaded_blas
+
+    a = np.random.default_rng(0).random((512, 512))
+    best = np.inf
+    with _single_threaded_blas():
+        for _ in range(5):
+            t = time.perf_counter()
+            a @ a
+            best = min(best, time.perf_counter() - t)
+    return 2 * 512**3 / best
+
+
+def old_rates(ref: str, boxes: int, jobs: int, repeat: int) -> dict:
+    """``symbolic_rates`` of the code at git commit ``ref`` (its files in a scratch folder,
+    measured in a child process)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(
+            ["git", "archive", ref, "ivspec", "grammar"], cwd=REPO, capture_output=True, check=True
+        ).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        cmd = [sys.executable, __file__, "--tree", tmp, "--symbolic-json"]
+        cmd += ["--symbolic-boxes", str(boxes), "--jobs", str(jobs), "--repeat", str(repeat)]
+        done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def symbolic_section(args) -> str | None:
+    """Print the symbolic rates (and the old code's); the RESULTS.md section's text."""
+    boxes = min(args.symbolic_boxes, args.boxes // 8)  # a smoke run stays small
+    new = symbolic_rates(boxes, args.jobs, args.repeat)
+    old = old_rates(args.old, boxes, args.jobs, args.repeat) if args.old else None
+    peak = gemm_peak()
+    rows = []
+    for name, onnx, spec in SYMBOLIC:
+        net, case, _, _ = symbolic_problem(onnx, spec, 1)
+        sizes = [net.n_inputs] + [layer.weight.shape[0] for layer in net.layers]
+        flops = gemm_flops(sizes, case.coeffs.shape[0])
+        ceiling = args.jobs * peak / flops
+        print(f"symbolic, {name} ({'-'.join(map(str, sizes))}, {case.coeffs.shape[0]} atoms):")
+        print(f"  GEMM work {flops / 1e3:,.0f} kFLOP/box; ceiling {ceiling:,.0f} boxes/s")
+        for key, rate in new[name].items():
+            before = f"{old[name][key]:,.0f}" if old else "-"
+            gain = f"{rate / old[name][key]:.2f}x" if old else "-"
+            print(f"  {key}: {rate:,.0f} boxes/s (old {before}, {gain})")
+            rows.append(
+                f"| {name} | {key.replace(' ', ', ')} | {before} | {rate:,.0f} | {gain} | "
+                f"{rate / ceiling:.1%} of {ceiling:,.0f} |"
+            )
+    if old is None:
+        return None
+    return "\n".join(
+        [
+            "## Engine: symbolic bound throughput",
+            "",
+            f"Machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
+            f"load average {os.getloadavg()[0]:.2f} after the run. Command: `python "
+            f"bench/bounds_throughput.py --jobs {args.jobs} --symbolic-boxes "
+            f"{args.symbolic_boxes} --old {args.old} --write`. {boxes:,} random boxes (ACAS Xu: "
+            f"{boxes // 4:,}) a tenth "
+            f"of the property's region wide, best of {args.repeat}; old = the code at commit "
+            f"`{args.old}` in the same run. Ceiling: the backward GEMMs' FLOPs per box (every "
+            f"neuron unstable) against {peak / 1e9:.1f} GFLOP/s, this machine's single-thread "
+            "float64 GEMM, times the threads.",
+            "",
+            "| network | run | old boxes/s | boxes/s | gain | share of the ceiling |",
+            "|---|---|---:|---:|---:|---:|",
+            *rows,
+        ]
+    )
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--boxes", type=int, default=2**20)
@@ -75,7 +222,17 @@ def main(argv=None) -> None:
     parser.add_argument("--repeat", type=int, default=3, help="best of this many runs")
     parser.add_argument("--sizes", default="9,64,64,12")
     parser.add_argument("--write", action="store_true", help="update bench/RESULTS.md")
+    parser.add_argument("--symbolic-boxes", type=int, default=8192)
+    parser.add_argument("--old", default=None, help=f"git commit to compare (--write: {OLD_REF})")
+    parser.add_argument("--tree", help=argparse.SUPPRESS)
+    parser.add_argument("--symbolic-json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.symbolic_json:  # the child process of old_rates
+        print(json.dumps(symbolic_rates(args.symbolic_boxes, args.jobs, args.repeat)))
+        return
+    if args.write and args.old is None:
+        args.old = OLD_REF
+    symbolic = symbolic_section(args)
     sizes = [int(s) for s in args.sizes.split(",")]
     net = random_mlp(sizes, seed=0)
     m = sizes[-1]
@@ -121,6 +278,7 @@ def main(argv=None) -> None:
     load = os.getloadavg()
     print(f"load average: {load}")
     if args.write:
+        replace_section("bounds-throughput", symbolic)
         replace_section(
             "engine-throughput",
             "\n".join(

@@ -657,38 +657,34 @@ class _Relaxed:
         )
 
 
-def _relax(layer: EngineLayer, lo: np.ndarray, hi: np.ndarray) -> _Relaxed:
+def _relax(layer: EngineLayer, lo: np.ndarray, hi: np.ndarray, fused: bool = True) -> _Relaxed:
     """ReLU relaxation (docs/soundness.md §5): triangle upper, alpha in {0, 1} lower."""
     if not layer.relu:
         one = np.ones_like(lo)
         zero = np.zeros_like(lo)
         return _Relaxed(lo, hi, np.maximum(np.abs(lo), np.abs(hi)), one, one, zero, zero)
-    active = lo >= 0.0
-    unstable = (lo < 0.0) & (hi > 0.0)
-    safe_gap = np.where(unstable, hi - lo, 1.0)
-    s = np.where(unstable, hi / safe_gap, 0.0)
-    # s >= hi / (hi - lo)
-    s = np.nextafter(np.nextafter(s * (1.0 + 4.0 * FLOAT64_UNIT), np.inf), np.inf)
-    upper_slope = np.where(active, 1.0, np.where(unstable, s, 0.0))
-    offset = np.where(unstable, s * -lo, 0.0)
-    lower_slope = np.where(active | (unstable & (hi > -lo)), 1.0, 0.0)
+    lower_slope, upper_slope, offset = (kernels if fused else ref).relax_relu(lo, hi)
     a_max = np.maximum(hi, 0.0)
     return _Relaxed(lo, hi, a_max, lower_slope, upper_slope, offset, np.zeros_like(lo))
 
 
-def _errors(layer: EngineLayer, a_max: np.ndarray, z_max: np.ndarray):
-    """(eps, eta) for one layer given the bound ``a_max`` of ``|a|`` it receives.
-
-    eps: bound of onnxruntime's error delta (identity start of a backward pass);
-    eta: eps plus this engine's rounding per unit ``|Lambda|`` in a general step.
-    """
-    n_in, n_out = layer.n_in, layer.n_out
-    wa = bump(a_max @ layer.abs_weight.T, n_in)
+def _network_error(layer: EngineLayer, a_max: np.ndarray):
+    """(eps, wa) for one layer given the bound ``a_max`` of ``|a|`` it receives: eps bounds
+    onnxruntime's error delta (identity start of a backward pass); ``wa = |W| a_max``
+    rounded up, which :func:`_step_error` reuses."""
+    wa = bump(a_max @ layer.abs_weight.T, layer.n_in)
     if layer.scale is not None:
         eps = bump(layer.scale * wa + layer.err_b, 3)
     else:
-        eps = bump(bump(a_max @ layer.err_w.T, n_in) + layer.err_b, 1)
-    eta = bump(
+        eps = bump(bump(a_max @ layer.err_w.T, layer.n_in) + layer.err_b, 1)
+    return eps, wa
+
+
+def _step_error(layer: EngineLayer, eps: np.ndarray, wa: np.ndarray, z_max: np.ndarray):
+    """eta: eps plus this engine's rounding per unit ``|Lambda|`` in a general backward step
+    across the layer, whose pre-activation is at most ``z_max`` in magnitude."""
+    n_in, n_out = layer.n_in, layer.n_out
+    return bump(
         eps
         + gamma(n_in + n_out + 2, FLOAT64_UNIT) * wa  # Lambda @ W sums n_out terms; |W| @ a n_in
         + gamma(n_out + 2, FLOAT64_UNIT) * np.abs(layer.bias)
@@ -696,7 +692,6 @@ def _errors(layer: EngineLayer, a_max: np.ndarray, z_max: np.ndarray):
         + (2 * n_in + 4) * FLOAT64_TINY,
         8,
     )
-    return eps, eta
 
 
 def _backward(
@@ -928,14 +923,15 @@ def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None):
         n_out = layer.n_out
         bad |= may_overflow(layer, a_max.max(axis=1, initial=0.0), limit)
         ilo, ihi = _interval_step(layer, a_lo, a_hi)
-        z_max = np.maximum(np.abs(ilo), np.abs(ihi))
-        eps, eta = _errors(layer, a_max, z_max)
+        eps, wa = _network_error(layer, a_max)
         fn = None
         if k == last and (k > 0 or linear):
             live = _live_before(relaxed, layer)
             if start is None:
                 rows = _unit_rows(layer, live, eps, lo.shape[0])
             else:
+                z_max = np.maximum(np.abs(ilo), np.abs(ihi))
+                eta = _step_error(layer, eps, wa, z_max)
                 spread = 1.0 + a_max.sum(axis=1) + z_max.sum(axis=1)
                 tiny = bump((layer.n_in + 2 * n_out + 4) * FLOAT64_TINY * spread, 4)
                 rows = _combined_rows(layer, live, eta, tiny, start)
@@ -961,9 +957,9 @@ def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None):
             if not linear:
                 return zlo, zhi, lam_in, None
             return zlo, zhi, lam_in, _linear_rows(*fn, zlo.shape[1], zlo, zhi)
-        rel = _relax(layer, zlo, zhi)
+        rel = _relax(layer, zlo, zhi, fused)
         z_max = np.maximum(np.abs(zlo), np.abs(zhi))
-        rel.eta = _errors(layer, a_max, z_max)[1]
+        rel.eta = _step_error(layer, eps, wa, z_max)
         # products that underflow (or flush to zero) lose up to FLOAT64_TINY each, whatever
         # |Lambda| is: an absolute allowance per row, scaled by what they multiply
         spread = 1.0 + a_max.sum(axis=1) + z_max.sum(axis=1)

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT
+from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT, FLOAT64_UNIT
 
 _OPTS = {"cache": True, "nogil": True, "fastmath": False}
 
@@ -151,6 +151,34 @@ def _relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off, lam, kapp
             err[b, r] += (e0 + e1) + g_off * abs(off)
 
 
+@numba.njit(**_OPTS)
+def _relax_relu(lo, hi, lower_slope, upper_slope, offset):  # pragma: no cover - compiled
+    """ReLU relaxation slopes and offset of every neuron with bounds ``[lo, hi]``.
+
+    Active (``lo >= 0``): slopes 1, offset 0. Unstable (``lo < 0 < hi``): upper slope
+    ``s >= hi / (hi - lo)`` (the quotient times ``1 + 4u``, then two ulps up), offset
+    ``s * -lo``, lower slope 1 where ``hi > -lo`` else 0. Otherwise (inactive, NaN): 0.
+    """
+    grow = 1.0 + 4.0 * FLOAT64_UNIT
+    for b in range(lo.shape[0]):
+        for i in range(lo.shape[1]):
+            l = lo[b, i]  # noqa: E741
+            h = hi[b, i]
+            if l >= 0.0:
+                lower_slope[b, i] = 1.0
+                upper_slope[b, i] = 1.0
+                offset[b, i] = 0.0
+            elif l < 0.0 and h > 0.0:
+                s = np.nextafter(np.nextafter(h / (h - l) * grow, np.inf), np.inf)
+                lower_slope[b, i] = 1.0 if h > -l else 0.0
+                upper_slope[b, i] = s
+                offset[b, i] = s * -l
+            else:
+                lower_slope[b, i] = 0.0
+                upper_slope[b, i] = 0.0
+                offset[b, i] = 0.0
+
+
 def enclose32(lo: np.ndarray, hi: np.ndarray, s1: float, s2: float, fed32: bool = False):
     """(c, t) float32 (B, n) for float64 boxes: see ``_enclose32``."""
     lo = np.ascontiguousarray(lo, dtype=np.float64)
@@ -206,3 +234,12 @@ def relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off):
         err,
     )
     return lam, kappa, k_abs, err
+
+
+def relax_relu(lo: np.ndarray, hi: np.ndarray):
+    """(lower_slope, upper_slope, offset) float64 (B, n): see ``_relax_relu``."""
+    lo = np.ascontiguousarray(lo, dtype=np.float64)
+    hi = np.ascontiguousarray(hi, dtype=np.float64)
+    out = tuple(np.empty_like(lo) for _ in range(3))
+    _relax_relu(lo, hi, *out)
+    return out

@@ -105,3 +105,16 @@ def relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off):
     lb = lam @ bias
     err = np.einsum("brn,bn->br", np.abs(lam), eta) + g_off * np.abs(off)
     return lam, off + lb, np.abs(off) + np.abs(lb), err
+
+
+def relax_relu(lo, hi):
+    """Twin of ``kernels._relax_relu``: returns (lower_slope, upper_slope, offset)."""
+    active = lo >= 0.0
+    unstable = (lo < 0.0) & (hi > 0.0)
+    safe_gap = np.where(unstable, hi - lo, 1.0)
+    s = np.where(unstable, hi / safe_gap, 0.0)
+    s = np.nextafter(np.nextafter(s * (1.0 + 4.0 * FLOAT64_UNIT), np.inf), np.inf)
+    upper_slope = np.where(active, 1.0, np.where(unstable, s, 0.0))
+    offset = np.where(unstable, s * -lo, 0.0)
+    lower_slope = np.where(active | (unstable & (hi > -lo)), 1.0, 0.0)
+    return lower_slope, upper_slope, offset

@@ -160,3 +160,19 @@ def test_shared_step_matches_the_per_row_step(n_prev):
     np.testing.assert_allclose(m_t.transpose(0, 2, 1), lam @ rel.weight, rtol=1e-12, atol=1e-12)
     for g, w in zip((d_kappa, d_abs, d_err), want, strict=True):
         np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13)
+
+
+def test_relax_relu():
+    rng = _rng(12)
+    lo = rng.normal(0, 1, (40, 30))
+    hi = lo + rng.uniform(0, 2, lo.shape)
+    lo[0, :6] = [0.0, -1.0, -1.0, -2.0, np.nan, -1.0]
+    hi[0, :6] = [1.0, 0.0, 1.0, 1.0, 1.0, np.nan]
+    got = kernels.relax_relu(lo, hi)
+    want = ref.relax_relu(lo, hi)
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g, w)  # the same operations in the same order: bitwise
+    ls, us, off = got
+    unstable = (lo < 0) & (hi > 0)
+    assert np.all(us[unstable] >= hi[unstable] / (hi[unstable] - lo[unstable]))
+    assert np.all(off[~unstable] == 0) and np.all(ls[lo >= 0] == 1) and np.all(us[hi <= 0] == 0)
