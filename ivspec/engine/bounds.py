@@ -794,14 +794,12 @@ def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
         k_abs = k_abs + d_abs
         err = err + d_err + rel.tiny[:, None]
         steps += 2
+    input_rows = kernels.input_rows if fused else ref.input_rows
     if m is None:  # the shared step's (B, n0, R) landed at the input: read it as it is
-        m, form = m_t, "bnr,bn->br"
+        lin, mag, abs_sum = input_rows(m_t, c0, r0, transposed=True)
     else:
-        form = "brn,bn->br"
-    abs_m = np.abs(m)
+        lin, mag, abs_sum = input_rows(m, c0, r0)
     n0 = c0.shape[1]
-    lin = np.einsum(form, m, c0) - np.einsum(form, abs_m, r0)
-    mag = np.einsum(form, abs_m, np.abs(c0) + r0)
     # total >= the error eps of the invariant plus |computed kappa - exact sum of its terms|,
     # plus the rounding of lin and of the final sum: kappa - total is a sound constant (§6)
     total = bump(
@@ -813,7 +811,7 @@ def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
     )
     low = np.nextafter(kappa + lin - total, -np.inf)
     fn = (np.ascontiguousarray(m), np.nextafter(kappa - total, -np.inf)) if linear else None
-    return low[:, :n], -low[:, n:], abs_m.sum(axis=1 if form[1] == "r" else 2), fn
+    return low[:, :n], -low[:, n:], abs_sum, fn
 
 
 def _shared_step(rows: np.ndarray, rel: _Relaxed, bias: np.ndarray, g_off: float):

@@ -179,6 +179,32 @@ def _relax_relu(lo, hi, lower_slope, upper_slope, offset):  # pragma: no cover -
                 offset[b, i] = 0.0
 
 
+@numba.njit(**_OPTS)
+def _input_rows(m, c0, r0, transposed, lin, mag, abs_sum):  # pragma: no cover - compiled
+    """A backward pass's end at the input box ``c0 -+ r0``, one pass over ``m`` (B, R, n0),
+    or (B, n0, R) if ``transposed``: ``lin = m . c0 - |m| . r0`` and
+    ``mag = |m| . (|c0| + r0)`` per row (B, R), and ``abs_sum`` (B, n0) the sum of ``|m|``
+    over the rows."""
+    n_box, n_row = lin.shape
+    n0 = c0.shape[1]
+    for b in range(n_box):
+        for i in range(n0):
+            abs_sum[b, i] = 0.0
+        for r in range(n_row):
+            s_c = 0.0
+            s_r = 0.0
+            s_m = 0.0
+            for i in range(n0):
+                v = m[b, i, r] if transposed else m[b, r, i]
+                a = abs(v)
+                s_c += v * c0[b, i]
+                s_r += a * r0[b, i]
+                s_m += a * (abs(c0[b, i]) + r0[b, i])
+                abs_sum[b, i] += a
+            lin[b, r] = s_c - s_r
+            mag[b, r] = s_m
+
+
 def enclose32(lo: np.ndarray, hi: np.ndarray, s1: float, s2: float, fed32: bool = False):
     """(c, t) float32 (B, n) for float64 boxes: see ``_enclose32``."""
     lo = np.ascontiguousarray(lo, dtype=np.float64)
@@ -243,3 +269,22 @@ def relax_relu(lo: np.ndarray, hi: np.ndarray):
     out = tuple(np.empty_like(lo) for _ in range(3))
     _relax_relu(lo, hi, *out)
     return out
+
+
+def input_rows(m: np.ndarray, c0: np.ndarray, r0: np.ndarray, transposed: bool = False):
+    """(lin, mag, abs_sum): see ``_input_rows``."""
+    n_box = m.shape[0]
+    n_row = m.shape[2] if transposed else m.shape[1]
+    lin = np.empty((n_box, n_row))
+    mag = np.empty((n_box, n_row))
+    abs_sum = np.empty((n_box, c0.shape[1]))
+    _input_rows(
+        np.ascontiguousarray(m, dtype=np.float64),
+        np.ascontiguousarray(c0, dtype=np.float64),
+        np.ascontiguousarray(r0, dtype=np.float64),
+        bool(transposed),
+        lin,
+        mag,
+        abs_sum,
+    )
+    return lin, mag, abs_sum

@@ -118,3 +118,12 @@ def relax_relu(lo, hi):
     offset = np.where(unstable, s * -lo, 0.0)
     lower_slope = np.where(active | (unstable & (hi > -lo)), 1.0, 0.0)
     return lower_slope, upper_slope, offset
+
+
+def input_rows(m, c0, r0, transposed=False):
+    """Twin of ``kernels._input_rows``: returns (lin, mag, abs_sum)."""
+    form = "bnr,bn->br" if transposed else "brn,bn->br"
+    abs_m = np.abs(m)
+    lin = np.einsum(form, m, c0) - np.einsum(form, abs_m, r0)
+    mag = np.einsum(form, abs_m, np.abs(c0) + r0)
+    return lin, mag, abs_m.sum(axis=2 if transposed else 1)

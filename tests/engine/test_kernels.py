@@ -176,3 +176,20 @@ def test_relax_relu():
     unstable = (lo < 0) & (hi > 0)
     assert np.all(us[unstable] >= hi[unstable] / (hi[unstable] - lo[unstable]))
     assert np.all(off[~unstable] == 0) and np.all(ls[lo >= 0] == 1) and np.all(us[hi <= 0] == 0)
+
+
+@pytest.mark.parametrize("transposed", [False, True])
+def test_input_rows(transposed):
+    rng = _rng(13)
+    m = rng.normal(0, 1, (11, 7, 5) if transposed else (11, 5, 7))
+    c0 = rng.normal(0, 1, (11, 7))
+    r0 = rng.uniform(0, 1, (11, 7)) * (rng.random((11, 7)) < 0.8)
+    got = kernels.input_rows(m, c0, r0, transposed)
+    want = ref.input_rows(m, c0, r0, transposed)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_allclose(g, w, rtol=1e-13, atol=1e-14)
+    lin, _, abs_sum = got
+    rows = m.transpose(0, 2, 1) if transposed else m
+    corners = c0[:, None, :] - r0[:, None, :] * np.sign(rows)  # each row's minimiser
+    np.testing.assert_allclose(lin, np.einsum("brn,brn->br", rows, corners), rtol=1e-12)
+    np.testing.assert_allclose(abs_sum, np.abs(rows).sum(axis=1), rtol=1e-13)
