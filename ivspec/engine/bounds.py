@@ -621,13 +621,22 @@ def _interval_affine(layer: EngineLayer, c: np.ndarray, r: np.ndarray):
     return cz, rz
 
 
-def _interval_step(layer: EngineLayer, alo: np.ndarray, ahi: np.ndarray):
+def _interval_step(layer: EngineLayer, alo: np.ndarray, ahi: np.ndarray, fused: bool = True):
     """Sound outward bounds of one perturbed affine map on the input box ``[alo, ahi]``."""
-    c, r = ref.enclose_box(alo, ahi)
-    cz, rz = _interval_affine(layer, c, r)
     chain = layer.n_in + 6 if layer.scale is not None else 2 * layer.n_in + 6
     widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, FLOAT64_UNIT), np.inf))
-    return ref.outward(cz, rz * widen)
+    if layer.scale is None or not fused:
+        c, r = ref.enclose_box(alo, ahi)
+        cz, rz = _interval_affine(layer, c, r)
+        return ref.outward(cz, rz * widen)
+    # the scale form of _interval_affine, its element-wise steps fused (the same operations)
+    n = layer.n_in
+    gc = gamma(n + 1, FLOAT64_UNIT)
+    const = bump(layer.err_b + gc * np.abs(layer.bias) + (2 * n + 4) * FLOAT64_TINY, 4)
+    s1 = float(np.nextafter(1.0 + layer.scale, np.inf))
+    s2 = float(np.nextafter(layer.scale + gc, np.inf))
+    c, t = kernels.enclose64(alo, ahi, s1, s2)
+    return kernels.outward64(c @ layer.weight.T, t @ layer.abs_weight.T, layer.bias, const, widen)
 
 
 @dataclass
@@ -920,7 +929,7 @@ def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None):
         _check(deadline)  # each layer walks back through all before it: O(depth^2) a bound
         n_out = layer.n_out
         bad |= may_overflow(layer, a_max.max(axis=1, initial=0.0), limit)
-        ilo, ihi = _interval_step(layer, a_lo, a_hi)
+        ilo, ihi = _interval_step(layer, a_lo, a_hi, fused)
         eps, wa = _network_error(layer, a_max)
         fn = None
         if k == last and (k > 0 or linear):

@@ -205,6 +205,33 @@ def _input_rows(m, c0, r0, transposed, lin, mag, abs_sum):  # pragma: no cover -
             mag[b, r] = s_m
 
 
+@numba.njit(**_OPTS)
+def _enclose64(lo, hi, s1, s2, c_out, t_out):  # pragma: no cover - compiled
+    """float64 centre ``c = (lo + hi) / 2`` and ``t = s1 r + s2 |c|``, with ``r`` one ulp
+    above ``max(hi - c, c - lo)`` (0 for a zero width): ``[lo, hi]`` lies in ``c -+ r``."""
+    for b in range(lo.shape[0]):
+        for i in range(lo.shape[1]):
+            c = (lo[b, i] + hi[b, i]) * 0.5
+            d1 = hi[b, i] - c
+            d2 = c - lo[b, i]
+            d = d1 if d1 >= d2 else d2
+            r = np.nextafter(d, np.inf) if d > 0.0 and d1 == d1 and d2 == d2 else 0.0  # NaN: 0
+            c_out[b, i] = c
+            t_out[b, i] = s1 * r + s2 * abs(c)
+
+
+@numba.njit(**_OPTS)
+def _outward64(cz, rz, bias, const, widen, lower, upper):  # pragma: no cover - compiled
+    """After an interval step's GEMMs ``cz = c @ W.T``, ``rz = t @ |W|.T``: the bounds
+    ``(cz + b) -+ (rz + const) * widen``, each rounded outward by one ulp."""
+    for b in range(cz.shape[0]):
+        for i in range(cz.shape[1]):
+            c = cz[b, i] + bias[i]
+            rad = (rz[b, i] + const[i]) * widen
+            lower[b, i] = np.nextafter(c - rad, -np.inf)
+            upper[b, i] = np.nextafter(c + rad, np.inf)
+
+
 def enclose32(lo: np.ndarray, hi: np.ndarray, s1: float, s2: float, fed32: bool = False):
     """(c, t) float32 (B, n) for float64 boxes: see ``_enclose32``."""
     lo = np.ascontiguousarray(lo, dtype=np.float64)
@@ -288,3 +315,29 @@ def input_rows(m: np.ndarray, c0: np.ndarray, r0: np.ndarray, transposed: bool =
         abs_sum,
     )
     return lin, mag, abs_sum
+
+
+def enclose64(lo: np.ndarray, hi: np.ndarray, s1: float, s2: float):
+    """(c, t) float64 (B, n): see ``_enclose64``."""
+    lo = np.ascontiguousarray(lo, dtype=np.float64)
+    hi = np.ascontiguousarray(hi, dtype=np.float64)
+    c = np.empty_like(lo)
+    t = np.empty_like(lo)
+    _enclose64(lo, hi, float(s1), float(s2), c, t)
+    return c, t
+
+
+def outward64(cz, rz, bias, const, widen):
+    """(lower, upper) float64: see ``_outward64``."""
+    lower = np.empty(cz.shape)
+    upper = np.empty(cz.shape)
+    _outward64(
+        np.ascontiguousarray(cz),
+        np.ascontiguousarray(rz),
+        np.ascontiguousarray(bias, dtype=np.float64),
+        np.ascontiguousarray(const, dtype=np.float64),
+        float(widen),
+        lower,
+        upper,
+    )
+    return lower, upper

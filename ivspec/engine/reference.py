@@ -127,3 +127,14 @@ def input_rows(m, c0, r0, transposed=False):
     lin = np.einsum(form, m, c0) - np.einsum(form, abs_m, r0)
     mag = np.einsum(form, abs_m, np.abs(c0) + r0)
     return lin, mag, abs_m.sum(axis=2 if transposed else 1)
+
+
+def enclose64(lo, hi, s1, s2):
+    """Twin of ``kernels._enclose64``: returns (c, t)."""
+    c, r = enclose_box(lo, hi)
+    return c, interval_radius_input(c, r, s1, s2)
+
+
+def outward64(cz, rz, bias, const, widen):
+    """Twin of ``kernels._outward64``: returns (lower, upper)."""
+    return outward(cz + bias, (rz + const) * widen)

@@ -193,3 +193,22 @@ def test_input_rows(transposed):
     corners = c0[:, None, :] - r0[:, None, :] * np.sign(rows)  # each row's minimiser
     np.testing.assert_allclose(lin, np.einsum("brn,brn->br", rows, corners), rtol=1e-12)
     np.testing.assert_allclose(abs_sum, np.abs(rows).sum(axis=1), rtol=1e-13)
+
+
+def test_enclose64_and_outward64():
+    rng = _rng(14)
+    lo = rng.normal(0, 3, (60, 9))
+    hi = lo + rng.uniform(0, 1, lo.shape) * (rng.random(lo.shape) < 0.8)
+    lo[0, :3], hi[0, :3] = [1.0, -np.inf, 0.0], [np.inf, np.inf, 0.0]
+    with np.errstate(invalid="ignore"):
+        got, want = kernels.enclose64(lo, hi, 1.25, 0.5), ref.enclose64(lo, hi, 1.25, 0.5)
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g, w, equal_nan=True)  # the same operations: bitwise
+    c, r = kernels.enclose64(lo[1:], hi[1:], 1.0, 0.0)
+    assert np.all(c - r <= lo[1:]) and np.all(c + r >= hi[1:])
+    cz, rz = rng.normal(0, 1, (60, 5)), rng.uniform(0, 1, (60, 5))
+    bias, const = rng.normal(0, 1, 5), rng.uniform(0, 1e-9, 5)
+    got = kernels.outward64(cz, rz, bias, const, 1.0 + 1e-14)
+    want = ref.outward64(cz, rz, bias, const, 1.0 + 1e-14)
+    for g, w in zip(got, want, strict=True):
+        assert np.array_equal(g, w)
