@@ -10,7 +10,8 @@ Symbolic (the default method, which measure and decide mode use): boxes/s of
 random places, beside the FLOP ceiling (the backward passes' GEMM FLOPs per box against
 this machine's measured single-thread float64 GEMM rate, times the threads) and, with
 ``--old REF`` (default with ``--write``), the same measurement of the code at git commit
-REF, extracted to a scratch folder and run in a child process.
+REF, extracted to a scratch folder: child processes for the old and the new code take
+turns, so both see the same load of a shared machine.
 
     .venv/bin/python bench/bounds_throughput.py --write    # 2**20 boxes, 9-64-64-12, jobs=2
     .venv/bin/python bench/bounds_throughput.py --boxes 20000 --repeat 1   # smoke test
@@ -156,25 +157,46 @@ def gemm_peak() -> float:
     return 2 * 512**3 / best
 
 
-def old_rates(ref: str, boxes: int, jobs: int, repeat: int) -> dict:
-    """``symbolic_rates`` of the code at git commit ``ref`` (its files in a scratch folder,
-    measured in a child process)."""
-    with tempfile.TemporaryDirectory() as tmp:
-        archive = subprocess.run(
-            ["git", "archive", ref, "ivspec", "grammar"], cwd=REPO, capture_output=True, check=True
-        ).stdout
-        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
-        cmd = [sys.executable, __file__, "--tree", tmp, "--symbolic-json"]
-        cmd += ["--symbolic-boxes", str(boxes), "--jobs", str(jobs), "--repeat", str(repeat)]
-        done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True)
+def child_rates(tree: str | None, boxes: int, jobs: int, repeat: int) -> dict:
+    """``symbolic_rates`` measured in a child process, of ivspec from ``tree`` (None: this
+    repository)."""
+    cmd = [sys.executable, __file__, "--symbolic-json", "--symbolic-boxes", str(boxes)]
+    cmd += ["--jobs", str(jobs), "--repeat", str(repeat)] + (["--tree", tree] if tree else [])
+    done = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, check=True)
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def compared_rates(ref: str | None, boxes: int, jobs: int, rounds: int):
+    """(new, old) rates, best over ``rounds`` rounds of a child process each, alternating
+    this repository's code and the code at git commit ``ref`` (its files extracted to a
+    scratch folder), so that both see the same load on a shared machine."""
+    runs: dict[str, list[dict]] = {"new": [], "old": []}
+    with tempfile.TemporaryDirectory() as tmp:
+        if ref:
+            archive = subprocess.run(
+                ["git", "archive", ref, "ivspec", "grammar"],
+                cwd=REPO,
+                capture_output=True,
+                check=True,
+            ).stdout
+            subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        for _ in range(rounds):
+            runs["new"].append(child_rates(None, boxes, jobs, 2))
+            if ref:
+                runs["old"].append(child_rates(tmp, boxes, jobs, 2))
+
+    def best(found: list[dict]) -> dict | None:
+        if not found:
+            return None
+        return {net: {k: max(r[net][k] for r in found) for k in found[0][net]} for net in found[0]}
+
+    return best(runs["new"]), best(runs["old"])
 
 
 def symbolic_section(args) -> str | None:
     """Print the symbolic rates (and the old code's); the RESULTS.md section's text."""
     boxes = min(args.symbolic_boxes, args.boxes // 8)  # a smoke run stays small
-    new = symbolic_rates(boxes, args.jobs, args.repeat)
-    old = old_rates(args.old, boxes, args.jobs, args.repeat) if args.old else None
+    new, old = compared_rates(args.old, boxes, args.jobs, args.repeat)
     peak = gemm_peak()
     rows = []
     for name, onnx, spec in SYMBOLIC:
@@ -203,10 +225,11 @@ def symbolic_section(args) -> str | None:
             f"bench/bounds_throughput.py --jobs {args.jobs} --symbolic-boxes "
             f"{args.symbolic_boxes} --old {args.old} --write`. {boxes:,} random boxes (ACAS Xu: "
             f"{boxes // 4:,}) a tenth "
-            f"of the property's region wide, best of {args.repeat}; old = the code at commit "
-            f"`{args.old}` in the same run. Ceiling: the backward GEMMs' FLOPs per box (every "
-            f"neuron unstable) against {peak / 1e9:.1f} GFLOP/s, this machine's single-thread "
-            "float64 GEMM, times the threads.",
+            f"of the property's region wide; old = the code at commit `{args.old}`, measured "
+            f"in the same run: {args.repeat} rounds of a child process each, old and new "
+            "alternating, best of 2 runs a child, the best round. Ceiling: the backward "
+            f"GEMMs' FLOPs per box (every neuron unstable) against {peak / 1e9:.1f} GFLOP/s, "
+            "this machine's single-thread float64 GEMM, times the threads.",
             "",
             "| network | run | old boxes/s | boxes/s | gain | share of the ceiling |",
             "|---|---|---:|---:|---:|---:|",
@@ -227,7 +250,7 @@ def main(argv=None) -> None:
     parser.add_argument("--tree", help=argparse.SUPPRESS)
     parser.add_argument("--symbolic-json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.symbolic_json:  # the child process of old_rates
+    if args.symbolic_json:  # the child process of child_rates
         print(json.dumps(symbolic_rates(args.symbolic_boxes, args.jobs, args.repeat)))
         return
     if args.write and args.old is None:
