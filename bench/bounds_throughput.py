@@ -203,10 +203,10 @@ def symbolic_section(args) -> str | None:
         net, case, _, _ = symbolic_problem(onnx, spec, 1)
         sizes = [net.n_inputs] + [layer.weight.shape[0] for layer in net.layers]
         flops = gemm_flops(sizes, case.coeffs.shape[0])
-        ceiling = args.jobs * peak / flops
         print(f"symbolic, {name} ({'-'.join(map(str, sizes))}, {case.coeffs.shape[0]} atoms):")
-        print(f"  GEMM work {flops / 1e3:,.0f} kFLOP/box; ceiling {ceiling:,.0f} boxes/s")
+        print(f"  GEMM work {flops / 1e3:,.0f} kFLOP/box; ceiling {peak / flops:,.0f} a thread")
         for key, rate in new[name].items():
+            ceiling = int(key.split()[0].split("=")[1]) * peak / flops  # times the threads
             before = f"{old[name][key]:,.0f}" if old else "-"
             gain = f"{rate / old[name][key]:.2f}x" if old else "-"
             print(f"  {key}: {rate:,.0f} boxes/s (old {before}, {gain})")
@@ -229,7 +229,10 @@ def symbolic_section(args) -> str | None:
             f"in the same run: {args.repeat} rounds of a child process each, old and new "
             "alternating, best of 2 runs a child, the best round. Ceiling: the backward "
             f"GEMMs' FLOPs per box (every neuron unstable) against {peak / 1e9:.1f} GFLOP/s, "
-            "this machine's single-thread float64 GEMM, times the threads.",
+            "this machine's single-thread float64 GEMM, times the threads. The old code's "
+            "rate depended on the harness when measured (Panda, jobs=1: 12-14k boxes/s in a "
+            "script that builds a bounder per run and warms it on the whole batch, against "
+            "20-22k here; the new code 18-22k in both), so compare within one table.",
             "",
             "| network | run | old boxes/s | boxes/s | gain | share of the ceiling |",
             "|---|---|---:|---:|---:|---:|",
