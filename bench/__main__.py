@@ -27,6 +27,18 @@ BENCHMARKS = (
     ("parse_scaling.py", ["--write"], ["--sizes", "0.01,0.02", "--stress", "0.01"]),
     ("env_throughput.py", [], ["--quick"]),
     ("controller.py", [], ["--episodes", "20"]),
+    (
+        "measure_curve.py",
+        ["--write"],
+        [
+            "--models",
+            "examples/panda/model_b.onnx",
+            "--properties",
+            "theta_0L",
+            "--checkpoints",
+            "0.5,1",
+        ],
+    ),
     ("shield_latency.py", [], ["--small", "--out", "{tmp}/shield.md"]),
     ("train_throughput.py", [], ["--small", "--out", "{tmp}/train.md"]),
 )

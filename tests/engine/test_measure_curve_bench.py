@@ -1,0 +1,25 @@
+"""bench/measure_curve.py at a tiny size: both loops run, and a curve never rises."""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+from bench import measure_curve
+
+
+def test_the_curve_of_both_loops_never_rises():
+    args = argparse.Namespace(
+        models=["examples/panda/model_b.onnx"],
+        spec=measure_curve.SPEC,
+        properties="theta_4L",
+        checkpoints=[0.3, 0.6],
+        jobs=1,
+    )
+    table = measure_curve.run(args)
+    assert set(table) == {(args.models[0], loop) for loop in measure_curve.LOOPS}
+    for rows in table.values():
+        assert rows.shape == (1, 2)
+        assert np.all((rows >= 0) & (rows <= 1)) and np.all(np.diff(rows, axis=1) <= 0)
+    assert "| model_b | `measure` | 1 |" in measure_curve.section(args, table, 1.0)
