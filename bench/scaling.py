@@ -49,16 +49,7 @@ def problem(n_in: int = 9, n_out: int = 12) -> Problem:
         np.ones(n_out - 1, bool),
         Or(tuple(AtomRef(i) for i in range(n_out - 1))),
     )
-    return Problem(
-        "y0_not_max",
-        (case,),
-        tuple(f"x{i}" for i in range(n_in)),
-        tuple(f"y{j}" for j in range(n_out)),
-        np.ones(n_in),
-        np.zeros(n_in),
-        np.ones(n_out),
-        np.zeros(n_out),
-    )
+    return Problem.unscaled("y0_not_max", (case,))
 
 
 def measure(

@@ -420,6 +420,26 @@ class Problem:
         if np.any(self.input_scale == 0) or np.any(self.output_scale == 0):
             raise ValueError(f"problem {self.name!r}: a scale factor is zero")
 
+    @classmethod
+    def unscaled(
+        cls, name: str, cases: Sequence[Case], *, action: int | None = None, doc: str = ""
+    ) -> Problem:
+        """A problem built in code: inputs ``x0..``, outputs ``y0..``, network units as
+        written (no scaling)."""
+        n_in, n_out = cases[0].lo.shape[1], cases[0].coeffs.shape[1]
+        return cls(
+            name,
+            tuple(cases),
+            tuple(f"x{i}" for i in range(n_in)),
+            tuple(f"y{j}" for j in range(n_out)),
+            np.ones(n_in),
+            np.zeros(n_in),
+            np.ones(n_out),
+            np.zeros(n_out),
+            action=action,
+            doc=doc,
+        )
+
     @property
     def n_inputs(self) -> int:
         return len(self.input_names)

@@ -87,17 +87,7 @@ def _case(lo, hi, coeffs, const=0.0) -> Case:
 
 
 def _problem(*cases: Case, name: str = "p") -> Problem:
-    n_in, n_out = cases[0].lo.shape[1], cases[0].coeffs.shape[1]
-    return Problem(
-        name=name,
-        cases=cases,
-        input_names=tuple(f"x{i}" for i in range(n_in)),
-        output_names=tuple(f"y{j}" for j in range(n_out)),
-        input_scale=np.ones(n_in),
-        input_offset=np.zeros(n_in),
-        output_scale=np.ones(n_out),
-        output_offset=np.zeros(n_out),
-    )
+    return Problem.unscaled(name, cases)
 
 
 def _chi_square_limit(df: int, z: float = 4.753) -> float:

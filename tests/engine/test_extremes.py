@@ -32,16 +32,7 @@ def _problem(coeffs, const, n_in=3, n_out=2, strict=True, name="p"):
         [strict],
         AtomRef(0),
     )
-    return Problem(
-        name,
-        (case,),
-        tuple(f"x{i}" for i in range(n_in)),
-        tuple(f"y{i}" for i in range(n_out)),
-        np.ones(n_in),
-        np.zeros(n_in),
-        np.ones(n_out),
-        np.zeros(n_out),
-    )
+    return Problem.unscaled(name, (case,))
 
 
 def _check(network, problem, **options):

@@ -197,10 +197,7 @@ def test_measure_mode_through_check(monkeypatch):
     from ivspec.engine import bounds
 
     net, case, _ = _setup(5, FORMULAS["or"])
-    problem = Problem(
-        "p", (case,), ("a", "b", "c"), ("y0", "y1", "y2"), np.ones(3), np.zeros(3),
-        np.ones(3), np.zeros(3),
-    )  # fmt: skip
+    problem = Problem.unscaled("p", (case,))
     monkeypatch.setattr(
         bounds, "make_bounder", lambda network, c, d, **kw: LinearNetBounder(network, c, d)
     )
@@ -242,10 +239,7 @@ def test_real_bounder_credit_never_exceeds_the_sampled_truth(seed, shape):
         -np.ones((1, 3)), np.ones((1, 3)), rng.normal(size=(3, 3)), rng.normal(size=3) * 0.3,
         np.array([True, False, True]), formula,
     )  # fmt: skip
-    problem = Problem(
-        "p", (case,), ("a", "b", "c"), ("y0", "y1", "y2"), np.ones(3), np.zeros(3),
-        np.ones(3), np.zeros(3),
-    )  # fmt: skip
+    problem = Problem.unscaled("p", (case,))
     r = ivspec.check(net, problem, mode="measure", max_subareas=1500, batch=64, estimate=0)
     v = r.properties[0].volume
     p, n = _sampled_safe(net, case)

@@ -28,17 +28,7 @@ def never_chosen(name: str, lo, hi, action: int | None) -> Problem:
         np.array([j > k for j in others]),
         formula,
     )
-    return Problem(
-        name,
-        (case,),
-        tuple(f"x{i}" for i in range(N_IN)),
-        tuple(f"y{j}" for j in range(N_OUT)),
-        np.ones(N_IN),
-        np.zeros(N_IN),
-        np.ones(N_OUT),
-        np.zeros(N_OUT),
-        action=action,
-    )
+    return Problem.unscaled(name, (case,), action=action)
 
 
 def result(problem: Problem, lo, hi, failure_rate: float, proven=None) -> PropertyResult:
