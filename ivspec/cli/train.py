@@ -24,17 +24,11 @@ from ivspec.errors import IvspecError
 def hidden_widths(text: str) -> tuple[int, ...]:
     """``--hidden``: comma-separated layer widths, each a whole number >= 1 (``128,128``)."""
     parts = [part.strip() for part in text.split(",")]
-    try:
-        widths = tuple(int(part) for part in parts)
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"expected layer widths like 64,64 (whole numbers >= 1, comma-separated), got {text!r}"
-        ) from None
-    if not widths or min(widths) < 1:
+    if not all(part.isdigit() and int(part) >= 1 for part in parts):
         raise argparse.ArgumentTypeError(
             f"expected layer widths like 64,64 (whole numbers >= 1, comma-separated), got {text!r}"
         )
-    return widths
+    return tuple(int(part) for part in parts)
 
 
 def _settings(items: list[str], known: dict[str, object]) -> dict[str, object]:
@@ -60,9 +54,11 @@ def _settings(items: list[str], known: dict[str, object]) -> dict[str, object]:
                 value = type(default)(float(text) if isinstance(default, int) else text)
                 if isinstance(default, int) and value != float(text):
                     raise ValueError(text)
+                if isinstance(value, float) and not math.isfinite(value):
+                    raise ValueError(text)
             else:
                 value = text
-        except ValueError:
+        except (ValueError, OverflowError):  # int(float("inf")) overflows
             raise IvspecError(
                 f"--set {item!r}: {text!r} is not a valid {name}", code="T009"
             ) from None

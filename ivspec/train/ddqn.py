@@ -146,10 +146,12 @@ class DDQNConfig:
         if not 0.0 < self.epsilon_decay <= 1.0:
             problems.append("epsilon_decay must be in (0, 1]")
         for name in ("learning_rate", "huber_delta", "max_grad_norm"):
-            if not getattr(self, name) > 0:
-                problems.append(f"{name} must be positive")
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                problems.append(f"{name} must be positive and finite")
         if not (math.isfinite(self.learning_rate_end) and self.learning_rate_end >= 0):
             problems.append("learning_rate_end must not be negative")
+        if self.seed < 0:
+            problems.append("seed must not be negative")
         if self.learning_starts < 0 or self.eval_every < 0:
             problems.append("learning_starts and eval_every must not be negative")
         if self.eval_every and self.eval_every % self.log_every:

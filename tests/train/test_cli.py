@@ -245,9 +245,23 @@ def test_set_parses_fields_by_their_type():
         "recycle_tau=0.1",
         "replay_focus=3",
         "reference_rule=target",
+        "episodes=inf",
+        "episodes=1e400",
+        "learning_rate=inf",
+        "learning_rate=nan",
     ):
         with pytest.raises(IvspecError):
             _settings([bad], known)
+
+
+def test_set_values_out_of_range_are_usage_errors(capsys):
+    from ivspec.cli import main
+
+    for setting in ("seed=-1", "episodes=inf", "learning_rate=1e400"):
+        argv = ["train", "panda", "--variant", "A", "--set", setting, "--out", "x"]
+        assert main(argv) == 3, setting
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "seed must not be negative" in err
 
 
 def test_negative_seeds_are_usage_errors(capsys):
