@@ -10,6 +10,7 @@ or from a shield (``Shield.areas``), saved as a compressed ``.npz`` (no pickle: 
 from __future__ import annotations
 
 import zipfile
+import zlib
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, field, fields
 from pathlib import Path
@@ -109,6 +110,9 @@ class UnsafeAreas:
             bound = dims.get(column.metadata["index_of"])
             if bound is not None and value.size and (value.min() < 0 or value.max() >= bound):
                 raise ValueError(f"{column.name} indices must lie in range({bound})")
+        for lo, hi in (("lo", "hi"), ("region_lo", "region_hi")):
+            if np.any(getattr(self, lo) > getattr(self, hi)):
+                raise ValueError(f"every box needs {lo} <= {hi}")
 
     # ------------------------------------------------------------ building
 
@@ -193,8 +197,13 @@ class UnsafeAreas:
             ) from err
         if not isinstance(data, np.lib.npyio.NpzFile):
             raise IvspecError(Diagnostic("E801", f"{where!r} is a .npy array, not a .npz"))
-        with data:
-            arrays = {key: data[key] for key in data.files}
+        try:  # a member holding objects, or a damaged one, fails only when read
+            with data:
+                arrays = {key: data[key] for key in data.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error) as err:
+            raise IvspecError(
+                Diagnostic("E801", f"cannot read unsafe areas {where!r}: {err}")
+            ) from err
         try:
             return cls.from_arrays(arrays)
         except KeyError as err:
@@ -237,7 +246,12 @@ def _cast(column: Any, value: Any, dims: dict[str, int]) -> Any:
     """``value`` as the column's dtype and shape (an empty array of any shape fits an empty
     column); ValueError otherwise."""
     dtype, letters = column.metadata["dtype"], column.metadata["shape"]
-    array = np.asarray(value).astype(dtype)
+    given = np.asarray(value)
+    array = given.astype(dtype)
+    if np.issubdtype(dtype, np.integer) and given.size and not np.array_equal(array, given):
+        raise ValueError(f"{column.name} must hold whole numbers")
+    if np.issubdtype(dtype, np.floating) and not np.all(np.isfinite(array)):
+        raise ValueError(f"{column.name} must hold finite numbers")
     if not letters:
         if array.size != 1:
             raise ValueError(f"{column.name} must be a single number, got shape {array.shape}")

@@ -134,3 +134,17 @@ def test_inconsistent_columns_are_refused(two_properties, tmp_path) -> None:
         UnsafeAreas.load(tmp_path / "short.npz")
     assert err.value.diagnostics[0].code == "E802"
     assert "hi must be" in err.value.diagnostics[0].message
+
+
+def test_values_that_do_not_fit_a_column_are_refused(two_properties, tmp_path) -> None:
+    good = UnsafeAreas.from_report(two_properties).arrays()
+    with pytest.raises(ValueError, match="property must hold whole numbers"):
+        UnsafeAreas.from_arrays({**good, "property": good["property"] + 0.7})
+    with pytest.raises(ValueError, match="lo must hold finite numbers"):
+        UnsafeAreas.from_arrays({**good, "lo": np.full_like(good["lo"], np.nan)})
+    with pytest.raises(ValueError, match="every box needs lo <= hi"):
+        UnsafeAreas.from_arrays({**good, "lo": good["hi"] + 1.0})
+    np.savez(tmp_path / "objects.npz", **good, extra=np.array([{}], dtype=object))
+    with pytest.raises(IvspecError) as err:  # allow_pickle=False refuses it when read
+        UnsafeAreas.load(tmp_path / "objects.npz")
+    assert err.value.diagnostics[0].code == "E801"
