@@ -27,16 +27,17 @@ from ivspec.lang.lower import Interface, Stated, lower_stated
 from ivspec.problem import (
     FALSE,
     TRUE,
-    And,
     Atom,
     AtomRef,
     Case,
     Formula,
+    Logic,
     Or,
     Problem,
     conj,
     describe_names,
     disj,
+    evaluate,
     map_leaves,
     negate,
 )
@@ -754,17 +755,11 @@ def _write_unsafe(case: Case) -> str:
         terms = tuple((j, c) for j, c in enumerate(row) if c != 0)
         return Atom(terms, float(case.consts[ref.index]), bool(case.strict[ref.index]))
 
-    return _write(negate(map_leaves(case.formula, atom)))
+    return evaluate(negate(map_leaves(case.formula, atom)), _atom_text, _TEXT)
 
 
-def _write(f: Formula) -> str:
-    match f:
-        case Atom():
-            return _atom_text(f)
-        case And(children=kids) | Or(children=kids):
-            op = "and" if isinstance(f, And) else "or"
-            return f"({op} {' '.join(_write(k) for k in kids)})"
-    raise TypeError(f"not a formula over atoms: {f!r}")
+_TEXT = Logic(lambda parts: f"(and {' '.join(parts)})", lambda parts: f"(or {' '.join(parts)})")
+"""Reads a formula over atoms as VNN-LIB text (with :func:`~ivspec.problem.evaluate`)."""
 
 
 def _atom_text(atom: Atom) -> str:

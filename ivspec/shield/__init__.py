@@ -11,9 +11,7 @@ Layout (as ``ivspec/engine/``):
 The sub-areas come in as :class:`ivspec.report.areas.UnsafeAreas`. See ``docs/shield.md``.
 """
 
-from typing import Any
-
-from ivspec.shield import policy
+from ivspec.lazy import lazy_exports
 from ivspec.shield.index import BoxIndex
 from ivspec.shield.monitor import BatchDecision, Decision, Kind, Shield
 from ivspec.shield.policy import ShieldedPolicy
@@ -29,8 +27,6 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    # ShieldWrapper is made on first use: importing the shield does not import gymnasium
-    if name == "ShieldWrapper":
-        return policy.ShieldWrapper
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+# ShieldWrapper subclasses gymnasium.Wrapper: made on first use, so importing the shield does
+# not import gymnasium
+__getattr__, __dir__ = lazy_exports(__name__, {"ShieldWrapper": "ivspec.shield.policy"})
