@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+from ivspec.engine.estimate import CONFIDENCE
 from ivspec.engine.result import PropertyResult, Report, Verdict
 from ivspec.report.common import (
     estimate_interval,
@@ -27,9 +28,9 @@ _HEADER = (
 )
 _RIGHT = {2, 3, 4, 5, 6, 7}
 """Columns aligned right (the numbers)."""
-ESTIMATE_HEADER = "sampled estimate (95%)"
+_ESTIMATE_HEADER = f"sampled estimate ({100 * CONFIDENCE:g}%)"
 """The column shown after the failure rate when some property has a sampled estimate."""
-ESTIMATE_AT = 6
+_ESTIMATE_AT = _HEADER.index("fail rate") + 1
 
 
 def seconds(value: float) -> str:
@@ -77,8 +78,8 @@ def table(report: Report, *, colour: bool = False) -> str:
     """
     header, rows, right = _HEADER, [_row(r) for r in report.properties], _RIGHT
     if any(r.estimate is not None for r in report.properties):
-        at = ESTIMATE_AT
-        header = (*header[:at], ESTIMATE_HEADER, *header[at:])
+        at = _ESTIMATE_AT
+        header = (*header[:at], _ESTIMATE_HEADER, *header[at:])
         rows = [
             (*cells[:at], _estimate_cell(r), *cells[at:])
             for cells, r in zip(rows, report.properties, strict=True)
@@ -114,7 +115,8 @@ def property_line(
     )
     if result.estimate is not None:
         e = result.estimate
-        text += f"; sampled estimate {estimate_interval(e)} (95%, {estimate_points(e)})"
+        share = f"{100 * e.confidence:g}%"
+        text += f"; sampled estimate {estimate_interval(e)} ({share}, {estimate_points(e)})"
     if result.counterexamples:
         text += f"; counterexample {raw_point(result.problem, result.counterexamples[0])}"
     return text
