@@ -24,8 +24,10 @@ set where an atom's upper function is negative makes it false, eligible atoms be
 formula itself, any of an ``And``'s children, and a child of an ``Or`` whose siblings are
 all proven FALSE. A combined margin (a weighted sum of atoms) is not credited yet.
 
-A box's credit never shrinks as it is refined: a child inherits the share of its parent's
-best halfspace that falls inside it, and keeps the larger of that and its own. A partly
+A child inherits the share of its parent's best halfspace that falls inside it and keeps
+the larger of that and its own; the two children's shares are sound lower bounds computed
+apart (other inputs dropped, their own rounding), so together they may credit slightly less
+than the parent did: the bracket almost always narrows, but is not guaranteed to. A partly
 credited box is never "proven safe": it stays an undecided sub-area in the result (whole),
 so the shield and ``--unsafe-areas`` treat all of it as not proven safe.
 """

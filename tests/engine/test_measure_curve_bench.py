@@ -1,4 +1,4 @@
-"""bench/measure_curve.py at a tiny size: both loops run, and a curve never rises."""
+"""bench/measure_curve.py at a tiny size: both loops run and give a curve of volumes."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import numpy as np
 from bench import measure_curve
 
 
-def test_the_curve_of_both_loops_never_rises():
+def test_both_loops_give_a_curve():
     args = argparse.Namespace(
         models=["examples/panda/model_b.onnx"],
         spec=measure_curve.SPEC,
@@ -19,7 +19,9 @@ def test_the_curve_of_both_loops_never_rises():
     )
     table = measure_curve.run(args)
     assert set(table) == {(args.models[0], loop) for loop in measure_curve.LOOPS}
-    for rows in table.values():
+    for (_, loop), rows in table.items():
         assert rows.shape == (1, 2)
-        assert np.all((rows >= 0) & (rows <= 1)) and np.all(np.diff(rows, axis=1) <= 0)
+        assert np.all((rows >= 0) & (rows <= 1))
+        if loop == "bisect":  # whole boxes only: what is proven safe stays proven
+            assert np.all(np.diff(rows, axis=1) <= 0)
     assert "| model_b | `measure` | 1 |" in measure_curve.section(args, table, 1.0)
