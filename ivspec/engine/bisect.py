@@ -39,6 +39,9 @@ LEAF_CAP = 2_000_000
 
 DEFAULT_BATCH = {"symbolic": 4096, "interval": 65536}
 """Sub-areas per bounding call when ``CheckOptions.batch`` is None."""
+HIDDEN_BYTES = 2**28
+"""Most memory a worklist spends on its boxes' inherited hidden-layer bounds; past it, boxes
+pushed carry none (their bounder starts from scratch, as sound, a little looser)."""
 
 
 # --- three-valued logic ------------------------------------------------------------------
@@ -268,42 +271,72 @@ def grid_range_boxes(
 
 
 class Worklist:
-    """A stack of boxes with their weight and depth, in growable arrays."""
+    """A stack of boxes with their weight, depth and, while they fit in ``hidden_bytes``,
+    the hidden-layer bounds of their parent (``AtomBounds.hidden``), in growable arrays."""
 
-    def __init__(self, n_inputs: int, capacity: int = 1024) -> None:
-        self.lo = np.empty((capacity, n_inputs))
-        self.hi = np.empty((capacity, n_inputs))
-        self.weight = np.empty(capacity)
-        self.depth = np.empty(capacity, dtype=np.int64)
+    def __init__(
+        self, n_inputs: int, capacity: int = 1024, n_hidden: int = 0, hidden_bytes: int = 0
+    ) -> None:
+        self.columns = {
+            "lo": np.empty((capacity, n_inputs)),
+            "hi": np.empty((capacity, n_inputs)),
+            "weight": np.empty(capacity),
+            "depth": np.empty(capacity, dtype=np.int64),
+        }
+        self.n_hidden = n_hidden
+        self.hidden_bytes = hidden_bytes
+        if n_hidden and 16 * n_hidden * capacity <= hidden_bytes:
+            self.columns["plo"] = np.empty((capacity, n_hidden))
+            self.columns["phi"] = np.empty((capacity, n_hidden))
         self.size = 0
 
     def __len__(self) -> int:
         return self.size
 
-    def push(self, lo: np.ndarray, hi: np.ndarray, weight: np.ndarray, depth: np.ndarray) -> None:
+    @property
+    def keeps_hidden(self) -> bool:
+        return "plo" in self.columns
+
+    def push(
+        self,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        weight: np.ndarray,
+        depth: np.ndarray,
+        prior: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
+        """Boxes on top; ``prior`` (k, n_hidden) bounds sound on each (-inf/+inf: none)."""
         k = lo.shape[0]
-        if self.size + k > self.lo.shape[0]:
-            cap = max(2 * self.lo.shape[0], self.size + k)
-            for name in ("lo", "hi", "weight", "depth"):
-                old = getattr(self, name)
+        cap = self.columns["lo"].shape[0]
+        if self.size + k > cap:
+            cap = max(2 * cap, self.size + k)
+            if self.keeps_hidden and 16 * self.n_hidden * cap > self.hidden_bytes:
+                del self.columns["plo"], self.columns["phi"]  # past the memory cap: forget
+            for name, old in self.columns.items():
                 new = np.empty((cap, *old.shape[1:]), dtype=old.dtype)
                 new[: self.size] = old[: self.size]
-                setattr(self, name, new)
+                self.columns[name] = new
         s = slice(self.size, self.size + k)
-        self.lo[s], self.hi[s], self.weight[s], self.depth[s] = lo, hi, weight, depth
+        c = self.columns
+        c["lo"][s], c["hi"][s], c["weight"][s], c["depth"][s] = lo, hi, weight, depth
+        if self.keeps_hidden:
+            c["plo"][s], c["phi"][s] = prior if prior is not None else (-np.inf, np.inf)
         self.size += k
 
-    def pop(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The top ``k`` boxes (copies), removed from the stack."""
+    def pop(self, k: int) -> dict[str, np.ndarray]:
+        """The top ``k`` boxes (copies), removed from the stack: "lo", "hi", "weight",
+        "depth" and, when kept, "prior" (a pair)."""
         k = min(k, self.size)
         s = slice(self.size - k, self.size)
-        out = (self.lo[s].copy(), self.hi[s].copy(), self.weight[s].copy(), self.depth[s].copy())
+        out = {name: col[s].copy() for name, col in self.columns.items()}
+        if self.keeps_hidden:
+            out["prior"] = (out.pop("plo"), out.pop("phi"))
         self.size -= k
         return out
 
     def drain(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        lo, hi, weight, _ = self.pop(self.size)
-        return lo, hi, weight
+        box = self.pop(self.size)
+        return box["lo"], box["hi"], box["weight"]
 
 
 # --- the run -------------------------------------------------------------------------------
@@ -419,7 +452,10 @@ def bisect(
     for task in tasks:
         # it grows as needed; wide inputs start small (a 150,528-input box is 1.2 MB)
         stack = Worklist(
-            n_inputs, capacity=min(max(1024, 4 * batch), max(16, 2**22 // max(1, n_inputs)))
+            n_inputs,
+            capacity=min(max(1024, 4 * batch), max(16, 2**22 // max(1, n_inputs))),
+            n_hidden=getattr(task.bounder, "n_hidden", 0),
+            hidden_bytes=HIDDEN_BYTES,
         )
         # reversed, so the first root box is on top and is processed first
         stack.push(
@@ -451,10 +487,14 @@ def bisect(
             size = min(batch, max_subareas - out.subareas)
             if bounded_s > 0:  # near the deadline, a batch no longer than the time left
                 size = max(1, min(size, int((timeout - elapsed) * out.subareas / bounded_s)))
-            lo, hi, weight, depth = stack.pop(size)
+            box = stack.pop(size)
+            lo, hi, weight, depth = box["lo"], box["hi"], box["weight"], box["depth"]
             t_bound = time.perf_counter()
             try:
-                bounds = task.bounder.bound(lo, hi)
+                prior = box.get("prior")  # only a bounder that reports hidden bounds gets one
+                bounds = (
+                    task.bounder.bound(lo, hi, prior=prior) if prior else task.bounder.bound(lo, hi)
+                )
             except DeadlinePassed:
                 out.undecided += float(weight.sum())
                 out.leaves.add(lo, hi, False, task.index)
@@ -482,12 +522,14 @@ def bisect(
             go = open_ & ~stuck
             if go.any():
                 clo, chi = split(lo[go], hi[go], dims[go])
+                hidden = bounds.hidden if stack.keeps_hidden else None
                 # push in reverse so the first child of the first box is on top
                 stack.push(
                     clo[::-1],
                     chi[::-1],
                     np.repeat(weight[go] * 0.5, 2)[::-1],
                     np.repeat(depth[go] + 1, 2)[::-1],
+                    hidden and tuple(np.repeat(h[go], 2, axis=0)[::-1] for h in hidden),
                 )
             upper = evaluate(task.formula, columns(bounds.upper), MINMAX)
             if hooks.on_batch(task, lo, hi, status, upper, batch_no):

@@ -88,6 +88,11 @@ class AtomBounds:
     linear: LinearBounds | None = None
     """The linear functions behind ``lower``/``upper`` (``bound(..., linear=True)`` and
     ``bound_margin``), else None."""
+    hidden: tuple[np.ndarray, np.ndarray] | None = None
+    """(B, H) sound lower and upper bounds of every hidden pre-activation (the hidden layers'
+    neurons one after another, ``Bounder.n_hidden`` in all) on each box, hence on any box
+    inside it: what :meth:`Bounder.bound` takes back as ``prior`` for a split's children.
+    Symbolic method only, else None."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -377,6 +382,12 @@ class Bounder:
     def n_atoms(self) -> int:
         return self.coeffs.shape[0]
 
+    @property
+    def n_hidden(self) -> int:
+        """The width of ``AtomBounds.hidden``: the hidden neurons, all layers together (0 for
+        the interval method, which reports none)."""
+        return sum(layer.n_out for layer in self.layers[:-1]) if self.method == "symbolic" else 0
+
     def _unscale(self, lower: np.ndarray, upper: np.ndarray):
         """Bounds of the scaled atoms -> bounds of the atoms (exact, or rounded away from 0
         past the float64 range: a lower bound over it is clipped to the largest float)."""
@@ -417,18 +428,36 @@ class Bounder:
             raise ValueError("boxes must be finite with lo <= hi")
         return lo, hi
 
-    def bound(self, lo: np.ndarray, hi: np.ndarray, linear: bool = False) -> AtomBounds:
+    def bound(
+        self,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        linear: bool = False,
+        prior: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> AtomBounds:
         """Bounds on each box ``[lo[i], hi[i]]`` (float64, network units, ``lo <= hi``).
 
         With ``linear``, ``AtomBounds.linear`` holds the linear functions of the input behind
         them (rows = atoms; docs/soundness.md §6): the backward pass's for ``symbolic``,
         coefficients 0 and the bounds themselves for ``interval``. ``lower``/``upper`` do not
         depend on ``linear``.
+
+        ``prior`` (symbolic method): (B, H) bounds of the hidden pre-activations known sound
+        on a box containing box i (``AtomBounds.hidden`` of its parent; ``-inf``/``+inf``
+        where nothing is known). Each layer's bounds are intersected with them before its
+        unstable neurons are chosen, so a neuron the parent proved stable costs no backward
+        pass and the bounds can only get tighter (docs/soundness.md §5).
         """
         lo, hi = self._boxes(lo, hi)
-        return self._run(
-            lo, hi, self.n_atoms, linear, lambda s: self._bound_chunk(lo[s], hi[s], linear)
-        )
+        if prior is not None and self.method == "symbolic":
+            prior = tuple(np.asarray(p, dtype=np.float64) for p in prior)
+            if any(p.shape != (lo.shape[0], self.n_hidden) for p in prior):
+                raise ValueError(f"prior must be two ({lo.shape[0]}, {self.n_hidden}) arrays")
+
+        def chunk(s):
+            return self._bound_chunk(lo[s], hi[s], linear, prior and (prior[0][s], prior[1][s]))
+
+        return self._run(lo, hi, self.n_atoms, linear, chunk, self.method == "symbolic")
 
     def bound_margin(self, lo: np.ndarray, hi: np.ndarray, weights: np.ndarray) -> AtomBounds:
         """Bounds of the one combined function ``sum_i weights[b, i] * atom_i`` on each box
@@ -454,12 +483,13 @@ class Bounder:
         lam = np.where(ok[:, None], lam, 0.0)
         return self._run(lo, hi, 1, True, lambda s: self._margin_chunk(lo[s], hi[s], lam[s], ok[s]))
 
-    def _run(self, lo, hi, n_rows: int, linear: bool, chunk_bounds) -> AtomBounds:
+    def _run(self, lo, hi, n_rows: int, linear: bool, chunk_bounds, hidden=False) -> AtomBounds:
         """``chunk_bounds(slice)`` over chunks of the boxes (threads when ``jobs > 1``)."""
         n, n_in = lo.shape
         lower = np.empty((n, n_rows))
         upper = np.empty((n, n_rows))
         influence = np.empty((n, n_in))
+        kept = (np.empty((n, self.n_hidden)), np.empty((n, self.n_hidden))) if hidden else None
         if linear:
             fn = LinearBounds(
                 np.empty((n, n_rows, n_in)),
@@ -474,9 +504,11 @@ class Bounder:
             _check(self.deadline)
             rows = slice(start, min(start + chunk, n))
             with np.errstate(over="ignore", invalid="ignore"):  # overflow voids a box
-                lw, up, inf, part = chunk_bounds(rows)
+                lw, up, inf, part, *found = chunk_bounds(rows)
                 inf = np.where(np.isfinite(inf), inf, np.finfo(np.float64).max)
             lower[rows], upper[rows], influence[rows] = lw, up, inf
+            if kept is not None:
+                kept[0][rows], kept[1][rows] = found[0]
             if linear:
                 fn.lower_coef[rows], fn.lower_const[rows] = part.lower_coef, part.lower_const
                 fn.upper_coef[rows], fn.upper_const[rows] = part.upper_coef, part.upper_const
@@ -487,7 +519,7 @@ class Bounder:
                     work(start)
         else:
             list(self._executor().map(work, starts))
-        return AtomBounds(lower, upper, influence, fn if linear else None)
+        return AtomBounds(lower, upper, influence, fn if linear else None, kept)
 
     def _executor(self) -> ThreadPoolExecutor:
         if self._pool is None:
@@ -504,8 +536,9 @@ class Bounder:
     def __del__(self) -> None:
         self.close()
 
-    def _bound_chunk(self, lo: np.ndarray, hi: np.ndarray, linear: bool = False):
-        """(lower, upper, influence, LinearBounds or None) of the atoms on a chunk of boxes."""
+    def _bound_chunk(self, lo: np.ndarray, hi: np.ndarray, linear: bool = False, prior=None):
+        """(lower, upper, influence, LinearBounds or None[, hidden bounds]) of the atoms on a
+        chunk of boxes (the hidden bounds with the symbolic method)."""
         width = hi - lo
         deadline, limit = self.deadline, self._limit
         if self._layers32 is not None:  # float32 models: float32 GEMMs, u = 2^-24 widening
@@ -517,18 +550,14 @@ class Bounder:
             lower, upper = interval_reference(self.layers, flo, fhi, deadline=deadline, limit=limit)
             if self.method == "interval":
                 return self._constant(lower, upper, width * self._sensitivity, linear)
-        if not linear:
-            sym_lo, sym_hi, lam = symbolic_bounds(
-                self.layers, flo, fhi, deadline=deadline, limit=limit
+        with np.errstate(over="ignore", invalid="ignore"):
+            sym_lo, sym_hi, lam, fn, hidden = _symbolic(
+                self.layers, flo, fhi, True, deadline, limit, linear, prior=prior
             )
-            lower, upper = self._unscale(np.maximum(lower, sym_lo), np.minimum(upper, sym_hi))
-            return lower, upper, lam * width, None
-        sym_lo, sym_hi, lam, fn = symbolic_linear(
-            self.layers, flo, fhi, deadline=deadline, limit=limit
-        )
         lower, upper = self._unscale(np.maximum(lower, sym_lo), np.minimum(upper, sym_hi))
-        fn = self._unscale_linear(self._in_x(fn, lo, hi, flo, fhi), lower, upper)
-        return lower, upper, lam * width, fn
+        if linear:
+            fn = self._unscale_linear(self._in_x(fn, lo, hi, flo, fhi), lower, upper)
+        return lower, upper, lam * width, fn, hidden
 
     def _constant(self, lower, upper, influence, linear: bool):
         """Interval results: the bounds, and as linear functions coefficients 0."""
@@ -914,11 +943,16 @@ def symbolic_linear(
     """
     limit = overflow_limit(np.float64) if limit is None else limit
     with np.errstate(over="ignore", invalid="ignore"):
-        return _symbolic(layers, lo, hi, fused, deadline, limit, True, start)
+        return _symbolic(layers, lo, hi, fused, deadline, limit, True, start)[:4]
 
 
-def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None):
+def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None, prior=None):
+    """(lower, upper, |Lambda| at the input, (M, K) or None, hidden bounds): the hidden
+    bounds are (B, H) lower and upper pre-activation bounds of every hidden layer, each
+    intersected with ``prior``'s (bounds sound on a box containing each box, or None)."""
     bad = np.zeros(lo.shape[0], dtype=bool)
+    offsets = np.cumsum([0] + [layer.n_out for layer in layers[:-1]])
+    hidden = (np.empty((lo.shape[0], offsets[-1])), np.empty((lo.shape[0], offsets[-1])))
     c0, r0 = ref.enclose_box(lo, hi)
     x_max = np.maximum(np.abs(lo), np.abs(hi))
     relaxed: list[_Relaxed] = []
@@ -930,6 +964,9 @@ def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None):
         n_out = layer.n_out
         bad |= may_overflow(layer, a_max.max(axis=1, initial=0.0), limit)
         ilo, ihi = _interval_step(layer, a_lo, a_hi, fused)
+        if prior is not None and k < last:  # fmax/fmin: a NaN bound is no information
+            cols = slice(offsets[k], offsets[k + 1])
+            ilo, ihi = np.fmax(ilo, prior[0][:, cols]), np.fmin(ihi, prior[1][:, cols])
         eps, wa = _network_error(layer, a_max)
         fn = None
         if k == last and (k > 0 or linear):
@@ -961,9 +998,12 @@ def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None):
         if k == last:
             zlo, zhi = _void(zlo, zhi, bad)
             lam_in = np.where(bad[:, None], 1.0, lam_in)
+            hidden[0][bad], hidden[1][bad] = -np.inf, np.inf  # a void box passes nothing on
             if not linear:
-                return zlo, zhi, lam_in, None
-            return zlo, zhi, lam_in, _linear_rows(*fn, zlo.shape[1], zlo, zhi)
+                return zlo, zhi, lam_in, None, hidden
+            return zlo, zhi, lam_in, _linear_rows(*fn, zlo.shape[1], zlo, zhi), hidden
+        hidden[0][:, offsets[k] : offsets[k + 1]] = zlo
+        hidden[1][:, offsets[k] : offsets[k + 1]] = zhi
         rel = _relax(layer, zlo, zhi, fused)
         z_max = np.maximum(np.abs(zlo), np.abs(zhi))
         rel.eta = _step_error(layer, eps, wa, z_max)

@@ -91,10 +91,25 @@ def test_worklist_is_a_stack_and_grows():
     w = bs.Worklist(2, capacity=2)
     for i in range(5):
         w.push(np.full((1, 2), i), np.full((1, 2), i + 1), np.array([0.5]), np.array([i]))
-    lo, hi, weight, depth = w.pop(2)
-    assert lo[:, 0].tolist() == [3.0, 4.0] and depth.tolist() == [3, 4]
+    box = w.pop(2)
+    assert box["lo"][:, 0].tolist() == [3.0, 4.0] and box["depth"].tolist() == [3, 4]
+    assert "prior" not in box
     assert len(w) == 3
     assert w.drain()[0][:, 0].tolist() == [0.0, 1.0, 2.0] and len(w) == 0
+
+
+def test_worklist_keeps_priors_until_its_memory_cap():
+    # 2 hidden neurons, 16 bytes each a box: 4 boxes fit in 128 bytes, 8 do not
+    w = bs.Worklist(1, capacity=2, n_hidden=2, hidden_bytes=128)
+    one = np.ones((1, 1))
+    w.push(one, one, np.array([0.5]), np.array([0]), (np.full((1, 2), -1.0), np.ones((1, 2))))
+    w.push(one, one, np.array([0.5]), np.array([0]))  # no prior: nothing known
+    box = w.pop(2)
+    assert box["prior"][0].tolist() == [[-1.0, -1.0], [-np.inf, -np.inf]]
+    assert box["prior"][1].tolist() == [[1.0, 1.0], [np.inf, np.inf]]
+    for _ in range(5):  # grows to 8 boxes: past the cap, priors are dropped
+        w.push(one, one, np.array([0.5]), np.array([0]), (np.zeros((1, 2)), np.zeros((1, 2))))
+    assert not w.keeps_hidden and "prior" not in w.pop(1)
 
 
 # --- the run, with an exact bounder for linear atoms (a test double, not engine bounds) ---

@@ -11,6 +11,7 @@ import itertools
 import numpy as np
 import pytest
 
+from ivspec.engine import bisect as bs
 from ivspec.engine.bounds import AtomBounds, Bounder, make_bounder
 from ivspec.network import mlp_network, random_mlp
 
@@ -76,6 +77,31 @@ def test_onnx_samples_lie_inside_the_bounds(seed, dtype):
     # symbolic is never looser than interval, box by box and atom by atom
     assert np.all(results["symbolic"].lower >= results["interval"].lower)
     assert np.all(results["symbolic"].upper <= results["interval"].upper)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("seed", range(8))
+def test_a_parents_hidden_bounds_keep_its_childrens_bounds_sound(seed, dtype):
+    # children bounded with their parent's hidden bounds as ``prior``: onnxruntime's values
+    # stay inside, the hidden bounds only shrink, and a prior that knows nothing changes
+    # nothing
+    net, coeffs, consts, rng = _random_case(seed, dtype)
+    lo, hi = _boxes(rng, net.n_inputs, 24, dtype)
+    bounder = Bounder(net, coeffs, consts)
+    parent = bounder.bound(lo, hi)
+    assert parent.hidden[0].shape == (24, bounder.n_hidden)
+    assert np.all(parent.hidden[0] <= parent.hidden[1])
+    dims = np.argmax(hi - lo, axis=1)
+    clo, chi = bs.split(lo, hi, dims)
+    prior = tuple(np.repeat(h, 2, axis=0) for h in parent.hidden)
+    kids = bounder.bound(clo, chi, prior=prior)
+    values = _onnx_atoms(net, coeffs, consts, _samples(rng, clo, chi, 40))
+    assert np.all(values >= kids.lower[:, None, :]) and np.all(values <= kids.upper[:, None, :])
+    assert np.all(kids.hidden[0] >= prior[0]) and np.all(kids.hidden[1] <= prior[1])
+    nothing = (np.full_like(prior[0], -np.inf), np.full_like(prior[1], np.inf))
+    plain, blind = bounder.bound(clo, chi), bounder.bound(clo, chi, prior=nothing)
+    assert np.array_equal(plain.lower, blind.lower) and np.array_equal(plain.upper, blind.upper)
+    assert Bounder(net, coeffs, consts, "interval").bound(lo, hi).hidden is None
 
 
 def _magnitude(net, coeffs, consts, x):
