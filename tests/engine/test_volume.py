@@ -14,7 +14,7 @@ from itertools import product
 import numpy as np
 import pytest
 
-from ivspec.engine.volume import positive_share
+from ivspec.engine.volume import positive_share, positive_share_reference
 
 
 def exact_share_vertex(a, b, lo, hi) -> Fraction:
@@ -78,20 +78,27 @@ def test_two_dimensions_against_polygon_clipping():
         assert got >= float(exact) - 2e-3  # dropping a tiny input costs at most ~2^-10
 
 
+SHARES = pytest.mark.parametrize(
+    "share", [positive_share, positive_share_reference], ids=["kernel", "twin"]
+)
+
+
+@SHARES
 @pytest.mark.parametrize("n", [3, 4])
-def test_three_and_four_dimensions_against_exact_rationals(n):
+def test_three_and_four_dimensions_against_exact_rationals(n, share):
     rng = np.random.default_rng(n)
     worst = 0.0
     for _ in range(400):
         a, b, lo, hi = _instance(rng, n)
         exact = exact_share_vertex(a, b, lo, hi)
-        got = positive_share(a[None], np.array([b]), lo[None], hi[None])[0]
+        got = share(a[None], np.array([b]), lo[None], hi[None])[0]
         assert Fraction(got) <= exact
         worst = max(worst, float(exact) - got)
     assert worst < n * 2e-3
 
 
-def test_never_above_exact_on_thousands_of_hard_instances():
+@SHARES
+def test_never_above_exact_on_thousands_of_hard_instances(share):
     """Near-degenerate cuts: tiny coefficients beside large ones, cuts at a corner."""
     rng = np.random.default_rng(7)
     for _ in range(3000):
@@ -101,7 +108,7 @@ def test_never_above_exact_on_thousands_of_hard_instances():
         if rng.random() < 0.3:  # the cut through a vertex, or just beside one
             corner = np.where(a >= 0, lo, hi)
             b = float(-a @ corner) * (1 + rng.choice([0.0, 1e-15, -1e-15]))
-        got = positive_share(a[None], np.array([b]), lo[None], hi[None])[0]
+        got = share(a[None], np.array([b]), lo[None], hi[None])[0]
         assert 0.0 <= got <= 1.0
         assert Fraction(got) <= exact_share_vertex(a, b, lo, hi)
 
@@ -142,3 +149,71 @@ def test_degenerate_cases():
     got = positive_share(a, np.array([-5.5]), lo, hi)[0]
     kept = exact_share_vertex([1.0] * 12, -5.5, [0.0] * 12, [1.0] * 12)
     assert float(kept) - 1e-6 <= got <= kept
+
+
+def _hard_batch(rng, n, size):
+    """Boxes as the measuring loop makes them, with the hard cases mixed in: a pinned
+    input, tiny coefficients (near the dropping threshold and far below it), and cuts
+    through the least corner (s near 0) or the greatest one (s near C), or just beside."""
+    a, b, lo, hi = (
+        np.array(v) for v in zip(*(_instance(rng, n) for _ in range(size)), strict=True)
+    )
+    tiny = rng.random((size, n)) < 0.2
+    a = np.where(tiny, a * rng.choice([1e-3, 1e-6, 1e-12], (size, n)), a)
+    pinned = (rng.random(size) < 0.3) & (n > 1)
+    hi[pinned, 0] = lo[pinned, 0]
+    least = np.einsum("bn,bn->b", a, np.where(a >= 0, lo, hi))
+    most = np.einsum("bn,bn->b", a, np.where(a >= 0, hi, lo))
+    cut = rng.integers(0, 3, size)  # 0: anywhere, 1: at the least corner, 2: the greatest
+    nudge = rng.choice([0.0, 1e-15, -1e-15, 1e-9, -1e-9], size)
+    b = np.where(cut == 1, -least * (1 + nudge), b)
+    b = np.where(cut == 2, -most * (1 + nudge), b)
+    return a, b, lo, hi
+
+
+def exact_share(a, b, lo, hi) -> Fraction:
+    """:func:`exact_share_vertex` over the inputs with a coefficient and a width, the others
+    entering the constant at their value (the share where the function is constant is 0
+    or 1)."""
+    free = [i for i in range(len(a)) if a[i] != 0 and hi[i] > lo[i]]
+    b = Fraction(b) + sum(Fraction(a[i]) * Fraction(lo[i]) for i in range(len(a)) if i not in free)
+    if not free:
+        return Fraction(int(b > 0))
+    return exact_share_vertex([a[i] for i in free], b, [lo[i] for i in free], [hi[i] for i in free])
+
+
+@pytest.mark.parametrize("n", range(1, 9))
+def test_kernel_agrees_with_its_numpy_twin(n):
+    """The numba kernel is never above the exact share (rationals) and differs from the
+    twin by far less than either's distance to it (their rounding against their error
+    bounds), on one batch per dimension holding every hard case together."""
+    rng = np.random.default_rng(100 + n)
+    size = 1000 if n <= 4 else 60 * 2 ** (8 - n)
+    a, b, lo, hi = _hard_batch(rng, n, size)
+    kernel = positive_share(a, b, lo, hi)
+    twin = positive_share_reference(a, b, lo, hi)
+    assert np.all((0.0 <= kernel) & (kernel <= 1.0))
+    for row in range(size):
+        exact = exact_share(a[row], b[row], lo[row], hi[row])
+        assert Fraction(kernel[row]) <= exact
+        slack = float(exact - Fraction(min(kernel[row], twin[row])))
+        assert abs(kernel[row] - twin[row]) <= 1e-13 + 0.1 * slack
+
+
+def test_kernel_on_degenerate_rows():
+    """Rows the kernel must not trip on: not finite, all zero, one input, more inputs than
+    the closed form keeps; each as the twin says."""
+    n = 14
+    rng = np.random.default_rng(3)
+    a = rng.normal(size=(6, n))
+    a[0, 3], a[1] = np.inf, 0.0
+    a[2, 1:] = 0.0
+    lo, hi = np.zeros((6, n)), np.ones((6, n))
+    b = np.array([0.1, 0.5, -0.2, np.nan, 1e308, -0.3])
+    kernel = positive_share(a, b, lo, hi)
+    twin = positive_share_reference(a, b, lo, hi)
+    assert kernel[0] == 0.0 and kernel[1] == 1.0 and kernel[3] == 0.0
+    assert np.abs(kernel - twin).max() <= 1e-9
+    assert positive_share(
+        np.empty((0, 3)), np.empty(0), np.empty((0, 3)), np.empty((0, 3))
+    ).shape == (0,)
