@@ -56,29 +56,42 @@ of 37,000-49,000 sub-areas, and today's depth-first bisection 1.1 / 8.4% at 40,0
 
 
 class Pool:
-    """One case's undecided boxes with their weight, credit, best halfspaces and depth."""
+    """One case's undecided boxes with their weight, credit, best halfspaces and depth.
+
+    A worklist of rows: ``lo``, ``hi`` (the box), ``weight``, ``safe`` and ``unsafe``
+    (volume known safe and unsafe inside it, weight units), ``gain`` (what refining it is
+    expected to decide, per unit of its undecided volume), ``depth``, and its best safe
+    and unsafe halfspaces ``sc . x + sk > 0`` and ``uc . x + uk > 0`` (zeros: none).
+    Reading a field gives its live rows (a view, good until the next push or pop). The
+    rows live in arrays whose capacity doubles, so a push writes only the new rows and a
+    pop moves only as many rows as it removes (the last ones, into the holes); each row's
+    priority is computed once, when it is pushed, and the highest one is kept at hand.
+    """
 
     FIELDS = ("lo", "hi", "weight", "safe", "unsafe", "gain", "depth", "sc", "sk", "uc", "uk")
+    WIDE = ("lo", "hi", "sc", "uc")
+    """The fields with one column per input."""
 
     def __init__(self, n_inputs: int) -> None:
-        self.lo = np.empty((0, n_inputs))
-        self.hi = np.empty((0, n_inputs))
-        self.weight = np.empty(0)
-        self.safe = np.empty(0)
-        """Volume (weight units) known safe inside each box."""
-        self.unsafe = np.empty(0)
-        self.gain = np.empty(0)
-        """What refining each box is expected to decide, per unit of its undecided volume."""
-        self.depth = np.empty(0, dtype=np.int64)
-        self.sc = np.empty((0, n_inputs))
-        """Best safe halfspace ``sc . x + sk > 0`` (zeros: none)."""
-        self.sk = np.empty(0)
-        self.uc = np.empty((0, n_inputs))
-        """Best unsafe halfspace ``uc . x + uk > 0``."""
-        self.uk = np.empty(0)
+        self._rows = {
+            name: np.empty(
+                (0, n_inputs) if name in self.WIDE else 0,
+                dtype=np.int64 if name == "depth" else np.float64,
+            )
+            for name in self.FIELDS
+        }
+        self._priority = np.empty(0)
+        self._size = 0
+        self._top = -1.0
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        rows = self.__dict__.get("_rows")
+        if rows is None or name not in rows:
+            raise AttributeError(name)
+        return rows[name][: self._size]
 
     def __len__(self) -> int:
-        return self.weight.shape[0]
+        return self._size
 
     @property
     def open(self) -> np.ndarray:
@@ -86,29 +99,62 @@ class Pool:
 
     @property
     def priority(self) -> np.ndarray:
-        return self.open * self.gain
+        """Undecided volume times gain, per live row."""
+        return self._priority[: self._size]
 
     def top(self) -> float:
-        return float(self.priority.max()) if len(self) else -1.0
+        """The highest priority (-1 when empty)."""
+        return self._top if self._size else -1.0
 
     def push(self, **arrays: np.ndarray) -> None:
+        m = arrays["weight"].shape[0]
+        if m == 0:
+            return
+        start, end = self._size, self._size + m
+        if end > self._priority.shape[0]:
+            self._grow(max(end, 2 * self._priority.shape[0]))
         for name in self.FIELDS:
-            setattr(self, name, np.concatenate([getattr(self, name), arrays[name]]))
+            self._rows[name][start:end] = arrays[name]
+        new = np.maximum(arrays["weight"] - arrays["safe"] - arrays["unsafe"], 0.0)
+        new *= arrays["gain"]
+        new[np.isnan(new)] = -np.inf  # last, and still comparable
+        self._priority[start:end] = new
+        self._top = max(self._top if start else -1.0, float(new.max()))
+        self._size = end
+
+    def _grow(self, capacity: int) -> None:
+        for name, old in self._rows.items():
+            grown = np.empty((capacity, *old.shape[1:]), dtype=old.dtype)
+            grown[: self._size] = old[: self._size]
+            self._rows[name] = grown
+        grown = np.empty(capacity)
+        grown[: self._size] = self._priority[: self._size]
+        self._priority = grown
 
     def pop(self, k: int) -> dict[str, np.ndarray]:
-        """The ``k`` boxes of highest priority (equal priorities: a fixed choice)."""
-        prio = self.priority
-        k = min(k, prio.size)
-        if k < prio.size:
-            pick = np.argpartition(-prio, k - 1, kind="introselect")[:k]
-            pick = np.sort(pick)
+        """The ``k`` boxes of highest priority (equal priorities: a fixed choice), removed:
+        the rows left at the end fill the holes."""
+        size = self._size
+        k = max(0, min(k, size))
+        rest = size - k
+        prio = self._priority[:size]
+        if 0 < k < size:  # every row above the k-th best value, then the first rows at it
+            values = np.partition(prio, rest)
+            kth = values[rest]
+            above = np.flatnonzero(prio > kth)
+            at = np.flatnonzero(prio == kth)[: k - above.size]
+            pick = np.sort(np.concatenate([above, at]))
+            self._top = float(values[:rest].max())  # the values left are the rest smallest
         else:
-            pick = np.arange(prio.size)
-        keep = np.ones(prio.size, dtype=bool)
-        keep[pick] = False
-        out = {name: getattr(self, name)[pick] for name in self.FIELDS}
-        for name in self.FIELDS:
-            setattr(self, name, getattr(self, name)[keep])
+            pick = np.arange(rest, size)
+        out = {name: rows[pick] for name, rows in self._rows.items()}
+        holes = pick[pick < rest]
+        stays = np.ones(k, dtype=bool)
+        stays[pick[pick >= rest] - rest] = False
+        movers = rest + np.flatnonzero(stays)  # as many as the holes
+        for rows in (*self._rows.values(), self._priority):
+            rows[holes] = rows[movers]
+        self._size = rest
         return out
 
 
