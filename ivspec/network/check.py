@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ivspec.floats import FLOAT64_UNIT, gamma
-from ivspec.network.network import Network
+from ivspec.network.network import Network, declared_input
 
 CHECK_SAMPLES = 8
 """Random inputs (uniform in [-1, 1], plus the origin) replayed at load time."""
@@ -174,7 +174,7 @@ def _run_with_outputs(network: Network, x: np.ndarray, names: tuple[str, ...]) -
     session = ort.InferenceSession(
         model.SerializeToString(), options, providers=["CPUExecutionProvider"]
     )
-    x_in = x.astype(network.dtype)
+    x_in = x.astype(network.dtype).astype(declared_input(session))
     batch = network.input_shape[0]
     rest = [d or 1 for d in network.input_shape[1:]]
     if batch is None or batch <= 0:

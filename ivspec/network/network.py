@@ -156,10 +156,11 @@ class Network:
         """onnxruntime on the original file: (B, n_inputs) -> (B, n_outputs) as float64.
 
         Inputs are cast to the model's precision first; callers that confirm
-        counterexamples must pass values already representable in it.
+        counterexamples must pass values already representable in it. They are fed in
+        the type the file declares (a float32 model may take float64 and cast it).
         """
-        x = np.atleast_2d(np.asarray(x)).astype(self.dtype)
         session = _session(self.onnx_bytes)
+        x = np.atleast_2d(np.asarray(x)).astype(self.dtype).astype(declared_input(session))
         batch = self.input_shape[0] if self.input_shape else 1
         if not self.input_shape:
             raise ValueError("a scalar input cannot be batched")
@@ -173,6 +174,11 @@ class Network:
             out = session.run([self.output_name], {self.input_name: row.reshape(shape)})[0]
             rows.append(np.asarray(out, dtype=np.float64).reshape(-1))
         return np.stack(rows)
+
+
+def declared_input(session) -> np.dtype:
+    """The element type a session's (only) input declares: float32 or float64."""
+    return np.dtype(np.float64 if session.get_inputs()[0].type == "tensor(double)" else np.float32)
 
 
 @lru_cache(maxsize=16)

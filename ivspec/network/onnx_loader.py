@@ -3,7 +3,9 @@
 The graph is traced op by op (``ivspec.network.ops``): every tensor is an
 affine function of the current layer input, so consecutive affine ops
 (Sub, Div, MatMul, Add, Gemm, BatchNormalization, ...) fuse into one
-:class:`AffineLayer`, and each ``Relu`` closes a layer. Whatever cannot be
+:class:`AffineLayer`, and each ``Relu`` closes a layer. The glue exporters put
+around an MLP (``Cast``, constant ``Shape``/``Gather``/``Concat`` chains that
+compute a reshape target) is folded. Whatever cannot be
 represented exactly is refused with :class:`UnsupportedModelError`; the
 network built is then checked against onnxruntime (``ivspec.network.check``).
 The rounding argument behind ``AffineLayer.err_*`` is in docs/network.md.
@@ -14,6 +16,7 @@ from __future__ import annotations
 import os
 import stat
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -25,16 +28,22 @@ from ivspec.network.network import AffineLayer, Network
 SUPPORTED_OPS = (
     "Add",
     "BatchNormalization",
+    "Cast",
+    "Concat",
     "Constant",
+    "ConstantOfShape",
     "Div",
     "Dropout",
     "Flatten",
+    "Gather",
     "Gemm",
     "Identity",
     "MatMul",
     "Mul",
     "Relu",
     "Reshape",
+    "Shape",
+    "Slice",
     "Squeeze",
     "Sub",
     "Unsqueeze",
@@ -42,6 +51,26 @@ SUPPORTED_OPS = (
 """ONNX op types (default domain) the loader understands."""
 MIN_OPSET, MAX_OPSET = 8, 21
 """Default-domain opsets supported (inclusive)."""
+_NO_ARITHMETIC = frozenset(
+    ("Cast", "Dropout", "Flatten", "Identity", "Reshape", "Shape", "Squeeze", "Unsqueeze")
+)
+"""Ops that move elements or read shapes, without arithmetic: the only ones a float64
+input passes through before the Cast that rounds it to a float32 model."""
+_SHAPE_ARGS = frozenset(
+    (
+        "Cast",
+        "Concat",
+        "ConstantOfShape",
+        "Gather",
+        "Identity",
+        "Reshape",
+        "Shape",
+        "Slice",
+        "Squeeze",
+        "Unsqueeze",
+    )
+)
+"""Ops that take integer tensors (shapes, indices, axes)."""
 
 MAX_MODEL_BYTES = 2 * 2**30
 """Largest model file read (2 GiB, protobuf's own limit); ``load_network(max_bytes=...)``."""
@@ -291,8 +320,8 @@ class _Builder:
                 f"the model has {len(graph.output)} outputs ({names}); exactly one is supported"
             )
         inp, out = inputs[0], graph.output[0]
-        self.dtype = self._elem_type(inp, "input")
-        if self._elem_type(out, "output") != self.dtype:
+        in_type, self.dtype = self._elem_type(inp, "input"), self._elem_type(out, "output")
+        if in_type != self.dtype and not (in_type == np.float64 and self.dtype == np.float32):
             raise self.fail("the output's element type differs from the input's")
         input_shape = self._shape(inp, "input")
         if not input_shape:
@@ -308,7 +337,10 @@ class _Builder:
             values[tensor.name] = ops.constant(numpy_helper.to_array(tensor))
         concrete = tuple(d or 1 for d in input_shape)
         self._elements(int(np.prod(concrete, dtype=np.int64)), f"the input '{inp.name}' has")
-        values[inp.name] = ops.layer_input(concrete, 0)
+        batch = 0 if input_shape[0] is None else None  # a leading symbolic dimension
+        values[inp.name] = ops.layer_input(concrete, 0, batch)
+        if in_type != self.dtype:  # a float32 model fed float64: a Cast must round the input
+            values[inp.name] = replace(values[inp.name], dtype=in_type)
         self.boundaries.append(inp.name)
         for index, node in enumerate(graph.node):
             self._node(node, index, values)
@@ -318,6 +350,11 @@ class _Builder:
         result = values[out.name]
         if result.is_const:
             raise self.fail("the output does not depend on the input")
+        if result.dtype is not None:
+            raise self.fail(
+                "the input is float64 and the output float32, but no Cast rounds the input "
+                "to float32"
+            )
         self._current(result, None, None)
         if result.touched or not self.layers:
             self.layers.append(self._layer(result, relu=False, where=f"'{out.name}'"))
@@ -407,7 +444,7 @@ class _Builder:
             self.layers.append(self._layer(value, relu=False, where=f"'{tensor_name}'"))
             self.boundaries.append(tensor_name)
             self.base += 1
-            fresh = ops.layer_input(value.shape, self.base)
+            fresh = ops.layer_input(value.shape, self.base, value.batch)
             values[tensor_name] = fresh
             return fresh
 
@@ -430,6 +467,12 @@ class _Builder:
             value = values[tensor_name]
             if not value.is_const:
                 self._current(value, op, name)
+                if value.dtype is not None and op not in _NO_ARITHMETIC:
+                    raise refuse(
+                        "it computes in float64 on the network input, before the Cast to "
+                        "float32 the rest of the model computes in; ivspec models one "
+                        "precision per network"
+                    )
             args.append(value)
 
         outputs = [o for o in node.output]
@@ -453,7 +496,7 @@ class _Builder:
             value = arg(i)
             if value is None:
                 raise refuse(f"its {what} is missing")
-            if value.integer and op not in ("Reshape", "Squeeze", "Unsqueeze", "Identity"):
+            if value.integer and op not in _SHAPE_ARGS:
                 raise refuse(f"its {what} is an integer tensor")
             return value
 
@@ -485,10 +528,65 @@ class _Builder:
             result = ops.unsqueeze(ctx, need(0, "input"), arg(1))
         elif op == "Identity":
             result = need(0, "input")
+        elif op == "Cast":
+            result = self._cast(ctx, need(0, "input"), attrs, refuse)
+        elif op == "Shape":
+            result = ops.shape_of(ctx, need(0, "input"))
+        elif op == "Gather":
+            result = ops.gather(ctx, need(0, "data"), need(1, "indices"))
+        elif op == "Concat":
+            result = ops.concat(ctx, [need(i, f"input {i}") for i in range(len(args))])
+        elif op == "Slice":
+            result = self._slice(ctx, args, need)
+        elif op == "ConstantOfShape":
+            value = attrs.get("value")
+            value = np.zeros(1, np.float32) if value is None else numpy_helper.to_array(value)
+            result = ops.constant_of_shape(ctx, need(0, "shape"), value)
         else:  # Dropout
             result = self._dropout(ctx, need(0, "input"), arg(2), outputs, refuse)
             outputs = outputs[:1]
         return result, outputs
+
+    def _cast(self, ctx, x: ops.Traced, attrs: dict, refuse) -> ops.Traced:
+        from onnx import TensorProto, helper
+
+        to = attrs.get("to")
+        if to is None:
+            raise refuse("it has no target type ('to')")
+        to = int(to)
+        name = TensorProto.DataType.Name(to) if to in TensorProto.DataType.values() else str(to)
+        try:
+            target = np.dtype(helper.tensor_dtype_to_np_dtype(to))
+        except (KeyError, TypeError, ValueError):
+            raise refuse(f"its target type {name} is not supported") from None
+        if target.kind not in "iubf":  # bfloat16, float8, strings: no numpy arithmetic
+            raise refuse(f"its target type {name} is not supported")
+        return ops.cast(ctx, x, target, name)
+
+    def _slice(self, ctx, args, need) -> ops.Traced:
+        data = need(0, "data")
+        if self.opset < 10:  # starts, ends, axes as attributes
+            attrs = ctx.attrs
+            if "starts" not in attrs or "ends" not in attrs:
+                raise ctx.refuse("it has no starts or ends")
+            axes = attrs.get("axes")
+            return ops.slice_constant(
+                ctx,
+                data,
+                [int(v) for v in attrs["starts"]],
+                [int(v) for v in attrs["ends"]],
+                None if axes is None else [int(v) for v in axes],
+                None,
+            )
+
+        def ints(i: int, what: str) -> list[int] | None:
+            value = args[i] if i < len(args) else None
+            return None if value is None else ctx.ints(value, what)
+
+        starts, ends = ints(1, "starts"), ints(2, "ends")
+        if starts is None or ends is None:
+            raise ctx.refuse("its starts or ends are missing")
+        return ops.slice_constant(ctx, data, starts, ends, ints(3, "axes"), ints(4, "steps"))
 
     def _constant(self, attrs: dict, refuse, numpy_helper) -> ops.Traced:
         if "value" in attrs:
@@ -535,7 +633,7 @@ class _Builder:
             return x  # relu(relu(z)) == relu(z)
         self.layers.append(self._layer(x, relu=True, where=f"'{out}'"))
         self.base += 1
-        return ops.layer_input(x.shape, self.base)
+        return ops.layer_input(x.shape, self.base, x.batch)
 
     # -- layers -----------------------------------------------------------------------------
 

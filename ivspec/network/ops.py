@@ -20,6 +20,13 @@ a layer, ``lin`` is a :class:`Gather` (every element one scaled copy of one
 input element), never a dense identity; a dense ``lin`` is made only by a
 matrix product, as large as its weight; where composing two products would
 grow the matrix, the loader closes the layer first (``Context.split``).
+
+Shapes are traced with every symbolic dimension as 1. A leading symbolic one is
+the batch: ``Traced.batch`` follows its axis through the relabelling ops and the
+products, so that ``Shape`` can fold it into reshape targets soundly
+(``Traced.batch_entries``, the entries of a shape computation that are the batch
+size). Constant shape computations (``Shape``, ``Gather``, ``Slice``, ``Concat``,
+``ConstantOfShape``, ``Cast`` between integer types) are folded exactly.
 """
 
 from __future__ import annotations
@@ -35,6 +42,9 @@ BATCHNORM_ROUNDS = 10
 """Roundings counted for a BatchNormalization (eps, sqrt, divisions, scale, shift, folding)."""
 BATCHNORM_ROUNDS64 = 8
 """float64 roundings of folding one BatchNormalization."""
+UNTRACKED = -1
+"""``Traced.batch`` of a tensor whose runtime shape is no longer known for every batch size
+(an op merged, contracted or broadcast the batch axis): ``Shape`` refuses it."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,7 +99,16 @@ class Traced:
     integer: bool = False
     """An integer tensor (shapes, axes): usable only as an op's static argument."""
     dtype: np.dtype | None = None
-    """The ONNX element type of a constant as numpy sees it (float32, float64, int64...)."""
+    """The ONNX element type of a constant as numpy sees it (float32, float64, int64...);
+    for a tensor that depends on the input, None (the model's precision), or float64 for
+    the network input before the Cast that rounds it to a float32 model's precision."""
+    batch: int | None = None
+    """For a tensor that depends on the input: the axis of the input's symbolic batch
+    dimension (traced as 1; every batch row is the traced function of its input row),
+    None when the input has none, or ``UNTRACKED``. Always None for a constant."""
+    batch_entries: np.ndarray | None = None
+    """For an integer constant: bool, ``shape``, True where the entry is the batch size
+    (``const`` holds 1 there, as traced); None when no entry is."""
     touched: bool = False
     """Whether an arithmetic op was applied since the layer input (reshapes do not count)."""
     peak: float = 0.0
@@ -150,8 +169,9 @@ def constant(value: np.ndarray) -> Traced:
     return Traced(value.shape, np.zeros(value.shape), integer=True, dtype=value.dtype)
 
 
-def layer_input(shape: tuple[int, ...], base: int) -> Traced:
-    """The identity function of a fresh layer input of ``shape`` (linear in its size)."""
+def layer_input(shape: tuple[int, ...], base: int, batch: int | None = None) -> Traced:
+    """The identity function of a fresh layer input of ``shape`` (linear in its size), its
+    batch axis ``batch`` (see ``Traced.batch``)."""
     n = int(np.prod(shape, dtype=np.int64))
     lin = Gather(np.arange(n, dtype=np.int64).reshape(shape), np.ones(shape), n)
     return Traced(
@@ -162,6 +182,7 @@ def layer_input(shape: tuple[int, ...], base: int) -> Traced:
         ftz=np.zeros(shape),
         base=base,
         peak=1.0,
+        batch=batch,
     )
 
 
@@ -229,24 +250,35 @@ class Context:
         return t
 
     def ints(self, t: Traced, what: str) -> list[int]:
+        """A constant integer tensor's entries, none of them the batch size; or refuse."""
         if not t.is_const or not t.integer:
             raise self.refuse(f"its {what} must be a constant integer tensor")
+        if t.batch_entries is not None:
+            raise self.refuse(
+                f"its {what} depends on the batch size (it is computed from a Shape); only "
+                "a Reshape target may hold the batch size"
+            )
         return [int(v) for v in np.asarray(t.const).reshape(-1)]
 
 
 # --- relabelling ops: exact, they only change the shape -------------------------------------
 
 
-def reshape(t: Traced, shape: Sequence[int]) -> Traced:
+def reshape(t: Traced, shape: Sequence[int], batch: int | None = UNTRACKED) -> Traced:
+    """``t`` relabelled to ``shape`` in row-major order; ``batch``: where the batch axis
+    goes (a tensor that depends on the input and has one; ``UNTRACKED`` when unsure)."""
     shape = tuple(int(d) for d in shape)
     if t.lin is None:
+        entries = t.batch_entries
         return replace(
             t,
             shape=shape,
             const=t.const.reshape(shape),
             abs_const=None if t.abs_const is None else t.abs_const.reshape(shape),
             ftz=None if t.ftz is None else t.ftz.reshape(shape),
+            batch_entries=None if entries is None else entries.reshape(shape),
         )
+    batch = None if t.batch is None else (UNTRACKED if t.batch == UNTRACKED else batch)
     n = t.n_a
     if t.gathered:
         return replace(
@@ -256,6 +288,7 @@ def reshape(t: Traced, shape: Sequence[int]) -> Traced:
             lin=t.lin.reshape(shape),
             abs_const=t.abs_const.reshape(shape),
             ftz=t.ftz.reshape(shape),
+            batch=batch,
         )
     return replace(
         t,
@@ -265,13 +298,25 @@ def reshape(t: Traced, shape: Sequence[int]) -> Traced:
         abs_lin=t.abs_lin.reshape((n, *shape)),
         abs_const=t.abs_const.reshape(shape),
         ftz=t.ftz.reshape(shape),
+        batch=batch,
     )
+
+
+def _row_axis(old: Sequence[int], k: int, new: Sequence[int], j: int | None) -> int:
+    """``j`` when relabelling ``old`` (batch on axis ``k``) as ``new`` keeps every batch
+    row whole, on axis ``j`` of ``new``, for every batch size; else ``UNTRACKED``."""
+    if j is None or not 0 <= j < len(new) or new[j] != 1:
+        return UNTRACKED
+    before_old = int(np.prod(old[:k], dtype=np.int64))
+    return j if int(np.prod(new[:j], dtype=np.int64)) == before_old else UNTRACKED
 
 
 def _pad_rank(t: Traced, rank: int) -> Traced:
     if len(t.shape) >= rank:
         return t
-    return reshape(t, (1,) * (rank - len(t.shape)) + t.shape)
+    pad = rank - len(t.shape)
+    batch = t.batch + pad if t.batch is not None and t.batch >= 0 else t.batch
+    return reshape(t, (1,) * pad + t.shape, batch)
 
 
 def _broadcast(ctx: Context, t: Traced, shape: tuple[int, ...]) -> Traced:
@@ -280,6 +325,8 @@ def _broadcast(ctx: Context, t: Traced, shape: tuple[int, ...]) -> Traced:
         return t
     ctx.elements(int(np.prod(shape, dtype=np.int64)))
     n = t.n_a
+    if t.batch is not None and t.batch >= 0 and shape[t.batch] != 1:
+        t = replace(t, batch=UNTRACKED)  # its batch axis (traced as 1) broadcast to a constant's
     if t.gathered:
         lin = Gather(np.broadcast_to(t.lin.src, shape), np.broadcast_to(t.lin.scale, shape), n)
         return replace(
@@ -467,6 +514,22 @@ def _product_shape(ctx: Context, var_shape, w_shape, right: bool) -> tuple[int, 
         raise ctx.refuse(f"shapes {var_shape} and {w_shape} do not multiply") from None
 
 
+def _product_batch(var: Traced, w_rank: int, out_shape, right: bool) -> int | None:
+    """The batch axis of ``var @ w`` (``right``) or ``w @ var``, numpy matmul semantics."""
+    a, rv, ro = var.batch, len(var.shape), len(out_shape)
+    if a is None or a == UNTRACKED:
+        return a
+    contracted, kept = (rv - 1, rv - 2) if right else (rv - 2, rv - 1)
+    if rv == 1 or a == contracted:
+        return UNTRACKED
+    if a == kept:  # the rows (right) or the columns (left) of var
+        if w_rank == 1:
+            return a if right else ro - 1
+        return ro - 2 if right else ro - 1
+    out = a if w_rank == 1 else a + ro - rv  # a stacking axis, broadcast against w's
+    return out if out_shape[out] == 1 else UNTRACKED
+
+
 def _grows(var: Traced, w: Traced, out_shape) -> bool:
     """Whether composing a dense ``var`` with ``w`` makes a matrix larger than both."""
     if var.gathered:
@@ -480,9 +543,10 @@ def _matmul(ctx: Context, var: Traced, w: Traced, right: bool, k: int) -> Traced
     if _grows(var, w, out_shape):
         var = ctx.split(var)
     ctx.reserve(var.n_a * int(np.prod(out_shape, dtype=np.int64)))
+    batch = _product_batch(var, len(w.shape), out_shape, right)
     wv, wm = w.const, w.mag()
     if len(var.shape) == 1:  # a vector: as a row (right) or a column (left)
-        var = reshape(var, (1, k) if right else (k, 1))
+        var = reshape(var, (1, k) if right else (k, 1), UNTRACKED)
     if wv.ndim == 1:
         wv, wm = (wv[:, None], wm[:, None]) if right else (wv[None, :], wm[None, :])
     exact = is_exact_copy(var)  # +-distinct copies of the input @ W: entries of W, exactly
@@ -515,6 +579,7 @@ def _matmul(ctx: Context, var: Traced, w: Traced, right: bool, k: int) -> Traced
         rounds=var.rounds + w.rounds + k + 1,
         rounds64=var.rounds64 + w.rounds64 + (0 if exact else k + 1),
         touched=True,
+        batch=batch,
     )
 
 
@@ -597,6 +662,8 @@ def gemm(ctx: Context, a: Traced, b: Traced, c: Traced | None) -> Traced:
 
 def _transpose2(t: Traced) -> Traced:
     shape = t.shape[::-1]
+    if t.batch is not None and t.batch >= 0:
+        t = replace(t, batch=1 - t.batch)
     if t.gathered:
         return replace(
             t,
@@ -672,6 +739,11 @@ def batchnorm(ctx: Context, x: Traced, params: Sequence[Traced]) -> Traced:
 # --- shape ops -----------------------------------------------------------------------------
 
 
+def _tracked(t: Traced) -> bool:
+    """Whether ``t`` depends on the input and its batch axis is known."""
+    return not t.is_const and t.batch is not None and t.batch >= 0
+
+
 def flatten(ctx: Context, x: Traced) -> Traced:
     rank = len(x.shape)
     axis = int(ctx.attrs.get("axis", 1))
@@ -680,7 +752,9 @@ def flatten(ctx: Context, x: Traced) -> Traced:
     if not 0 <= axis <= rank:
         raise ctx.refuse(f"axis {ctx.attrs.get('axis')} is out of range for rank {rank}")
     outer = int(np.prod(x.shape[:axis], dtype=np.int64))
-    return reshape(x, (outer, int(np.prod(x.shape[axis:], dtype=np.int64))))
+    out = (outer, int(np.prod(x.shape[axis:], dtype=np.int64)))
+    batch = _row_axis(x.shape, x.batch, out, 0 if x.batch < axis else 1) if _tracked(x) else None
+    return reshape(x, out, batch)
 
 
 def reshape_op(ctx: Context, x: Traced, shape_t: Traced | None) -> Traced:
@@ -688,8 +762,18 @@ def reshape_op(ctx: Context, x: Traced, shape_t: Traced | None) -> Traced:
         if "shape" not in ctx.attrs:
             raise ctx.refuse("it has no target shape")
         target = [int(v) for v in ctx.attrs["shape"]]
+        is_batch = [False] * len(target)
     else:
-        target = ctx.ints(shape_t, "target shape")
+        if not shape_t.is_const or not shape_t.integer:
+            raise ctx.refuse("its target shape must be a constant integer tensor")
+        target = [int(v) for v in np.asarray(shape_t.const).reshape(-1)]
+        entries = shape_t.batch_entries
+        is_batch = [False] * len(target) if entries is None else entries.reshape(-1).tolist()
+        if x.is_const and any(is_batch):
+            raise ctx.refuse(
+                "its target shape depends on the batch size, but its input is constant"
+            )
+    from_shape = any(is_batch)  # the target holds the batch size (computed from a Shape)
     allowzero = int(ctx.attrs.get("allowzero", 0))
     out = []
     for i, d in enumerate(target):
@@ -697,19 +781,33 @@ def reshape_op(ctx: Context, x: Traced, shape_t: Traced | None) -> Traced:
             if i >= len(x.shape):
                 raise ctx.refuse(f"target shape {target} copies a dimension that does not exist")
             out.append(x.shape[i])
+            is_batch[i] = _tracked(x) and i == x.batch  # it copies the batch dimension
         else:
             out.append(d)
     size = int(np.prod(x.shape, dtype=np.int64))
     if out.count(-1) > 1:
         raise ctx.refuse(f"target shape {target} has more than one -1")
-    if -1 in out:
+    free = out.index(-1) if -1 in out else None
+    if free is not None:
         known = int(np.prod([d for d in out if d != -1], dtype=np.int64))
         if known == 0 or size % known:
             raise ctx.refuse(f"cannot reshape {x.shape} to {target}")
-        out[out.index(-1)] = size // known
+        out[free] = size // known
     if any(d < 0 for d in out) or int(np.prod(out, dtype=np.int64)) != size:
         raise ctx.refuse(f"cannot reshape {x.shape} to {target}")
-    return reshape(x, out)
+    batch = None
+    if _tracked(x):
+        # the batch stays whole on the entry that is the batch size or, with none, on the
+        # -1 (which then holds the batch size times its traced value)
+        marked = [i for i, b in enumerate(is_batch) if b]
+        j = (marked[0] if len(marked) == 1 else None) if marked else free
+        batch = _row_axis(x.shape, x.batch, out, j)
+    if from_shape and batch in (None, UNTRACKED):
+        raise ctx.refuse(
+            f"its target shape holds the batch size where the batch rows of {x.shape} (batch "
+            "traced as 1) do not stay whole: the model would not act on each row alone"
+        )
+    return reshape(x, out, batch)
 
 
 def _axes(ctx: Context, axes_t: Traced | None) -> list[int] | None:
@@ -722,13 +820,16 @@ def _axes(ctx: Context, axes_t: Traced | None) -> list[int] | None:
 def squeeze(ctx: Context, x: Traced, axes_t: Traced | None) -> Traced:
     axes = _axes(ctx, axes_t)
     rank = len(x.shape)
-    if axes is None:
+    if axes is None:  # every unit dimension, the batch's (traced as 1) with them
         keep = [d for d in x.shape if d != 1]
-        return reshape(x, keep)
+        return reshape(x, keep, UNTRACKED)
     norm = sorted({a + rank if a < 0 else a for a in axes})
     if any(not 0 <= a < rank or x.shape[a] != 1 for a in norm):
         raise ctx.refuse(f"cannot squeeze axes {axes} of shape {x.shape}")
-    return reshape(x, [d for i, d in enumerate(x.shape) if i not in norm])
+    batch = None
+    if _tracked(x):
+        batch = UNTRACKED if x.batch in norm else x.batch - sum(a < x.batch for a in norm)
+    return reshape(x, [d for i, d in enumerate(x.shape) if i not in norm], batch)
 
 
 def unsqueeze(ctx: Context, x: Traced, axes_t: Traced | None) -> Traced:
@@ -739,5 +840,215 @@ def unsqueeze(ctx: Context, x: Traced, axes_t: Traced | None) -> Traced:
     norm = sorted({a + rank if a < 0 else a for a in axes})
     if len(norm) != len(axes) or any(not 0 <= a < rank for a in norm):
         raise ctx.refuse(f"cannot unsqueeze axes {axes} of shape {x.shape}")
+    kept = [i for i in range(rank) if i not in norm]  # where x's own axes go
     dims = iter(x.shape)
-    return reshape(x, [1 if i in norm else next(dims) for i in range(rank)])
+    out = [1 if i in norm else next(dims) for i in range(rank)]
+    return reshape(x, out, kept[x.batch] if _tracked(x) else None)
+
+
+# --- constant shape computations: folded exactly --------------------------------------------
+
+
+def _int_constant(values, entries=None, dtype=np.int64) -> Traced:
+    values = np.asarray(values, dtype=np.int64)
+    marked = None if entries is None or not np.any(entries) else np.asarray(entries, dtype=bool)
+    return Traced(values.shape, values, integer=True, dtype=np.dtype(dtype), batch_entries=marked)
+
+
+def _map_constant(t: Traced, fn: Callable[[np.ndarray], np.ndarray]) -> Traced:
+    """A constant ``t`` with ``fn`` (an indexing) applied to its values and bookkeeping."""
+    const = fn(t.const)
+    entries = None if t.batch_entries is None else fn(t.batch_entries)
+    return replace(
+        t,
+        shape=tuple(const.shape),
+        const=const,
+        abs_const=None if t.abs_const is None else fn(t.abs_const),
+        ftz=None if t.ftz is None else fn(t.ftz),
+        batch_entries=entries if entries is not None and np.any(entries) else None,
+    )
+
+
+def _constant_data(ctx: Context, t: Traced, op: str) -> None:
+    if not t.is_const:
+        raise ctx.refuse(
+            f"its data depends on the network input; {op} is supported on constants only "
+            "(the shape computations exporters put around a network)"
+        )
+
+
+def shape_of(ctx: Context, x: Traced) -> Traced:
+    """``Shape``: ``x``'s dimensions as a constant, the batch dimension's entry marked."""
+    if x.batch == UNTRACKED:
+        raise ctx.refuse(
+            "the shape of its input depends on the batch size in a way ivspec does not "
+            "track (an op before it merged, contracted or broadcast the batch axis)"
+        )
+    rank = len(x.shape)
+    start = int(ctx.attrs.get("start", 0))
+    end = int(ctx.attrs.get("end", rank))
+    entries = np.zeros(rank, dtype=bool)
+    if _tracked(x):
+        entries[x.batch] = True
+    # ONNX: a negative start or end counts from the back, then both clamp to [0, rank]:
+    # Python's slicing
+    return _int_constant(np.array(x.shape, dtype=np.int64)[start:end], entries[start:end])
+
+
+def gather(ctx: Context, data: Traced, indices: Traced) -> Traced:
+    """``Gather`` on a constant: ``numpy.take`` (negative indices count from the back)."""
+    _constant_data(ctx, data, "Gather")
+    idx = np.asarray(ctx.ints(indices, "indices"), dtype=np.int64).reshape(indices.shape)
+    rank = len(data.shape)
+    axis = int(ctx.attrs.get("axis", 0))
+    axis = axis + rank if axis < 0 else axis
+    if not 0 <= axis < rank:
+        raise ctx.refuse(f"axis {ctx.attrs.get('axis', 0)} is out of range for rank {rank}")
+    n = data.shape[axis]
+    if np.any((idx < -n) | (idx >= n)):
+        raise ctx.refuse(f"an index is out of range for axis {axis} of size {n}")
+    idx = np.where(idx < 0, idx + n, idx)
+    ctx.elements(int(np.prod(data.shape[:axis] + idx.shape + data.shape[axis + 1 :])))
+    return _map_constant(data, lambda a: np.take(a, idx, axis=axis))
+
+
+def concat(ctx: Context, parts: Sequence[Traced]) -> Traced:
+    """``Concat`` of constants."""
+    for t in parts:
+        _constant_data(ctx, t, "Concat")
+    if len({(t.integer, np.dtype(t.dtype)) for t in parts}) > 1:
+        raise ctx.refuse("its inputs have different element types")
+    rank = len(parts[0].shape)
+    if "axis" not in ctx.attrs or rank == 0:
+        raise ctx.refuse("it has no axis" if rank else "its inputs are scalars")
+    axis = int(ctx.attrs["axis"])
+    axis = axis + rank if axis < 0 else axis
+    if not 0 <= axis < rank or any(len(t.shape) != rank for t in parts):
+        raise ctx.refuse(f"axis {ctx.attrs['axis']} does not fit inputs of rank {rank}")
+    try:
+        const = np.concatenate([t.const for t in parts], axis=axis)
+    except ValueError:
+        shapes = ", ".join(str(t.shape) for t in parts)
+        raise ctx.refuse(f"shapes {shapes} do not concatenate on axis {axis}") from None
+    if parts[0].integer:
+        entries = [
+            np.zeros(t.shape, bool) if t.batch_entries is None else t.batch_entries for t in parts
+        ]
+        return _int_constant(const, np.concatenate(entries, axis=axis), parts[0].dtype)
+    return Traced(
+        const.shape,
+        const,
+        abs_const=np.concatenate([t.mag() for t in parts], axis=axis),
+        ftz=np.concatenate([np.zeros(t.shape) if t.ftz is None else t.ftz for t in parts], axis),
+        dtype=parts[0].dtype,
+        rounds=max(t.rounds for t in parts),  # every element comes from one input
+        rounds64=max(t.rounds64 for t in parts),
+    )
+
+
+def slice_constant(
+    ctx: Context,
+    data: Traced,
+    starts: Sequence[int],
+    ends: Sequence[int],
+    axes: Sequence[int] | None,
+    steps: Sequence[int] | None,
+) -> Traced:
+    """``Slice`` of a constant, with ONNX's clamping of out-of-range starts and ends."""
+    _constant_data(ctx, data, "Slice")
+    rank = len(data.shape)
+    axes = list(range(len(starts))) if axes is None else list(axes)
+    steps = [1] * len(starts) if steps is None else list(steps)
+    if not len(starts) == len(ends) == len(axes) == len(steps):
+        raise ctx.refuse("its starts, ends, axes and steps differ in length")
+    index = [slice(None)] * rank
+    seen: set[int] = set()
+    for start, end, axis, step in zip(starts, ends, axes, steps, strict=True):
+        axis = axis + rank if axis < 0 else axis
+        if not 0 <= axis < rank or axis in seen:
+            raise ctx.refuse(f"its axes {axes} are out of range or repeated for rank {rank}")
+        seen.add(axis)
+        if step == 0:
+            raise ctx.refuse("a step is zero")
+        dim = data.shape[axis]
+        start = start + dim if start < 0 else start
+        end = end + dim if end < 0 else end
+        if step > 0:
+            start, end = min(max(start, 0), dim), min(max(end, 0), dim)
+        else:
+            start, end = min(max(start, 0), dim - 1), min(max(end, -1), dim - 1)
+        index[axis] = slice(start, end if end >= 0 else None, step)
+    return _map_constant(data, lambda a: a[tuple(index)])
+
+
+def constant_of_shape(ctx: Context, shape_t: Traced, value: np.ndarray) -> Traced:
+    """``ConstantOfShape``: a constant of a shape known without the batch size."""
+    dims = ctx.ints(shape_t, "shape")
+    if any(d < 0 for d in dims):
+        raise ctx.refuse(f"its shape {dims} has a negative dimension")
+    if value.size != 1:
+        raise ctx.refuse("its value is not a single element")
+    ctx.elements(int(np.prod(dims, dtype=np.int64)))
+    return constant(np.full(dims, value.reshape(-1)[0], dtype=value.dtype))
+
+
+# --- Cast ----------------------------------------------------------------------------------
+
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def cast(ctx: Context, x: Traced, target: np.dtype, name: str) -> Traced:
+    """``Cast``: a constant folded exactly; on the input's path, the identity to the same
+    type, or the rounding of a float64 network input to a float32 model, which is the
+    rounding of what the model is fed (``fed_box``) the bounds already account for."""
+    target = np.dtype(target)
+    if x.is_const:
+        return _cast_constant(ctx, x, target, name)
+    if target.kind in "iub":
+        raise ctx.refuse(
+            f"it casts a tensor that depends on the network input to {name}; ivspec verifies "
+            "real-valued networks, and a cast to an integer or boolean type is not affine"
+        )
+    source = ctx.dtype if x.dtype is None else np.dtype(x.dtype)
+    if target == source:
+        return x
+    if source == np.float64 and target == ctx.dtype == np.float32 and not x.touched:
+        return replace(x, dtype=None)  # the network input (relabelled only), rounded once
+    raise ctx.refuse(
+        f"it casts {source} to {name} on the network input's path: ivspec models one "
+        f"precision per network (this one computes in {ctx.dtype}); the one rounding cast "
+        "supported is a float64 input cast to float32 before any arithmetic, in a model "
+        "that computes and returns float32 (the input is then rounded as the verifier "
+        "already assumes); a rounding anywhere else is not in the error model"
+    )
+
+
+def _cast_constant(ctx: Context, x: Traced, target: np.dtype, name: str) -> Traced:
+    if x.integer:
+        if target.kind in "iu":
+            info = np.iinfo(target)
+            if np.any(x.const < info.min) or np.any(x.const > info.max):
+                raise ctx.refuse(f"it casts a constant out of the range of {name}")
+            return replace(x, dtype=target)
+        if target in _FLOATS:
+            if x.batch_entries is not None:
+                raise ctx.refuse(
+                    "it casts the batch size to a float; only integer shape computations are folded"
+                )
+            limit = 2**24 if target == np.float32 else 2**53
+            if np.any(np.abs(x.const) > limit):
+                raise ctx.refuse(f"it casts an integer constant that {name} cannot hold exactly")
+            return constant(x.const.astype(target))
+        raise ctx.refuse(f"it casts an integer constant to {name}")
+    if target not in _FLOATS:
+        raise ctx.refuse(
+            f"it casts a float constant to {name}; only float32, float64 and integer shape "
+            "computations are folded"
+        )
+    if x.rounds or x.rounds64:
+        raise ctx.refuse("it casts a constant computed with rounding; fold it before export")
+    with np.errstate(over="ignore"):
+        value = x.const.astype(target)  # round to nearest, as onnxruntime's Cast
+    if not np.all(np.isfinite(value)):
+        raise ctx.refuse(f"a constant it casts overflows {name}")
+    return constant(value)
