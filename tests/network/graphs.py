@@ -84,3 +84,51 @@ def run(data: bytes, x: np.ndarray) -> np.ndarray:
 
 def check_model(data: bytes) -> None:
     onnx.checker.check_model(onnx.load_model_from_string(data))
+
+
+def view_batch_nodes(src: str, dst: str, opset: int = 13, prefix: str = "view") -> list:
+    """``dst = src.view(src.size(0), -1)`` as torch.onnx exports it with a dynamic batch:
+    Shape -> Gather(0) -> Unsqueeze -> Concat([-1]) -> Reshape."""
+    p = prefix
+    unsqueeze = (
+        [
+            const_node(f"{p}_axes", np.array([0], dtype=np.int64)),
+            node("Unsqueeze", [f"{p}_n", f"{p}_axes"], [f"{p}_n1"]),
+        ]
+        if opset >= 13
+        else [node("Unsqueeze", [f"{p}_n"], [f"{p}_n1"], axes=[0])]
+    )
+    return [
+        node("Shape", [src], [f"{p}_shape"]),
+        const_node(f"{p}_zero", np.array(0, dtype=np.int64)),
+        node("Gather", [f"{p}_shape", f"{p}_zero"], [f"{p}_n"], axis=0),
+        *unsqueeze,
+        const_node(f"{p}_rest", np.array([-1], dtype=np.int64)),
+        node("Concat", [f"{p}_n1", f"{p}_rest"], [f"{p}_target"], axis=0),
+        node("Reshape", [src, f"{p}_target"], [dst]),
+    ]
+
+
+def keras_dense(sizes, activation: str, seed: int = 0, src: str = "x", dst: str = "y"):
+    """A Keras ``Dense`` stack as tf2onnx writes it: per layer a MatMul, an Add (the
+    BiasAdd) and ``activation`` (none after the last). Returns (nodes, initializers)."""
+    rng = np.random.default_rng(seed)
+    nodes, inits, h = [], {}, src
+    for i, (n_in, n_out) in enumerate(zip(sizes, sizes[1:], strict=False)):
+        scope = f"sequential/dense_{i}"
+        inits[f"{scope}/kernel"] = rng.normal(0, 1 / np.sqrt(n_in), (n_in, n_out))
+        inits[f"{scope}/bias"] = rng.normal(0, 0.1, n_out)
+        last = i == len(sizes) - 2
+        nodes.append(
+            node("MatMul", [h, f"{scope}/kernel"], [f"{scope}/MatMul:0"], name=f"{scope}/MatMul")
+        )
+        out = dst if last else f"{scope}/BiasAdd:0"
+        nodes.append(
+            node("Add", [f"{scope}/MatMul:0", f"{scope}/bias"], [out], name=f"{scope}/BiasAdd")
+        )
+        if not last:
+            nodes.append(
+                node(activation, [out], [f"{scope}/{activation}:0"], name=f"{scope}/{activation}")
+            )
+            h = f"{scope}/{activation}:0"
+    return nodes, inits
