@@ -1,6 +1,7 @@
 """The engine's numba kernels: fused element-wise steps between the BLAS GEMMs of a bound.
 
-The only engine module that imports numba. Kernels are private (``_name``), take arrays
+One of the engine's two kernel modules (the other, ``volume.py``, holds measure mode's
+volume kernel beside its twin). Kernels are private (``_name``), take arrays
 and scalars only, and never use ``fastmath`` (it would reorder the float arithmetic the
 soundness argument counts). Each has a numpy twin in ``reference.py`` with the same
 name without the underscore; the tests compare them. Kernels are serial and release
