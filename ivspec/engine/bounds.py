@@ -37,6 +37,8 @@ from ivspec.network.network import Network
 from ivspec.problem import AtomRef, Case, Or, flatten
 
 METHODS = ("symbolic", "interval")
+_SUBNORMAL = 2.0**-1074
+"""The smallest positive float64."""
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
 OVERFLOW_MARGIN = 2.0**-2
@@ -133,11 +135,21 @@ class EngineLayer:
         return self.weight.shape[0]
 
 
+@lru_cache(maxsize=256)
+def _bump_factor(ops: int) -> float:
+    """``(1 + 2 gamma_{ops+2}) (1 + 2u)``, rounded up."""
+    grown = np.nextafter(1.0 + 2.0 * gamma(ops + 2, FLOAT64_UNIT), np.inf)
+    return float(np.nextafter(grown * (1.0 + 2.0 * FLOAT64_UNIT), np.inf))
+
+
 def bump(x: np.ndarray | float, ops: int) -> np.ndarray:
     """An upper bound of the exact value of a nonnegative quantity computed with ``ops``
-    chained roundings in float64: ``x * (1 + 2 gamma)`` then one ulp up."""
-    factor = np.nextafter(1.0 + 2.0 * gamma(ops + 2, FLOAT64_UNIT), np.inf)
-    return np.nextafter(np.asarray(x, dtype=np.float64) * factor, np.inf)
+    chained roundings in float64: ``x * (1 + 2 gamma)``, computed as ``fl(x f) + 2^-1074``
+    with ``f = (1 + 2 gamma)(1 + 2u)`` rounded up. A normal product rounds down by at most
+    ``u``, and ``(1 + 2u)(1 - u) > 1`` covers it; a subnormal one by at most half the
+    smallest subnormal, which the (then exact) add covers; adding a positive number never
+    rounds below the sum's larger term."""
+    return np.asarray(x, dtype=np.float64) * _bump_factor(ops) + _SUBNORMAL
 
 
 def engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray) -> list[EngineLayer]:
