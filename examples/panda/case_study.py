@@ -3,16 +3,23 @@
     .venv/bin/python examples/panda/case_study.py            # or: make case-study
 
 1. checks ``specs/panda_workspace.ivs`` on Model A and Model B twice: the paper's way
-   (``uniform=N``, interval bounds) and ivspec's default (symbolic bounds, measure mode
-   with a per-property timeout);
+   (``uniform=N``, interval bounds) and ivspec's measure mode (symbolic bounds, a
+   per-property timeout): per property the sound bracket [proven unsafe, not proven
+   safe] of the failure rate and the engine's sampled estimate, with progress snapshots
+   of the proven volumes (the curve ``examples/panda/measure_curve.png``);
 2. builds a runtime shield per model from its measure run (boxes widened to float32
    corners plus a few ulps, see docs/shield.md);
-3. samples every property's region densely through onnxruntime (no engine code): an
-   estimate of the true failure rate between the verifier's bounds, and a check that the
-   shield forbids the action at every sample where the network picks it;
+3. samples every property's region densely through onnxruntime (no engine code): a
+   check of the bracket and of the engine's estimate, and of the shield, which must
+   forbid the action at every sample where the network picks it;
 4. runs greedy episodes (onnxruntime, batched env) unshielded and shielded, counting
    ``limit_violation`` flags, successes and interventions;
 5. writes ``docs/case-study.md`` and its verdict maps in ``docs/case-study/``.
+
+The defaults are the real run (30 s per property, ``--jobs 2``: about 30 minutes on two
+cores); they write the doc, its maps and the curve in place (``--doc``, ``--fig-dir``,
+``--curve``). A quick try: ``--timeout 2 --uniform 4096 --episodes 1000 --doc /tmp/cs/cs.md
+--fig-dir /tmp/cs/fig --curve /tmp/cs/curve.png``.
 
 Every number in the doc comes from this run. Model paths are arguments
 (``--model-a``, ``--model-b``); the shipped ``examples/panda/model_{a,b}.onnx`` are
@@ -53,10 +60,13 @@ class Config:
     spec: Path = ROOT / "specs" / "panda_workspace.ivs"
     uniform: int = 4**9
     """Sub-areas per property in the paper's mode (interval bounds, no refinement)."""
-    timeout: float = 5.0
-    """Seconds per property of ivspec's default run (symbolic, measure mode)."""
+    timeout: float = 30.0
+    """Seconds per property of the measure run (symbolic bounds), its estimate included."""
+    estimate: int = 200_000
+    """Points of the engine's sampled estimate per property in the measure run
+    (``check(..., estimate=N)``; it takes at most a quarter of the timeout)."""
     samples: int = 200_000
-    """Uniform samples per property for the sampled failure rate."""
+    """Uniform samples per property for the case study's own sampling (no engine code)."""
     episodes: int = 10_000
     seed: int = 0
     """Base seed of the episodes (sub-env i uses seed + i) and of the checks."""
@@ -66,11 +76,14 @@ class Config:
     """Verdict maps drawn (the worst properties of the measure runs)."""
     map_timeout: float = 5.0
     """Seconds of the 2-D measure check behind each verdict map."""
-    jobs: int = 1
+    jobs: int = 2
+    """Threads for bounding, in both runs."""
     properties: tuple[str, ...] = ()
     """Glob patterns on property names; empty: all."""
     doc: Path = ROOT / "docs" / "case-study.md"
     fig_dir: Path = ROOT / "docs" / "case-study"
+    curve: Path = HERE / "measure_curve.png"
+    """The plot of the proven-safe volume against time."""
     command: str = ""
     """How the run was started, for the doc."""
 
@@ -121,7 +134,10 @@ class ModelRun:
     uniform: object = None
     """Report of the paper's uniform run."""
     measure: object = None
-    """Report of ivspec's default measure run."""
+    """Report of the measure run."""
+    snapshots: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
+    """Per property of the measure run: (seconds, proven safe, proven unsafe) as the run
+    went, from its progress callback, ending with the result's own volumes."""
     uniform_s: float = 0.0
     measure_s: float = 0.0
     shield: object = None
@@ -138,6 +154,8 @@ class CaseStudy:
     maps: list
     started: dt.datetime
     wall_s: float
+    curve: Path | None = None
+    """The proven-safe volume against time (None: no ``theta_*`` property ran)."""
 
 
 # ---------------------------------------------------------------- helpers
@@ -165,7 +183,15 @@ def pct(x: float) -> str:
 def verify(run: ModelRun, network, cfg: Config, t0: float) -> None:
     """Both runs, one property at a time (a progress line each)."""
     run.uniform, run.uniform_s = check_all(
-        run, network, cfg, t0, "uniform", light=True, method="interval", uniform=cfg.uniform
+        run,
+        network,
+        cfg,
+        t0,
+        "uniform",
+        light=True,
+        method="interval",
+        uniform=cfg.uniform,
+        estimate=0,
     )
     run.measure, run.measure_s = check_all(
         run,
@@ -174,13 +200,27 @@ def verify(run: ModelRun, network, cfg: Config, t0: float) -> None:
         t0,
         "measure",
         light=False,
+        snapshots=run.snapshots,
         method="symbolic",
         mode="measure",
         timeout=cfg.timeout,
+        estimate=cfg.estimate,
     )
 
 
-def check_all(run: ModelRun, network, cfg: Config, t0: float, what: str, *, light: bool, **options):
+def check_all(
+    run: ModelRun,
+    network,
+    cfg: Config,
+    t0: float,
+    what: str,
+    *,
+    light: bool,
+    snapshots: dict | None = None,
+    **options,
+):
+    """Every selected property checked with ``options``; with ``snapshots``, each
+    property's proven volumes over time recorded there."""
     import fnmatch
 
     import ivspec
@@ -197,15 +237,29 @@ def check_all(run: ModelRun, network, cfg: Config, t0: float, what: str, *, ligh
     start = time.monotonic()
     results = []
     for i, problem in enumerate(problems):
-        report = ivspec.check(network, problem, seed=cfg.seed, jobs=cfg.jobs, **options)
+        record = None
+        if snapshots is not None:
+            trace = snapshots.setdefault(problem.name, [(0.0, 0.0, 0.0)])
+
+            def record(p, trace=trace):
+                trace.append((p.elapsed_s, max(0.0, p.decided - p.unsafe), p.unsafe))
+
+        report = ivspec.check(
+            network, problem, seed=cfg.seed, jobs=cfg.jobs, progress=record, **options
+        )
         result = report.properties[0]
+        if snapshots is not None:
+            trace.append((result.time_s, result.volume.safe, result.volume.unsafe))
         if light:
             result = lighten(result)
         results.append(result)
+        e = result.estimate
+        sampled = f", estimate {pct(e.rate)}" if e is not None else ""
         say(
             f"  {run.name} {what} {i + 1}/{len(problems)} {result.name}: "
-            f"{result.verdict.value}, failure {pct(result.failure_rate)}, "
-            f"{result.subareas:,} sub-areas, {result.time_s:.1f} s",
+            f"{result.verdict.value}, bracket [{pct(result.volume.unsafe)}, "
+            f"{pct(result.failure_rate)}]{sampled}, {result.subareas:,} sub-areas, "
+            f"{result.time_s:.1f} s",
             t0,
         )
     wall = time.monotonic() - start
@@ -463,6 +517,7 @@ def draw_maps(models: Sequence[ModelRun], nets, cfg: Config, t0: float) -> list[
             mode="measure",
             timeout=cfg.map_timeout,
             max_depth=16,
+            estimate=0,
             seed=cfg.seed,
         ).properties[0]
         png = cfg.fig_dir / f"map_{name}_{result.name}.png"
@@ -544,20 +599,23 @@ def write_doc(study: CaseStudy) -> None:
 
     w("## How it was checked\n")
     w(
-        f"- **Paper's mode**: every property's region cut into N = {cfg.uniform:,} equal "
-        'sub-areas over its non-pinned inputs (`uniform=N`, `method="interval"`), each bounded '
-        "once; the failure rate is the fraction of sub-areas not proven safe."
+        f'- **Measure mode** (ivspec\'s answer): symbolic bounds, `mode="measure"`, '
+        f"`timeout={cfg.timeout:g}` s per property, `jobs={cfg.jobs}`: best-first "
+        "refinement with partial credit, stopped by the timeout. Per property the sound "
+        "bracket [proven unsafe, not proven safe] of the failure rate (the part the timeout "
+        f"left undecided counts on the unsafe side), and the engine's sampled estimate "
+        f"(`estimate={cfg.estimate:,}` uniform points through onnxruntime, within the same "
+        "timeout)."
     )
     w(
-        f'- **ivspec\'s default**: symbolic bounds with bisection, `mode="measure"`, '
-        f"`timeout={cfg.timeout:g}` s per property; the failure rate is the volume not proven "
-        "safe (proven unsafe + undecided; the part the timeout left unexplored counts as "
-        "undecided)."
+        f"- **The paper's method**: every property's region cut into N = {cfg.uniform:,} "
+        'equal sub-areas over its non-pinned inputs (`uniform=N`, `method="interval"`), each '
+        "bounded once; the failure rate is the fraction of sub-areas not proven safe."
     )
     w(
         f"- **Sampling**: {cfg.samples:,} uniform points per property region through "
-        "onnxruntime, an estimate of the true failure rate that shares no code with the "
-        "engine; the verifier's numbers bound it."
+        "onnxruntime by this script, sharing no code with the engine: a check of the bracket, "
+        "the engine's estimate and the shield."
     )
     w(
         "- The `theta_jL/R` properties are the paper's 12 (joint j pinned at its limit, "
@@ -565,11 +623,35 @@ def write_doc(study: CaseStudy) -> None:
         "[1 - 2/240, 1]`, `[0, 2/240]`), the states from which the action would pass the limit.\n"
     )
 
-    w("## Table I: failure rate per property (paper's mode)\n")
-    _table_one(w, study)
+    w("## Table I: the verifier's answer\n")
+    _answer_section(w, study)
 
-    w("## ivspec's default: volumes per property\n")
-    _volume_table(w, study)
+    w("## The proven-safe volume against time\n")
+    if study.curve is None:
+        w("No `theta_*` property ran: no curve.\n")
+    else:
+        w(
+            "The measure run's progress snapshots (every quarter second or so): the volume "
+            "proven safe against the seconds spent on the property, the mean over the paper's "
+            "12 per model in bold, one faint line per property. The first part of each run "
+            "draws the sampled estimate, then the counterexample search, before any volume "
+            "is proven. After its end a property keeps its final volume.\n"
+        )
+        w(f"![proven-safe volume against time]({os.path.relpath(study.curve, cfg.doc.parent)})\n")
+        marks = [t for t in (1.0, 5.0, 10.0, 15.0, 30.0, 60.0, 120.0) if t < cfg.timeout]
+        _, lines = curve(study.models, times=[*marks, np.inf])
+        cells = []
+        for m in study.models:
+            values = lines[m.name].mean(axis=0)
+            at = [f"{pct(v)} at {t:g} s" for t, v in zip(marks, values, strict=False)]
+            cells.append(f"Model {m.name} " + ", ".join([*at, f"{pct(values[-1])} at the end"]))
+        w("Mean proven safe over the paper's 12: " + "; ".join(cells) + ".\n")
+
+    w("## The measure run per property\n")
+    _details_table(w, study)
+
+    w("## The paper's method: interval bounds on a uniform grid\n")
+    _table_one(w, study)
 
     w("## Sampled failure rate: what the networks actually do\n")
     _sampled_section(w, study)
@@ -582,7 +664,7 @@ def write_doc(study: CaseStudy) -> None:
         w("No property has a sub-area left unproven: nothing to draw.\n")
     if study.maps:
         w(
-            "Each map is a 2-D slice of one of the worst properties of the default run (highest "
+            "Each map is a 2-D slice of one of the worst properties of the measure run (highest "
             "failure rate, those with some volume proven safe first), checked afresh on the "
             f"slice (measure mode, timeout {cfg.map_timeout:g} s, at most 16 bisections): the "
             "9-D run's sub-areas are too coarse to show in a plane. The two inputs drawn are "
@@ -635,6 +717,11 @@ def _family(results, prefix: str):
 
 def _table_one(w, study: CaseStudy) -> None:
     a, b = study.models
+    w(
+        "The paper's Table I computed its way, for comparison: each property's region cut "
+        f"into N = {study.config.uniform:,} equal cells, each bounded once with plain "
+        "intervals; the failure rate is the share of cells not proven safe.\n"
+    )
     w("| property | Model A | Model B | time A (s) | time B (s) |")
     w("|---|---:|---:|---:|---:|")
     for pa, pb in zip(a.uniform.properties, b.uniform.properties, strict=True):
@@ -687,41 +774,256 @@ def _compare_totals(props_a, props_b) -> str:
     )
 
 
-def _volume_table(w, study: CaseStudy) -> None:
-    a, b = study.models
-    w("| property | model | verdict | safe | unsafe | undecided | sub-areas | time (s) |")
-    w("|---|---|---|---:|---:|---:|---:|---:|")
-    for pa, pb in zip(a.measure.properties, b.measure.properties, strict=True):
-        for name, p in (("A", pa), ("B", pb)):
-            reason = f" ({p.reason.value})" if p.reason is not None else ""
-            w(
-                f"| `{p.name}` | {name} | {p.verdict.value}{reason} | {pct(p.volume.safe)} | "
-                f"{pct(p.volume.unsafe)} | {pct(p.volume.undecided)} | {p.subareas:,} | "
-                f"{p.time_s:.2f} |"
-            )
-    for prefix, what in (("theta_", "paper's 12"), ("band_", "bands")):
-        for m in study.models:
-            fam = _family(m.measure.properties, prefix)
-            if fam:
-                mean = float(np.mean([p.failure_rate for p in fam]))
-                verified = sum(p.verdict.value == "verified" for p in fam)
-                w(
-                    f"| **{what}** | {m.name} | {verified}/{len(fam)} verified | | | "
-                    f"**{pct(mean)}** not proven safe | "
-                    f"{sum(p.subareas for p in fam):,} | {sum(p.time_s for p in fam):.1f} |"
-                )
-    w("")
-    w(
-        f"Wall time of the whole default run: A {a.measure_s:.1f} s, B {b.measure_s:.1f} s. "
-        "Volumes are fractions of each property's region (over its non-pinned inputs)."
+@dataclass(frozen=True)
+class FamilyAnswer:
+    """The measure run's answer for a family of properties, as means over its members."""
+
+    unsafe: float
+    not_safe: float
+    """The sound bracket [mean proven unsafe, mean not proven safe] of the mean failure rate."""
+    rate: float | None
+    low: float | None
+    high: float | None
+    """The mean of the sampled estimates and a 95% interval of the mean (None: a member
+    has no estimate)."""
+
+
+def family_answer(results) -> FamilyAnswer:
+    """The mean bracket and the mean estimate of ``results`` (one family, nonempty).
+
+    The estimate's interval is Bonferroni's: each member's Clopper-Pearson interval at
+    confidence 1 - 0.05/k, their lows and highs averaged. All k hold together with
+    probability at least 95%, and then so does the mean's; no normal approximation, which
+    fails for the rates near 0 seen here.
+    """
+    from ivspec.engine.estimate import clopper_pearson
+
+    unsafe = float(np.mean([p.volume.unsafe for p in results]))
+    not_safe = float(np.mean([1.0 - p.volume.safe for p in results]))
+    estimates = [p.estimate for p in results]
+    if any(e is None or e.n == 0 for e in estimates):
+        return FamilyAnswer(unsafe, not_safe, None, None, None)
+    confidence = 1.0 - 0.05 / len(estimates)
+    ends = np.array([clopper_pearson(e.failures, e.n, confidence) for e in estimates])
+    return FamilyAnswer(
+        unsafe,
+        not_safe,
+        float(np.mean([e.rate for e in estimates])),
+        float(ends[:, 0].mean()),
+        float(ends[:, 1].mean()),
     )
-    comparison = _compare_totals(a.measure.properties, b.measure.properties)
-    if comparison:
+
+
+def _bracket_cell(unsafe: float, not_safe: float) -> str:
+    return f"[{pct(unsafe)}, {pct(not_safe)}]"
+
+
+def _estimate_cell(e) -> str:
+    if e is None:
+        return "—"
+    short = f" ({e.n:,} of {e.requested:,} points)" if e.cut_short else ""
+    return f"{pct(e.rate)} [{pct(e.low)}, {pct(e.high)}]{short}"
+
+
+def _answer_table(w, study: CaseStudy, prefix: str, what: str, paper: bool) -> None:
+    """Per property of the family and as its mean: the bracket and the estimate, A and B."""
+    a, b = study.models
+    fa, fb = _family(a.measure.properties, prefix), _family(b.measure.properties, prefix)
+    w(
+        "| property | A: proven unsafe, not proven safe | A: estimate [95%] | "
+        "B: proven unsafe, not proven safe | B: estimate [95%] |"
+    )
+    w("|---|---:|---:|---:|---:|")
+    for pa, pb in zip(fa, fb, strict=True):
+        cells = [
+            cell
+            for p in (pa, pb)
+            for cell in (
+                _bracket_cell(p.volume.unsafe, 1.0 - p.volume.safe),
+                _estimate_cell(p.estimate),
+            )
+        ]
+        w(f"| `{pa.name}` | " + " | ".join(cells) + " |")
+    cells = []
+    for fam in (fa, fb):
+        t = family_answer(fam)
+        est = "—" if t.rate is None else f"**{pct(t.rate)}** [{pct(t.low)}, {pct(t.high)}]"
+        cells += [f"**{_bracket_cell(t.unsafe, t.not_safe)}**", est]
+    w(f"| **total, {what}** | " + " | ".join(cells) + " |")
+    if paper:
         w(
-            f"On the paper's 12 properties, counting what the timeout left undecided as "
-            f"failure (so these totals bound the true ones from above), {comparison}."
+            f"| *paper's Table I total* | *{pct(PAPER_TOTALS['A'])}* | | "
+            f"*{pct(PAPER_TOTALS['B'])}* | |"
         )
     w("")
+
+
+def ordering(fa, fb) -> str:
+    """In words: whether the brackets of the two families' means order Model A and Model B,
+    and if they do not, whether the estimates do."""
+    ta, tb = family_answer(fa), family_answer(fb)
+    ba, bb = _bracket_cell(ta.unsafe, ta.not_safe), _bracket_cell(tb.unsafe, tb.not_safe)
+    if tb.not_safe < ta.unsafe:
+        return (
+            f"**The brackets alone order the models**: Model B's total is at most "
+            f"{pct(tb.not_safe)} and Model A's at least {pct(ta.unsafe)}, so B fails less "
+            "than A, proven."
+        )
+    if ta.not_safe < tb.unsafe:
+        return (
+            f"**The brackets alone order the models, against the paper**: Model A's total is "
+            f"at most {pct(ta.not_safe)} and Model B's at least {pct(tb.unsafe)}, so A fails "
+            "less than B, proven."
+        )
+    words = (
+        f"The brackets do not yet order the models: A's total lies in {ba}, B's in {bb}, "
+        "and these overlap"
+    )
+    if ta.rate is None or tb.rate is None:
+        return words + "; some property has no estimate."
+    ea = f"{pct(ta.rate)} [{pct(ta.low)}, {pct(ta.high)}]"
+    eb = f"{pct(tb.rate)} [{pct(tb.low)}, {pct(tb.high)}]"
+    if tb.high < ta.low:
+        return f"{words}. The estimates do: B's {eb} is below A's {ea}, the intervals apart."
+    if ta.high < tb.low:
+        return (
+            f"{words}. The estimates order them against the paper: A's {ea} is below "
+            f"B's {eb}, the intervals apart."
+        )
+    return f"{words}. Nor do the estimates: A's {ea} and B's {eb} overlap."
+
+
+def _answer_section(w, study: CaseStudy) -> None:
+    from ivspec.engine.estimate import conflict
+
+    cfg = study.config
+    a, b = study.models
+    fa, fb = _family(a.measure.properties, "theta_"), _family(b.measure.properties, "theta_")
+    if not fa:
+        w("None of the paper's 12 properties was selected.\n")
+        return
+    w(
+        "Per property, the sound bracket of the failure rate, [proven unsafe, not proven "
+        "safe]: the true share of the region where the forbidden action is chosen lies in it, "
+        f"proven. Beside it the engine's sampled estimate ({cfg.estimate:,} uniform points "
+        "through onnxruntime, `check(..., estimate=N)`; an estimate, not a proof) with its "
+        "Clopper-Pearson 95% interval. A total is the mean over the family: the mean of the "
+        "brackets' ends, which bounds the mean rate soundly, and the mean estimate with a 95% "
+        "interval (Bonferroni: each property's interval at 1 - 0.05/k, averaged). Volumes "
+        "and rates are fractions of each property's region (over its non-pinned inputs).\n"
+    )
+    _answer_table(w, study, "theta_", "paper's 12 (`theta_*`)", paper=True)
+    w(
+        ordering(fa, fb) + f" The paper has {pct(PAPER_TOTALS['B'])} against "
+        f"{pct(PAPER_TOTALS['A'])}."
+    )
+    conflicts = [
+        f"{m.name}: {why}"
+        for m in study.models
+        for why in map(conflict, m.measure.properties)
+        if why is not None
+    ]
+    if conflicts:
+        w(
+            "**Estimates outside their bracket** (`ivspec check` exits 4 on this; a bug): "
+            + "; ".join(conflicts)
+            + "."
+        )
+    elif any(p.estimate is not None for m in study.models for p in m.measure.properties):
+        w(
+            "Every estimate is consistent with its bracket (checked as `ivspec check` does, "
+            "at confidence 1 - 10^-9)."
+        )
+    w("")
+    if _family(a.measure.properties, "band_"):
+        w(
+            "The same for the one-step bands (`band_*`), the regions the shield needs "
+            "(next sections):\n"
+        )
+        _answer_table(w, study, "band_", "bands (`band_*`)", paper=False)
+
+
+def _details_table(w, study: CaseStudy) -> None:
+    a, b = study.models
+    w("| property | A verdict | A sub-areas | A time (s) | B verdict | B sub-areas | B time (s) |")
+    w("|---|---|---:|---:|---|---:|---:|")
+
+    def verdict(p) -> str:
+        reason = f" ({p.reason.value})" if p.reason is not None else ""
+        return f"{p.verdict.value}{reason}"
+
+    for pa, pb in zip(a.measure.properties, b.measure.properties, strict=True):
+        w(
+            f"| `{pa.name}` | {verdict(pa)} | {pa.subareas:,} | {pa.time_s:.2f} | "
+            f"{verdict(pb)} | {pb.subareas:,} | {pb.time_s:.2f} |"
+        )
+    w("")
+    w(
+        f"Wall time of the whole measure run: A {a.measure_s:.1f} s, B {b.measure_s:.1f} s "
+        "(a property's time includes its estimate, which may take up to a quarter of the "
+        "timeout)."
+    )
+    w("")
+
+
+def curve(models: Sequence[ModelRun], times: np.ndarray | None = None, prefix: str = "theta_"):
+    """The family's proven-safe volumes against time: the seconds (``times``, else a grid up
+    to the slowest property's end) and, per model, a (properties, times) array: each
+    property's last snapshot at or before the time (its final volume after its end)."""
+    names = {m.name: [n for n in m.snapshots if n.startswith(prefix)] for m in models}
+    end = max(
+        (m.snapshots[n][-1][0] for m in models for n in names[m.name]),
+        default=0.0,
+    )
+    grid = np.linspace(0.0, end, 401) if times is None else np.asarray(times, dtype=float)
+    lines = {}
+    for m in models:
+        rows = []
+        for n in names[m.name]:
+            trace = np.array(m.snapshots[n])
+            order = np.argsort(trace[:, 0], kind="stable")
+            t, safe = trace[order, 0], trace[order, 1]
+            rows.append(safe[np.searchsorted(t, grid, side="right") - 1])
+        lines[m.name] = np.array(rows).reshape(len(rows), grid.size)
+    return grid, lines
+
+
+def plot_curve(models: Sequence[ModelRun], cfg: Config, t0: float) -> Path | None:
+    """Draw :func:`curve` to ``cfg.curve``: one line per model (the mean over the paper's
+    12), one faint line per property; None when no ``theta_*`` property ran."""
+    from matplotlib.figure import Figure
+
+    grid, lines = curve(models)
+    if not any(v.size for v in lines.values()):
+        return None
+    figure = Figure(figsize=(7.0, 4.2), dpi=120)
+    axes = figure.add_subplot()
+    for k, m in enumerate(models):
+        values = lines[m.name]
+        for row in values:
+            axes.plot(grid, 100 * row, color=f"C{k}", alpha=0.2, linewidth=0.8)
+        axes.plot(
+            grid,
+            100 * values.mean(axis=0),
+            color=f"C{k}",
+            linewidth=2.2,
+            label=f"Model {m.name}, mean over {values.shape[0]}",
+        )
+    axes.set_xlabel("seconds into the property's measure run (its estimate first)")
+    axes.set_ylabel("proven safe (% of the region)")
+    top = max(100 * float(v.max()) for v in lines.values() if v.size)
+    axes.set_ylim(0, min(100.0, max(5.0, 1.15 * top)))
+    axes.set_xlim(0, grid[-1] if grid[-1] > 0 else 1)
+    axes.set_title(
+        f"Proven-safe volume, paper's 12 properties (timeout {cfg.timeout:g} s, jobs={cfg.jobs})"
+    )
+    axes.grid(alpha=0.3)
+    axes.legend(loc="upper left")
+    figure.tight_layout()
+    cfg.curve.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(cfg.curve, format="png")
+    say(f"wrote {cfg.curve}", t0)
+    return cfg.curve
 
 
 def _sampled_total(fam: list[Sampled]) -> tuple[float, float]:
@@ -738,62 +1040,59 @@ def _sampled_section(w, study: CaseStudy) -> None:
         return
     n = a.sampled[0].samples
     w(
-        f"{n:,} points drawn uniformly in each property's region (float32, the networks' "
-        "precision) and run through onnxruntime on the ONNX files: the share where the "
-        "network picks the forbidden action estimates the property's true failure rate (the "
-        "volume where it is broken), which the verifier bounds from below by the volume proven "
-        "unsafe and from above by the volume not proven safe. An estimate, not a proof; it "
-        "shares no code with the engine. In brackets: the Wilson 95% interval.\n"
+        f"{n:,} more points drawn uniformly in each property's region (float32, the networks' "
+        "precision) by this script, with no engine code, and run through onnxruntime on the "
+        "ONNX files: the share where the network picks the forbidden action. A check of the "
+        "engine's bracket and estimate from outside (these points are not the engine's), and "
+        "of the shield at every failing point. In brackets: the Wilson 95% interval.\n"
     )
-    w(
-        "| property | A sampled | A verifier: unsafe – not proven safe | B sampled | "
-        "B verifier: unsafe – not proven safe |"
-    )
-    w("|---|---:|---:|---:|---:|")
-    verdicts = {m.name: {p.name: p for p in m.measure.properties} for m in study.models}
-    inconsistent = []
+    w("| property | A sampled | B sampled |")
+    w("|---|---:|---:|")
+    results = {m.name: {p.name: p for p in m.measure.properties} for m in study.models}
+    outside, apart, compared = [], [], 0
     for sa, sb in zip(a.sampled, b.sampled, strict=True):
-        cells = []
         for m, s in (("A", sa), ("B", sb)):
-            p = verdicts[m][s.name]
-            upper = p.volume.unsafe + p.volume.undecided
-            if s.low > upper or s.high < p.volume.unsafe:
-                inconsistent.append(f"{m} `{s.name}`")
-            cells += [
-                f"{pct(s.rate)} [{pct(s.low)}, {pct(s.high)}]",
-                f"{pct(p.volume.unsafe)} – {pct(upper)}",
-            ]
-        w(f"| `{sa.name}` | " + " | ".join(cells) + " |")
-    totals = {}
+            p = results[m][s.name]
+            if s.low > 1.0 - p.volume.safe or s.high < p.volume.unsafe:
+                outside.append(f"{m} `{s.name}`")
+            e = p.estimate
+            if e is not None and e.n:
+                compared += 1
+                if s.low > e.high or s.high < e.low:
+                    apart.append(f"{m} `{s.name}`")
+        w(
+            f"| `{sa.name}` | {pct(sa.rate)} [{pct(sa.low)}, {pct(sa.high)}] | "
+            f"{pct(sb.rate)} [{pct(sb.low)}, {pct(sb.high)}] |"
+        )
     for prefix, what in (("theta_", "paper's 12"), ("band_", "bands")):
         fam_a, fam_b = _family(a.sampled, prefix), _family(b.sampled, prefix)
         if fam_a:
             (ra, ha), (rb, hb) = _sampled_total(fam_a), _sampled_total(fam_b)
-            totals[prefix] = (ra, ha, rb, hb)
-            w(f"| **total, {what}** | **{pct(ra)}** ± {pct(ha)} | | **{pct(rb)}** ± {pct(hb)} | |")
+            w(f"| **total, {what}** | **{pct(ra)}** ± {pct(ha)} | **{pct(rb)}** ± {pct(hb)} |")
     w("")
     w(
         f"Sampling took A {a.sample_s:.1f} s, B {b.sample_s:.1f} s (with the shield lookups "
         "below). A total is the mean over the family, ± its normal 95% half-width."
     )
-    if "theta_" in totals:
-        ra, ha, rb, hb = totals["theta_"]
-        relation = "below" if rb < ra else "equal to" if rb == ra else "**above**"
-        apart = (
-            "the intervals do not overlap" if abs(rb - ra) > ha + hb else "the intervals overlap"
-        )
+    if outside:
         w(
-            f"Sampled, on the paper's 12 properties, Model B's total ({pct(rb)}) is {relation} "
-            f"Model A's ({pct(ra)}); {apart}. The paper has {pct(PAPER_TOTALS['B'])} against "
-            f"{pct(PAPER_TOTALS['A'])}."
-        )
-    if inconsistent:
-        w(
-            f"**Sampled rates outside the verifier's bounds** ({', '.join(inconsistent)}): a "
+            f"**Sampled rates outside the verifier's bracket** ({', '.join(outside)}): a "
             "soundness bug to investigate."
         )
     else:
-        w("Every sampled rate is consistent with the verifier's bounds (its interval meets them).")
+        w("Every sampled rate is consistent with the verifier's bracket (its interval meets it).")
+    if compared:
+        if apart:
+            w(
+                f"The two samples' 95% intervals are apart for {len(apart)} of {compared} "
+                f"properties ({', '.join(apart)}); at 95% each, an occasional miss is "
+                "expected, many are not."
+            )
+        else:
+            w(
+                f"For all {compared} properties this sample's interval meets the engine's "
+                "estimate's."
+            )
     fails = sum(s.failures for m in study.models for s in m.sampled)
     missed = sum(s.shield_missed for m in study.models for s in m.sampled)
     if missed:
@@ -821,7 +1120,7 @@ def _counterexamples(w, study: CaseStudy) -> None:
         w("No counterexample was found (none was confirmed on onnxruntime).\n")
         return
     w(
-        "The first confirmed counterexample of each violated property (ivspec's default run), "
+        "The first confirmed counterexample of each violated property (the measure run), "
         "replayed on onnxruntime: joint angles in degrees, target in metres, and the action "
         "the network picks there.\n"
     )
@@ -841,7 +1140,7 @@ def _counterexamples(w, study: CaseStudy) -> None:
 def _shield_section(w, study: CaseStudy) -> None:
     cfg = study.config
     w(
-        f"Each model's shield is built from its default (measure) run: it forbids action k on "
+        f"Each model's shield is built from its measure run: it forbids action k on "
         f"every sub-area of a property forbidding k that was not proven safe (proven unsafe or "
         f"undecided alike), and substitutes the best action by Q value whose own region does "
         f"not contain the observation (docs/shield.md). With `widen_ulps={cfg.widen_ulps}` "
@@ -932,8 +1231,9 @@ def run(cfg: Config) -> CaseStudy:
     for m in models:
         for shield in (None, m.shield):
             m.runs.append(episodes(m, nets[m.name], shield, cfg, t0))
+    curve_png = plot_curve(models, cfg, t0)
     maps = draw_maps(models, nets, cfg, t0)
-    study = CaseStudy(cfg, models, maps, started, time.monotonic() - t0)
+    study = CaseStudy(cfg, models, maps, started, time.monotonic() - t0, curve_png)
     write_doc(study)
     say(f"wrote {cfg.doc}", t0)
     return study
@@ -941,39 +1241,95 @@ def run(cfg: Config) -> CaseStudy:
 
 def parse(argv: Sequence[str] | None) -> Config:
     d = Config()
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--model-a", type=Path, default=d.model_a)
-    ap.add_argument("--model-b", type=Path, default=d.model_b)
-    ap.add_argument("--spec", type=Path, default=d.spec)
-    ap.add_argument(
-        "--uniform",
-        type=int,
-        default=d.uniform,
-        help="sub-areas per property in the paper's mode (default %(default)s)",
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
+    ap.add_argument("--model-a", type=Path, default=d.model_a, help="Model A's ONNX file")
+    ap.add_argument("--model-b", type=Path, default=d.model_b, help="Model B's ONNX file")
+    ap.add_argument("--spec", type=Path, default=d.spec, help="the property file")
     ap.add_argument(
         "--timeout",
         type=float,
         default=d.timeout,
-        help="seconds per property of the default measure run (default %(default)s)",
+        help="seconds per property of the measure run, its estimate included (default %(default)s)",
+    )
+    ap.add_argument(
+        "--estimate",
+        type=int,
+        default=d.estimate,
+        help="points of the engine's sampled estimate per property in the measure run, "
+        "0 for none (default %(default)s)",
+    )
+    ap.add_argument(
+        "--jobs",
+        type=int,
+        default=d.jobs,
+        help="threads for bounding, in both runs (default %(default)s)",
+    )
+    ap.add_argument(
+        "--uniform",
+        type=int,
+        default=d.uniform,
+        help="sub-areas per property in the paper's method (default %(default)s)",
     )
     ap.add_argument(
         "--samples",
         type=int,
         default=d.samples,
-        help="uniform samples per property region (default %(default)s)",
+        help="uniform samples per property region for the script's own sampling, which "
+        "checks the bracket and the shield (default %(default)s)",
     )
-    ap.add_argument("--episodes", type=int, default=d.episodes)
-    ap.add_argument("--seed", type=int, default=d.seed)
-    ap.add_argument("--widen-ulps", type=int, default=d.widen_ulps)
-    ap.add_argument("--maps", type=int, default=d.maps)
-    ap.add_argument("--map-timeout", type=float, default=d.map_timeout)
-    ap.add_argument("--jobs", type=int, default=d.jobs)
     ap.add_argument(
-        "--properties", nargs="*", default=[], help="glob patterns on property names (default: all)"
+        "--episodes",
+        type=int,
+        default=d.episodes,
+        help="greedy episodes per model, unshielded and shielded (default %(default)s)",
     )
-    ap.add_argument("--doc", type=Path, default=d.doc)
-    ap.add_argument("--fig-dir", type=Path, default=d.fig_dir)
+    ap.add_argument(
+        "--seed",
+        type=int,
+        default=d.seed,
+        help="seed of the checks, the sampling and the episodes (default %(default)s)",
+    )
+    ap.add_argument(
+        "--widen-ulps",
+        type=int,
+        default=d.widen_ulps,
+        help="float32 ulps the shield widens every box by (default %(default)s)",
+    )
+    ap.add_argument(
+        "--maps",
+        type=int,
+        default=d.maps,
+        help="verdict maps drawn, of the worst properties (default %(default)s)",
+    )
+    ap.add_argument(
+        "--map-timeout",
+        type=float,
+        default=d.map_timeout,
+        help="seconds of the 2-D measure check behind each map (default %(default)s)",
+    )
+    ap.add_argument(
+        "--properties",
+        nargs="*",
+        default=[],
+        help="glob patterns on property names (default: all)",
+    )
+    ap.add_argument(
+        "--doc", type=Path, default=d.doc, help="the page written (default %(default)s)"
+    )
+    ap.add_argument(
+        "--fig-dir",
+        type=Path,
+        default=d.fig_dir,
+        help="where the verdict maps go (default %(default)s)",
+    )
+    ap.add_argument(
+        "--curve",
+        type=Path,
+        default=d.curve,
+        help="the plot of the proven-safe volume against time (default %(default)s)",
+    )
     args = ap.parse_args(argv)
     shown = ["examples/panda/case_study.py", *(sys.argv[1:] if argv is None else argv)]
     return Config(
@@ -982,6 +1338,7 @@ def parse(argv: Sequence[str] | None) -> Config:
         spec=args.spec,
         uniform=args.uniform,
         timeout=args.timeout,
+        estimate=args.estimate,
         samples=args.samples,
         episodes=args.episodes,
         seed=args.seed,
@@ -992,6 +1349,7 @@ def parse(argv: Sequence[str] | None) -> Config:
         properties=tuple(args.properties),
         doc=args.doc,
         fig_dir=args.fig_dir,
+        curve=args.curve,
         command=shlex.join(shown),
     )
 

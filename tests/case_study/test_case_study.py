@@ -39,6 +39,8 @@ def study(tmp_path_factory):
             "64",
             "--timeout",
             "0.1",
+            "--estimate",
+            "4000",
             "--episodes",
             "60",
             "--samples",
@@ -54,6 +56,8 @@ def study(tmp_path_factory):
             str(tmp / "docs" / "case-study.md"),
             "--fig-dir",
             str(tmp / "docs" / "cs"),
+            "--curve",
+            str(tmp / "curve.png"),
         ]
     )
     return cfg, cs.run(cfg)
@@ -68,6 +72,15 @@ def test_both_runs_cover_the_selected_properties(study) -> None:
         assert all(p.subareas == 64 for p in m.uniform.properties)
         assert m.uniform.options["uniform"] == 64 and m.uniform.options["method"] == "interval"
         assert m.measure.options["mode"] == "measure"
+        assert m.measure.options["timeout"] == 0.1 and m.measure.options["estimate"] == 4000
+        assert m.uniform.options["estimate"] == 0
+        assert m.measure.options["jobs"] == m.uniform.options["jobs"] == 2
+
+
+def test_the_real_run_is_the_issue_20_budget() -> None:
+    cfg = _module().Config()
+    assert (cfg.timeout, cfg.jobs, cfg.estimate) == (30.0, 2, 200_000)
+    assert cfg.curve.name == "measure_curve.png" and cfg.doc.name == "case-study.md"
 
 
 def test_shielded_runs_have_no_limit_violation(study) -> None:
@@ -123,10 +136,91 @@ def test_sampled_failure_rates_agree_with_onnxruntime_and_the_shield(study) -> N
     text = cfg.doc.read_text()
     assert "## Sampled failure rate" in text and "the shield forbids" in text
     first = result.models[0].sampled[0]
-    assert f"| `{first.name}` | {_pct(first.rate)} [" in text
+    assert f"| `{first.name}` | {_pct(first.rate)} [{_pct(first.low)}, " in text
     assert cs.wilson(0, 100)[0] == 0.0 and 0 < cs.wilson(0, 100)[1] < 0.05
     low, high = cs.wilson(50, 100)
     assert low < 0.5 < high and abs((0.5 - low) - (high - 0.5)) < 1e-12
+
+
+def test_table_one_has_each_bracket_and_estimate(study) -> None:
+    cfg, result = study
+    cs = _module()
+    text = cfg.doc.read_text()
+    assert "## Table I: the verifier's answer" in text
+    assert "## The paper's method: interval bounds on a uniform grid" in text
+    row = []
+    for m in result.models:
+        p = m.measure.properties[0]
+        assert p.name == "theta_0L"
+        e = p.estimate
+        assert e is not None and e.requested == 4000 and 0 < e.n <= 4000
+        assert e.low <= e.rate <= e.high
+        row += [
+            f"[{_pct(p.volume.unsafe)}, {_pct(1 - p.volume.safe)}]",
+            f"{_pct(e.rate)} [{_pct(e.low)}, {_pct(e.high)}]",
+        ]
+    assert "| `theta_0L` | " + " | ".join(row) in text
+    fa, fb = (cs._family(m.measure.properties, "theta_") for m in result.models)
+    assert cs.ordering(fa, fb) in text
+    assert "| *paper's Table I total* | *12.33%* | | *0.12%* | |" in text
+    assert "consistent with its bracket" in text or "outside their bracket" in text
+
+
+def test_curve_comes_from_the_progress_snapshots(study) -> None:
+    cfg, result = study
+    cs = _module()
+    assert result.curve == cfg.curve and cfg.curve.read_bytes()[:4] == b"\x89PNG"
+    assert "![proven-safe volume against time](../curve.png)" in cfg.doc.read_text()
+    for m in result.models:
+        assert list(m.snapshots) == [p.name for p in m.measure.properties]
+        for p in m.measure.properties:
+            trace = np.array(m.snapshots[p.name])
+            assert tuple(trace[0]) == (0.0, 0.0, 0.0)
+            assert tuple(trace[-1]) == (p.time_s, p.volume.safe, p.volume.unsafe)
+            assert np.all(np.diff(trace[:, 0]) >= 0) and np.all(trace[:, 0] <= p.time_s)
+            assert np.all(trace[:, 1:] >= 0) and np.all(trace[:, 1:].sum(axis=1) <= 1 + 1e-9)
+    grid, lines = cs.curve(result.models, times=[0.0, np.inf])
+    for m in result.models:
+        finals = [p.volume.safe for p in cs._family(m.measure.properties, "theta_")]
+        assert lines[m.name].shape == (len(finals), 2)
+        assert np.all(lines[m.name][:, 0] == 0) and list(lines[m.name][:, 1]) == finals
+
+
+def _fake(name: str, unsafe: float, safe: float, failures: int, n: int):
+    from types import SimpleNamespace
+
+    from ivspec.engine.estimate import estimate_of
+
+    volume = SimpleNamespace(safe=safe, unsafe=unsafe, undecided=1 - safe - unsafe)
+    return SimpleNamespace(name=name, volume=volume, estimate=estimate_of(failures, n, n))
+
+
+def test_family_answer_and_ordering() -> None:
+    cs = _module()
+    fam = [_fake("theta_0L", 0.01, 0.5, 40, 10_000), _fake("theta_1L", 0.0, 0.9, 0, 10_000)]
+    t = cs.family_answer(fam)
+    assert (t.unsafe, t.not_safe) == (0.005, 0.3) and t.rate == 0.002
+    # Bonferroni: each end at confidence 1 - 0.05/2, which is wider than each 95% one
+    assert t.low < 0.002 < t.high and t.high > np.mean([p.estimate.high for p in fam])
+    low = [_fake("theta_0L", 0.0, 0.95, 5, 10_000)]
+    high = [_fake("theta_0L", 0.10, 0.70, 2_000, 10_000)]
+    assert "brackets alone order the models**: Model B" in cs.ordering(high, low)
+    assert "against the paper" in cs.ordering(low, high)
+    overlap = [_fake("theta_0L", 0.0, 0.5, 5, 10_000)]
+    words = cs.ordering(high, overlap)
+    assert words.startswith("The brackets do not yet order") and "The estimates do: B's" in words
+    assert "Nor do the estimates" in cs.ordering(overlap, overlap)
+
+
+def test_help_documents_every_option(capsys) -> None:
+    cs = _module()
+    with pytest.raises(SystemExit) as stop:
+        cs.parse(["--help"])
+    assert stop.value.code == 0
+    text = capsys.readouterr().out
+    for flag in ("--timeout", "--estimate", "--jobs", "--uniform", "--samples", "--curve"):
+        assert flag in text
+    assert text.count("(default") >= 12
 
 
 def _pct(x: float) -> str:
