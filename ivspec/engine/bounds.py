@@ -39,6 +39,9 @@ from ivspec.problem import AtomRef, Case, Or, flatten
 METHODS = ("symbolic", "interval")
 _SUBNORMAL = 2.0**-1074
 """The smallest positive float64."""
+RELAXATION_INPUTS = 256
+"""Most inputs for which :meth:`Bounder.relaxation_influence` is computed (it holds a
+(B, n_hidden, n_inputs) array)."""
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
 OVERFLOW_MARGIN = 2.0**-2
@@ -470,6 +473,43 @@ class Bounder:
             return self._bound_chunk(lo[s], hi[s], linear, prior and (prior[0][s], prior[1][s]))
 
         return self._run(lo, hi, self.n_atoms, linear, chunk, self.method == "symbolic")
+
+    def relaxation_influence(
+        self, lo: np.ndarray, hi: np.ndarray, hidden: tuple[np.ndarray, np.ndarray]
+    ) -> np.ndarray | None:
+        """(B, n_in) >= 0: each input's share of the ReLU relaxations' looseness on each box,
+        for the split choice (not a bound; no rounding care). Every neuron unstable under
+        ``hidden`` (``AtomBounds.hidden``, ``l < 0 < u``) weighs the height of its triangle,
+        ``u (-l) / (u - l)``, spread over the inputs in proportion to how much each widens
+        its range: ``|W_0| diag(w)`` for the first layer, then ``|W_k|`` through the neurons
+        before that pass anything (``u > 0``). None past ``RELAXATION_INPUTS`` inputs."""
+        n_in = self.network.n_inputs
+        if n_in > RELAXATION_INPUTS or self.method != "symbolic":
+            return None
+        width = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
+        b = width.shape[0]
+        score = np.zeros(width.shape)
+        reach = None  # (n_k, B, n_in): how each input widens each neuron of layer k
+        start = 0
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"), _single_threaded_blas():
+            for layer in self.layers[:-1]:
+                stop = start + layer.n_out
+                low, up = hidden[0][:, start:stop].T, hidden[1][:, start:stop].T  # (n_k, B)
+                if reach is None:
+                    reach = layer.abs_weight[:, None, :] * width[None, :, :]
+                else:  # one GEMM for every box: (n_k, n_k-1) @ (n_k-1, B n_in)
+                    reach = (layer.abs_weight @ reach.reshape(reach.shape[0], -1)).reshape(
+                        layer.n_out, b, n_in
+                    )
+                unstable = (low < 0.0) & (up > 0.0) & np.isfinite(low) & np.isfinite(up)
+                height = np.where(unstable, up * -low / (up - low), 0.0)
+                total = reach.sum(axis=2)
+                weight = np.where(total > 0, height / np.where(total > 0, total, 1.0), 0.0)
+                score += np.einsum("ib,ibd->bd", weight, reach)
+                if layer.relu:  # a neuron that never passes anything widens nothing after it
+                    reach = reach * (up > 0.0)[:, :, None]
+                start = stop
+        return np.where(np.isfinite(score), score, 0.0)
 
     def bound_margin(self, lo: np.ndarray, hi: np.ndarray, weights: np.ndarray) -> AtomBounds:
         """Bounds of the one combined function ``sum_i weights[b, i] * atom_i`` on each box

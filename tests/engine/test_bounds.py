@@ -104,6 +104,28 @@ def test_a_parents_hidden_bounds_keep_its_childrens_bounds_sound(seed, dtype):
     assert Bounder(net, coeffs, consts, "interval").bound(lo, hi).hidden is None
 
 
+def test_relaxation_influence_weighs_unstable_neurons_by_the_inputs_they_read():
+    # hidden neuron 0 reads input 0 only, neuron 1 input 1 only; on the box neuron 0 is
+    # unstable (range [-1, 1]) and neuron 1 active ([1, 2]): all the looseness is input 0's
+    net = mlp_network([np.eye(2), np.ones((1, 2))], [np.array([0.0, 1.0]), np.zeros(1)])
+    bounder = Bounder(net, np.ones((1, 1)), np.zeros(1))
+    lo, hi = np.array([[-1.0, 0.0], [-1.0, 0.0]]), np.array([[1.0, 1.0], [1.0, 0.0]])
+    res = bounder.bound(lo, hi)
+    score = bounder.relaxation_influence(lo, hi, res.hidden)
+    assert score[0, 0] == pytest.approx(0.5) and score[0, 1] == 0.0  # height 1 * 1 / 2
+    assert score[1, 1] == 0.0  # a pinned input widens nothing
+    # a second layer reads neuron 0 through |W|: its own unstable neuron counts for input 0
+    deep = mlp_network(
+        [np.eye(2), np.array([[1.0, 0.0]]), np.ones((1, 1))],
+        [np.array([0.0, 1.0]), np.array([-0.25]), np.zeros(1)],
+    )
+    bounder = Bounder(deep, np.ones((1, 1)), np.zeros(1))
+    res = bounder.bound(lo[:1], hi[:1])
+    deeper = bounder.relaxation_influence(lo[:1], hi[:1], res.hidden)
+    assert deeper[0, 0] > score[0, 0] and deeper[0, 1] == 0.0
+    assert Bounder(net, np.ones((1, 1)), np.zeros(1), "interval").n_hidden == 0
+
+
 def _magnitude(net, coeffs, consts, x):
     a = np.abs(x)
     for layer in net.layers:

@@ -241,3 +241,30 @@ def test_real_bounder_credit_never_exceeds_the_sampled_truth(seed, shape):
     p, n = _sampled_safe(net, case)
     assert v.safe <= p + _tolerance(p, n) and v.unsafe <= 1 - p + _tolerance(p, n)
     assert v.safe > 0.04 and v.unsafe > 0.02  # both were credited: the test can fail
+
+
+def test_split_influence_adds_the_relaxations_looseness_to_the_gap():
+    """The gap's and the looseness's shares, each normalised on a box; a bounder without
+    looseness (the stand-in here) leaves the gap as it is."""
+    from ivspec.engine.measure import split_influence
+
+    rows = np.array([True, True])
+    atoms = np.zeros((2, 1), dtype=np.int8)
+    lo, hi = np.zeros((2, 2)), np.ones((2, 2))
+    hidden = (np.full((2, 3), -1.0), np.ones((2, 3)))
+    gap = np.array([[3.0, 1.0], [0.0, 0.0]])
+
+    @dataclass
+    class WithHidden:
+        influence: np.ndarray
+        hidden: tuple
+
+    bounds = WithHidden(gap, hidden)
+
+    class Loose:
+        def relaxation_influence(self, lo, hi, hidden):
+            return np.array([[0.0, 2.0], [1.0, 1.0]])
+
+    got = split_influence(Loose(), bounds, atoms, rows, lo, hi)
+    assert np.allclose(got, [[0.75, 1.25], [0.5, 0.5]])
+    assert np.array_equal(split_influence(object(), bounds, atoms, rows, lo, hi), bounds.influence)
