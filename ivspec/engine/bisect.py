@@ -360,20 +360,37 @@ class CaseTask:
 
 @dataclass
 class Leaves:
-    """Sub-areas not proven safe, collected in chunks."""
+    """Sub-areas not proven safe, collected in chunks; an undecided one may carry its best
+    safe halfspace (measure mode's partial credit, :meth:`halfspaces`)."""
 
     lo: list = field(default_factory=list)
     hi: list = field(default_factory=list)
     proven: list = field(default_factory=list)
     case: list = field(default_factory=list)
+    safe: list = field(default_factory=list)
+    """Per chunk: None (no halfspace) or (coef (k, n), const (k,)), const -inf for none."""
     count: int = 0
 
-    def add(self, lo: np.ndarray, hi: np.ndarray, proven: bool, case: int) -> None:
+    def add(
+        self,
+        lo: np.ndarray,
+        hi: np.ndarray,
+        proven: bool,
+        case: int,
+        safe_coef: np.ndarray | None = None,
+        safe_const: np.ndarray | None = None,
+    ) -> None:
+        """Record boxes ``[lo, hi]``; ``safe_coef . x + safe_const > 0`` (rows with a finite
+        ``safe_const``) is where the property is proven to hold inside each."""
         if lo.shape[0]:
             self.lo.append(lo)
             self.hi.append(hi)
             self.proven.append(np.full(lo.shape[0], proven))
             self.case.append(np.full(lo.shape[0], case, dtype=np.int64))
+            has = safe_const is not None and bool(np.any(safe_const > -np.inf))
+            if has and proven:
+                raise ValueError("a sub-area proven unsafe has no safe halfspace")
+            self.safe.append((np.asarray(safe_coef), np.asarray(safe_const)) if has else None)
             self.count += lo.shape[0]
 
     def arrays(self, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -385,6 +402,19 @@ class Leaves:
             np.concatenate(self.proven),
             np.concatenate(self.case),
         )
+
+    def halfspaces(self, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """(coef (k, n), const (k,)) in the rows of :meth:`arrays`, coefficients 0 and
+        constant -inf where a leaf has none; None when no leaf has one."""
+        if all(chunk is None for chunk in self.safe):
+            return None
+        coef, const = [], []
+        for lo, chunk in zip(self.lo, self.safe, strict=True):
+            if chunk is None:
+                chunk = np.zeros((lo.shape[0], n)), np.full(lo.shape[0], -np.inf)
+            coef.append(chunk[0])
+            const.append(chunk[1])
+        return np.concatenate(coef), np.concatenate(const)
 
 
 @dataclass

@@ -320,19 +320,30 @@ def measure(
             out.false_boxes += int(unsafe.sum())
             out.depth_limited += int((stuck & ~spent).sum())
             out.leaves.add(lo[unsafe], hi[unsafe], True, task.index)
-            out.leaves.add(lo[stuck], hi[stuck], False, task.index)
+            credited = recorded_halfspaces(box["safe"][stuck], box["sc"][stuck], box["sk"][stuck])
+            out.leaves.add(lo[stuck], hi[stuck], False, task.index, *credited)
             pool.push(**kids)
             inflight = None
             out.peak_stack = max(out.peak_stack, sum(len(p) for p in pools))
     except KeyboardInterrupt:
         out.stop = Reason.INTERRUPTED
     if inflight is not None:  # a batch cut short: its boxes stay whole and undecided
-        out.leaves.add(inflight["lo"], inflight["hi"], False, task.index)
+        credited = recorded_halfspaces(inflight["safe"], inflight["sc"], inflight["sk"])
+        out.leaves.add(inflight["lo"], inflight["hi"], False, task.index, *credited)
     for task, pool in zip(tasks, pools, strict=True):
-        out.leaves.add(pool.lo, pool.hi, False, task.index)
+        credited = recorded_halfspaces(pool.safe, pool.sc, pool.sk)
+        out.leaves.add(pool.lo, pool.hi, False, task.index, *credited)
     out.safe, out.unsafe = bracket.safe, bracket.unsafe
     out.undecided = max(0.0, total - bracket.safe - bracket.unsafe)
     return out
+
+
+def recorded_halfspaces(safe, coef, const) -> tuple[np.ndarray, np.ndarray]:
+    """What an undecided leaf records of its credit (``Leaves.add``): its best safe halfspace
+    ``coef . x + const > 0`` where its safe credit is positive, else coefficients 0 and
+    constant -inf (none)."""
+    has = safe > 0
+    return np.where(has[:, None], coef, 0.0), np.where(has, const, -np.inf)
 
 
 def split_influence(bounder, bounds, atoms, rows, lo, hi) -> np.ndarray | None:

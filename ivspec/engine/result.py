@@ -122,6 +122,13 @@ class PropertyResult:
     """The sampled failure-rate estimate beside the proven bracket [``volume.unsafe``,
     ``1 - volume.safe``]; None when none was drawn (decide mode by default, ``estimate=0``,
     a region without a usable volume, an interrupted property)."""
+    unsafe_safe_coef: np.ndarray | None = None
+    """(k, n_in) float64, with ``unsafe_safe_const`` (k,): inside undecided sub-area i,
+    every real point x (network units) with ``unsafe_safe_coef[i] . x + unsafe_safe_const[i]
+    > 0`` is proven safe (measure mode's partial credit, its best safe halfspace); a row
+    without one has coefficients 0 and constant -inf. None when no sub-area has one (decide
+    mode, uniform subdivision, no partial credit)."""
+    unsafe_safe_const: np.ndarray | None = None
 
     @property
     def passed(self) -> bool:

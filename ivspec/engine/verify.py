@@ -262,6 +262,7 @@ def _result(
     estimate: Estimate | None = None,
 ) -> PropertyResult:
     lo, hi, proven, case = out.leaves.arrays(problem.n_inputs)
+    safe_coef, safe_const = out.leaves.halfspaces(problem.n_inputs) or (None, None)
     complete = out.stop is None and out.leaves.count == 0 and not falsifier.found
     if complete:
         volume = Volume(1.0, 0.0, 0.0)
@@ -301,6 +302,8 @@ def _result(
         problem=problem,
         tolerated=bool(tolerated),
         estimate=estimate,
+        unsafe_safe_coef=safe_coef,
+        unsafe_safe_const=safe_const,
     )
 
 

@@ -268,3 +268,56 @@ def test_split_influence_adds_the_relaxations_looseness_to_the_gap():
     got = split_influence(Loose(), bounds, atoms, rows, lo, hi)
     assert np.allclose(got, [[0.75, 1.25], [0.5, 0.5]])
     assert np.array_equal(split_influence(object(), bounds, atoms, rows, lo, hi), bounds.influence)
+
+
+def test_leaves_keep_the_halfspaces_they_are_given():
+    leaves = bs.Leaves()
+    box = np.zeros((2, 3)), np.ones((2, 3))
+    leaves.add(*box, True, 0)
+    assert leaves.halfspaces(3) is None
+    coef, const = np.arange(6.0).reshape(2, 3), np.array([0.5, -np.inf])
+    leaves.add(*box, False, 1, coef, const)
+    leaves.add(*box, False, 1, np.zeros((2, 3)), np.full(2, -np.inf))
+    got_coef, got_const = leaves.halfspaces(3)
+    assert got_const.tolist() == [-np.inf, -np.inf, 0.5, -np.inf, -np.inf, -np.inf]
+    assert np.array_equal(got_coef[2:4], coef) and not got_coef[[0, 1, 4, 5]].any()
+    assert got_coef.shape == (6, 3) and leaves.arrays(3)[0].shape == (6, 3)
+    with pytest.raises(ValueError, match="proven unsafe"):
+        leaves.add(*box, True, 0, coef, const)
+
+
+@pytest.mark.parametrize(("seed", "shape"), [(2, "or"), (8, "or"), (0, "or of and")])
+def test_undecided_leaves_carry_their_best_safe_halfspace(seed, shape):
+    """Measure mode records, with each partly credited undecided sub-area, the halfspace
+    it was credited by: onnxruntime finds the property holding wherever it is positive."""
+    net = random_mlp([3, 8, 8, 3], seed=seed)
+    rng = np.random.default_rng(seed)
+    case = Case(
+        -np.ones((1, 3)), np.ones((1, 3)), rng.normal(size=(3, 3)), rng.normal(size=3) * 0.3,
+        np.array([True, False, True]), FORMULAS[shape],
+    )  # fmt: skip
+    problem = Problem.unscaled("p", (case,))
+    r = ivspec.check(net, problem, mode="measure", max_subareas=400, batch=64, estimate=0)
+    r = r.properties[0]
+    coef, const = r.unsafe_safe_coef, r.unsafe_safe_const
+    has = np.isfinite(const)
+    assert has.sum() >= 10 and not (has & r.unsafe_proven).any()
+    assert not coef[~has].any() and np.isneginf(const[~has]).all()
+    positive = 0
+    for i in np.flatnonzero(has)[:60]:
+        x = rng.uniform(r.unsafe_lo[i], r.unsafe_hi[i], (4000, 3))
+        x = np.clip(x.astype(np.float32), r.unsafe_lo[i], r.unsafe_hi[i])  # float32, in the box
+        value = x @ coef[i] + const[i]
+        inside = value > 1e-9 * (np.abs(x) @ np.abs(coef[i]) + abs(const[i]))
+        if inside.any():
+            positive += 1
+            assert case.holds(net.run_onnx(x[inside])).all()
+    assert positive >= 0.9 * min(60, has.sum())  # credited: the halfspace meets the box
+
+
+def test_decide_and_uniform_leaves_carry_no_halfspace():
+    net, case, _ = _setup(2, FORMULAS["or"])
+    problem = Problem.unscaled("p", (case,))
+    for options in (dict(mode="decide", max_subareas=300), dict(uniform=64)):
+        r = ivspec.check(net, problem, estimate=0, **options).properties[0]
+        assert r.unsafe_safe_coef is None and r.unsafe_safe_const is None
