@@ -5,6 +5,10 @@ r region boxes, n inputs. It is built from a :class:`Report` (:meth:`UnsafeAreas
 or from a shield (``Shield.areas``), saved as a compressed ``.npz`` (no pickle: load it with
 ``numpy.load`` too), loaded and validated (:meth:`UnsafeAreas.load`), and read by
 ``ivspec.shield.Shield.from_unsafe_areas``. Its fields are the file's keys.
+
+A sub-area measure mode credited in part may carry its best safe halfspace (``safe_coef``,
+``safe_const``): inside it, the points where ``safe_coef . x + safe_const > 0`` are proven
+safe, and a shield forbids the action only in the rest (docs/shield.md).
 """
 
 from __future__ import annotations
@@ -29,10 +33,18 @@ def _column(
     required: bool = False,
     fill: Callable[[dict[str, int]], np.ndarray] | None = None,
     index_of: str | None = None,
+    minus_inf: bool = False,
 ) -> Any:
     """A column of ``dtype`` whose shape is named by the letters K, P, r, n ("": a scalar);
-    ``fill(dims)`` makes it when absent, ``index_of`` names the length its values index."""
-    metadata = {"dtype": dtype, "shape": tuple(shape.split()), "fill": fill, "index_of": index_of}
+    ``fill(dims)`` makes it when absent, ``index_of`` names the length its values index,
+    ``minus_inf`` lets a float column hold -inf beside finite numbers."""
+    metadata = {
+        "dtype": dtype,
+        "shape": tuple(shape.split()),
+        "fill": fill,
+        "index_of": index_of,
+        "minus_inf": minus_inf,
+    }
     return field(metadata=metadata) if required else field(default=None, metadata=metadata)
 
 
@@ -64,6 +76,12 @@ class UnsafeAreas:
     """(K,) bool: proven unsafe throughout (True) or undecided (False; all False when absent)."""
     case: np.ndarray | None = _column(np.int64, "K")
     """(K,) int64 the problem case each sub-area belongs to (optional)."""
+    safe_coef: np.ndarray | None = _column(np.float64, "K n")
+    """(K, n) float64, with ``safe_const``: inside sub-area k, every real point x (network
+    units) with ``safe_coef[k] . x + safe_const[k] > 0`` is proven safe for its property
+    (optional, both or neither; see :func:`check_halfspaces`)."""
+    safe_const: np.ndarray | None = _column(np.float64, "K", minus_inf=True)
+    """(K,) float64 finite, or -inf (with ``safe_coef[k]`` all 0) for no halfspace."""
     property: np.ndarray = _column(np.int64, "K", required=True, index_of="P")
     """(K,) int64 index into the P properties of each sub-area."""
     property_names: np.ndarray = _column(np.str_, "P", fill=_numbered_names)
@@ -113,6 +131,10 @@ class UnsafeAreas:
         for lo, hi in (("lo", "hi"), ("region_lo", "region_hi")):
             if np.any(getattr(self, lo) > getattr(self, hi)):
                 raise ValueError(f"every box needs {lo} <= {hi}")
+        if (self.safe_coef is None) != (self.safe_const is None):
+            raise ValueError("safe_coef and safe_const come together")
+        if self.safe_coef is not None:
+            check_halfspaces(self.safe_coef, self.safe_const, self.proven, dims["n"])
 
     # ------------------------------------------------------------ building
 
@@ -126,6 +148,8 @@ class UnsafeAreas:
             if (r.problem.n_inputs, r.problem.n_outputs) != (n, first.n_outputs):
                 raise ValueError(f"property {r.name!r} has other sizes than the first")
         los, his, raw_los, raw_his, proven, cases, index = [], [], [], [], [], [], []
+        coefs, consts = [], []
+        credited = any(r.unsafe_safe_coef is not None for r in results)
         region_los, region_his, region_index = [], [], []
         for k, result in enumerate(results):
             problem = result.problem
@@ -139,6 +163,10 @@ class UnsafeAreas:
             proven.append(np.asarray(result.unsafe_proven, dtype=bool).reshape(-1))
             cases.append(np.asarray(result.unsafe_case, dtype=np.int64).reshape(-1))
             index.append(np.full(len(lo), k, dtype=np.int64))
+            if credited:
+                coef, const = _halfspaces_of(result, n)
+                coefs.append(coef)
+                consts.append(const)
             for problem_case in problem.cases:
                 region_los.append(problem_case.lo)
                 region_his.append(problem_case.hi)
@@ -154,6 +182,8 @@ class UnsafeAreas:
             raw_hi=cat(raw_his, n),
             proven=cat(proven),
             case=cat(cases),
+            safe_coef=cat(coefs, n) if credited else None,
+            safe_const=cat(consts) if credited else None,
             property=cat(index),
             property_names=np.array([r.name for r in results], dtype=str),
             verdicts=np.array([r.verdict.value for r in results], dtype=str),
@@ -238,6 +268,46 @@ def write_unsafe_areas(report: Report, path: str | Path) -> None:
     UnsafeAreas.from_report(report).save(path)
 
 
+def check_halfspaces(coef: Any, const: Any, proven: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Safe halfspaces as (K, n) and (K,) float64, for K sub-areas flagged ``proven``
+    (unsafe); ValueError unless: the coefficients are finite, each constant is finite or
+    -inf, a constant -inf (no halfspace) has coefficients 0, and no sub-area proven unsafe
+    has one."""
+    proven = np.asarray(proven, dtype=bool).reshape(-1)
+    coef = np.asarray(coef, dtype=np.float64)
+    const = np.asarray(const, dtype=np.float64)
+    k = proven.size
+    if coef.size == 0 and k == 0:
+        coef = coef.reshape(0, n)
+    if coef.shape != (k, n) or const.shape != (k,):
+        raise ValueError(
+            f"safe_coef and safe_const must be ({k}, {n}) and ({k},), "
+            f"got {coef.shape} and {const.shape}"
+        )
+    if not np.all(np.isfinite(coef)):
+        raise ValueError("safe_coef must hold finite numbers")
+    none = const == -np.inf
+    if not np.all(np.isfinite(const) | none):
+        raise ValueError("safe_const must hold finite numbers or -inf (no halfspace)")
+    if np.any(coef[none] != 0):
+        raise ValueError("a sub-area without a halfspace (safe_const -inf) needs safe_coef 0")
+    if np.any(proven & ~none):
+        raise ValueError("a sub-area proven unsafe cannot have a safe halfspace")
+    return coef, const
+
+
+def _halfspaces_of(result: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """A result's safe halfspaces, one per sub-area (none: coefficients 0, constant -inf)."""
+    k = len(result.unsafe_lo)
+    if result.unsafe_safe_coef is None or result.unsafe_safe_const is None:
+        return np.zeros((k, n)), np.full(k, -np.inf)
+    coef = np.asarray(result.unsafe_safe_coef, dtype=np.float64).reshape(-1, n)
+    const = np.asarray(result.unsafe_safe_const, dtype=np.float64).reshape(-1)
+    if coef.shape[0] != k or const.shape[0] != k:
+        raise ValueError(f"property {result.name!r} needs one safe halfspace per sub-area")
+    return coef, const
+
+
 def _required_names() -> list[str]:
     return [c.name for c in fields(UnsafeAreas) if c.default is MISSING]
 
@@ -250,8 +320,13 @@ def _cast(column: Any, value: Any, dims: dict[str, int]) -> Any:
     array = given.astype(dtype)
     if np.issubdtype(dtype, np.integer) and given.size and not np.array_equal(array, given):
         raise ValueError(f"{column.name} must hold whole numbers")
-    if np.issubdtype(dtype, np.floating) and not np.all(np.isfinite(array)):
-        raise ValueError(f"{column.name} must hold finite numbers")
+    if np.issubdtype(dtype, np.floating):
+        allowed = np.isfinite(array)
+        if column.metadata["minus_inf"]:
+            allowed |= array == -np.inf
+        if not np.all(allowed):
+            extra = " or -inf" if column.metadata["minus_inf"] else ""
+            raise ValueError(f"{column.name} must hold finite numbers{extra}")
     if not letters:
         if array.size != 1:
             raise ValueError(f"{column.name} must be a single number, got shape {array.shape}")
