@@ -12,11 +12,18 @@ box containing x is then in a visited leaf, which is scanned with the exact
 closed test ``lo <= x <= hi`` in float64. Points on a face shared by two boxes
 belong to both.
 
+A box may carry a halfspace ``c . x + k > 0`` where it does not count (a sub-area measure
+mode credited in part: that part is proven safe). A query with ``credit`` set skips a box
+containing x when :func:`_proven_safe` proves x in its halfspace: the float64 sum, less
+a bound on its rounding error and on one rounding of each x_j, still above zero
+(docs/shield.md, "Partly credited sub-areas").
+
 The only shield module that imports numba. Kernels are private (``_name``), take
 arrays and scalars only, and never use ``fastmath``; ``index.BoxIndex`` validates
 its input and calls them. Their numpy twins are in ``reference.py``: ``hits`` (a
-linear scan, the answer of ``_mark_one``, ``_mark_batch`` and ``_scan_one``) and
-``select`` (of ``_select``); the tests compare them.
+linear scan, the answer of ``_mark_one``, ``_mark_batch`` and ``_scan_one``),
+``proven_safe`` (of ``_proven_safe``) and ``select`` (of ``_select``); the tests compare
+them.
 """
 
 from __future__ import annotations
@@ -29,6 +36,32 @@ MAX_DEPTH = 60
 _STACK = MAX_DEPTH + 2
 _SAMPLE = 255
 """Split candidates are medians of about this many evenly spaced boxes of a node."""
+ERROR_UNIT = 2.0**-52
+"""Twice float64's unit roundoff: ``(d + 2) * ERROR_UNIT`` bounds, relative to the summed
+magnitudes, the rounding of a d-term dot product plus a constant and of one rounding of
+each input (docs/shield.md)."""
+ERROR_FLOOR = 2.0**-1000
+"""What a halfspace's value, less its error bound, must exceed: far above the underflow of
+the d products (at most d * 2^-1074)."""
+
+
+@numba.njit(cache=True)
+def _proven_safe(halfspace: np.ndarray, x: np.ndarray) -> bool:
+    """True when ``halfspace[:d] . x + halfspace[d] > 0`` holds exactly at x (d = x.size)
+    and at every point within one float64 rounding of each x_j: the sum, taken left to
+    right from the constant, less ``(d + 2) * ERROR_UNIT`` times the sum of the magnitudes
+    of its terms, exceeds ``ERROR_FLOOR``. A constant of -inf (no halfspace), an overflow
+    or a NaN gives False."""
+    d = x.size
+    s = halfspace[d]
+    if not s > -np.inf:
+        return False
+    a = abs(s)
+    for j in range(d):
+        p = halfspace[j] * x[j]
+        s += p
+        a += abs(p)
+    return s - (d + 2) * ERROR_UNIT * a > ERROR_FLOOR
 
 
 @numba.njit(cache=True)
@@ -190,11 +223,13 @@ def _build(lo: np.ndarray, hi: np.ndarray, leaf_size: int, max_depth: int, max_i
 
 
 @numba.njit(cache=True)
-def _mark_one(nodes, boxes, x, out, value) -> int:
-    """``out[:] = not value``, then ``out[label] = value`` for every box containing x.
+def _mark_one(nodes, boxes, halfspaces, x, out, value, credit) -> int:
+    """``out[:] = not value``, then ``out[label] = value`` for every box containing x (with
+    ``credit``: unless its halfspace proves x safe).
 
     ``nodes`` (m, 4): [dim or -1, left child or leaf start, right child or leaf count, split];
-    ``boxes`` (items, 2d + 1): [lo, hi, label] per stored box. Returns -1 if x has a NaN.
+    ``boxes`` (items, 2d + 2): [lo, hi, label, halfspace row or -1] per stored box;
+    ``halfspaces`` (h, d + 1): [c, k] per row. Returns -1 if x has a NaN.
     """
     d = x.size
     for k in range(out.size):
@@ -229,23 +264,27 @@ def _mark_one(nodes, boxes, x, out, value) -> int:
                     inside = False
                     break
             if inside:
+                row = int(boxes[i, 2 * d + 1])
+                if credit and row >= 0 and _proven_safe(halfspaces[row], x):
+                    continue
                 out[int(boxes[i, 2 * d])] = value
     return 0
 
 
 @numba.njit(cache=True)
-def _mark_batch(nodes, boxes, xs, out, value) -> int:
+def _mark_batch(nodes, boxes, halfspaces, xs, out, value, credit) -> int:
     """:func:`_mark_one` per row of ``xs`` into the rows of ``out``; -1 if a row has a NaN."""
     status = 0
     for r in range(xs.shape[0]):
-        if _mark_one(nodes, boxes, xs[r], out[r], value) < 0:
+        if _mark_one(nodes, boxes, halfspaces, xs[r], out[r], value, credit) < 0:
             status = -1
     return status
 
 
 @numba.njit(cache=True)
-def _scan_one(lo, hi, lab, x, out, value) -> int:
-    """The linear search the paper's shield does, compiled: every box is tested."""
+def _scan_one(lo, hi, lab, which, halfspaces, x, out, value) -> int:
+    """The linear search the paper's shield does, compiled: every box is tested (a box
+    whose halfspace row ``which[i] >= 0`` proves x safe does not count)."""
     d = x.size
     for k in range(out.size):
         out[k] = not value
@@ -256,5 +295,7 @@ def _scan_one(lo, hi, lab, x, out, value) -> int:
                 inside = False
                 break
         if inside:
+            if which[i] >= 0 and _proven_safe(halfspaces[which[i]], x):
+                continue
             out[lab[i]] = value
     return 0

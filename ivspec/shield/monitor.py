@@ -3,12 +3,15 @@
 A property of the form "action k is not chosen in region R_k" (``Problem.action``)
 that the verifier has measured splits R_k into sub-areas proven safe, where the
 policy provably never picks k, and the rest (``PropertyResult.unsafe_lo/hi``).
-The shield forbids k exactly on that rest, and when the policy's choice is
-forbidden it substitutes the best action (by Q value) whose own region R_a does
-not contain the observation, so a substitute is never a move the spec forbids.
+The shield forbids k exactly on that rest — less, inside a sub-area measure mode
+credited in part, the points its safe halfspace proves safe (``unsafe_safe_coef``,
+``unsafe_safe_const``) — and when the policy's choice is forbidden it substitutes the
+best action (by Q value) whose own region R_a does not contain the observation, so a
+substitute is never a move the spec forbids.
 
 Observations are network inputs (the units of the problem's boxes). Containment
-is the closed test ``lo <= obs <= hi`` in float64; see ``docs/shield.md``.
+is the closed test ``lo <= obs <= hi`` in float64, a halfspace the float64 sum less a
+bound on its rounding error; see ``docs/shield.md``.
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from ivspec.engine.result import Report
 from ivspec.errors import Diagnostic, IvspecError
 from ivspec.floats import widen_float32
 from ivspec.problem import Measure
-from ivspec.report.areas import UnsafeAreas
+from ivspec.report.areas import UnsafeAreas, check_halfspaces
 from ivspec.shield.index import BoxIndex
 
 DEGRADED_DUPLICATION = 2.0
@@ -118,6 +121,12 @@ class Shield:
     """(wide_lo, wide_hi, lo, hi, action) of the region boxes, when ``widen_ulps`` is set."""
     _by_property: tuple | None = None
     """One index per property, used instead of ``_unsafe`` when that one is degraded."""
+    unsafe_safe_coef: np.ndarray | None = None
+    """(k, n_inputs) float64, with ``unsafe_safe_const`` (k,): inside sub-area i, action
+    k stays allowed at the observations x that ``unsafe_safe_coef[i] . x +
+    unsafe_safe_const[i] > 0`` is proven at (constant -inf: none); None when no sub-area
+    has a halfspace."""
+    unsafe_safe_const: np.ndarray | None = None
 
     # ------------------------------------------------------------ building
 
@@ -136,8 +145,16 @@ class Shield:
         region_property: np.ndarray,
         unsafe_proven: np.ndarray | None = None,
         widen_ulps: int | None = None,
+        unsafe_safe_coef: np.ndarray | None = None,
+        unsafe_safe_const: np.ndarray | None = None,
     ) -> Shield:
         """A shield from plain arrays (ValueError when they are inconsistent).
+
+        ``unsafe_safe_coef`` (k, n), ``unsafe_safe_const`` (k,): each sub-area's safe
+        halfspace (``UnsafeAreas.safe_coef``; constant -inf: none, never on a proven
+        unsafe one). Inside sub-area i, its action stays allowed at an observation x
+        where the float64 value of ``c . x + k`` less a bound on its rounding error is
+        positive (``kernels._proven_safe``).
 
         ``widen_ulps``: None tests containment in the boxes exactly as given (float64).
         An integer n >= 0 widens every region box R to float32 corners (lower corners
@@ -146,7 +163,8 @@ class Shield:
         observation in W but not in R counts as inside R_a (``in_region``), and its
         action a is forbidden when its projection onto R (``clip``) lies in a sub-area
         not proven safe (``allowed``): a float32 observation that rounding put just
-        outside a region is judged, conservatively, as at the region's face. The
+        outside a region is judged, conservatively, as at the region's face, where no
+        halfspace is used (it is proven on the sub-area only, and x is outside it). The
         shield's arrays keep the boxes as given.
         """
         names = tuple(str(n) for n in property_names)
@@ -176,11 +194,20 @@ class Shield:
                 raise ValueError(f"{what} property indices must lie in range({len(names)})")
         if proven.shape != u_prop.shape:
             raise ValueError("one proven flag per unsafe sub-area")
+        credited = unsafe_safe_coef is not None or unsafe_safe_const is not None
+        if credited:
+            if unsafe_safe_coef is None or unsafe_safe_const is None:
+                raise ValueError("unsafe_safe_coef and unsafe_safe_const come together")
+            s_coef, s_const = check_halfspaces(unsafe_safe_coef, unsafe_safe_const, proven, n_in)
+            halfspaces = {"safe_coef": s_coef, "safe_const": s_const}
+        else:
+            s_coef = s_const = None
+            halfspaces = {}
         missing = sorted(set(range(len(names))) - set(r_prop.tolist()))
         if missing:
             raise ValueError(f"properties without a region box: {[names[i] for i in missing]}")
         act = np.asarray(actions, dtype=np.int64)
-        unsafe = BoxIndex.build(u_lo, u_hi, act[u_prop], n_actions)
+        unsafe = BoxIndex.build(u_lo, u_hi, act[u_prop], n_actions, **halfspaces)
         shell = None
         w_lo, w_hi = r_lo, r_hi
         if widen_ulps is None:
@@ -206,6 +233,7 @@ class Shield:
                     u_hi[u_prop == i],
                     np.full(int((u_prop == i).sum()), act[i]),
                     n_actions,
+                    **{key: value[u_prop == i] for key, value in halfspaces.items()},
                 )
                 if np.any(u_prop == i)
                 else None
@@ -237,6 +265,8 @@ class Shield:
             None if widen_ulps is None else int(widen_ulps),
             shell,
             by_property,
+            s_coef,
+            s_const,
         )
 
     @classmethod
@@ -304,6 +334,8 @@ class Shield:
             region_hi=areas.region_hi[r_rows],
             region_property=renumber[areas.region_property[r_rows]],
             widen_ulps=areas.widen_ulps if widen_ulps is None else widen_ulps,
+            unsafe_safe_coef=None if areas.safe_coef is None else areas.safe_coef[u_rows],
+            unsafe_safe_const=None if areas.safe_const is None else areas.safe_const[u_rows],
         )
 
     def areas(self) -> UnsafeAreas:
@@ -312,6 +344,8 @@ class Shield:
             lo=self.unsafe_lo,
             hi=self.unsafe_hi,
             proven=self.unsafe_proven,
+            safe_coef=self.unsafe_safe_coef,
+            safe_const=self.unsafe_safe_const,
             property=self.unsafe_property,
             property_names=np.array(self.property_names),
             actions=np.array(self.property_actions, dtype=np.int64),
@@ -336,7 +370,8 @@ class Shield:
     def allowed(self, obs: np.ndarray) -> np.ndarray:
         """(n_actions,) bool for one observation, (B, n_actions) for a batch.
 
-        False for k where obs lies in a sub-area, not proven safe, of a property forbidding k.
+        False for k where obs lies in a sub-area, not proven safe, of a property forbidding k,
+        unless that sub-area's halfspace proves obs safe.
         """
         x = self._unsafe.points(obs)
         shape = (self.n_actions,) if x.ndim == 1 else (x.shape[0], self.n_actions)
@@ -351,7 +386,8 @@ class Shield:
 
     def _allowed_by_property(self, x: np.ndarray, allowed: np.ndarray) -> None:
         """``allowed`` with one tree per property: a point in (the widened) region box r of
-        property p is looked up, projected onto r, in p's tree only."""
+        property p is looked up, projected onto r, in p's tree only (halfspaces count for
+        a point inside r, as in the shared tree, not for one in its shell)."""
         trees, w_lo, w_hi, lo, hi, r_prop, action = self._by_property
         inside = np.all((x[:, None, :] >= w_lo) & (x[:, None, :] <= w_hi), axis=2)
         for r in np.flatnonzero(inside.any(axis=0)):
@@ -359,13 +395,20 @@ class Shield:
             if tree is None:
                 continue
             rows = np.flatnonzero(inside[:, r])
-            points = np.ascontiguousarray(np.clip(x[rows], lo[r], hi[r]))
-            free = tree._run(points, np.empty((rows.size, self.n_actions), dtype=bool), False)
-            allowed[rows, action[r]] &= free[:, action[r]]
+            in_box = np.all((x[rows] >= lo[r]) & (x[rows] <= hi[r]), axis=1)
+            for credit in (True, False):
+                part = rows[in_box == credit]
+                if part.size == 0:
+                    continue
+                points = np.ascontiguousarray(np.clip(x[part], lo[r], hi[r]))
+                free = np.empty((part.size, self.n_actions), dtype=bool)
+                tree._run(points, free, False, credit)
+                allowed[part, action[r]] &= free[:, action[r]]
 
     def _judge_shell(self, x: np.ndarray, allowed: np.ndarray) -> None:
         """Forbid a where x lies in a widened region box of a but outside the box itself,
-        and x's projection onto the box lies in a sub-area not proven safe."""
+        and x's projection onto the box lies in a sub-area not proven safe (its halfspace,
+        proven on the sub-area only, does not count for x outside it)."""
         w_lo, w_hi, lo, hi, action = self._shell
         in_wide = np.all((x[:, None, :] >= w_lo) & (x[:, None, :] <= w_hi), axis=2)
         in_box = np.all((x[:, None, :] >= lo) & (x[:, None, :] <= hi), axis=2)
@@ -374,7 +417,7 @@ class Shield:
             return
         projected = np.clip(x[rows], lo[boxes], hi[boxes])
         there = self._unsafe._run(
-            projected, np.empty((rows.size, self.n_actions), dtype=bool), False
+            projected, np.empty((rows.size, self.n_actions), dtype=bool), False, credit=False
         )
         forbidden = ~there[np.arange(rows.size), action[boxes]]
         allowed[rows[forbidden], action[boxes][forbidden]] = False
@@ -486,6 +529,11 @@ def _boxes(values: Any, n_in: int, what: str) -> np.ndarray:
 def _check_coverage(areas: UnsafeAreas) -> None:
     """Each property forbidding an action must list sub-areas that cover its failure rate,
     in the volume the engine weighs sub-areas by (:class:`~ivspec.problem.Measure`).
+
+    On the boxes, also where they carry safe halfspaces: what the shield forbids in a box
+    is at most the box, and the engine's failure rate counts a partly credited box as the
+    box less a lower bound of its halfspace's share, so the boxes still cover it while
+    the forbidden volume (box less the exact share) may be below it.
 
     A region without a usable volume (the engine then weighs its boxes equally, not by
     volume) can only be told short when it lists no sub-area at all.

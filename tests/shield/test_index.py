@@ -119,14 +119,17 @@ def test_pure_python_kernels_match_the_compiled_ones() -> None:
     node_i, splits, items = build(lo, hi, 2, K.MAX_DEPTH, 10_000)
     args = (
         np.column_stack([node_i, splits]),
-        np.column_stack([lo[items], hi[items], labels[items]]).astype(np.float64),
+        np.column_stack([lo[items], hi[items], labels[items], np.full(items.size, -1)]).astype(
+            np.float64
+        ),
+        np.zeros((0, D + 1)),
     )
     xs = probe_points(rng, lo, hi)[::5]
     expected = reference.hits(lo, hi, labels, 4, xs)
     for x, want in zip(xs, expected, strict=True):
         out_py, out_jit = np.empty(4, bool), np.empty(4, bool)
-        getattr(K._mark_one, "py_func", K._mark_one)(*args, x, out_py, True)
-        K._mark_one(*args, x, out_jit, True)
+        getattr(K._mark_one, "py_func", K._mark_one)(*args, x, out_py, True, True)
+        K._mark_one(*args, x, out_jit, True, True)
         np.testing.assert_array_equal(out_py, want)
         np.testing.assert_array_equal(out_jit, want)
 
