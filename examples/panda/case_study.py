@@ -285,6 +285,8 @@ def lighten(result):
         unsafe_hi=np.zeros((0, result.problem.n_inputs)),
         unsafe_proven=np.zeros(0, dtype=bool),
         unsafe_case=np.zeros(0, dtype=np.int64),
+        unsafe_safe_coef=None,
+        unsafe_safe_const=None,
     )
 
 

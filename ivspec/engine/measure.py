@@ -30,7 +30,8 @@ the larger of that and its own; the two children's shares are sound lower bounds
 apart (other inputs dropped, their own rounding), so together they may credit slightly less
 than the parent did: the bracket almost always narrows, but is not guaranteed to. A partly
 credited box is never "proven safe": it stays an undecided sub-area in the result (whole),
-so the shield and ``--unsafe-areas`` treat all of it as not proven safe.
+recorded with its best safe halfspace, so the shield forbids the action there only where
+that halfspace does not prove the state safe (docs/shield.md).
 """
 
 from __future__ import annotations
