@@ -39,6 +39,13 @@ BENCHMARKS = (
             "0.5,1",
         ],
     ),
+    ("measure_target.py", ["--write"], ["--timeout", "1", "--properties", "theta_0L"]),
+    ("decide_speedup.py", ["--write"], ["--only", "1_9 prop 1"]),
+    (
+        "ort_activation_error.py",
+        ["--write"],
+        ["--ops", "Tanh", "--chunks", "1", "--float64-samples", "1000"],
+    ),
     ("shield_latency.py", [], ["--small", "--out", "{tmp}/shield.md"]),
     ("train_throughput.py", [], ["--small", "--out", "{tmp}/train.md"]),
 )

@@ -26,12 +26,12 @@ sys.path.insert(0, str(REPO))
 from bench.results import machine, replace_section  # noqa: E402
 
 MODELS = {"A": "examples/panda/model_a.onnx", "B": "examples/panda/model_b.onnx"}
-ARGS = ["--mode", "measure", "--timeout", "30", "--jobs", "2", "--estimate", "200000"]
+ARGS = ["--mode", "measure", "--jobs", "2", "--estimate", "200000"]
 
 
-def run(model: str, out: Path) -> None:
+def run(model: str, out: Path, timeout: float, properties: str) -> None:
     cmd = [sys.executable, "-m", "ivspec", "check", model, "specs/panda_workspace.ivs"]
-    cmd += [*ARGS, "-p", "theta_*", "--json", str(out), "--quiet"]
+    cmd += [*ARGS, "--timeout", str(timeout), "-p", properties, "--json", str(out), "--quiet"]
     subprocess.run(cmd, cwd=REPO, check=False)  # exit 1 (violated) is expected
 
 
@@ -58,13 +58,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reports", nargs=2, metavar=("A_JSON", "B_JSON"), help="read these")
     ap.add_argument("--write", action="store_true", help="update bench/RESULTS.md")
     ap.add_argument("--note", default="", help="a sentence recorded with the results")
+    ap.add_argument("--timeout", type=float, default=30.0, help="seconds per property")
+    ap.add_argument("--properties", default="theta_*", help="glob of the properties")
     args = ap.parse_args(argv)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for i, (name, model) in enumerate(MODELS.items()):
             path = Path(args.reports[i]) if args.reports else Path(tmp) / f"{name}.json"
             if not args.reports:
-                run(model, path)
+                run(model, path, args.timeout, args.properties)
             results[name] = summary(json.loads(path.read_text()))
     for name, r in results.items():
         print(
@@ -79,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
             "",
             f"Machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. "
             f"Command per model: `ivspec check MODEL specs/panda_workspace.ivs "
-            f"{' '.join(ARGS)} -p 'theta_*' --json PATH`, summarised by "
+            f"{' '.join(ARGS)} --timeout {args.timeout:g} -p '{args.properties}' --json PATH`, "
+            "summarised by "
             "`python bench/measure_target.py`. Not proven safe = the bracket's upper end "
             "(proven unsafe is 0 everywhere); the target is at most 50% for model B. " + args.note,
             "",
