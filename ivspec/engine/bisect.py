@@ -40,8 +40,9 @@ LEAF_CAP = 2_000_000
 DEFAULT_BATCH = {"symbolic": 4096, "interval": 65536}
 """Sub-areas per bounding call when ``CheckOptions.batch`` is None."""
 HIDDEN_BYTES = 2**28
-"""Most memory a worklist spends on its boxes' inherited hidden-layer bounds; past it, boxes
-pushed carry none (their bounder starts from scratch, as sound, a little looser)."""
+"""Most memory a run's worklists (one per case, an equal share each) spend on their boxes'
+inherited hidden-layer bounds; past it, boxes pushed carry none (their bounder starts from
+scratch: as sound, a little looser)."""
 
 
 # --- three-valued logic ------------------------------------------------------------------
@@ -485,7 +486,7 @@ def bisect(
             n_inputs,
             capacity=min(max(1024, 4 * batch), max(16, 2**22 // max(1, n_inputs))),
             n_hidden=getattr(task.bounder, "n_hidden", 0),
-            hidden_bytes=HIDDEN_BYTES,
+            hidden_bytes=HIDDEN_BYTES // len(tasks),
         )
         # reversed, so the first root box is on top and is processed first
         stack.push(

@@ -40,8 +40,9 @@ METHODS = ("symbolic", "interval")
 _SUBNORMAL = 2.0**-1074
 """The smallest positive float64."""
 RELAXATION_INPUTS = 256
-"""Most inputs for which :meth:`Bounder.relaxation_influence` is computed (it holds a
-(B, n_hidden, n_inputs) array)."""
+"""Most inputs for which :meth:`Bounder.relaxation_influence` is computed."""
+RELAXATION_VALUES = 2**22
+"""Most values in one of its (neurons, boxes, inputs) arrays (32 MB): boxes go in slices."""
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
 OVERFLOW_MARGIN = 2.0**-2
@@ -487,6 +488,15 @@ class Bounder:
         if n_in > RELAXATION_INPUTS or self.method != "symbolic":
             return None
         width = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
+        widest = max((layer.n_out for layer in self.layers[:-1]), default=1)
+        step = max(1, RELAXATION_VALUES // (widest * n_in))  # boxes a (n_k, B, n_in) array
+        if width.shape[0] > step:
+            parts = []
+            for i in range(0, width.shape[0], step):
+                part = slice(i, i + step)
+                hid = (hidden[0][part], hidden[1][part])
+                parts.append(self.relaxation_influence(lo[part], hi[part], hid))
+            return np.concatenate(parts)
         b = width.shape[0]
         score = np.zeros(width.shape)
         reach = None  # (n_k, B, n_in): how each input widens each neuron of layer k

@@ -6,7 +6,7 @@ them is expected to decide, :func:`expected_gain`), bounds them (with linear
 functions of the input when the bounder gives them), classifies them with the case's
 formula (Kleene), credits the proven part of each undecided box, hands the batch to the
 falsifier, and splits the undecided boxes on the input of largest influence (the bound
-gap's share plus the relaxations' looseness's, :func:`split_influence`).
+gap's share plus the relaxations' looseness's, :func:`split_scores`).
 
 Partial credit. A box carries its weight (volume share) and two sound lower bounds of the
 volume inside it known safe and known unsafe; its undecided volume is the rest, and
@@ -262,7 +262,7 @@ def measure(
                 break
 
             # 1. pop: the case whose best box has the most undecided volume, its top boxes
-            c = int(np.argmax([p.top() for p in pools]))
+            c = max((i for i, p in enumerate(pools) if len(p)), key=lambda i: pools[i].top())
             task, pool = tasks[c], pools[c]
             inflight = box = pool.pop(min(batch, max_subareas - out.subareas))
             lo, hi, weight = box["lo"], box["hi"], box["weight"]
@@ -300,7 +300,7 @@ def measure(
             # 6. split the undecided boxes with volume left to gain; the rest are leaves
             dims = np.full(lo.shape[0], -1)
             if open_.any():
-                influence = split_influence(task.bounder, bounds, atoms, open_, lo, hi)
+                influence = split_scores(task.bounder, bounds, atoms, open_, lo, hi)
                 rule = split_rule if influence is not None else "width"
                 dims[open_] = bs.choose_split(lo[open_], hi[open_], influence, rule)
             spent = weight - box["safe"] - box["unsafe"] <= 0
@@ -347,7 +347,7 @@ def recorded_halfspaces(safe, coef, const) -> tuple[np.ndarray, np.ndarray]:
     return np.where(has[:, None], coef, 0.0), np.where(has, const, -np.inf)
 
 
-def split_influence(bounder, bounds, atoms, rows, lo, hi) -> np.ndarray | None:
+def split_scores(bounder, bounds, atoms, rows, lo, hi) -> np.ndarray | None:
     """Each input's influence on the boxes ``rows`` (mask): its share of the bound gap
     (``bisect.split_influence``) plus its share of the ReLU relaxations' looseness
     (``Bounder.relaxation_influence``), each normalised to sum to 1 on a box. The gap

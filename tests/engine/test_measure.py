@@ -243,10 +243,10 @@ def test_real_bounder_credit_never_exceeds_the_sampled_truth(seed, shape):
     assert v.safe > 0.04 and v.unsafe > 0.02  # both were credited: the test can fail
 
 
-def test_split_influence_adds_the_relaxations_looseness_to_the_gap():
+def test_split_scores_add_the_relaxations_looseness_to_the_gap():
     """The gap's and the looseness's shares, each normalised on a box; a bounder without
     looseness (the stand-in here) leaves the gap as it is."""
-    from ivspec.engine.measure import split_influence
+    from ivspec.engine.measure import split_scores
 
     rows = np.array([True, True])
     atoms = np.zeros((2, 1), dtype=np.int8)
@@ -265,9 +265,9 @@ def test_split_influence_adds_the_relaxations_looseness_to_the_gap():
         def relaxation_influence(self, lo, hi, hidden):
             return np.array([[0.0, 2.0], [1.0, 1.0]])
 
-    got = split_influence(Loose(), bounds, atoms, rows, lo, hi)
+    got = split_scores(Loose(), bounds, atoms, rows, lo, hi)
     assert np.allclose(got, [[0.75, 1.25], [0.5, 0.5]])
-    assert np.array_equal(split_influence(object(), bounds, atoms, rows, lo, hi), bounds.influence)
+    assert np.array_equal(split_scores(object(), bounds, atoms, rows, lo, hi), bounds.influence)
 
 
 def test_leaves_keep_the_halfspaces_they_are_given():

@@ -1,0 +1,37 @@
+"""A parent's hidden-layer bounds as a child's ``prior``, and the split's looseness scores."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ivspec.engine import bounds
+from ivspec.engine.bounds import Bounder
+from tests.engine import test_bounds as tb
+
+
+def test_a_prior_tighter_than_the_childs_own_bounds_is_used():
+    # a box's own hidden bounds, fed back as its prior, give the same bounds again; a prior
+    # cut to the middle half of each neuron's range (not sound: only to see it is read)
+    # makes every hidden bound at least that tight
+    net, coeffs, consts, rng = tb._random_case(3, np.float32)
+    lo, hi = tb._boxes(rng, net.n_inputs, 16, np.float32)
+    bounder = Bounder(net, coeffs, consts)
+    own = bounder.bound(lo, hi)
+    again = bounder.bound(lo, hi, prior=own.hidden)
+    assert np.array_equal(again.hidden[0], own.hidden[0])
+    assert np.array_equal(again.lower, own.lower) and np.array_equal(again.upper, own.upper)
+    mid, half = (own.hidden[0] + own.hidden[1]) / 2, (own.hidden[1] - own.hidden[0]) / 4
+    cut = bounder.bound(lo, hi, prior=(mid - half, mid + half))
+    assert np.all(cut.hidden[0] >= mid - half) and np.all(cut.hidden[1] <= mid + half)
+    assert np.any(cut.hidden[0] > own.hidden[0])
+
+
+def test_relaxation_influence_in_slices_equals_one_pass(monkeypatch):
+    net, coeffs, consts, rng = tb._random_case(5, np.float64)
+    lo, hi = tb._boxes(rng, net.n_inputs, 40, np.float64)
+    bounder = Bounder(net, coeffs, consts)
+    res = bounder.bound(lo, hi)
+    whole = bounder.relaxation_influence(lo, hi, res.hidden)
+    monkeypatch.setattr(bounds, "RELAXATION_VALUES", 1)  # one box a slice
+    sliced = bounder.relaxation_influence(lo, hi, res.hidden)
+    assert whole.shape == (40, net.n_inputs) and np.allclose(sliced, whole, rtol=1e-12, atol=0)
