@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 CONSTRAINTS := constraints/dev.txt
 
-.PHONY: demo test lint bench bench-smoke fuzz case-study clean
+.PHONY: demo test lint bench bench-smoke fuzz case-study example-sb3 clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -47,6 +47,14 @@ fuzz: $(VENV)/.installed-dev
 # The Panda case study: verify A and B, shield them, 10,000 episodes each, write docs/case-study.md.
 case-study: $(VENV)/.installed-dev
 	$(BIN)/python examples/panda/case_study.py
+
+# The Stable-Baselines3 example (examples/sb3): check the committed PPO CartPole actor and
+# critic; each spec has a VIOLATED property on purpose, so only exit 3 or 4 fails. TRAIN=1
+# trains and exports them first (about a minute).
+example-sb3: $(VENV)/.installed-dev
+	if [ "$(TRAIN)" = 1 ]; then $(BIN)/python examples/sb3/train.py; fi
+	$(BIN)/ivspec check examples/sb3/ppo_cartpole.onnx examples/sb3/props.ivs || test $$? -le 2
+	$(BIN)/ivspec check examples/sb3/ppo_cartpole_value.onnx examples/sb3/value.ivs || test $$? -le 2
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info
