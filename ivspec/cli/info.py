@@ -39,7 +39,13 @@ def describe(network) -> dict:
             "size": network.n_outputs,
         },
         "layers": [
-            {"in": layer.n_in, "out": layer.n_out, "relu": layer.relu, "err_rel": layer.err_rel}
+            {
+                "in": layer.n_in,
+                "out": layer.n_out,
+                "relu": layer.relu,
+                "activation": layer.activation.describe(),
+                "err_rel": layer.err_rel,
+            }
             for layer in network.layers
         ],
     }
@@ -75,7 +81,7 @@ def run(args: argparse.Namespace) -> ExitCode:
     sizes = [network.n_inputs] + [layer.n_out for layer in network.layers]
     print(f"layers     {len(network.layers)} ({'-'.join(map(str, sizes))})")
     for k, layer in enumerate(network.layers):
-        act = "relu" if layer.relu else "linear"
+        act = "linear" if layer.activation.is_identity else layer.activation.describe()
         print(
             f"  {k:>3}  {layer.n_in:>5} -> {layer.n_out:<5} {act:<7} "
             f"rounding <= {layer.err_rel:.2e} relative"

@@ -21,7 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ivspec.engine import kernels
+from ivspec.engine import activations, kernels
 from ivspec.engine import reference as ref
 from ivspec.engine.bisect import DeadlinePassed
 from ivspec.floats import (
@@ -33,7 +33,7 @@ from ivspec.floats import (
     gamma,
     up32,
 )
-from ivspec.network.network import Network
+from ivspec.network.network import IDENTITY, Activation, Network
 from ivspec.problem import AtomRef, Case, Or, flatten
 
 METHODS = ("symbolic", "interval")
@@ -114,8 +114,8 @@ class EngineLayer:
     """(n_out, n_in) float64 (exactly the model's, or the computed fold ``C W_L``)."""
     bias: np.ndarray
     """(n_out,) float64."""
-    relu: bool
-    """Whether a ReLU follows."""
+    activation: Activation
+    """What follows the affine map (``IDENTITY`` for the folded atoms)."""
     abs_weight: np.ndarray
     """``|weight|`` (exact)."""
     err_w: np.ndarray
@@ -129,6 +129,8 @@ class EngineLayer:
     ``peak * max|a| + peak_bias`` (``AffineLayer.peak`` times ``1 + err_rel``): the overflow
     guard."""
     peak_bias: float = 0.0
+    dtype: np.dtype = np.dtype(np.float64)
+    """The model's precision (onnxruntime's error of an activation depends on it)."""
 
     @property
     def n_in(self) -> int:
@@ -137,6 +139,17 @@ class EngineLayer:
     @property
     def n_out(self) -> int:
         return self.weight.shape[0]
+
+    @property
+    def relu(self) -> bool:
+        """Whether the activation is ReLU."""
+        return self.activation.kind == "relu"
+
+    @property
+    def exact_activation(self) -> bool:
+        """ReLU or none: the activations with the exact fast path (the others go through
+        ``activations``)."""
+        return self.activation.kind in ("relu", "identity")
 
 
 @lru_cache(maxsize=256)
@@ -164,26 +177,28 @@ def engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray) -> l
 
 def _engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray):
     layers = list(network.layers)
+    dtype = network.dtype
     c = np.asarray(coeffs, dtype=np.float64)
     d = np.asarray(consts, dtype=np.float64)
-    if layers[-1].relu:  # the atoms read the ReLU's outputs: C @ I + d is exact
-        out = [_hidden(layer) for layer in layers]
+    if not layers[-1].activation.is_identity:  # the atoms read the activation's outputs:
+        out = [_hidden(layer, dtype) for layer in layers]  # C @ I + d is exact
         weight = c.copy()
         out.append(
             EngineLayer(
                 weight,
                 d.copy(),
-                False,
+                IDENTITY,
                 np.abs(weight),
                 np.zeros_like(weight),
                 np.zeros_like(d),
                 scale=None,
                 peak=1.0,
                 peak_bias=0.0,
+                dtype=dtype,
             )
         )
         return out
-    out = [_hidden(layer) for layer in layers[:-1]]
+    out = [_hidden(layer, dtype) for layer in layers[:-1]]
     last = layers[-1]
     last_w, last_b = last.weight, last.bias
     last_ew = bump(last.err_rel * last.err_weight, 1)
@@ -199,13 +214,14 @@ def _engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray):
         EngineLayer(
             weight,
             bias,
-            False,
+            IDENTITY,
             np.abs(weight),
             err_w,
             err_b,
             scale=None,
             peak=_grown(last.peak, last),
             peak_bias=_grown(last.peak_bias, last),
+            dtype=dtype,
         )
     )
     return out
@@ -216,19 +232,20 @@ def _grown(bound: float, layer) -> float:
     return float(bound) * (1.0 + float(layer.err_rel))
 
 
-def _hidden(layer) -> EngineLayer:
+def _hidden(layer, dtype) -> EngineLayer:
     abs_w = np.abs(layer.weight)
     exact = np.array_equal(layer.err_weight, abs_w)
     return EngineLayer(
         weight=layer.weight,
         bias=layer.bias,
-        relu=layer.relu,
+        activation=layer.activation,
         abs_weight=abs_w,
         err_w=bump(layer.err_rel * layer.err_weight, 1),
         err_b=bump(layer.err_rel * layer.err_bias + layer.err_abs, 2),
         scale=float(layer.err_rel) if exact else None,
         peak=_grown(layer.peak, layer),
         peak_bias=_grown(layer.peak_bias, layer),
+        dtype=np.dtype(dtype),
     )
 
 
@@ -385,7 +402,10 @@ class Bounder:
         self._limit = overflow_limit(network.dtype)
         self._pool: ThreadPoolExecutor | None = None
         self._sensitivity = _sensitivity(self.layers)  # (n_in,) for the interval split
-        self._layers32 = prepare32(self.layers) if network.dtype == np.float32 else None
+        # float32 interval steps for float32 models whose activations are all ReLU (or none);
+        # the other activations take the float64 path (docs/soundness.md §9)
+        exact = all(layer.exact_activation for layer in self.layers)
+        self._layers32 = prepare32(self.layers) if network.dtype == np.float32 and exact else None
         if method == "interval":
             self._chunk = CHUNK
         else:  # the backward pass holds (chunk, 2 width, width) coefficient arrays, and
@@ -512,6 +532,7 @@ class Bounder:
                         layer.n_out, b, n_in
                     )
                 unstable = (low < 0.0) & (up > 0.0) & np.isfinite(low) & np.isfinite(up)
+                unstable &= layer.exact_activation  # other activations: their bound-gap share
                 height = np.where(unstable, up * -low / (up - low), 0.0)
                 total = reach.sum(axis=2)
                 weight = np.where(total > 0, height / np.where(total > 0, total, 1.0), 0.0)
@@ -691,7 +712,13 @@ def interval_reference(
             widen = float(np.nextafter(1.0 + 2.0 * gamma(chain, FLOAT64_UNIT), np.inf))
             if layer is layers[-1]:
                 return _void(*ref.outward(cz, rz * widen), bad)
-            c, r = ref.relu_centre_radius(cz, rz, widen, layer.relu)
+            if layer.exact_activation:
+                c, r = ref.relu_centre_radius(cz, rz, widen, layer.relu)
+            else:  # the activation's image of the outward bounds, enclosed again (§9)
+                rad = rz * widen
+                z_lo, z_hi = activations.down(cz - rad), activations.up(cz + rad)
+                image = activations.image(layer.activation, z_lo, z_hi, layer.dtype)
+                c, r = activations.enclose(*image)
     raise AssertionError("unreachable")
 
 
@@ -732,40 +759,61 @@ def _interval_step(layer: EngineLayer, alo: np.ndarray, ahi: np.ndarray, fused: 
 
 @dataclass
 class _Relaxed:
-    """One hidden layer's bounds and ReLU relaxation on every box of a chunk."""
+    """One hidden layer's bounds and the relaxation of its activation on every box of a
+    chunk."""
 
     lo: np.ndarray  # (B, n) sound bounds of the pre-activation onnxruntime computes
     hi: np.ndarray
     a_max: np.ndarray  # (B, n) bound of |a| after the activation
-    lower_slope: np.ndarray  # a >= lower_slope * z
+    lower_slope: np.ndarray  # a >= lower_slope * z (+ lower_offset)
     upper_slope: np.ndarray  # a <= upper_slope * z + offset
-    offset: np.ndarray  # >= 0
+    offset: np.ndarray  # >= 0 for ReLU; any sign with a lower offset
     eta: np.ndarray  # (B, n) error per unit |Lambda| when a backward step crosses this layer
     tiny: np.ndarray | None = None  # (B,) absolute underflow allowance of one such step
     live: np.ndarray | None = None  # neurons not inactive on every box of the batch
     weight: np.ndarray | None = None  # this layer's weight, rows live, columns live before
     compact_arrays: tuple = ()
+    lower_offset: np.ndarray | None = None  # None: 0 (ReLU, identity: the one-sided step)
+    a_lo: np.ndarray | None = None  # bounds of a (the activations other than ReLU)
+    a_hi: np.ndarray | None = None
 
     def compact(self) -> tuple[np.ndarray, ...]:
-        """Slopes, offset and eta on the live neurons (an inactive neuron contributes 0)."""
+        """Slopes, offset and eta on the live neurons (an inactive neuron contributes 0),
+        then the lower offset where there is one."""
         lv = self.live
-        return (
-            np.ascontiguousarray(self.lower_slope[:, lv]),
-            np.ascontiguousarray(self.upper_slope[:, lv]),
-            np.ascontiguousarray(self.offset[:, lv]),
-            np.ascontiguousarray(self.eta[:, lv]),
-        )
+        arrays = [self.lower_slope, self.upper_slope, self.offset, self.eta]
+        if self.lower_offset is not None:
+            arrays.append(self.lower_offset)
+        return tuple(np.ascontiguousarray(a[:, lv]) for a in arrays)
 
 
 def _relax(layer: EngineLayer, lo: np.ndarray, hi: np.ndarray, fused: bool = True) -> _Relaxed:
-    """ReLU relaxation (docs/soundness.md §5): triangle upper, alpha in {0, 1} lower."""
-    if not layer.relu:
+    """The activation's relaxation: for ReLU (docs/soundness.md §5) triangle upper, alpha in
+    {0, 1} lower; for the others two lines with offsets (§9)."""
+    act = layer.activation
+    if act.is_identity:
         one = np.ones_like(lo)
         zero = np.zeros_like(lo)
         return _Relaxed(lo, hi, np.maximum(np.abs(lo), np.abs(hi)), one, one, zero, zero)
-    lower_slope, upper_slope, offset = (kernels if fused else ref).relax_relu(lo, hi)
-    a_max = np.maximum(hi, 0.0)
-    return _Relaxed(lo, hi, a_max, lower_slope, upper_slope, offset, np.zeros_like(lo))
+    if act.is_relu:
+        lower_slope, upper_slope, offset = (kernels if fused else ref).relax_relu(lo, hi)
+        a_max = np.maximum(hi, 0.0)
+        return _Relaxed(lo, hi, a_max, lower_slope, upper_slope, offset, np.zeros_like(lo))
+    lines = activations.relax_and_image(act, lo, hi, layer.dtype)
+    lower_slope, lower_offset, upper_slope, offset, a_lo, a_hi = lines
+    a_max = np.maximum(np.abs(a_lo), np.abs(a_hi))
+    return _Relaxed(
+        lo,
+        hi,
+        a_max,
+        lower_slope,
+        upper_slope,
+        offset,
+        np.zeros_like(lo),
+        lower_offset=lower_offset,
+        a_lo=a_lo,
+        a_hi=a_hi,
+    )
 
 
 def _network_error(layer: EngineLayer, a_max: np.ndarray):
@@ -887,7 +935,8 @@ def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
             m_t, d_kappa, d_abs, d_err = _shared_step(shared, rel, bias, g_off)
             m = np.ascontiguousarray(m_t.transpose(0, 2, 1)) if j or linear else None
         else:
-            lam, d_kappa, d_abs, d_err = relax(m, *rel.compact_arrays, bias, g_off)
+            arrays = rel.compact_arrays
+            lam, d_kappa, d_abs, d_err = relax(m, *arrays[:4], bias, g_off, *arrays[4:])
             n_rows = lam.shape[1]
             m = (lam.reshape(b * n_rows, -1) @ rel.weight).reshape(b, n_rows, -1)
         kappa = kappa + d_kappa
@@ -915,33 +964,47 @@ def _walk(layers, relaxed, k, rows, c0, r0, fused, linear=False):
 
 
 def _shared_step(rows: np.ndarray, rel: _Relaxed, bias: np.ndarray, g_off: float):
-    """One backward step across ``rel``'s ReLU and affine map for start rows (R, n) that
-    every box shares, as a single GEMM whose right operand is the rows (§5, shared rows).
+    """One backward step across ``rel``'s activation and affine map for start rows (R, n)
+    that every box shares, as a single GEMM whose right operand is the rows (§5, shared
+    rows).
 
     With ``R+ = max(R, 0)`` and ``R- = min(R, 0)`` the relaxed rows are
     ``R+ diag(lower slope) + R- diag(upper slope)``, so each box's
     ``M = R+ (s_lo W) + R- (s_up W)`` and its constants come from one product
     ``[s_lo W, s_lo b, 0, s_lo eta; s_up W, s_up b, offset, -s_up eta].T @ [R+ R-].T``,
     (B (n_prev + 3), 2n) @ (2n, R) with the boxes along the long side. No (B, R, n) array
-    exists. Returns (M transposed (B, n_prev, R), d_kappa, d_k_abs, d_err).
+    exists. With a lower offset (§9) it takes the place of the 0, the slopes' magnitudes
+    multiply eta, and a fourth row ``[|lower offset|, -|offset|]`` sums the offset terms'
+    magnitudes (they may have either sign). Returns (M transposed (B, n_prev, R), d_kappa,
+    d_k_abs, d_err).
     """
-    ls, us, offset, eta = rel.compact_arrays
+    ls, us, offset, eta, *rest = rel.compact_arrays
+    two_sided = bool(rest)
     weight_t = rel.weight.T
     n, n_prev = rel.weight.shape
     b = ls.shape[0]
-    x = np.empty((b, n_prev + 3, 2 * n))
+    extra = 4 if two_sided else 3
+    x = np.empty((b, n_prev + extra, 2 * n))
     for half, slope in ((x[:, :, :n], ls), (x[:, :, n:], us)):
         np.multiply(slope[:, None, :], weight_t[None, :, :], out=half[:, :n_prev])
         np.multiply(slope, bias, out=half[:, n_prev])
-    x[:, n_prev + 1, :n] = 0.0
+    x[:, n_prev + 1, :n] = rest[0] if two_sided else 0.0
     x[:, n_prev + 1, n:] = offset
-    np.multiply(ls, eta, out=x[:, n_prev + 2, :n])
-    np.multiply(us, eta, out=x[:, n_prev + 2, n:])
+    if two_sided:
+        np.multiply(np.abs(ls), eta, out=x[:, n_prev + 2, :n])
+        np.multiply(np.abs(us), eta, out=x[:, n_prev + 2, n:])
+        np.abs(rest[0], out=x[:, n_prev + 3, :n])
+        np.abs(offset, out=x[:, n_prev + 3, n:])
+        np.negative(x[:, n_prev + 3, n:], out=x[:, n_prev + 3, n:])
+    else:
+        np.multiply(ls, eta, out=x[:, n_prev + 2, :n])
+        np.multiply(us, eta, out=x[:, n_prev + 2, n:])
     np.negative(x[:, n_prev + 2, n:], out=x[:, n_prev + 2, n:])
     right = np.concatenate([np.maximum(rows, 0.0), np.minimum(rows, 0.0)], axis=1).T
-    out = (x.reshape(b * (n_prev + 3), 2 * n) @ right).reshape(b, n_prev + 3, -1)
+    out = (x.reshape(b * (n_prev + extra), 2 * n) @ right).reshape(b, n_prev + extra, -1)
     lb, off = out[:, n_prev], out[:, n_prev + 1]
-    d_err = out[:, n_prev + 2] + g_off * np.abs(off)
+    off_abs = out[:, n_prev + 3] if two_sided else np.abs(off)
+    d_err = out[:, n_prev + 2] + g_off * off_abs
     return out[:, :n_prev], off + lb, np.abs(off) + np.abs(lb), d_err
 
 
@@ -955,7 +1018,12 @@ def _tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused):
     needs ~6x fewer boxes than rows for each box's own unstable neurons only, and
     costs ~1.5x less than rows for every neuron.
     """
-    union = np.flatnonzero(np.any((ilo < 0.0) & (ihi > 0.0), axis=0))
+    layer = layers[k]
+    if layer.exact_activation:
+        loose = (ilo < 0.0) & (ihi > 0.0)
+    else:  # a relaxation that is not exact on some box (§9)
+        loose = activations.unstable(layer.activation, ilo, ihi)
+    union = np.flatnonzero(np.any(loose, axis=0))
     if not union.size:
         return ilo, ihi
     clo, chi, _ = _backward(layers, relaxed, k, eps, c0, r0, fused, union)
@@ -1079,8 +1147,11 @@ def _symbolic(layers, lo, hi, fused, deadline, limit, linear=False, start=None, 
         rel.compact_arrays = rel.compact()
         relaxed.append(rel)
         a_max = rel.a_max
-        a_lo = np.maximum(zlo, 0.0) if layer.relu else zlo
-        a_hi = np.maximum(zhi, 0.0) if layer.relu else zhi
+        if rel.a_lo is not None:  # the image of an activation other than ReLU (§9)
+            a_lo, a_hi = rel.a_lo, rel.a_hi
+        else:
+            a_lo = np.maximum(zlo, 0.0) if layer.relu else zlo
+            a_hi = np.maximum(zhi, 0.0) if layer.relu else zhi
     raise AssertionError("unreachable")
 
 
@@ -1227,9 +1298,9 @@ def warm_kernels() -> None:
 
     This is the process's start-up, not any property's work: ``verify`` calls it before
     a property's clock starts. Everything per problem (the bounder, its first bound)
-    counts against the property's timeout. The tiny float32 network here takes every
+    counts against the property's timeout. The tiny float32 networks here take every
     kernel's path: scale-form and general-form hidden steps, the final step, and the
-    symbolic pass's ReLU step on unstable neurons.
+    symbolic pass's ReLU step on unstable neurons and its two-sided step (a leaky ReLU).
     """
     from ivspec.network.network import AffineLayer
 
@@ -1240,10 +1311,22 @@ def warm_kernels() -> None:
         AffineLayer.dense(np.ones((1, 2)), np.zeros(1), False, np.float32),
     )
     net = Network(layers, b"", "x", "y", (None, 2), (None, 1), np.float32)
+    # and a leaky ReLU layer: the two-sided backward step of the other activations
+    leaky = Activation("leaky_relu", alpha=0.5)
+    other = Network(
+        (AffineLayer.dense(mix, np.zeros(2), leaky, np.float32), layers[-1]),
+        b"",
+        "x",
+        "y",
+        (None, 2),
+        (None, 1),
+        np.float32,
+    )
     for method in METHODS:
         Bounder(net, np.ones((1, 1)), np.zeros(1), method=method).bound(
             np.zeros((2, 2)), np.ones((2, 2))
         )
+    Bounder(other, np.ones((1, 1)), np.zeros(1)).bound(np.zeros((2, 2)), np.ones((2, 2)))
     from ivspec.engine.volume import positive_share  # measure mode's crediting kernel
 
     positive_share(np.ones((1, 2)), np.full(1, -0.5), np.zeros((1, 2)), np.ones((1, 2)))

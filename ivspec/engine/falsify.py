@@ -130,7 +130,8 @@ def _deciding_atoms(values: np.ndarray):
 
 
 def forward_masks(network: Network, x: np.ndarray) -> tuple[np.ndarray, list]:
-    """float64 outputs (B, n_out) and each layer's ReLU pattern (None where it has no ReLU).
+    """float64 outputs (B, n_out) and each layer's ReLU pattern (None where it has no
+    activation; for the other activations, their derivative at the point).
 
     Screening only: a value past the float range is inf or NaN, quietly (confirmation runs
     onnxruntime, and NaN margins never pass the screen)."""
@@ -152,12 +153,17 @@ def forward_peaks(network: Network, x: np.ndarray) -> tuple[np.ndarray, list, np
         if layer.relu:
             mask = a > 0
             a = np.where(mask, a, 0.0)
+        elif not layer.activation.is_identity:
+            with np.errstate(over="ignore", invalid="ignore"):
+                mask = layer.activation.derivative(a)
+                a = layer.activation(a)
         masks.append(mask)
     return a, masks, peak
 
 
 def input_gradient(network: Network, masks: list, g_out: np.ndarray) -> np.ndarray:
-    """(B, n_in) gradient of ``g_out . y`` (one row per point) through the given ReLU pattern."""
+    """(B, n_in) gradient of ``g_out . y`` (one row per point) through the given ReLU pattern
+    (or activation derivatives)."""
     g = g_out
     for layer, mask in zip(reversed(network.layers), reversed(masks), strict=False):
         if mask is not None:

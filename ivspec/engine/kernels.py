@@ -153,6 +153,48 @@ def _relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off, lam, kapp
 
 
 @numba.njit(**_OPTS)
+def _relax_rows_two_sided(
+    m, lower_slope, upper_slope, offset, lower_offset, eta, bias, g_off, lam, kappa, k_abs, err
+):  # pragma: no cover - compiled
+    """As ``_relax_rows`` for lines with an offset on both sides (the activations other than
+    ReLU, docs/soundness.md §9): where ``m >= 0`` the lower line ``lower_slope z +
+    lower_offset``, else the upper one ``upper_slope z + offset``. The offset terms may have
+    either sign, so their magnitudes are summed apart for the error:
+    ``err += |lam| @ eta + g_off * sum |m offset|``. One sum a row (any order is covered).
+    """
+    n_box, n_row, n = m.shape
+    for b in range(n_box):
+        ls = lower_slope[b]
+        us = upper_slope[b]
+        of = offset[b]
+        lo = lower_offset[b]
+        et = eta[b]
+        for r in range(n_row):
+            mr = m[b, r]
+            lr = lam[b, r]
+            off = 0.0
+            off_abs = 0.0
+            lb = 0.0
+            e = 0.0
+            for i in range(n):
+                v = mr[i]
+                if v >= 0.0:
+                    li = v * ls[i]
+                    t = v * lo[i]
+                else:
+                    li = v * us[i]
+                    t = v * of[i]
+                lr[i] = li
+                off += t
+                off_abs += abs(t)
+                lb += li * bias[i]
+                e += abs(li) * et[i]
+            kappa[b, r] += off + lb
+            k_abs[b, r] += abs(off) + abs(lb)
+            err[b, r] += e + g_off * off_abs
+
+
+@numba.njit(**_OPTS)
 def _relax_relu(lo, hi, lower_slope, upper_slope, offset):  # pragma: no cover - compiled
     """ReLU relaxation slopes and offset of every neuron with bounds ``[lo, hi]``.
 
@@ -266,14 +308,31 @@ def interval_final32(cz, rz, bias, const, widen):
     return lower, upper
 
 
-def relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off):
-    """(lam, d_kappa, d_k_abs, d_err): see ``_relax_rows``."""
+def relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off, lower_offset=None):
+    """(lam, d_kappa, d_k_abs, d_err): see ``_relax_rows``, or ``_relax_rows_two_sided``
+    with a ``lower_offset``."""
     n_box, n_row, n = m.shape
     m = np.ascontiguousarray(m, dtype=np.float64)
     lam = np.empty_like(m)
     kappa = np.zeros((n_box, n_row))
     k_abs = np.zeros((n_box, n_row))
     err = np.zeros((n_box, n_row))
+    if lower_offset is not None:
+        _relax_rows_two_sided(
+            m,
+            np.ascontiguousarray(lower_slope),
+            np.ascontiguousarray(upper_slope),
+            np.ascontiguousarray(offset),
+            np.ascontiguousarray(lower_offset),
+            np.ascontiguousarray(eta),
+            np.ascontiguousarray(bias, dtype=np.float64),
+            float(g_off),
+            lam,
+            kappa,
+            k_abs,
+            err,
+        )
+        return lam, kappa, k_abs, err
     _relax_rows(
         m,
         np.ascontiguousarray(lower_slope),

@@ -97,13 +97,20 @@ def interval_final32(cz, rz, bias, const, widen):
     return np.nextafter(c - r, -np.inf), np.nextafter(c + r, np.inf)
 
 
-def relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off):
-    """Twin of ``kernels._relax_rows``: returns (lam, d_kappa, d_k_abs, d_err)."""
+def relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off, lower_offset=None):
+    """Twin of ``kernels._relax_rows`` (and, with a ``lower_offset``, of
+    ``kernels._relax_rows_two_sided``): returns (lam, d_kappa, d_k_abs, d_err)."""
     pos = m >= 0.0
     lam = m * np.where(pos, lower_slope[:, None, :], upper_slope[:, None, :])
-    off = np.einsum("brn,bn->br", np.minimum(m, 0.0), offset)
+    if lower_offset is None:
+        off = np.einsum("brn,bn->br", np.minimum(m, 0.0), offset)
+        off_abs = np.abs(off)
+    else:
+        terms = m * np.where(pos, lower_offset[:, None, :], offset[:, None, :])
+        off = terms.sum(axis=2)
+        off_abs = np.abs(terms).sum(axis=2)
     lb = lam @ bias
-    err = np.einsum("brn,bn->br", np.abs(lam), eta) + g_off * np.abs(off)
+    err = np.einsum("brn,bn->br", np.abs(lam), eta) + g_off * off_abs
     return lam, off + lb, np.abs(off) + np.abs(lb), err
 
 

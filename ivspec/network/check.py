@@ -18,8 +18,9 @@ def error_bound(network: Network, x: np.ndarray) -> np.ndarray:
 
     ``x`` must be representable in the model's precision (it is what
     onnxruntime is fed). Two gaps are tracked against the exact real network:
-    onnxruntime's (``AffineLayer.err_*``) and ``forward``'s own float64
-    rounding; both grow through later layers by ``|W|`` (ReLU is 1-Lipschitz).
+    onnxruntime's (``AffineLayer.err_*``, and ``Activation.output_error`` for its
+    activations) and ``forward``'s own float64 rounding (``Activation.forward_error``);
+    both grow through later layers by ``|W|`` and each activation's Lipschitz constant.
     """
     a = np.atleast_2d(np.asarray(x, dtype=np.float64))
     d_ort = np.zeros_like(a)  # |onnxruntime - exact|
@@ -41,10 +42,24 @@ def _error_bound(network: Network, a, d_ort, d_fwd) -> np.ndarray:
             + layer.err_abs
         )
         d_fwd, d_ort = fwd * _GROW, ort * _GROW
-        a = a @ layer.weight.T + layer.bias
-        if layer.relu:
-            a = np.maximum(a, 0.0)
+        z = a @ layer.weight.T + layer.bias
+        a = layer.activation(z)
+        if layer.activation.kind not in ("identity", "relu"):  # ReLU: 1-Lipschitz, exact
+            d_fwd, d_ort = _through(layer, z, a, d_fwd, d_ort, network.dtype)
     return (d_ort + d_fwd) * _GROW
+
+
+def _through(layer, z, a, d_fwd, d_ort, dtype):
+    """(d_fwd, d_ort) past an activation ``g``: ``|g64(z) - g(exact)| <= L d_fwd + its
+    float64 error``, and onnxruntime's ``|onnx_g(z') - g(exact)| <= L d_ort + onnx_g's
+    error`` on the interval where ``z'`` (onnxruntime's pre-activation) lies."""
+    act = layer.activation
+    lip = act.lipschitz
+    reach = d_fwd + d_ort  # |z' - z| <= |z' - exact| + |exact - z|
+    ort_err = act.output_error(z - reach, z + reach, dtype)
+    fwd = (lip * d_fwd + act.forward_error(z, a)) * _GROW
+    ort = (lip * d_ort + ort_err) * _GROW
+    return fwd, ort
 
 
 def check_against_onnxruntime(
@@ -115,6 +130,13 @@ def check_against_onnxruntime(
                     + layer.err_abs
                     + own
                 ) * _GROW
+                act = layer.activation
+                if act.kind not in ("identity", "relu"):  # see _through
+                    z_mine, mine = mine, act(mine)
+                    ort_err = act.output_error(z_mine - bound, z_mine + bound, network.dtype)
+                    bound = (
+                        act.lipschitz * bound + ort_err + act.forward_error(z_mine, mine)
+                    ) * _GROW
             if layer.relu:
                 mine = np.maximum(mine, 0.0)
             ratio = _compare(mine, z, bound, label, f"layer {k} ('{boundaries[k + 1]}')")

@@ -1,4 +1,4 @@
-"""The network the engine bounds: dense affine layers, each optionally followed by ReLU.
+"""The network the engine bounds: dense affine layers, each followed by an activation.
 
 A :class:`Network` is what an ONNX file becomes (``load_network``). It keeps the
 file's bytes, so a counterexample can always be replayed by onnxruntime on the
@@ -17,10 +17,194 @@ import numpy as np
 
 from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT, FLOAT64_TINY, FLOAT64_UNIT, gamma
 
+ACTIVATIONS = ("identity", "relu", "leaky_relu", "clip", "hard_sigmoid", "tanh", "sigmoid")
+"""The activation kinds a layer may end with (``Activation.kind``)."""
+FUNCTION_REL = 2.0**-44
+"""What this module assumes of numpy's float64 ``tanh`` and ``exp``: each result within
+``FUNCTION_REL`` times its magnitude (plus ``FUNCTION_ABS``) of the exact value. glibc's
+and numpy's own loops document 4 ulps or better (``2^-50``);
+tests/network/test_activations.py checks the functions against mpmath."""
+FUNCTION_ABS = 2.0**-1060
+"""Absolute slack beside ``FUNCTION_REL``: results that underflow to subnormals or 0."""
+_APPROXIMATED = {"tanh": "Tanh", "sigmoid": "Sigmoid"}
+"""Kinds onnxruntime computes with approximations (``ivspec.network.ort_error``)."""
+
+
+@dataclass(frozen=True)
+class Activation:
+    """The elementwise function ``g`` a layer applies after its affine map.
+
+    ``identity``; ``relu``; ``leaky_relu`` (``z`` for ``z >= 0``, else ``alpha z``; any
+    ``alpha``); ``clip`` (``min(max(z, low), high)``, ``low <= high``); ``hard_sigmoid``
+    (``max(0, min(1, alpha z + beta))``, ``alpha > 0``); ``tanh``; ``sigmoid``. The
+    parameters are the model's own (float32 attributes, so exact in both precisions).
+    """
+
+    kind: str = "identity"
+    alpha: float = 0.0
+    """LeakyRelu's slope below 0; HardSigmoid's slope."""
+    beta: float = 0.0
+    """HardSigmoid's offset."""
+    low: float = -np.inf
+    """Clip's lower end."""
+    high: float = np.inf
+    """Clip's upper end."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in ACTIVATIONS:
+            raise ValueError(f"unknown activation {self.kind!r} (expected one of {ACTIVATIONS})")
+        for name in ("alpha", "beta", "low", "high"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+        if not (np.isfinite(self.alpha) and np.isfinite(self.beta)):
+            raise ValueError("activation parameters must be finite")
+        if self.kind == "clip" and not self.low <= self.high:
+            raise ValueError("clip needs low <= high")
+        if self.kind == "hard_sigmoid" and not self.alpha > 0:
+            raise ValueError("hard_sigmoid needs alpha > 0")
+
+    @property
+    def is_relu(self) -> bool:
+        return self.kind == "relu"
+
+    @property
+    def is_identity(self) -> bool:
+        return self.kind == "identity"
+
+    @property
+    def piecewise_linear(self) -> bool:
+        """Whether ``g`` is piecewise linear (exact up to one or two roundings in onnxruntime)."""
+        return self.kind not in _APPROXIMATED
+
+    @property
+    def ort_op(self) -> str | None:
+        """The onnxruntime op whose measured error ``output_error`` uses, if any."""
+        return _APPROXIMATED.get(self.kind)
+
+    def describe(self) -> str:
+        """A short name with the parameters: ``leaky_relu(alpha=0.01)``, ``clip[0, 6]``."""
+        if self.kind == "leaky_relu":
+            return f"leaky_relu(alpha={self.alpha:g})"
+        if self.kind == "hard_sigmoid":
+            return f"hard_sigmoid(alpha={self.alpha:g}, beta={self.beta:g})"
+        if self.kind == "clip":
+            return f"clip[{self.low:g}, {self.high:g}]"
+        return self.kind
+
+    @property
+    def lipschitz(self) -> float:
+        """A Lipschitz constant of ``g``."""
+        if self.kind in ("leaky_relu",):
+            return max(1.0, abs(self.alpha))
+        if self.kind == "hard_sigmoid":
+            return self.alpha
+        if self.kind == "sigmoid":
+            return 0.25
+        return 1.0
+
+    def __call__(self, z: np.ndarray) -> np.ndarray:
+        """``g(z)`` in float64 (the exact function up to ``forward_error``)."""
+        z = np.asarray(z, dtype=np.float64)
+        kind = self.kind
+        if kind == "identity":
+            return z
+        if kind == "relu":
+            return np.maximum(z, 0.0)
+        if kind == "leaky_relu":
+            return np.where(z >= 0.0, z, self.alpha * z)
+        if kind == "clip":
+            return np.minimum(np.maximum(z, self.low), self.high)
+        if kind == "hard_sigmoid":
+            return np.maximum(np.minimum(self.alpha * z + self.beta, 1.0), 0.0)
+        if kind == "tanh":
+            return np.tanh(z)
+        return sigmoid(z)
+
+    def derivative(self, z: np.ndarray) -> np.ndarray:
+        """``g'(z)`` in float64 (a one-sided one at the kinks): for gradients, not bounds."""
+        z = np.asarray(z, dtype=np.float64)
+        kind = self.kind
+        if kind == "identity":
+            return np.ones_like(z)
+        if kind == "relu":
+            return (z > 0.0).astype(np.float64)
+        if kind == "leaky_relu":
+            return np.where(z >= 0.0, 1.0, self.alpha)
+        if kind == "clip":
+            return ((z > self.low) & (z < self.high)).astype(np.float64)
+        if kind == "hard_sigmoid":
+            v = self.alpha * z + self.beta
+            return np.where((v > 0.0) & (v < 1.0), self.alpha, 0.0)
+        if kind == "tanh":
+            return 1.0 - np.tanh(z) ** 2
+        s = sigmoid(z)
+        return s * (1.0 - s)
+
+    def forward_error(self, z: np.ndarray, value: np.ndarray) -> np.ndarray:
+        """A bound of ``|value - g(z)|`` for ``value = self(z)`` computed in float64."""
+        z = np.abs(np.asarray(z, dtype=np.float64))
+        kind = self.kind
+        if kind in ("identity", "relu", "clip"):
+            return np.zeros_like(z)
+        if kind == "leaky_relu":
+            return FLOAT64_UNIT * abs(self.alpha) * z + FLOAT64_TINY
+        if kind == "hard_sigmoid":
+            return 3.0 * FLOAT64_UNIT * (self.alpha * z + abs(self.beta)) + FLOAT64_TINY
+        return 4.0 * FUNCTION_REL * np.abs(value) + FUNCTION_ABS
+
+    def output_error(
+        self, lo: np.ndarray, hi: np.ndarray, dtype: np.dtype, top: np.ndarray | None = None
+    ) -> np.ndarray:
+        """A bound of ``|onnx(z) - g(z)|`` for every value ``z`` of ``dtype`` in ``[lo, hi]``
+        (elementwise), ``onnx`` being onnxruntime's evaluation of this activation op
+        (docs/soundness.md §9); rounded up. ``top``: a known upper bound of ``|g|`` on the
+        interval (Tanh, Sigmoid; else it is evaluated)."""
+        lo = np.asarray(lo, dtype=np.float64)
+        hi = np.asarray(hi, dtype=np.float64)
+        unit, tiny = _unit(dtype)
+        kind = self.kind
+        if kind in ("identity", "relu", "clip"):  # max, min, copies: exact
+            return np.zeros(np.broadcast(lo, hi).shape)
+        with np.errstate(over="ignore", invalid="ignore"):
+            if kind == "leaky_relu":
+                # alpha z rounds once (below 0 only); a flushed product or input loses tiny
+                below = np.maximum(-lo, 0.0)
+                err = unit * abs(self.alpha) * below + 2.0 * (1.0 + abs(self.alpha)) * tiny
+                return err * (1.0 + 4.0 * FLOAT64_UNIT)
+            if kind == "hard_sigmoid":
+                # alpha z + beta: two roundings (one with FMA); min/max are exact and move
+                # nothing further; flushes of the product or the input lose tiny each
+                top = np.maximum(np.abs(lo), np.abs(hi))
+                err = gamma(2, unit) * (self.alpha * top + abs(self.beta))
+                return (err + (2.0 + self.alpha) * tiny) * (1.0 + 8.0 * FLOAT64_UNIT)
+            from ivspec.network.ort_error import error_bound
+
+            ulps, absolute = error_bound(self.ort_op, dtype)
+            if top is None:  # |g| on [lo, hi] is at most its larger end (g monotone)
+                top = np.maximum(np.abs(self(lo)), np.abs(self(hi)))
+                top = top * (1.0 + 8.0 * FUNCTION_REL) + FUNCTION_ABS
+            # ulp_at(v) = 2^(e - nmant) for 2^e <= |v|, so at most |v| 2^-nmant, or the
+            # subnormal spacing: an upper bound (within 2x) of ulp_at on the interval
+            info = np.finfo(dtype)
+            spacing = np.maximum(top * 2.0**-info.nmant, 2.0 ** (info.minexp - info.nmant))
+            err = np.minimum(ulps * spacing, absolute)
+            return np.where(np.isnan(err), np.inf, err * (1.0 + 4.0 * FLOAT64_UNIT))
+
+
+IDENTITY = Activation("identity")
+RELU = Activation("relu")
+
+
+def sigmoid(z: np.ndarray) -> np.ndarray:
+    """The logistic function in float64, without overflow: ``1 / (1 + e^-z)`` for ``z >= 0``,
+    ``e^z / (1 + e^z)`` below (relative error a few ``FUNCTION_REL``)."""
+    z = np.asarray(z, dtype=np.float64)
+    e = np.exp(-np.abs(z))
+    return np.where(z >= 0.0, 1.0 / (1.0 + e), e / (1.0 + e))
+
 
 @dataclass(frozen=True, eq=False)
 class AffineLayer:
-    """``z = weight @ a + bias``, then ``relu(z)`` when ``relu`` is set.
+    """``z = weight @ a + bias``, then ``activation(z)``.
 
     Rounding contract, for every input vector ``a`` that onnxruntime feeds this
     layer (the rounded output of the layer before)::
@@ -28,7 +212,8 @@ class AffineLayer:
         |onnx(a) - (weight @ a + bias)| <= err_rel * (err_weight @ |a| + err_bias) + err_abs
 
     elementwise, where ``onnx(a)`` is the value onnxruntime computes for the
-    ops this layer was built from (before the ReLU, which is exact). For one
+    ops this layer was built from (before the activation, whose own error is
+    ``Activation.output_error``). For one
     Gemm or MatMul+Add of inner size n, ``err_weight = |weight|``,
     ``err_bias = |bias|`` and ``err_rel = gamma(n + 2, u)``; a layer fused from
     several ops carries the product of their absolute matrices instead.
@@ -38,8 +223,9 @@ class AffineLayer:
     """(n_out, n_in) float64, exactly the model's values (composed where ops were fused)."""
     bias: np.ndarray
     """(n_out,) float64."""
-    relu: bool
-    """Whether a ReLU follows this affine map."""
+    activation: Activation
+    """What follows the affine map (``IDENTITY`` for nothing; ``True``/``False`` are read as
+    ``RELU``/``IDENTITY``)."""
     err_weight: np.ndarray
     """(n_out, n_in) float64, >= 0: magnitude of every rounding path from input to output."""
     err_bias: np.ndarray
@@ -56,6 +242,10 @@ class AffineLayer:
     peak_bias: float | None = None
 
     def __post_init__(self) -> None:
+        if isinstance(self.activation, (bool, np.bool_)):
+            object.__setattr__(self, "activation", RELU if self.activation else IDENTITY)
+        if not isinstance(self.activation, Activation):
+            raise TypeError("activation must be an Activation")
         if self.peak is None:
             rows = self.err_weight.sum(axis=1) if self.err_weight.size else np.zeros(1)
             object.__setattr__(self, "peak", float(np.max(rows, initial=0.0)))
@@ -70,11 +260,21 @@ class AffineLayer:
     def n_out(self) -> int:
         return self.weight.shape[0]
 
+    @property
+    def relu(self) -> bool:
+        """Whether the activation is ReLU."""
+        return self.activation.kind == "relu"
+
     @classmethod
     def dense(
-        cls, weight: np.ndarray, bias: np.ndarray, relu: bool, dtype: np.dtype
+        cls,
+        weight: np.ndarray,
+        bias: np.ndarray,
+        activation: Activation | bool,
+        dtype: np.dtype,
     ) -> AffineLayer:
-        """One Gemm (or MatMul + Add) evaluated by onnxruntime in ``dtype``."""
+        """One Gemm (or MatMul + Add) evaluated by onnxruntime in ``dtype``, then
+        ``activation`` (``True``: ReLU, ``False``: none)."""
         weight = np.asarray(weight, dtype=np.float64)
         bias = np.asarray(bias, dtype=np.float64)
         unit, tiny = _unit(dtype)
@@ -82,7 +282,7 @@ class AffineLayer:
         return cls(
             weight=weight,
             bias=bias,
-            relu=relu,
+            activation=activation,
             err_weight=np.abs(weight),
             err_bias=np.abs(bias),
             err_rel=gamma(n + 2, unit),
@@ -101,7 +301,7 @@ def _unit(dtype: np.dtype) -> tuple[float, float]:
 
 @dataclass(frozen=True, eq=False)
 class Network:
-    """A feed-forward ReLU network read from an ONNX file, with the file kept."""
+    """A feed-forward network read from an ONNX file, with the file kept."""
 
     layers: tuple[AffineLayer, ...]
     onnx_bytes: bytes
@@ -147,9 +347,7 @@ class Network:
         """Exact-weight float64 evaluation of a batch (B, n_inputs) -> (B, n_outputs)."""
         a = np.atleast_2d(np.asarray(x, dtype=np.float64))
         for layer in self.layers:
-            a = a @ layer.weight.T + layer.bias
-            if layer.relu:
-                a = np.maximum(a, 0.0)
+            a = layer.activation(a @ layer.weight.T + layer.bias)
         return a
 
     def run_onnx(self, x: np.ndarray) -> np.ndarray:

@@ -3,7 +3,8 @@
 The graph is traced op by op (``ivspec.network.ops``): every tensor is an
 affine function of the current layer input, so consecutive affine ops
 (Sub, Div, MatMul, Add, Gemm, BatchNormalization, ...) fuse into one
-:class:`AffineLayer`, and each ``Relu`` closes a layer. The glue exporters put
+:class:`AffineLayer`, and each activation (``Relu``, ``LeakyRelu``, ``Clip``,
+``HardSigmoid``, ``Tanh``, ``Sigmoid``) closes a layer. The glue exporters put
 around an MLP (``Cast``, constant ``Shape``/``Gather``/``Concat`` chains that
 compute a reshape target) is folded. Whatever cannot be
 represented exactly is refused with :class:`UnsupportedModelError`; the
@@ -16,6 +17,7 @@ from __future__ import annotations
 import os
 import stat
 import time
+import warnings
 from dataclasses import replace
 
 import numpy as np
@@ -23,12 +25,13 @@ import numpy as np
 from ivspec.errors import Diagnostic, ModelError
 from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT, FLOAT64_TINY, FLOAT64_UNIT, gamma
 from ivspec.network import ops
-from ivspec.network.network import AffineLayer, Network
+from ivspec.network.network import IDENTITY, RELU, Activation, AffineLayer, Network
 
 SUPPORTED_OPS = (
     "Add",
     "BatchNormalization",
     "Cast",
+    "Clip",
     "Concat",
     "Constant",
     "ConstantOfShape",
@@ -37,18 +40,35 @@ SUPPORTED_OPS = (
     "Flatten",
     "Gather",
     "Gemm",
+    "HardSigmoid",
     "Identity",
+    "LeakyRelu",
     "MatMul",
     "Mul",
     "Relu",
     "Reshape",
     "Shape",
+    "Sigmoid",
     "Slice",
     "Squeeze",
     "Sub",
+    "Tanh",
     "Unsqueeze",
 )
 """ONNX op types (default domain) the loader understands."""
+ACTIVATION_OPS = frozenset(("Clip", "HardSigmoid", "LeakyRelu", "Relu", "Sigmoid", "Tanh"))
+"""The ops that close a layer with an activation."""
+_UNBOUNDED = {
+    op: f"onnxruntime computes {op} with Eigen's vectorised exp/log, whose error is not "
+    "established for ivspec's bounds (docs/soundness.md §9)"
+    for op in ("Celu", "Elu", "Selu", "Softplus")
+}
+_UNBOUNDED["HardSwish"] = (
+    "how onnxruntime rounds HardSwish (x * hard_sigmoid(x), 1/6 in float32) is not modelled"
+)
+"""Activations refused with the reason (the message says it)."""
+_F32_DEFAULTS = {"leaky": float(np.float32(0.01)), "hard_alpha": float(np.float32(0.2))}
+"""The ONNX defaults of float attributes, as the float32 values onnxruntime uses."""
 MIN_OPSET, MAX_OPSET = 8, 21
 """Default-domain opsets supported (inclusive)."""
 _NO_ARITHMETIC = frozenset(
@@ -183,6 +203,12 @@ def load_network(
     from ivspec.network.check import check_against_onnxruntime
 
     check_against_onnxruntime(network, label, tuple(builder.boundaries))
+    if any(layer.activation.ort_op for layer in network.layers):
+        from ivspec.network.ort_error import check_runtime
+
+        message = check_runtime()
+        if message is not None:
+            warnings.warn(f"{label}: {message}", RuntimeWarning, stacklevel=2)
     object.__setattr__(network, "load_seconds", time.perf_counter() - start)
     return network
 
@@ -357,7 +383,7 @@ class _Builder:
             )
         self._current(result, None, None)
         if result.touched or not self.layers:
-            self.layers.append(self._layer(result, relu=False, where=f"'{out.name}'"))
+            self.layers.append(self._layer(result, IDENTITY, where=f"'{out.name}'"))
             self.boundaries.append(out.name)
         output_shape = self._shape(out, "output")
         size = int(np.prod(result.shape, dtype=np.int64))
@@ -422,6 +448,8 @@ class _Builder:
         name = node.name or f"#{index}"
         if node.domain not in ("", "ai.onnx"):
             raise self.fail(f"unsupported op '{node.domain}.{op}' in node '{name}'", op, name)
+        if op in _UNBOUNDED:
+            raise self.fail(f"unsupported op '{op}' in node '{name}': {_UNBOUNDED[op]}", op, name)
         if op not in SUPPORTED_OPS:
             raise self.fail(f"unsupported op '{op}' in node '{name}'", op, name)
 
@@ -441,7 +469,7 @@ class _Builder:
                     break
             else:
                 return value
-            self.layers.append(self._layer(value, relu=False, where=f"'{tensor_name}'"))
+            self.layers.append(self._layer(value, IDENTITY, where=f"'{tensor_name}'"))
             self.boundaries.append(tensor_name)
             self.base += 1
             fresh = ops.layer_input(value.shape, self.base, value.batch)
@@ -513,9 +541,10 @@ class _Builder:
                 raise refuse("it computes training statistics (more than one output)")
             params = [need(i, what) for i, what in enumerate(("scale", "B", "mean", "var"), 1)]
             result = ops.batchnorm(ctx, need(0, "input"), params)
-        elif op == "Relu":
+        elif op in ACTIVATION_OPS:
             before = len(self.layers)
-            result = self._relu(need(0, "input"), refuse, outputs[0] if outputs else "")
+            act = self._activation(op, ctx, args, refuse)
+            result = self._activate(need(0, "input"), act, refuse, outputs[0] if outputs else "")
             if len(self.layers) > before:
                 self.boundaries.append(outputs[0] if outputs else "")
         elif op == "Flatten":
@@ -620,18 +649,76 @@ class _Builder:
         if value.base != self.base:
             where = f" in node '{node}' ({op})" if node else ""
             raise self.fail(
-                f"the graph branches{where}: a tensor from before a Relu is used "
+                f"the graph branches{where}: a tensor from before an activation is used "
                 "after it; only a chain of layers is supported",
                 op,
                 node,
             )
 
-    def _relu(self, x: ops.Traced, refuse, out: str) -> ops.Traced:
+    def _activation(self, op: str, ctx, args, refuse) -> Activation:
+        """The activation an op computes, from its attributes (and Clip's bound inputs)."""
+        attrs = ctx.attrs
+        if op == "Relu":
+            return RELU
+        if op == "Tanh":
+            return Activation("tanh")
+        if op == "Sigmoid":
+            return Activation("sigmoid")
+        if op == "LeakyRelu":
+            alpha = float(attrs.get("alpha", _F32_DEFAULTS["leaky"]))
+            if not np.isfinite(alpha):
+                raise refuse("its alpha is not finite")
+            # alpha 0 computes max(z, 0) and alpha 1 the identity, exactly
+            return (
+                RELU
+                if alpha == 0.0
+                else IDENTITY
+                if alpha == 1.0
+                else Activation("leaky_relu", alpha=alpha)
+            )
+        if op == "HardSigmoid":
+            alpha = float(attrs.get("alpha", _F32_DEFAULTS["hard_alpha"]))
+            beta = float(attrs.get("beta", 0.5))
+            if not (np.isfinite(alpha) and np.isfinite(beta)) or alpha <= 0.0:
+                raise refuse(f"its alpha {alpha:g} is not positive (or beta not finite)")
+            return Activation("hard_sigmoid", alpha=alpha, beta=beta)
+        # Clip: attributes before opset 11, optional constant inputs since
+        if self.opset < 11:
+            low, high = float(attrs.get("min", -np.inf)), float(attrs.get("max", np.inf))
+        else:
+            low, high = (
+                self._clip_bound(args, i, what, refuse) for i, what in ((1, "min"), (2, "max"))
+            )
+            low = -np.inf if low is None else low
+            high = np.inf if high is None else high
+        if np.isnan(low) or np.isnan(high) or not low <= high:
+            raise refuse(f"its bounds [{low:g}, {high:g}] are not an interval")
+        if low == -np.inf and high == np.inf:
+            return IDENTITY
+        if low == 0.0 and high == np.inf:
+            return RELU
+        return Activation("clip", low=low, high=high)
+
+    @staticmethod
+    def _clip_bound(args, i: int, what: str, refuse) -> float | None:
+        value = args[i] if i < len(args) else None
+        if value is None:
+            return None
+        if not value.is_const:
+            raise refuse(f"its {what} depends on the input")
+        data = np.asarray(value.const, dtype=np.float64).reshape(-1)
+        if data.size != 1:
+            raise refuse(f"its {what} is not a scalar")
+        return float(data[0])
+
+    def _activate(self, x: ops.Traced, act: Activation, refuse, out: str) -> ops.Traced:
         if x.is_const:
             raise refuse("its input is a constant")
-        if not x.touched and self.layers and self.layers[-1].relu:
+        if act.is_identity:
+            return x
+        if act.is_relu and not x.touched and self.layers and self.layers[-1].relu:
             return x  # relu(relu(z)) == relu(z)
-        self.layers.append(self._layer(x, relu=True, where=f"'{out}'"))
+        self.layers.append(self._layer(x, act, where=f"'{out}'"))
         self.base += 1
         return ops.layer_input(x.shape, self.base, x.batch)
 
@@ -664,7 +751,7 @@ class _Builder:
                 "over; load_network(max_weights=...) sets the limit",
             )
 
-    def _layer(self, x: ops.Traced, relu: bool, where: str = "") -> AffineLayer:
+    def _layer(self, x: ops.Traced, activation: Activation, where: str = "") -> AffineLayer:
         n_a = x.n_a
         n_out = int(np.prod(x.shape, dtype=np.int64))
         self._reserve(n_out * n_a, f"layer {len(self.layers)} (ending at {where}, {n_out} x {n_a})")
@@ -706,7 +793,7 @@ class _Builder:
         return AffineLayer(
             weight=weight,
             bias=bias,
-            relu=relu,
+            activation=activation,
             err_weight=err_weight,
             err_bias=err_bias,
             err_rel=err_rel,

@@ -2,7 +2,7 @@
 
 Every tensor of the graph becomes a :class:`Traced` value: an affine function
 ``lin . a + const`` of the current layer input ``a`` (the network input, or
-the output of the last ReLU), or a constant when ``lin`` is None. Beside the
+the output of the last activation), or a constant when ``lin`` is None. Beside the
 exact value it carries what the rounding contract of
 :class:`~ivspec.network.network.AffineLayer` needs (docs/network.md):
 

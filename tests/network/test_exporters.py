@@ -411,20 +411,26 @@ def _ppo_actor(torch, policy, with_features: bool):
 
 @pytest.mark.parametrize("with_features", [False, True])
 @pytest.mark.parametrize("dynamic", [False, True])
-def test_sb3_ppo_actor_tanh_is_refused_for_tanh(cartpole, with_features, dynamic):
-    """PPO's default MlpPolicy (Tanh): refused for Tanh, the glue before it accepted."""
+def test_sb3_ppo_actor_tanh_loads(cartpole, with_features, dynamic):
+    """PPO's default MlpPolicy (Tanh): loads as Tanh layers, the glue before it folded;
+    matches onnxruntime and torch, and check decides on it."""
     torch = _need("torch")
     sb3 = _need("stable_baselines3")
     model = sb3.PPO("MlpPolicy", cartpole, seed=0, device="cpu")
-    data = _export(
-        torch, _ppo_actor(torch, model.policy, with_features), torch.zeros(1, 4), 17, dynamic
-    )
+    actor = _ppo_actor(torch, model.policy, with_features)
+    data = _export(torch, actor, torch.zeros(1, 4), 17, dynamic)
     ops = _graph_ops(data)
     first_tanh = ops.index("Tanh")
     if with_features:
         assert ops.index("Cast") < first_tanh and ops.index("Flatten") < first_tanh
-    err = refused(data)
-    assert err.op == "Tanh" and "unsupported op 'Tanh'" in str(err)
+    net = load_network(data)
+    assert (net.n_inputs, net.n_outputs) == (4, 2)
+    assert [layer.activation.kind for layer in net.layers] == ["tanh", "tanh", "identity"]
+    x = assert_matches(net, 4)
+    with torch.no_grad():
+        y_torch = actor(torch.as_tensor(x, dtype=torch.float32)).double().numpy()
+    np.testing.assert_allclose(net.forward(x), y_torch, rtol=1e-5, atol=1e-5)
+    _check_runs(net)
 
 
 @pytest.mark.parametrize("with_features", [False, True])
@@ -476,13 +482,22 @@ def test_cleanrl_q_network(cartpole, opset):
     _check_runs(net)
 
 
-def test_keras_dense_tanh_is_refused_for_tanh():
+def test_keras_dense_tanh_loads():
     nodes, inits = keras_dense([4, 16, 16, 2], "Tanh", src="input_1", dst="dense_2")
     data = model_bytes(
         nodes, inits, ["unk__6", 4], ["unk__6", 2], in_name="input_1", out_name="dense_2"
     )
-    err = refused(data)
-    assert err.op == "Tanh" and err.node == "sequential/dense_0/Tanh"
+    net = load_network(data)
+    assert [layer.activation.kind for layer in net.layers] == ["tanh", "tanh", "identity"]
+    x = assert_matches(net, 4)
+    h = x
+    for i in range(3):
+        kernel = inits[f"sequential/dense_{i}/kernel"].astype(np.float32).astype(np.float64)
+        bias = inits[f"sequential/dense_{i}/bias"].astype(np.float32).astype(np.float64)
+        h = h @ kernel + bias
+        h = np.tanh(h) if i < 2 else h
+    np.testing.assert_allclose(net.forward(x), h, rtol=1e-12, atol=1e-12)
+    _check_runs(net)
 
 
 def test_keras_dense_relu_loads():

@@ -20,12 +20,21 @@ def refused(data: bytes) -> UnsupportedModelError:
 
 
 def test_unsupported_op_names_op_node_and_supported_list():
-    nodes = [node("MatMul", ["x", "W"], ["h"]), node("Tanh", ["h"], ["y"], name="squash")]
+    nodes = [node("MatMul", ["x", "W"], ["h"]), node("Erf", ["h"], ["y"], name="squash")]
     err = refused(model_bytes(nodes, {"W": W}, ["batch", 4], ["batch", 3]))
-    assert err.op == "Tanh" and err.node == "squash"
+    assert err.op == "Erf" and err.node == "squash"
     text = err.render()
-    assert "'Tanh'" in text and "'squash'" in text
+    assert "'Erf'" in text and "'squash'" in text
     assert all(op in text for op in SUPPORTED_OPS)
+
+
+@pytest.mark.parametrize("op", ["Softplus", "Elu", "Selu", "Celu", "HardSwish"])
+def test_activations_without_an_error_bound_are_refused_saying_why(op):
+    nodes = [node("MatMul", ["x", "W"], ["h"]), node(op, ["h"], ["y"], name="act")]
+    err = refused(model_bytes(nodes, {"W": W}, ["batch", 4], ["batch", 3], opset=14))
+    assert err.op == op and err.node == "act"
+    assert f"unsupported op '{op}'" in str(err)
+    assert "not established" in str(err) or "not modelled" in str(err)
 
 
 def test_two_inputs():

@@ -1,0 +1,359 @@
+"""Sound images and linear relaxations of the activations other than ReLU (docs/soundness.md §9).
+
+For a neuron whose pre-activation, as onnxruntime computes it (``z``, a value of the
+model's precision), is known to lie in ``[lo, hi]`` (float64 arrays, elementwise):
+
+- :func:`image` gives ``a_lo <= act(z) <= a_hi``;
+- :func:`relax` gives two lines with ``ls z + lb <= act(z) <= us z + ub`` for every such
+  ``z``, in exact arithmetic on the stored floats;
+
+``act`` being onnxruntime's own evaluation of the op (its error,
+``Activation.output_error``, is folded in). ReLU and the identity do not come here: the
+engine keeps their exact fast path.
+
+The slopes are chosen to make the lines tight (any slope is sound); the intercepts are
+then computed rigorously for the slope chosen: ``lb`` is a lower bound of the minimum of
+``g(z) - ls z`` over ``[lo, hi]``, from interval evaluations (every float operation rounded
+outward with ``nextafter``) at points where that minimum can lie, and ``ub`` likewise an
+upper bound of the maximum of ``g(z) - us z``. Where ``g`` is convex on a piece of
+``[lo, hi]``, ``h = g - s z`` is convex there and lies above its tangent at any point ``t``:
+``min h >= h(t) + min over z of h'(t) (z - t)``, with ``t`` near where ``h' = 0``; where it
+is concave, its minimum is at the piece's ends. Piecewise-linear functions take their
+minimum at the ends or at a kink. Numbers are float64 throughout.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ivspec.network.network import FUNCTION_ABS, FUNCTION_REL, Activation, sigmoid
+
+_BISECTIONS = 12
+"""Steps of the search for the tangent point of an S-shaped function's line through an
+end of the interval (it only chooses a slope: any slope is sound)."""
+
+
+def _dn(x):
+    """At most ``nextafter(x, -inf)`` for finite ``x`` (and within 3 ulps of it): below the
+    exact result of the one rounded operation that gave ``x``. ``|x| 2^-52`` is at least
+    an ulp of a normal ``x`` and exact, and the difference rounds to nearest, so to at
+    least one ulp below; a subnormal or zero ``x`` moves by the smallest subnormal, exactly
+    (a normal one is unmoved by it). About ten times faster than ``np.nextafter``."""
+    return (x + np.abs(x) * -(2.0**-52)) - 2.0**-1074  # (x - t with t a temporary: slow)
+
+
+def _up(x):
+    """At least ``nextafter(x, inf)`` for finite ``x``; see ``_dn``."""
+    return (x + np.abs(x) * 2.0**-52) + 2.0**-1074
+
+
+down, up = _dn, _up
+
+
+def enclose(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre and radius with ``[lo, hi]`` inside ``[c - r, c + r]`` (as
+    ``reference.enclose_box``, with ``_up`` for its ``nextafter``): ``c = fl((lo + hi) / 2)``
+    and ``r`` above both rounded differences."""
+    c = (lo + hi) * 0.5
+    return c, _up(np.maximum(hi - c, c - lo))
+
+
+def _mul_lo(a_lo, a_hi, b_lo, b_hi):
+    """A lower bound of ``x y`` over ``x in [a_lo, a_hi]``, ``y in [b_lo, b_hi]``."""
+    return _dn(
+        np.minimum(np.minimum(a_lo * b_lo, a_lo * b_hi), np.minimum(a_hi * b_lo, a_hi * b_hi))
+    )
+
+
+def _mul_hi(a_lo, a_hi, b_lo, b_hi):
+    """An upper bound of ``x y`` over the same boxes."""
+    return _up(
+        np.maximum(np.maximum(a_lo * b_lo, a_lo * b_hi), np.maximum(a_hi * b_lo, a_hi * b_hi))
+    )
+
+
+# -- the functions, evaluated with enclosures ----------------------------------------------
+
+
+def value(act: Activation, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` with ``lo <= g(t) <= hi`` for the exact function ``g`` at floats ``t``."""
+    kind = act.kind
+    if kind == "leaky_relu":
+        p = act.alpha * t
+        neg = t < 0.0
+        return np.where(neg, _dn(p), t), np.where(neg, _up(p), t)
+    if kind == "clip":
+        v = np.minimum(np.maximum(t, act.low), act.high)
+        return v, v
+    if kind == "hard_sigmoid":
+        p = act.alpha * t
+        lo = np.maximum(np.minimum(_dn(_dn(p) + act.beta), 1.0), 0.0)
+        hi = np.maximum(np.minimum(_up(_up(p) + act.beta), 1.0), 0.0)
+        return lo, hi
+    v = np.tanh(t) if kind == "tanh" else sigmoid(t)
+    rel = FUNCTION_REL if kind == "tanh" else 4.0 * FUNCTION_REL  # sigmoid: exp, +, /
+    rad = rel * np.abs(v) + FUNCTION_ABS
+    return _dn(v - rad), _up(v + rad)
+
+
+def _slope_bounds(act: Activation, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)`` enclosing ``g'(t)`` (tanh, sigmoid)."""
+    v_lo, v_hi = value(act, t)
+    if act.kind == "tanh":  # 1 - tanh^2
+        sq_lo = np.where((v_lo <= 0.0) & (v_hi >= 0.0), 0.0, np.minimum(v_lo * v_lo, v_hi * v_hi))
+        sq_hi = np.maximum(v_lo * v_lo, v_hi * v_hi)
+        lo, hi = _dn(1.0 - _up(sq_hi)), _up(1.0 - _dn(sq_lo))
+    else:  # s (1 - s), s in [0, 1]
+        v_lo, v_hi = np.maximum(v_lo, 0.0), np.minimum(v_hi, 1.0)
+        lo = _dn(v_lo * np.maximum(_dn(1.0 - v_hi), 0.0))
+        hi = _up(v_hi * _up(1.0 - v_lo))
+    return np.clip(lo, 0.0, None), hi
+
+
+def _slope(act: Activation, t: np.ndarray) -> np.ndarray:
+    """``g'(t)``, plainly (for choosing slopes only)."""
+    return act.derivative(t)
+
+
+def _tangent_at(act: Activation, s: np.ndarray) -> np.ndarray:
+    """``|t|`` with ``g'(t) = s`` for the S-shaped ``g`` (0 where ``s >= g'(0)``, inf where
+    ``s <= 0``); plainly, for choosing where to put a tangent."""
+    top, scale = (1.0, 1.0) if act.kind == "tanh" else (0.25, 2.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.sqrt(np.clip(1.0 - s / top, 0.0, 1.0))
+        return np.where(s >= top, 0.0, np.where(s <= 0.0, np.inf, scale * np.arctanh(r)))
+
+
+# -- intercepts, rigorously ----------------------------------------------------------------
+
+
+def _h_lo(act, s, t):
+    """A lower bound of ``g(t) - s t``."""
+    g_lo, _ = value(act, t)
+    return _dn(g_lo - _up(s * t))
+
+
+def _h_hi(act, s, t):
+    """An upper bound of ``g(t) - s t``."""
+    _, g_hi = value(act, t)
+    return _up(g_hi - _dn(s * t))
+
+
+def _tangent_term(act, s, t, a, b, lower: bool):
+    """A bound (lower if ``lower``, else upper) of ``h'(t) (z - t)`` over ``z in [a, b]``,
+    ``h' = g' - s``, ``t in [a, b]``: 0 at ``z = t``, so the bound is <= 0 (>= 0)."""
+    d_lo, d_hi = _slope_bounds(act, t)
+    hp_lo, hp_hi = _dn(d_lo - s), _up(d_hi - s)
+    da_lo, da_hi = _dn(a - t), _up(a - t)
+    db_lo, db_hi = _dn(b - t), _up(b - t)
+    if lower:
+        end = np.minimum(_mul_lo(hp_lo, hp_hi, da_lo, da_hi), _mul_lo(hp_lo, hp_hi, db_lo, db_hi))
+        return np.minimum(end, 0.0)
+    end = np.maximum(_mul_hi(hp_lo, hp_hi, da_lo, da_hi), _mul_hi(hp_lo, hp_hi, db_lo, db_hi))
+    return np.maximum(end, 0.0)
+
+
+def _smooth_extreme(act, s, lo, hi, lower: bool):
+    """Rigorous ``min`` (``lower``) or ``max`` of ``g(z) - s z`` over ``[lo, hi]`` for tanh and
+    sigmoid: convex on ``z <= 0``, concave on ``z >= 0``."""
+    inf = np.inf if lower else -np.inf
+    pick = np.minimum if lower else np.maximum
+    best = np.full(np.broadcast(s, lo, hi).shape, inf)
+    left = lo <= 0.0  # the convex piece [lo, min(hi, 0)]
+    right = hi >= 0.0  # the concave piece [max(lo, 0), hi]
+    a_c, b_c = lo, np.minimum(hi, 0.0)
+    a_v, b_v = np.maximum(lo, 0.0), hi
+    if lower:  # convex piece: tangent bound; concave piece: its ends
+        t = np.clip(-_tangent_at(act, s), a_c, b_c)
+        conv = _dn(_h_lo(act, s, t) + _tangent_term(act, s, t, a_c, b_c, True))
+        conc = np.minimum(_h_lo(act, s, a_v), _h_lo(act, s, b_v))
+    else:  # concave piece: tangent bound; convex piece: its ends
+        t = np.clip(_tangent_at(act, s), a_v, b_v)
+        conc = _up(_h_hi(act, s, t) + _tangent_term(act, s, t, a_v, b_v, False))
+        conv = np.maximum(_h_hi(act, s, a_c), _h_hi(act, s, b_c))
+    best = pick(best, np.where(left, conv, inf))
+    best = pick(best, np.where(right, conc, inf))
+    return best
+
+
+def _kinks(act: Activation):
+    """``[(k_lo, k_hi, g_k)]``: each kink of a piecewise-linear ``g`` as an enclosure of where
+    it is, and the exact value there."""
+    if act.kind == "leaky_relu":
+        return [(0.0, 0.0, 0.0)]
+    if act.kind == "clip":
+        return [(v, v, v) for v in (act.low, act.high) if np.isfinite(v)]
+    out = []  # hard_sigmoid: alpha z + beta = 0 at -beta / alpha, = 1 at (1 - beta) / alpha
+    for level in (0.0, 1.0):
+        num = level - act.beta
+        num_lo, num_hi = _dn(num), _up(num)  # alpha > 0
+        out.append((float(_dn(num_lo / act.alpha)), float(_up(num_hi / act.alpha)), level))
+    return out
+
+
+def _pwl_extreme(act, s, lo, hi, lower: bool):
+    """Rigorous ``min``/``max`` of ``g(z) - s z`` over ``[lo, hi]`` for a piecewise-linear
+    ``g``: at an end or at a kink (each kink whose enclosure meets ``[lo, hi]`` counts)."""
+    if lower:
+        best = np.minimum(_h_lo(act, s, lo), _h_lo(act, s, hi))
+    else:
+        best = np.maximum(_h_hi(act, s, lo), _h_hi(act, s, hi))
+    for k_lo, k_hi, g_k in _kinks(act):
+        inside = (k_hi >= lo) & (k_lo <= hi)
+        if lower:  # g_k - s k >= g_k - max(s k_lo, s k_hi)
+            h = _dn(g_k - _up(np.maximum(s * k_lo, s * k_hi)))
+            best = np.where(inside, np.minimum(best, h), best)
+        else:
+            h = _up(g_k - _dn(np.minimum(s * k_lo, s * k_hi)))
+            best = np.where(inside, np.maximum(best, h), best)
+    return best
+
+
+def _op_error(act: Activation, lo, hi, dtype, ends=None) -> np.ndarray:
+    """onnxruntime's error of the op on ``[lo, hi]`` (``Activation.output_error``), from the
+    enclosures ``ends`` of ``g`` at ``lo`` and ``hi`` where they are at hand."""
+    if act.piecewise_linear:
+        return act.output_error(lo, hi, dtype)
+    if ends is None:
+        ends = (*value(act, lo), *value(act, hi))
+    top = np.maximum(
+        np.maximum(np.abs(ends[0]), np.abs(ends[1])), np.maximum(np.abs(ends[2]), np.abs(ends[3]))
+    )
+    return act.output_error(lo, hi, dtype, top=top)
+
+
+def intercept(act: Activation, s, lo, hi, lower: bool, dtype, err=None) -> np.ndarray:
+    """For slopes ``s``: ``b`` with ``s z + b <= act(z)`` (``lower``) or ``act(z) <= s z + b``
+    for every ``z`` in ``[lo, hi]``, onnxruntime's error (``err``, computed if None)
+    included."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        extreme = _pwl_extreme if act.piecewise_linear else _smooth_extreme
+        b = extreme(act, s, lo, hi, lower)
+        if err is None:
+            err = _op_error(act, lo, hi, dtype)
+        return np.where(err > 0.0, _dn(b - err) if lower else _up(b + err), b)
+
+
+# -- images ---------------------------------------------------------------------------------
+
+
+def image(act: Activation, lo: np.ndarray, hi: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """``(a_lo, a_hi)`` bounding onnxruntime's ``act(z)`` for every model-precision ``z`` in
+    ``[lo, hi]``: the monotone image (tanh, sigmoid), or the extremes over the ends and the
+    kinks (piecewise linear, which need not be monotone), widened by the op's error."""
+    return _image(act, lo, hi, dtype)[:2]
+
+
+def _image(act: Activation, lo, hi, dtype):
+    """(a_lo, a_hi, err): the image and onnxruntime's error on the interval."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        l_lo, l_hi = value(act, lo)
+        u_lo, u_hi = value(act, hi)
+        out_lo, out_hi = np.minimum(l_lo, u_lo), np.maximum(l_hi, u_hi)
+        if act.piecewise_linear:
+            for k_lo, k_hi, g_k in _kinks(act):
+                inside = (k_hi >= lo) & (k_lo <= hi)
+                out_lo = np.where(inside, np.minimum(out_lo, g_k), out_lo)
+                out_hi = np.where(inside, np.maximum(out_hi, g_k), out_hi)
+        err = _op_error(act, lo, hi, dtype, (l_lo, l_hi, u_lo, u_hi))
+        positive = err > 0.0
+        out_lo = np.where(positive, _dn(out_lo - err), out_lo)
+        return out_lo, np.where(positive, _up(out_hi + err), out_hi), err
+
+
+# -- slopes ---------------------------------------------------------------------------------
+
+
+def _pwl_slopes(act, lo, hi, lower: bool):
+    """The slope whose line is best at the midpoint (the area between line and ``g`` is the
+    width times that gap, less a constant): among the slopes between two of the candidate
+    points (the ends and the kinks inside), where the optimum of a piecewise-linear ``g``
+    lies. Plain float arithmetic: any slope is sound."""
+    points = [lo, hi]
+    for k_lo, _, _ in _kinks(act):
+        points.append(np.where((k_lo > lo) & (k_lo < hi), k_lo, lo))  # absent: a copy of lo
+    z = np.stack(points)
+    g = act(z)
+    m = 0.5 * (lo + hi)
+    best_s = np.zeros_like(lo)
+    best = np.full(lo.shape, -np.inf if lower else np.inf)
+    for i in range(len(points)):
+        for j in range(i + 1, len(points)):
+            dz = z[j] - z[i]
+            s = np.where(dz != 0.0, (g[j] - g[i]) / np.where(dz != 0.0, dz, 1.0), np.nan)
+            at_m = g + s * (m - z)  # each candidate point's line value at the midpoint
+            score = at_m.min(axis=0) if lower else at_m.max(axis=0)
+            better = (score > best) if lower else (score < best)
+            better &= np.isfinite(score)
+            best = np.where(better, score, best)
+            best_s = np.where(better, s, best_s)
+    return best_s
+
+
+def _tangent_through(act, lo, hi):
+    """For S-shaped ``g`` and ``lo < 0 < hi``: the point ``d`` in ``[0, hi]`` whose tangent passes
+    through ``(lo, g(lo))`` (bisection; ``hi`` where there is none)."""
+    g_l = act(lo)
+    a, b = np.zeros_like(lo), hi.copy()
+    for _ in range(_BISECTIONS):
+        d = 0.5 * (a + b)
+        f = act(d) + _slope(act, d) * (lo - d) - g_l  # increasing in d on the concave side
+        a, b = np.where(f < 0.0, d, a), np.where(f < 0.0, b, d)
+    return b
+
+
+def _upper_smooth_slope(act, lo, hi):
+    """The slope of the upper line of tanh or sigmoid on ``[lo, hi]`` that is best at the
+    midpoint ``m``: the chord where it lies above ``g`` (convex part, or a chord from ``lo``
+    that meets the concave part at ``hi`` from above); else the tangent at ``m`` if it passes
+    above ``(lo, g(lo))``, else the tangent through ``(lo, g(lo))``."""
+    m = 0.5 * (lo + hi)
+    width = hi - lo
+    g_l, g_u = act(lo), act(hi)
+    at_m = _slope(act, m)
+    chord = np.where(width > 0.0, (g_u - g_l) / np.where(width > 0.0, width, 1.0), at_m)
+    s = np.where(hi <= 0.0, chord, at_m)  # convex part only: chord; concave only: tangent
+    # straddling 0 with the chord cutting into the concave part: a tangent
+    tangent = (lo < 0.0) & (hi > 0.0) & (width > 0.0) & ~(chord <= _slope(act, hi))
+    s = np.where((lo < 0.0) & (hi > 0.0) & ~tangent, chord, s)
+    if tangent.any():
+        d = _tangent_through(act, lo[tangent], hi[tangent])
+        s[tangent] = np.where(m[tangent] >= d, at_m[tangent], _slope(act, d))
+    return s
+
+
+def slopes(act: Activation, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(ls, us)``: the lower and upper lines' slopes on ``[lo, hi]``."""
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        if act.piecewise_linear:
+            ls, us = _pwl_slopes(act, lo, hi, True), _pwl_slopes(act, lo, hi, False)
+        else:  # S-shaped and point-symmetric: the lower line mirrors the upper one of -g(-z)
+            us = _upper_smooth_slope(act, lo, hi)
+            ls = _upper_smooth_slope(act, -hi, -lo)
+        bad = ~(np.isfinite(ls) & np.isfinite(us))
+        return np.where(bad, 0.0, ls), np.where(bad, 0.0, us)
+
+
+def relax(act: Activation, lo: np.ndarray, hi: np.ndarray, dtype):
+    """``(ls, lb, us, ub)``: ``ls z + lb <= act(z) <= us z + ub`` for every model-precision
+    ``z`` in ``[lo, hi]`` (onnxruntime's evaluation, exact arithmetic on these floats)."""
+    return relax_and_image(act, lo, hi, dtype)[:4]
+
+
+def relax_and_image(act: Activation, lo: np.ndarray, hi: np.ndarray, dtype):
+    """``(ls, lb, us, ub, a_lo, a_hi)``: :func:`relax` and :func:`image` together."""
+    a_lo, a_hi, err = _image(act, lo, hi, dtype)
+    ls, us = slopes(act, lo, hi)
+    lb = intercept(act, ls, lo, hi, True, dtype, err)
+    return ls, lb, us, intercept(act, us, lo, hi, False, dtype, err), a_lo, a_hi
+
+
+def unstable(act: Activation, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Neurons whose lines are not exact on ``[lo, hi]``, for which a tighter ``[lo, hi]``
+    pays: an interval with a kink inside (piecewise linear), or of positive width."""
+    if not act.piecewise_linear:
+        return hi > lo
+    out = np.zeros(np.broadcast(lo, hi).shape, dtype=bool)
+    for k_lo, k_hi, _ in _kinks(act):
+        out |= (lo < k_hi) & (hi > k_lo)
+    return out
