@@ -21,7 +21,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ivspec.engine import activations, kernels
+from ivspec.engine import activations, heads, kernels
 from ivspec.engine import reference as ref
 from ivspec.engine.bisect import DeadlinePassed
 from ivspec.floats import (
@@ -395,9 +395,21 @@ class Bounder:
         self.deadline: float | None = None
         """A ``time.perf_counter()`` value: a :meth:`bound` call still running then raises
         :class:`DeadlinePassed` (checked between layers, so a deep network stops in time)."""
-        self._exponent = atom_exponents(coeffs, consts)
+        # a network ending in Softmax/LogSoftmax: the rows bounded are differences of pairs of
+        # logits, turned into sign bounds of the atoms (docs/soundness.md §10)
+        self._head = (
+            heads.HeadAtoms.of(network.head, network.n_outputs, coeffs, consts)
+            if network.head is not None
+            else None
+        )
+        rows, row_consts = coeffs, consts
+        if self._head is not None:
+            rows = self._head.rows()
+            row_consts = np.zeros(rows.shape[0])
+        self._rows = rows.shape[0]
+        self._exponent = atom_exponents(rows, row_consts)
         self.layers = engine_layers(
-            network, np.ldexp(coeffs, -self._exponent[:, None]), np.ldexp(consts, -self._exponent)
+            network, np.ldexp(rows, -self._exponent[:, None]), np.ldexp(row_consts, -self._exponent)
         )
         self._limit = overflow_limit(network.dtype)
         self._pool: ThreadPoolExecutor | None = None
@@ -493,7 +505,13 @@ class Bounder:
         def chunk(s):
             return self._bound_chunk(lo[s], hi[s], linear, prior and (prior[0][s], prior[1][s]))
 
-        return self._run(lo, hi, self.n_atoms, linear, chunk, self.method == "symbolic")
+        res = self._run(lo, hi, self._rows, linear, chunk, self.method == "symbolic")
+        if self._head is None:
+            return res
+        # a head's atoms: sign bounds from the pairs of logits (§10)
+        lower, upper = self._head.signs(res.lower, res.upper)
+        fn = self._head.linear(res.lower, res.upper, res.linear, lower, upper) if linear else None
+        return AtomBounds(lower, upper, res.influence, fn, res.hidden)
 
     def relaxation_influence(
         self, lo: np.ndarray, hi: np.ndarray, hidden: tuple[np.ndarray, np.ndarray]
@@ -555,6 +573,8 @@ class Bounder:
         """
         if self.method != "symbolic":
             raise ValueError("bound_margin needs the symbolic method")
+        if self._head is not None:
+            raise ValueError("bound_margin is not available for a network with a Softmax head")
         lo, hi = self._boxes(lo, hi)
         weights = np.asarray(weights, dtype=np.float64)
         if weights.shape != (lo.shape[0], self.n_atoms) or not np.all(np.isfinite(weights)):

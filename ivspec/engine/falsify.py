@@ -131,7 +131,9 @@ def _deciding_atoms(values: np.ndarray):
 
 def forward_masks(network: Network, x: np.ndarray) -> tuple[np.ndarray, list]:
     """float64 outputs (B, n_out) and each layer's ReLU pattern (None where it has no
-    activation; for the other activations, their derivative at the point).
+    activation; for the other activations, their derivative at the point). For a network
+    with a Softmax head the outputs are its logits: the atoms it may have compare outputs,
+    whose order the head keeps.
 
     Screening only: a value past the float range is inf or NaN, quietly (confirmation runs
     onnxruntime, and NaN margins never pass the screen)."""

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ivspec.floats import FLOAT64_UNIT, gamma
-from ivspec.network.network import Network, declared_input
+from ivspec.floats import FLOAT32_UNIT, FLOAT64_UNIT, gamma
+from ivspec.network.network import SOFTMAX_ABS, Network, declared_input, softmax_error
 
 CHECK_SAMPLES = 8
 """Random inputs (uniform in [-1, 1], plus the origin) replayed at load time."""
@@ -46,7 +46,32 @@ def _error_bound(network: Network, a, d_ort, d_fwd) -> np.ndarray:
         a = layer.activation(z)
         if layer.activation.kind not in ("identity", "relu"):  # ReLU: 1-Lipschitz, exact
             d_fwd, d_ort = _through(layer, z, a, d_fwd, d_ort, network.dtype)
+    if network.head is not None:
+        return head_bound(network.head, a, (d_ort + d_fwd) * _GROW)
     return (d_ort + d_fwd) * _GROW
+
+
+def head_bound(head: str, y: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """(B, n) bound on ``|onnxruntime's head of its logits - float64 head of y|`` when
+    onnxruntime's logits are within ``d`` of ``y`` (for the load-time check; the engine
+    never bounds the probabilities). A row moved by at most ``D`` changes each softmax
+    output by a factor ``e^(+-2D)`` and each log-softmax one by ``2D``; onnxruntime's own
+    rounding of ``t = y - max`` adds ``u |t|`` to that, its Softmax ``softmax_error(n)``, and its
+    LogSoftmax ``u |t - L|`` and the error of ``L = log sum`` (``softmax_error`` again)."""
+    from ivspec.network.network import apply_head
+
+    u = FLOAT32_UNIT
+    rho = softmax_error(y.shape[1])
+    shift = d.max(axis=1, keepdims=True)
+    spread = (y.max(axis=1, keepdims=True) - y.min(axis=1, keepdims=True)) + 2 * shift
+    out = apply_head(head, y)
+    if head == "Softmax":
+        grow = np.expm1(2.0 * (shift + u * spread))
+        bound = out * (grow * (1.0 + rho) + rho) + 2.0 * SOFTMAX_ABS
+    else:
+        top = np.log(y.shape[1]) + 1.0
+        bound = 2.0 * shift + u * (2.0 * spread + top) + rho * top
+    return (bound + 1e-13 * (1.0 + np.abs(out))) * _GROW
 
 
 def _through(layer, z, a, d_fwd, d_ort, dtype):
@@ -106,7 +131,7 @@ def check_against_onnxruntime(
             )
         )
     with np.errstate(over="ignore", invalid="ignore"):  # _compare refuses what overflows
-        mine_out = network.forward(x)
+        mine_out = network.forward(x)  # through the head, if any
     worst = 0.0
     if inner is not None:  # layer by layer first: a failure names its layer
         for k, layer in enumerate(network.layers):

@@ -26,6 +26,22 @@ and numpy's own loops document 4 ulps or better (``2^-50``);
 tests/network/test_activations.py checks the functions against mpmath."""
 FUNCTION_ABS = 2.0**-1060
 """Absolute slack beside ``FUNCTION_REL``: results that underflow to subnormals or 0."""
+
+
+def softmax_error(n: int) -> float:
+    """What the bounds assume of onnxruntime's float32 Softmax (MLAS) over ``n`` values:
+    each output within ``softmax_error(n)`` of its magnitude, plus ``SOFTMAX_ABS``, of the
+    exact softmax of ``t = fl(y - max y)``, the shifted logits as it computes them. Twice
+    a rounding budget: 8 ulps for its exp (onnxruntime's Exp op: 0.87), ``gamma_n`` for
+    the sum, two for the reciprocal and the product: ``2 (10 + n) 2^-24``. Measured at most
+    ``5.5 * 2^-24`` on random rows of 2 to 33 values (this gives 24 to 86);
+    tests/network/test_heads.py checks a quarter of it. Not an exhaustive sweep
+    (docs/soundness.md §10)."""
+    return 2.0 * (10 + n) * 2.0**-24
+
+
+SOFTMAX_ABS = 2.0**-100
+"""Absolute slack beside ``SOFTMAX_REL``: outputs that underflow or are flushed."""
 _APPROXIMATED = {"tanh": "Tanh", "sigmoid": "Sigmoid"}
 """Kinds onnxruntime computes with approximations (``ivspec.network.ort_error``)."""
 
@@ -321,8 +337,14 @@ class Network:
     load_seconds: float | None = None
     """Seconds ``load_network`` took (reading, tracing, the onnxruntime check); None when
     the network was not loaded from ONNX."""
+    head: str | None = None
+    """``"Softmax"`` or ``"LogSoftmax"`` when the model ends with one: the layers then
+    compute its input, the logits, and the model's outputs are the head of them. The
+    engine bounds decisions on the logits (docs/soundness.md §10)."""
 
     def __post_init__(self) -> None:
+        if self.head not in (None, *HEADS):
+            raise ValueError(f"unknown head {self.head!r} (expected one of {HEADS})")
         object.__setattr__(self, "layers", tuple(self.layers))
         object.__setattr__(self, "dtype", np.dtype(self.dtype))
         if not self.layers:
@@ -344,7 +366,12 @@ class Network:
         return hashlib.sha256(self.onnx_bytes).hexdigest()
 
     def forward(self, x: np.ndarray) -> np.ndarray:
-        """Exact-weight float64 evaluation of a batch (B, n_inputs) -> (B, n_outputs)."""
+        """Exact-weight float64 evaluation of a batch (B, n_inputs) -> (B, n_outputs): the
+        model's outputs (through its head, if it has one)."""
+        return apply_head(self.head, self.logits(x))
+
+    def logits(self, x: np.ndarray) -> np.ndarray:
+        """The layers' float64 evaluation: the outputs, or the head's input if there is one."""
         a = np.atleast_2d(np.asarray(x, dtype=np.float64))
         for layer in self.layers:
             a = layer.activation(a @ layer.weight.T + layer.bias)
@@ -372,6 +399,22 @@ class Network:
             out = session.run([self.output_name], {self.input_name: row.reshape(shape)})[0]
             rows.append(np.asarray(out, dtype=np.float64).reshape(-1))
         return np.stack(rows)
+
+
+HEADS = ("Softmax", "LogSoftmax")
+"""The last ops a network may end with (``Network.head``)."""
+
+
+def apply_head(head: str | None, y: np.ndarray) -> np.ndarray:
+    """``head`` of logits ``y`` (B, n) in float64 (shifted by the row maximum first)."""
+    if head is None:
+        return y
+    with np.errstate(over="ignore", invalid="ignore"):
+        t = y - y.max(axis=1, keepdims=True)
+        if head == "LogSoftmax":
+            return t - np.log(np.exp(t).sum(axis=1, keepdims=True))
+        e = np.exp(t)
+        return e / e.sum(axis=1, keepdims=True)
 
 
 def declared_input(session) -> np.dtype:

@@ -43,6 +43,7 @@ SUPPORTED_OPS = (
     "HardSigmoid",
     "Identity",
     "LeakyRelu",
+    "LogSoftmax",
     "MatMul",
     "Mul",
     "Relu",
@@ -50,6 +51,7 @@ SUPPORTED_OPS = (
     "Shape",
     "Sigmoid",
     "Slice",
+    "Softmax",
     "Squeeze",
     "Sub",
     "Tanh",
@@ -58,6 +60,8 @@ SUPPORTED_OPS = (
 """ONNX op types (default domain) the loader understands."""
 ACTIVATION_OPS = frozenset(("Clip", "HardSigmoid", "LeakyRelu", "Relu", "Sigmoid", "Tanh"))
 """The ops that close a layer with an activation."""
+HEAD_OPS = frozenset(("Softmax", "LogSoftmax"))
+"""Ops accepted as the model's last op only (``Network.head``): the layers end at the logits."""
 _UNBOUNDED = {
     op: f"onnxruntime computes {op} with Eigen's vectorised exp/log, whose error is not "
     "established for ivspec's bounds (docs/soundness.md §9)"
@@ -307,6 +311,10 @@ class _Builder:
         self.boundaries: list[str] = []
         """ONNX tensor names between layers: the input, then each layer's output."""
         self.base = 0
+        self.head: str | None = None
+        """The Softmax or LogSoftmax the model ends with, once read; its output is the layer
+        input ``head_base``, which no op may read."""
+        self.head_base = -2
 
     def fail(
         self, message: str, op: str | None = None, node: str | None = None, help: str | None = None
@@ -374,6 +382,8 @@ class _Builder:
         if out.name not in values:
             raise self.fail(f"no node computes the output '{out.name}'")
         result = values[out.name]
+        if self.head is not None and result.base != self.head_base:
+            raise self.fail(f"a {self.head} is supported only as the op computing the output")
         if result.is_const:
             raise self.fail("the output does not depend on the input")
         if result.dtype is not None:
@@ -404,6 +414,7 @@ class _Builder:
             source=self.path,
             opset=opset,
             ops=tuple(sorted({n.op_type for n in graph.node})),
+            head=self.head,
         )
 
     # -- graph signature --------------------------------------------------------------------
@@ -493,6 +504,13 @@ class _Builder:
                     name,
                 )
             value = values[tensor_name]
+            if self.head is not None and value.base == self.head_base:
+                raise self.fail(
+                    f"node '{name}' ({op}) reads the output of the model's {self.head}, which "
+                    "is supported only as the model's last op",
+                    op,
+                    name,
+                )
             if not value.is_const:
                 self._current(value, op, name)
                 if value.dtype is not None and op not in _NO_ARITHMETIC:
@@ -504,6 +522,7 @@ class _Builder:
             args.append(value)
 
         outputs = [o for o in node.output]
+        self._inputs = list(node.input)
         with np.errstate(over="ignore", invalid="ignore"):  # overflow is checked below
             result, outputs = self._apply(op, ctx, attrs, args, outputs, refuse, numpy_helper)
         if len([o for o in outputs if o]) != 1 or not outputs[0]:
@@ -541,6 +560,8 @@ class _Builder:
                 raise refuse("it computes training statistics (more than one output)")
             params = [need(i, what) for i, what in enumerate(("scale", "B", "mean", "var"), 1)]
             result = ops.batchnorm(ctx, need(0, "input"), params)
+        elif op in HEAD_OPS:
+            result = self._read_head(op, need(0, "input"), ctx, refuse)
         elif op in ACTIVATION_OPS:
             before = len(self.layers)
             act = self._activation(op, ctx, args, refuse)
@@ -710,6 +731,37 @@ class _Builder:
         if data.size != 1:
             raise refuse(f"its {what} is not a scalar")
         return float(data[0])
+
+    def _read_head(self, op: str, x: ops.Traced, ctx, refuse) -> ops.Traced:
+        """A final Softmax or LogSoftmax over every value of a batch row: the layers end at
+        its input (the logits), which the load-time check compares layer by layer."""
+        if x.is_const:
+            raise refuse("its input is a constant")
+        if self.dtype != np.float32:
+            raise refuse(
+                "a float64 Softmax: how onnxruntime rounds it is established for float32 "
+                "models only (docs/soundness.md §10)"
+            )
+        shape, rank = x.shape, len(x.shape)
+        axis = int(ctx.attrs.get("axis", 1 if self.opset < 13 else -1))
+        if not -rank <= axis < rank:
+            raise refuse(f"its axis {axis} is out of range for rank {rank}")
+        axis %= rank
+        batch = x.batch if isinstance(x.batch, int) and x.batch >= 0 else None
+        if self.opset < 13:  # over everything from ``axis`` on, per index before it
+            whole = all(d == 1 for d in shape[:axis]) and (batch is None or batch < axis)
+        else:  # along ``axis`` alone
+            others = [d for i, d in enumerate(shape) if i != axis]
+            whole = all(d == 1 for d in others) and batch != axis
+        if not whole:
+            raise refuse(f"its axis {axis} does not run over every value of a row of shape {shape}")
+        if x.touched or not self.layers:  # the logits: the layer that ends here
+            self.layers.append(self._layer(x, IDENTITY, where=f"the {op}'s input"))
+            self.boundaries.append(self._inputs[0])
+        self.head = op
+        self.base += 1
+        self.head_base = self.base
+        return ops.layer_input(x.shape, self.base, x.batch)
 
     def _activate(self, x: ops.Traced, act: Activation, refuse, out: str) -> ops.Traced:
         if x.is_const:
