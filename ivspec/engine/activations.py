@@ -261,6 +261,30 @@ def _image(act: Activation, lo, hi, dtype):
         return out_lo, np.where(positive, _up(out_hi + err), out_hi), err
 
 
+def interval_image(act: Activation, cz, rad, dtype) -> tuple[np.ndarray, np.ndarray]:
+    """An interval step's ``cz -+ rad`` (moved outward) through the activation, held again as
+    a centre and radius: the numpy twin of :func:`interval_image_fused`."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return enclose(*image(act, down(cz - rad), up(cz + rad), dtype))
+
+
+def interval_image_fused(act: Activation, cz, rz, widen, dtype):
+    """:func:`interval_image` of ``cz -+ rz widen`` for tanh and sigmoid: the ends by a
+    kernel, the function by numpy's vector loops, the rest by ``kernels.smooth_enclose``
+    (the same operations, one pass)."""
+    from ivspec.engine import kernels
+    from ivspec.network.ort_error import error_bound
+
+    ulps, absolute = error_bound(act.ort_op, dtype)
+    info = np.finfo(dtype)
+    rel = FUNCTION_REL if act.kind == "tanh" else 4.0 * FUNCTION_REL
+    lo, hi = kernels.outward_ends(cz, rz, widen)
+    with np.errstate(over="ignore", invalid="ignore"):
+        v, w = act(lo), act(hi)
+    spacing, subnormal = 2.0**-info.nmant, 2.0 ** (info.minexp - info.nmant)
+    return kernels.smooth_enclose(v, w, rel, FUNCTION_ABS, ulps, absolute, spacing, subnormal)
+
+
 # -- slopes ---------------------------------------------------------------------------------
 
 

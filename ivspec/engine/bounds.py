@@ -714,8 +714,11 @@ def interval_reference(
     hi: np.ndarray,
     deadline: float | None = None,
     limit: float | None = None,
+    fused: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Sound interval bounds of the last engine layer (float64 numpy, docs/soundness.md §4).
+    """Sound interval bounds of the last engine layer (float64 numpy, docs/soundness.md §4;
+    with ``fused``, tanh and sigmoid layers through ``activations.interval_image_fused``,
+    §9).
 
     A box where a value overflows, or where onnxruntime's may reach ``limit``, gets
     ``(-inf, +inf)`` (§7)."""
@@ -734,11 +737,11 @@ def interval_reference(
                 return _void(*ref.outward(cz, rz * widen), bad)
             if layer.exact_activation:
                 c, r = ref.relu_centre_radius(cz, rz, widen, layer.relu)
+            elif fused and layer.activation.ort_op is not None:  # tanh, sigmoid (§9)
+                act = layer.activation
+                c, r = activations.interval_image_fused(act, cz, rz, widen, layer.dtype)
             else:  # the activation's image of the outward bounds, enclosed again (§9)
-                rad = rz * widen
-                z_lo, z_hi = activations.down(cz - rad), activations.up(cz + rad)
-                image = activations.image(layer.activation, z_lo, z_hi, layer.dtype)
-                c, r = activations.enclose(*image)
+                c, r = activations.interval_image(layer.activation, cz, rz * widen, layer.dtype)
     raise AssertionError("unreachable")
 
 
@@ -1320,7 +1323,8 @@ def warm_kernels() -> None:
     a property's clock starts. Everything per problem (the bounder, its first bound)
     counts against the property's timeout. The tiny float32 networks here take every
     kernel's path: scale-form and general-form hidden steps, the final step, and the
-    symbolic pass's ReLU step on unstable neurons and its two-sided step (a leaky ReLU).
+    symbolic pass's ReLU step on unstable neurons, its two-sided step (a leaky ReLU) and
+    tanh's interval image.
     """
     from ivspec.network.network import AffineLayer
 
@@ -1331,10 +1335,15 @@ def warm_kernels() -> None:
         AffineLayer.dense(np.ones((1, 2)), np.zeros(1), False, np.float32),
     )
     net = Network(layers, b"", "x", "y", (None, 2), (None, 1), np.float32)
-    # and a leaky ReLU layer: the two-sided backward step of the other activations
-    leaky = Activation("leaky_relu", alpha=0.5)
+    # and a leaky ReLU and a tanh layer: the two-sided backward step of the other
+    # activations, and tanh's interval image
+    leaky, tanh = Activation("leaky_relu", alpha=0.5), Activation("tanh")
     other = Network(
-        (AffineLayer.dense(mix, np.zeros(2), leaky, np.float32), layers[-1]),
+        (
+            AffineLayer.dense(mix, np.zeros(2), leaky, np.float32),
+            AffineLayer.dense(mix, np.zeros(2), tanh, np.float32),
+            layers[-1],
+        ),
         b"",
         "x",
         "y",
@@ -1346,7 +1355,10 @@ def warm_kernels() -> None:
         Bounder(net, np.ones((1, 1)), np.zeros(1), method=method).bound(
             np.zeros((2, 2)), np.ones((2, 2))
         )
-    Bounder(other, np.ones((1, 1)), np.zeros(1)).bound(np.zeros((2, 2)), np.ones((2, 2)))
+    for method in METHODS:
+        Bounder(other, np.ones((1, 1)), np.zeros(1), method=method).bound(
+            np.zeros((2, 2)), np.ones((2, 2))
+        )
     from ivspec.engine.volume import positive_share  # measure mode's crediting kernel
 
     positive_share(np.ones((1, 2)), np.full(1, -0.5), np.zeros((1, 2)), np.ones((1, 2)))

@@ -275,6 +275,79 @@ def _outward64(cz, rz, bias, const, widen, lower, upper):  # pragma: no cover - 
             upper[b, i] = np.nextafter(c + rad, np.inf)
 
 
+@numba.njit(inline="always", **_OPTS)
+def _dn(x):  # pragma: no cover - compiled
+    """``activations.down``: at most ``nextafter(x, -inf)`` for finite ``x``."""
+    return (x + abs(x) * -(2.0**-52)) - 2.0**-1074
+
+
+@numba.njit(inline="always", **_OPTS)
+def _up(x):  # pragma: no cover - compiled
+    """``activations.up``: at least ``nextafter(x, inf)`` for finite ``x``."""
+    return (x + abs(x) * 2.0**-52) + 2.0**-1074
+
+
+@numba.njit(**_OPTS)
+def _outward_ends(cz, rz, widen, lo, hi):  # pragma: no cover - compiled
+    """``cz -+ rz widen``, each end moved outward (``_dn``, ``_up``)."""
+    for b in range(cz.shape[0]):
+        for i in range(cz.shape[1]):
+            rad = rz[b, i] * widen
+            lo[b, i] = _dn(cz[b, i] - rad)
+            hi[b, i] = _up(cz[b, i] + rad)
+
+
+@numba.njit(**_OPTS)
+def _smooth_enclose(
+    v, w, rel, slack, ulps, absolute, spacing, subnormal, c_out, r_out
+):  # pragma: no cover - compiled
+    """From a monotone function's float64 values ``v``, ``w`` at an interval's ends (tanh,
+    the logistic): each enclosed (``rel |v| + slack``), onnxruntime's error
+    ``min(ulps max(top spacing, subnormal), absolute)`` for ``top`` the larger magnitude,
+    the image as a centre and radius (``c = (lo + hi) / 2``, ``r`` above both differences):
+    the operations of ``activations.interval_image`` in one pass (docs/soundness.md §9)."""
+    grow = 1.0 + 4.0 * FLOAT64_UNIT
+    for b in range(v.shape[0]):
+        for i in range(v.shape[1]):
+            a = v[b, i]
+            z = w[b, i]
+            a_lo = _dn(a - (rel * abs(a) + slack))
+            a_hi = _up(a + (rel * abs(a) + slack))
+            z_lo = _dn(z - (rel * abs(z) + slack))
+            z_hi = _up(z + (rel * abs(z) + slack))
+            top = max(max(abs(a_lo), abs(a_hi)), max(abs(z_lo), abs(z_hi)))
+            err = min(ulps * max(top * spacing, subnormal), absolute) * grow
+            if err != err:  # NaN
+                err = np.inf
+            lo = min(a_lo, z_lo)
+            hi = max(a_hi, z_hi)
+            if err > 0.0:
+                lo = _dn(lo - err)
+                hi = _up(hi + err)
+            c = (lo + hi) * 0.5
+            c_out[b, i] = c
+            r_out[b, i] = _up(max(hi - c, c - lo))
+
+
+def outward_ends(cz, rz, widen):
+    """(lo, hi) float64 (B, n): see ``_outward_ends``."""
+    cz = np.ascontiguousarray(cz, dtype=np.float64)
+    rz = np.ascontiguousarray(rz, dtype=np.float64)
+    lo, hi = np.empty_like(cz), np.empty_like(cz)
+    _outward_ends(cz, rz, float(widen), lo, hi)
+    return lo, hi
+
+
+def smooth_enclose(v, w, rel, slack, ulps, absolute, spacing, subnormal):
+    """(c, r) float64 (B, n): see ``_smooth_enclose``."""
+    v = np.ascontiguousarray(v, dtype=np.float64)
+    w = np.ascontiguousarray(w, dtype=np.float64)
+    c, r = np.empty_like(v), np.empty_like(v)
+    args = (rel, slack, ulps, absolute, spacing, subnormal)
+    _smooth_enclose(v, w, *(float(x) for x in args), c, r)
+    return c, r
+
+
 def enclose32(lo: np.ndarray, hi: np.ndarray, s1: float, s2: float, fed32: bool = False):
     """(c, t) float32 (B, n) for float64 boxes: see ``_enclose32``."""
     lo = np.ascontiguousarray(lo, dtype=np.float64)

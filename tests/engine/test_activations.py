@@ -251,3 +251,22 @@ def test_two_sided_shared_step_matches_the_per_row_step(n_prev):
     np.testing.assert_allclose(m_t.transpose(0, 2, 1), lam @ rel.weight, rtol=1e-12, atol=1e-12)
     for g, w in zip((d_kappa, d_abs, d_err), want, strict=True):
         np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13)
+
+
+@pytest.mark.parametrize("kind", ["tanh", "sigmoid"])
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_fused_interval_image_matches_its_twin(kind, dtype):
+    act = Activation(kind)
+    rng = np.random.default_rng(6)
+    cz = rng.normal(0, 1, (50, 40)) * 10.0 ** rng.uniform(-3, 2.5, (50, 40))
+    rz = rng.uniform(0, 1, cz.shape) * 10.0 ** rng.uniform(-8, 1, cz.shape)
+    rz[0, :4] = 0.0
+    fused = act_mod.interval_image_fused(act, cz, rz, 1.0 + 2.0**-40, dtype)
+    twin = act_mod.interval_image(act, cz, rz * (1.0 + 2.0**-40), dtype)
+    for f, t in zip(fused, twin, strict=True):
+        assert np.array_equal(f, t)  # the same operations in the same order
+    c, r = fused
+    lo, hi = act_mod.image(act, act_mod.down(cz - rz), act_mod.up(cz + rz), dtype)
+    for i in rng.choice(c.size, 300, replace=False):  # [lo, hi] inside c -+ r, exactly
+        ci, ri = Fraction(float(c.flat[i])), Fraction(float(r.flat[i]))
+        assert ci - ri <= Fraction(float(lo.flat[i])) and Fraction(float(hi.flat[i])) <= ci + ri

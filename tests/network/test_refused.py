@@ -157,3 +157,12 @@ def test_subnormal_weights_are_refused():
     nodes = [node("MatMul", ["x", "W"], ["y"], name="mm")]
     err = refused(model_bytes(nodes, {"W": tiny}, ["batch", 4], ["batch", 3]))
     assert err.node == "mm" and "subnormal" in str(err)
+
+
+@pytest.mark.parametrize("op", ["Conv", "LSTM", "GRU", "RNN", "Attention", "Einsum"])
+def test_convolutional_recurrent_and_attention_models_are_refused_naming_the_op(op):
+    domain = "com.microsoft" if op == "Attention" else ""
+    nodes = [helper.make_node(op, ["x", "W"], ["y"], name="layer", domain=domain)]
+    err = refused(model_bytes(nodes, {"W": W}, ["batch", 4], ["batch", 3]))
+    shown = f"{domain}.{op}" if domain else op
+    assert err.node == "layer" and f"unsupported op '{shown}'" in str(err)
