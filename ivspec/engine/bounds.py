@@ -525,7 +525,9 @@ class Bounder:
         n_in = self.network.n_inputs
         if n_in > RELAXATION_INPUTS or self.method != "symbolic":
             return None
-        width = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
+        with np.errstate(over="ignore", invalid="ignore"):  # a width past the float range
+            width = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
+        width = np.where(np.isfinite(width), width, np.finfo(np.float64).max)
         widest = max((layer.n_out for layer in self.layers[:-1]), default=1)
         step = max(1, RELAXATION_VALUES // (widest * n_in))  # boxes a (n_k, B, n_in) array
         if width.shape[0] > step:
