@@ -46,6 +46,11 @@ BENCHMARKS = (
         ["--write"],
         ["--ops", "Tanh", "--chunks", "1", "--float64-samples", "1000"],
     ),
+    (
+        "activation_throughput.py",
+        ["--write"],
+        ["--boxes", "4096", "--symbolic-boxes", "256", "--repeat", "1"],
+    ),
     ("shield_latency.py", [], ["--small", "--out", "{tmp}/shield.md"]),
     ("train_throughput.py", [], ["--small", "--out", "{tmp}/train.md"]),
 )
