@@ -482,6 +482,7 @@ class Bounder:
         hi: np.ndarray,
         linear: bool = False,
         prior: tuple[np.ndarray, np.ndarray] | None = None,
+        whole_interval: bool = True,
     ) -> AtomBounds:
         """Bounds on each box ``[lo[i], hi[i]]`` (float64, network units, ``lo <= hi``).
 
@@ -495,6 +496,12 @@ class Bounder:
         where nothing is known). Each layer's bounds are intersected with them before its
         unstable neurons are chosen, so a neuron the parent proved stable costs no backward
         pass and the bounds can only get tighter (docs/soundness.md §5).
+
+        ``whole_interval`` False (symbolic method) skips the whole-network interval pass that
+        is intersected with the symbolic result, so that it is never looser than the
+        interval method's: the last layer's own interval step (from the tightened bounds
+        before it) stays the intersection. Measure mode does so: on the Panda net the pass
+        never tightened a bound there and cost about a tenth of the time.
         """
         lo, hi = self._boxes(lo, hi)
         if prior is not None and self.method == "symbolic":
@@ -503,7 +510,8 @@ class Bounder:
                 raise ValueError(f"prior must be two ({lo.shape[0]}, {self.n_hidden}) arrays")
 
         def chunk(s):
-            return self._bound_chunk(lo[s], hi[s], linear, prior and (prior[0][s], prior[1][s]))
+            part = prior and (prior[0][s], prior[1][s])
+            return self._bound_chunk(lo[s], hi[s], linear, part, whole_interval)
 
         res = self._run(lo, hi, self._rows, linear, chunk, self.method == "symbolic")
         if self._head is None:
@@ -641,17 +649,20 @@ class Bounder:
     def __del__(self) -> None:
         self.close()
 
-    def _bound_chunk(self, lo: np.ndarray, hi: np.ndarray, linear: bool = False, prior=None):
+    def _bound_chunk(
+        self, lo: np.ndarray, hi: np.ndarray, linear=False, prior=None, whole_interval=True
+    ):
         """(lower, upper, influence, LinearBounds or None[, hidden bounds]) of the atoms on a
         chunk of boxes (the hidden bounds with the symbolic method)."""
         width = hi - lo
         deadline, limit = self.deadline, self._limit
-        if self._layers32 is not None:  # float32 models: float32 GEMMs, u = 2^-24 widening
+        whole = self.method == "interval" or whole_interval
+        if self._layers32 is not None and whole:  # float32 models: float32 GEMMs, u = 2^-24
             lower, upper = interval32(self._layers32, lo, hi, fed32=True, deadline=deadline)
             if self.method == "interval":
                 return self._constant(lower, upper, width * self._sensitivity, linear)
         flo, fhi = fed_box(lo, hi, self.network.dtype)
-        if self._layers32 is None:
+        if self._layers32 is None and whole:
             lower, upper = interval_reference(self.layers, flo, fhi, deadline=deadline, limit=limit)
             if self.method == "interval":
                 return self._constant(lower, upper, width * self._sensitivity, linear)
@@ -659,7 +670,9 @@ class Bounder:
             sym_lo, sym_hi, lam, fn, hidden = _symbolic(
                 self.layers, flo, fhi, True, deadline, limit, linear, prior=prior
             )
-        lower, upper = self._unscale(np.maximum(lower, sym_lo), np.minimum(upper, sym_hi))
+        if whole:
+            sym_lo, sym_hi = np.maximum(lower, sym_lo), np.minimum(upper, sym_hi)
+        lower, upper = self._unscale(sym_lo, sym_hi)
         if linear:
             fn = self._unscale_linear(self._in_x(fn, lo, hi, flo, fhi), lower, upper)
         return lower, upper, lam * width, fn, hidden

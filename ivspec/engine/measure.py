@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ivspec.engine import bisect as bs
+from ivspec.engine.bounds import Bounder
 from ivspec.engine.result import Reason
 from ivspec.engine.volume import positive_share
 from ivspec.problem import KLEENE, MINMAX, AtomRef, Formula, Or, columns, evaluate
@@ -271,7 +272,7 @@ def measure(
 
             # 2. bound
             try:
-                bounds = task.bounder.bound(lo, hi, linear=True)
+                bounds = bound(task.bounder, lo, hi)
             except bs.DeadlinePassed:
                 out.stop = Reason.TIMEOUT
                 break
@@ -345,6 +346,14 @@ def recorded_halfspaces(safe, coef, const) -> tuple[np.ndarray, np.ndarray]:
     constant -inf (none)."""
     has = safe > 0
     return np.where(has[:, None], coef, 0.0), np.where(has, const, -np.inf)
+
+
+def bound(bounder, lo: np.ndarray, hi: np.ndarray):
+    """The bounds with their linear functions; a bounder that can (``Bounder``) skips its
+    whole-network interval pass (``whole_interval=False``: never a tighter bound here)."""
+    if isinstance(bounder, Bounder):
+        return bounder.bound(lo, hi, linear=True, whole_interval=False)
+    return bounder.bound(lo, hi, linear=True)
 
 
 def split_scores(bounder, bounds, atoms, rows, lo, hi) -> np.ndarray | None:

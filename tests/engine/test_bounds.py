@@ -285,3 +285,19 @@ def test_the_exact_range_lies_inside_the_bounds(seed):
                 low, high = _milp_range(weights, biases, lo[b], hi[b], coeffs[i], consts[i])
                 assert res.lower[b, i] <= low + tol * (1 + abs(low))
                 assert res.upper[b, i] >= high - tol * (1 + abs(high))
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("seed", range(4))
+def test_bounds_without_the_whole_network_interval_pass_stay_sound(seed, dtype):
+    # measure mode's bounds (whole_interval=False): onnxruntime's values stay inside, and
+    # the linear functions are the same as with the pass
+    net, coeffs, consts, rng = _random_case(seed, dtype)
+    lo, hi = _boxes(rng, net.n_inputs, 24, dtype)
+    values = _onnx_atoms(net, coeffs, consts, _samples(rng, lo, hi, 40))
+    bounder = Bounder(net, coeffs, consts)
+    lean = bounder.bound(lo, hi, linear=True, whole_interval=False)
+    full = bounder.bound(lo, hi, linear=True)
+    assert np.all(values >= lean.lower[:, None, :]) and np.all(values <= lean.upper[:, None, :])
+    assert np.all(lean.lower <= full.lower) and np.all(lean.upper >= full.upper)
+    assert np.array_equal(lean.linear.lower_coef, full.linear.lower_coef)
