@@ -390,35 +390,13 @@ def relax_rows(m, lower_slope, upper_slope, offset, eta, bias, g_off, lower_offs
     kappa = np.zeros((n_box, n_row))
     k_abs = np.zeros((n_box, n_row))
     err = np.zeros((n_box, n_row))
+    slopes = (np.ascontiguousarray(lower_slope), np.ascontiguousarray(upper_slope))
+    offsets = (np.ascontiguousarray(offset),)
+    kernel = _relax_rows
     if lower_offset is not None:
-        _relax_rows_two_sided(
-            m,
-            np.ascontiguousarray(lower_slope),
-            np.ascontiguousarray(upper_slope),
-            np.ascontiguousarray(offset),
-            np.ascontiguousarray(lower_offset),
-            np.ascontiguousarray(eta),
-            np.ascontiguousarray(bias, dtype=np.float64),
-            float(g_off),
-            lam,
-            kappa,
-            k_abs,
-            err,
-        )
-        return lam, kappa, k_abs, err
-    _relax_rows(
-        m,
-        np.ascontiguousarray(lower_slope),
-        np.ascontiguousarray(upper_slope),
-        np.ascontiguousarray(offset),
-        np.ascontiguousarray(eta),
-        np.ascontiguousarray(bias, dtype=np.float64),
-        float(g_off),
-        lam,
-        kappa,
-        k_abs,
-        err,
-    )
+        offsets, kernel = (*offsets, np.ascontiguousarray(lower_offset)), _relax_rows_two_sided
+    rest = (np.ascontiguousarray(eta), np.ascontiguousarray(bias, dtype=np.float64), float(g_off))
+    kernel(m, *slopes, *offsets, *rest, lam, kappa, k_abs, err)
     return lam, kappa, k_abs, err
 
 

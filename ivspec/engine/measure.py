@@ -42,7 +42,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ivspec.engine import bisect as bs
-from ivspec.engine.bounds import Bounder
 from ivspec.engine.result import Reason
 from ivspec.engine.volume import positive_share
 from ivspec.problem import KLEENE, MINMAX, AtomRef, Formula, Or, columns, evaluate
@@ -272,7 +271,8 @@ def measure(
 
             # 2. bound
             try:
-                bounds = bound(task.bounder, lo, hi)
+                # the whole-network interval pass never tightens a bound here (Bounder.bound)
+                bounds = task.bounder.bound(lo, hi, linear=True, whole_interval=False)
             except bs.DeadlinePassed:
                 out.stop = Reason.TIMEOUT
                 break
@@ -346,14 +346,6 @@ def recorded_halfspaces(safe, coef, const) -> tuple[np.ndarray, np.ndarray]:
     constant -inf (none)."""
     has = safe > 0
     return np.where(has[:, None], coef, 0.0), np.where(has, const, -np.inf)
-
-
-def bound(bounder, lo: np.ndarray, hi: np.ndarray):
-    """The bounds with their linear functions; a bounder that can (``Bounder``) skips its
-    whole-network interval pass (``whole_interval=False``: never a tighter bound here)."""
-    if isinstance(bounder, Bounder):
-        return bounder.bound(lo, hi, linear=True, whole_interval=False)
-    return bounder.bound(lo, hi, linear=True)
 
 
 def split_scores(bounder, bounds, atoms, rows, lo, hi) -> np.ndarray | None:

@@ -50,7 +50,7 @@ class LinearNetBounder:
         self.calls, self.interrupt_at = 0, interrupt_at
         self.deadline = None
 
-    def bound(self, lo, hi, linear=False):
+    def bound(self, lo, hi, linear=False, whole_interval=True):
         self.calls += 1
         if self.calls == self.interrupt_at:
             raise KeyboardInterrupt

@@ -190,17 +190,7 @@ def test_declared_twice_and_gaps():
 
 
 def _problem(cases) -> Problem:
-    n_in, n_out = cases[0].lo.shape[1], cases[0].coeffs.shape[1]
-    return Problem(
-        "p",
-        tuple(cases),
-        tuple(f"x{i}" for i in range(n_in)),
-        tuple(f"y{j}" for j in range(n_out)),
-        np.ones(n_in),
-        np.zeros(n_in),
-        np.ones(n_out),
-        np.zeros(n_out),
-    )
+    return Problem.unscaled("p", tuple(cases))
 
 
 def test_round_trip_of_constructed_problems():
