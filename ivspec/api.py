@@ -143,6 +143,10 @@ def _prepare(
         from ivspec.selection import select
 
         (problems,) = select([(spec_path or "<spec>", problems)], properties)
+    if network.head is not None:  # M008 before any property runs (spec text: at the atom)
+        from ivspec.engine.heads import check_problems
+
+        check_problems(network.head, network.n_outputs, problems)
     return _Run(network, tuple(problems), options, model_path, spec_path)
 
 
@@ -155,17 +159,19 @@ def _network(model: Any) -> tuple[Network, str | None]:
 
 
 def _problems(spec: Any, network: Network) -> tuple[list[Problem], str | None]:
-    """The problems of ``spec`` for the network's sizes, and the spec's path if a file."""
+    """The problems of ``spec`` for the network's sizes (and its head: M008 at the atom),
+    and the spec's path if a file."""
     from ivspec.lang import load_problems, open_problems
 
+    sizes = (network.n_inputs, network.n_outputs)
     match spec:
         case Problem():
             return [spec], None
         case str() | os.PathLike():
             path = os.fspath(spec)
-            return list(open_problems(path, network.n_inputs, network.n_outputs)), path
+            return list(open_problems(path, *sizes, head=network.head)), path
         case []:
             raise SpecError(Diagnostic("E702", "no property to check"))
         case [Problem(), *_] if all(isinstance(p, Problem) for p in spec):
             return list(spec), None
-    return list(load_problems(spec, network.n_inputs, network.n_outputs)), None
+    return list(load_problems(spec, *sizes, head=network.head)), None

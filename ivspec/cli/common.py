@@ -230,10 +230,11 @@ def load_file(
     args: argparse.Namespace | None = None,
 ) -> tuple[specs.SpecText, list[Problem]]:
     """One spec (a file or ``-``) read with ``args``' --max-spec-size / --stdin-format, and
-    its problems for ``network``'s sizes (E311 when the spec declares others); ``warn``
-    gets each rendered warning of a .ivs spec (clipped constraints, dropped boxes)."""
+    its problems for ``network``'s sizes (E311 when the spec declares others) and head
+    (M008); ``warn`` gets each rendered warning of a .ivs spec (clipped constraints,
+    dropped boxes)."""
     spec = specs.read(path, args or argparse.Namespace())
-    loaded = specs.problems(spec, network.n_inputs, network.n_outputs, warn)  # E311
+    loaded = specs.problems(spec, network.n_inputs, network.n_outputs, warn, network.head)
     return spec, loaded
 
 

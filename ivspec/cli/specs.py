@@ -18,7 +18,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from ivspec.errors import Diagnostic, IvspecError, SpecError
+from ivspec.errors import Diagnostic, IvspecError
 from ivspec.problem import Problem
 
 STDIN = "-"
@@ -106,22 +106,24 @@ def problems(
     n_inputs: int | None,
     n_outputs: int | None,
     warn: Callable[[str], None] | None = None,
+    head: str | None = None,
 ) -> list[Problem]:
-    """Its problems for these sizes; ``warn`` gets each rendered warning of a .ivs spec."""
+    """Its problems for these sizes (and the network's head: M008 at the atom); ``warn``
+    gets each rendered warning of a .ivs spec."""
     from ivspec.lang import lower
 
     if spec.vnnlib:
         from ivspec.lang.vnnlib import parse_vnnlib
 
         try:
-            return list(parse_vnnlib(spec.text, spec.name, n_inputs, n_outputs))
-        except SpecError as exc:
+            return list(parse_vnnlib(spec.text, spec.name, n_inputs, n_outputs, head=head))
+        except IvspecError as exc:
             exc.sources.setdefault(spec.name, spec.text)  # for the caret under the culprit
             raise
     checked = parse(spec)
     for warning in checked.warnings if warn is not None else ():
         warn(warning.render(checked.source))
-    return list(lower(checked, n_inputs, n_outputs))
+    return list(lower(checked, n_inputs, n_outputs, head))
 
 
 def once_stdin(args_list) -> None:

@@ -8,8 +8,10 @@ bounds the differences of pairs of logits and turns them into *sign bounds* of e
 numbers ``lower``, ``upper`` such that ``lower > 0`` (``>= 0``) proves the atom ``> 0`` on
 onnxruntime's outputs, and ``upper < 0`` (``<= 0``) proves it ``< 0``; they are not bounds
 of the atom's value. Every consumer of the bounds decides by their signs only. Any other
-atom (``p0 >= 0.9``, a constant, a sum) is refused: the probabilities themselves are not
-bounded.
+atom (``p0 >= 0.9``, a constant, a sum) is refused (M008): the probabilities themselves
+are not bounded. Lowering a spec for such a model refuses it at the atom as written
+(``head=`` of :func:`ivspec.lang.lower.lower_stated`); :func:`check_problems` (a run,
+before any property starts) and the bounder check again, for problems built in code.
 
 Margins (onnxruntime's Softmax is MLAS's: ``t_i = fl(y_i - max)``, ``E_i ~ exp(t_i)``,
 ``p_i = fl(E_i fl(1 / sum E))``; LogSoftmax ``fl(t_i - L)`` with one ``L = fl(log sum)``):
@@ -26,14 +28,16 @@ Margins (onnxruntime's Softmax is MLAS's: ``t_i = fl(y_i - max)``, ``E_i ~ exp(t
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
 
 from ivspec.engine.activations import down, up
-from ivspec.errors import Diagnostic, ModelError
+from ivspec.errors import Diagnostic, ModelError, Span
 from ivspec.floats import FLOAT32_UNIT
 from ivspec.network.network import SOFTMAX_ABS, softmax_error
+from ivspec.problem import Problem
 
 MAX_OUTPUTS = 256
 """Most outputs of a network with a head (the pairs of outputs are bounded)."""
@@ -53,19 +57,75 @@ def margin_constant(n: int) -> float:
     return c
 
 
-def refusal(head: str, coeffs: np.ndarray, consts: np.ndarray, i: int) -> ModelError:
-    terms = " ".join(f"{c:+g}*y{j}" for j, c in enumerate(coeffs[i]) if c)
-    const = f" {consts[i]:+g}" if consts[i] else ""
-    return ModelError(
-        Diagnostic(
-            "M008",
-            f"the property's atom {terms or '0'}{const} (compared with 0) is not a "
-            f"comparison of two outputs, and the model ends in {head}",
-            help=f"ivspec checks the decision of a {head} head on the logits it ranks: atoms "
-            "y_j - y_k with no constant (y_j < y_k, y0 < [y1, y2], argmax forms); the "
-            "probabilities themselves (p0 >= 0.9) are not bounded",
-        )
+def compared(row: np.ndarray, const: float) -> tuple[int, int] | None:
+    """``(j, k)`` when the atom ``row . p + const`` is ``lam (p_j - p_k)`` with ``lam > 0`` and
+    no constant (its sign is that of ``y_j - y_k``), else None: the atoms a head decides."""
+    nonzero = np.flatnonzero(row)
+    if const != 0.0 or nonzero.size != 2:
+        return None
+    a, b = (int(i) for i in nonzero)
+    if row[a] != -row[b]:
+        return None
+    return (a, b) if row[a] > 0 else (b, a)
+
+
+def refusal(
+    head: str, row: np.ndarray, const: float, span: Span | None = None, name: str | None = None
+) -> Diagnostic:
+    """M008 for an atom ``row . p + const`` the head does not decide (``name``: its
+    property's, when known; ``span``: where the atom is written)."""
+    terms = " ".join(f"{c:+g}*y{j}" for j, c in enumerate(row) if c)
+    constant = f" {const:+g}" if const else ""
+    whose = f"property '{name}': the atom" if name is not None else "the property's atom"
+    return Diagnostic(
+        "M008",
+        f"{whose} {terms or '0'}{constant} (compared with 0, in network units) is not a "
+        f"comparison of two outputs, and the model ends in {head}",
+        span,
+        help=f"ivspec checks the decision of a {head} head on the logits it ranks: atoms "
+        "y_j - y_k with no constant, on outputs scaled alike (y_j < y_k, y0 < [y1, y2], "
+        "argmax forms); the probabilities themselves (p0 >= 0.9) are not bounded",
     )
+
+
+def too_many_outputs(head: str, n: int) -> Diagnostic | None:
+    """M008 when a head has more than ``MAX_OUTPUTS`` outputs, else None."""
+    if n <= MAX_OUTPUTS:
+        return None
+    return Diagnostic(
+        "M008",
+        f"the model ends in {head} over {n} outputs; at most {MAX_OUTPUTS} are "
+        "supported (the pairs of logits are bounded)",
+    )
+
+
+def check_problems(head: str | None, n: int, problems: Iterable[Problem]) -> None:
+    """``ModelError`` M008, every finding at once, unless a network ending in ``head``
+    (None: no head, nothing to check) over ``n`` outputs can decide every atom of
+    ``problems``: what a run checks before any property starts. Each refusal points at
+    its problem's source, the atom's own place being known only to lowering
+    (:func:`ivspec.lang.lower.lower_stated` with ``head``)."""
+    if head is None:
+        return
+    size = too_many_outputs(head, n)
+    if size is not None:
+        raise ModelError(size)
+    found = []
+    for problem in problems:
+        for case in problem.cases:
+            bad = [
+                i
+                for i in range(case.coeffs.shape[0])
+                if compared(case.coeffs[i], case.consts[i]) is None
+            ]
+            if bad:
+                i = bad[0]
+                found.append(
+                    refusal(head, case.coeffs[i], case.consts[i], problem.source, problem.name)
+                )
+                break
+    if found:
+        raise ModelError(found)
 
 
 @dataclass(frozen=True, eq=False)
@@ -83,24 +143,15 @@ class HeadAtoms:
     @classmethod
     def of(cls, head: str, n: int, coeffs: np.ndarray, consts: np.ndarray) -> HeadAtoms:
         """The comparisons of ``coeffs @ p + consts``; ``ModelError`` M008 for any other atom."""
-        if n > MAX_OUTPUTS:
-            raise ModelError(
-                Diagnostic(
-                    "M008",
-                    f"the model ends in {head} over {n} outputs; at most {MAX_OUTPUTS} are "
-                    "supported (the pairs of logits are bounded)",
-                )
-            )
+        size = too_many_outputs(head, n)
+        if size is not None:
+            raise ModelError(size)
         atoms = []
         for i in range(coeffs.shape[0]):
-            nonzero = np.flatnonzero(coeffs[i])
-            ok = consts[i] == 0.0 and nonzero.size == 2
-            if ok:
-                a, b = nonzero
-                ok = coeffs[i, a] == -coeffs[i, b]
-            if not ok:
-                raise refusal(head, coeffs, consts, i)
-            atoms.append((a, b) if coeffs[i, a] > 0 else (b, a))
+            pair = compared(coeffs[i], consts[i])
+            if pair is None:
+                raise ModelError(refusal(head, coeffs[i], consts[i]))
+            atoms.append(pair)
         atoms = np.array(atoms, dtype=np.int64).reshape(-1, 2)
         involved = sorted({int(v) for v in atoms.reshape(-1)})
         pairs = sorted({(min(a, i), max(a, i)) for a in involved for i in range(n) if i != a})

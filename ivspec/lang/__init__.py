@@ -140,9 +140,16 @@ def open_spec(path: str | os.PathLike, *, max_bytes: int = MAX_SPEC_BYTES) -> Sp
     return parse_spec(*_read_text(path, max_bytes))
 
 
-def load_problems(source, n_inputs: int | None = None, n_outputs: int | None = None) -> list:
+def load_problems(
+    source,
+    n_inputs: int | None = None,
+    n_outputs: int | None = None,
+    *,
+    head: str | None = None,
+) -> list:
     """Problems for these sizes from ``.ivs`` text, a Spec, or builder properties (one, or
-    a sequence of them)."""
+    a sequence of them). ``head``: the network's final Softmax or LogSoftmax, if any
+    (``Network.head``): an atom it does not decide is M008 at the atom."""
     from ivspec.lang.build import Property, build_spec
 
     match source:
@@ -159,7 +166,7 @@ def load_problems(source, n_inputs: int | None = None, n_outputs: int | None = N
                 f"load_problems takes spec text, a Spec or builder properties, "
                 f"not {type(source).__name__}; open_problems(path) reads a file"
             )
-    return lower(spec, n_inputs, n_outputs)
+    return lower(spec, n_inputs, n_outputs, head)
 
 
 def open_problems(
@@ -168,12 +175,13 @@ def open_problems(
     n_outputs: int | None = None,
     *,
     max_bytes: int = MAX_SPEC_BYTES,
+    head: str | None = None,
 ) -> list:
     """Problems for these sizes from a spec file: VNN-LIB if its name ends in ``.vnnlib``,
-    else ``.ivs``; a file over ``max_bytes`` is E101."""
+    else ``.ivs``; a file over ``max_bytes`` is E101; ``head`` as in :func:`load_problems`."""
     text, file = _read_text(path, max_bytes)
     if file.endswith(".vnnlib"):
         from ivspec.lang.vnnlib import parse_vnnlib
 
-        return parse_vnnlib(text, file, n_inputs, n_outputs)
-    return lower(parse_spec(text, file), n_inputs, n_outputs)
+        return parse_vnnlib(text, file, n_inputs, n_outputs, head=head)
+    return lower(parse_spec(text, file), n_inputs, n_outputs, head)

@@ -12,8 +12,10 @@ they declare of the network (:class:`Interface`). Lowering
 - numbers the atoms of each case (``Atom`` -> ``AtomRef`` and a row of ``coeffs``,
   ``consts``, ``strict``) and flattens its formula;
 - makes cases with the same formula one case of several boxes;
-- and reads ``Problem.action`` off the lowered formula
-  (:func:`~ivspec.problem.never_chosen`).
+- reads ``Problem.action`` off the lowered formula
+  (:func:`~ivspec.problem.never_chosen`);
+- and, for a network that ends in Softmax or LogSoftmax (``head``), refuses every atom
+  the head does not decide (M008, at the comparison that writes it; docs/network.md).
 
 A postcondition the check folded to a constant lowers to one atom with zero
 coefficients: ``1 > 0`` (holds everywhere) or ``0 > 0`` (holds nowhere).
@@ -21,13 +23,13 @@ coefficients: ``1 > 0`` (holds everywhere) or ``0 > 0`` (holds nowhere).
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ivspec import problem as pb
-from ivspec.errors import Diagnostic, Span, SpecError
+from ivspec.errors import Diagnostic, ModelError, Span, SpecError, in_source_order
 from ivspec.lang.check import Group, Spec
 
 Boxes = Sequence[tuple[Sequence[float], Sequence[float]]]
@@ -73,6 +75,8 @@ class Stated:
     cases: tuple[tuple[Boxes, pb.Formula], ...]
     doc: str = ""
     span: Span | None = None
+    atom_spans: Mapping[pb.Atom, Span] = field(default_factory=dict)
+    """Where each atom of the cases' formulas is written (those missing: at ``span``)."""
 
 
 def lower_stated(
@@ -80,20 +84,45 @@ def lower_stated(
     interface: Interface,
     n_inputs: int | None = None,
     n_outputs: int | None = None,
+    head: str | None = None,
 ) -> list[pb.Problem]:
     """One Problem per stated property, in order; the sizes, when given, must be the
-    declared ones (E311)."""
+    declared ones (E311). ``head``: the network's final Softmax or LogSoftmax, if it has
+    one (``Network.head``): an atom it does not decide is M008 at the comparison that
+    writes it, every one reported at once (:class:`~ivspec.errors.ModelError`)."""
     interface.check_sizes(n_inputs, n_outputs)
-    return [lower_property(prop, interface) for prop in properties]
+    problems, refused = [], {}
+    for prop in properties:
+        problem, found = _lower(prop, interface, head)
+        problems.append(problem)
+        for d in found:  # one per place: a family's instances share theirs
+            refused.setdefault(d.span, d)
+    if refused:
+        raise ModelError(in_source_order(refused.values()), interface.sources)
+    return problems
 
 
-def lower_property(prop: Stated, interface: Interface) -> pb.Problem:
-    """One stated property -> its Problem (network units)."""
+def lower_property(prop: Stated, interface: Interface, head: str | None = None) -> pb.Problem:
+    """One stated property -> its Problem (network units); ``head`` as in
+    :func:`lower_stated`."""
+    problem, found = _lower(prop, interface, head)
+    if found:
+        raise ModelError(found, interface.sources)
+    return problem
+
+
+def _lower(
+    prop: Stated, interface: Interface, head: str | None
+) -> tuple[pb.Problem, list[Diagnostic]]:
+    """The Problem, and M008 for each atom ``head`` does not decide."""
     cases: list[pb.Case] = []
     boxes: list[tuple[list, list]] = []
     index: dict[tuple, int] = {}
+    refused: list[Diagnostic] = []
     for raw_boxes, formula in prop.cases:
-        case = _lower_case(raw_boxes, formula, prop, interface)
+        case, atoms = _lower_case(raw_boxes, formula, prop, interface)
+        if head is not None:
+            refused += _head_refusals(case, atoms, prop, head)
         key = case.key()[1]
         if key in index:  # the same formula: one case, several boxes
             boxes[index[key]][0].append(case.lo)
@@ -109,7 +138,7 @@ def lower_property(prop: Stated, interface: Interface) -> pb.Problem:
         for c, (los, his) in zip(cases, boxes, strict=True)
     ]
     actions = {pb.never_chosen(case) for case in cases}
-    return pb.Problem(
+    problem = pb.Problem(
         name=prop.name,
         cases=tuple(cases),
         input_names=interface.input_names,
@@ -123,11 +152,28 @@ def lower_property(prop: Stated, interface: Interface) -> pb.Problem:
         source=prop.span,
         inputs_as_written=interface.inputs_as_written,
     )
+    return problem, refused
+
+
+def _head_refusals(
+    case: pb.Case, atoms: dict[pb.Atom, int], prop: Stated, head: str
+) -> list[Diagnostic]:
+    """M008 for each atom of ``case`` (its row in ``atoms``) that ``head`` does not decide,
+    at the atom's place (:func:`ivspec.engine.heads.compared`: the rule is the engine's)."""
+    from ivspec.engine.heads import compared, refusal
+
+    refused = []
+    for atom, row in atoms.items():
+        if compared(case.coeffs[row], case.consts[row]) is None:
+            span = prop.atom_spans.get(atom, prop.span)
+            refused.append(refusal(head, case.coeffs[row], case.consts[row], span, prop.name))
+    return refused
 
 
 def _lower_case(
     raw_boxes: Boxes, formula: pb.Formula, prop: Stated, interface: Interface
-) -> pb.Case:
+) -> tuple[pb.Case, dict[pb.Atom, int]]:
+    """The case in network units, and the row of each of its atoms."""
     in_scale, in_offset = interface.input_scale, interface.input_offset
     out_scale, out_offset = interface.output_scale, interface.output_offset
     raw_lo = np.array([box[0] for box in raw_boxes], dtype=np.float64)
@@ -156,7 +202,7 @@ def _lower_case(
             help="the property's coefficients and the outputs' scaling multiply beyond "
             "about 1.8e+308: use smaller coefficients or a milder scaling",
         ), interface.sources)  # fmt: skip
-    return pb.Case(lo, hi, coeffs, consts, strict, lowered)
+    return pb.Case(lo, hi, coeffs, consts, strict, lowered), atoms
 
 
 def _maps(groups: tuple[Group, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -184,8 +230,15 @@ def interface(spec: Spec) -> Interface:
     )
 
 
-def lower(spec: Spec, n_inputs: int | None = None, n_outputs: int | None = None) -> list:
+def lower(
+    spec: Spec,
+    n_inputs: int | None = None,
+    n_outputs: int | None = None,
+    head: str | None = None,
+) -> list:
     """One Problem per property of a checked ``.ivs`` spec, in order; sizes default to the
-    declared ones."""
-    stated = (Stated(p.name, ((p.boxes, p.post),), p.doc, p.span) for p in spec.properties)
-    return lower_stated(stated, interface(spec), n_inputs, n_outputs)
+    declared ones; ``head`` as in :func:`lower_stated`."""
+    stated = (
+        Stated(p.name, ((p.boxes, p.post),), p.doc, p.span, p.atom_spans) for p in spec.properties
+    )
+    return lower_stated(stated, interface(spec), n_inputs, n_outputs, head)

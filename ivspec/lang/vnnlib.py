@@ -227,6 +227,8 @@ class _Parser:
         self.numbers: dict[str, Fraction | None] = {}
         self.spans: dict[Atom, Span] = {}
         """Where each atom (and its negation) is first written, for diagnostics."""
+        self.output_spans: dict[Atom, Span] = {}
+        """Where each float64 atom of the safe conditions comes from (``_safe``)."""
 
     def fail(self, code: str, message: str, span: Span | None, help: str | None = None):
         return _error(code, message, span, self.text, help)
@@ -599,12 +601,19 @@ def _output_atom(atom: Atom, parser: _Parser) -> Atom:
 
 
 def parse_vnnlib(
-    text: str, path: str, n_inputs: int | None = None, n_outputs: int | None = None
+    text: str,
+    path: str,
+    n_inputs: int | None = None,
+    n_outputs: int | None = None,
+    *,
+    head: str | None = None,
 ) -> list[Problem]:
     """The property of a ``.vnnlib`` file: one :class:`Problem` named after the file stem.
 
     ``n_inputs``/``n_outputs``, when given, must equal the declared sizes (E311).
-    Raises :class:`~ivspec.errors.SpecError` with ``file:line:col`` diagnostics.
+    Raises :class:`~ivspec.errors.SpecError` with ``file:line:col`` diagnostics. ``head``:
+    the network's final Softmax or LogSoftmax, if any: an output condition it does not
+    decide is M008 (:class:`~ivspec.errors.ModelError`) at the comparison written.
     """
     parser = _Parser(text, path)
     asserts: list = []
@@ -637,15 +646,22 @@ def parse_vnnlib(
             ([(lo, hi)], conj([_safe(o, parser) for o in outs]))
             for (lo, hi), outs in by_box.items()
         ]
-    stated = Stated(Path(path).stem, tuple(cases), doc=_doc(text), span=first)
-    return lower_stated([stated], interface)
+    stated = Stated(Path(path).stem, tuple(cases), _doc(text), first, parser.output_spans)
+    return lower_stated([stated], interface, head=head)
 
 
 def _safe(unsafe: Formula | None, parser: _Parser) -> Formula:
     """``not unsafe`` over float64 atoms; FALSE when the box is unsafe whatever the outputs."""
     if unsafe is None:
         return FALSE
-    return map_leaves(negate(unsafe), lambda atom: _output_atom(atom, parser))
+
+    def output(atom: Atom) -> Atom:
+        out = _output_atom(atom, parser)
+        if atom in parser.spans:
+            parser.output_spans.setdefault(out, parser.spans[atom])
+        return out
+
+    return map_leaves(negate(unsafe), output)
 
 
 def _interface(parser: _Parser) -> Interface:

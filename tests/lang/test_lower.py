@@ -167,8 +167,8 @@ def test_load_problems_hands_vnnlib_to_its_parser(tmp_path, monkeypatch):
     seen = {}
     fake = types.ModuleType("ivspec.lang.vnnlib")
 
-    def parse_vnnlib(text, path, n_inputs, n_outputs):
-        seen.update(text=text, path=path, n=(n_inputs, n_outputs))
+    def parse_vnnlib(text, path, n_inputs, n_outputs, *, head=None):
+        seen.update(text=text, path=path, n=(n_inputs, n_outputs), head=head)
         return ["problem"]
 
     fake.parse_vnnlib = parse_vnnlib
@@ -176,4 +176,7 @@ def test_load_problems_hands_vnnlib_to_its_parser(tmp_path, monkeypatch):
     path = tmp_path / "p.vnnlib"
     path.write_text("(declare-const X_0 Real)\n", encoding="utf-8")
     assert open_problems(path, 5, 2) == ["problem"]
-    assert seen == {"text": "(declare-const X_0 Real)\n", "path": str(path), "n": (5, 2)}
+    text = "(declare-const X_0 Real)\n"
+    assert seen == {"text": text, "path": str(path), "n": (5, 2), "head": None}
+    assert open_problems(path, 5, 2, head="Softmax") == ["problem"]
+    assert seen["head"] == "Softmax"

@@ -3,11 +3,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from ivspec.errors import Diagnostic, Span
 from ivspec.lang import ast
-from ivspec.problem import Formula
+from ivspec.problem import Atom, Formula
 
 MAX_BOXES = 4096
 """A precondition whose ``or``s distribute into more boxes than this is an error (E314)."""
@@ -68,6 +69,8 @@ class CheckedProperty:
     """The postcondition in negation normal form over :class:`~ivspec.problem.Atom` (raw
     output units), constant atoms folded away."""
     span: Span | None = field(default=None, compare=False)
+    atom_spans: Mapping[Atom, Span] = field(default_factory=dict, compare=False)
+    """Where each atom of ``post`` is written: the comparison it comes from."""
 
 
 @dataclass(frozen=True)

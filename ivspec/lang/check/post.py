@@ -1,8 +1,11 @@
 """Postconditions -> the formula: POST in negation normal form over linear atoms on the
-outputs (:class:`~ivspec.problem.Atom`, raw units), the one formula of ``problem.py``."""
+outputs (:class:`~ivspec.problem.Atom`, raw units), the one formula of ``problem.py``; and
+where each atom is written (the comparison it comes from), for diagnostics that lowering
+gives about one atom."""
 
 from __future__ import annotations
 
+from ivspec.errors import Span
 from ivspec.lang import ast
 from ivspec.lang.check.values import (
     Const,
@@ -15,7 +18,7 @@ from ivspec.lang.check.values import (
     as_lin,
     sub,
 )
-from ivspec.problem import TRUE, And, Atom, Formula, Or, conj, disj, fold, negate
+from ivspec.problem import TRUE, And, Atom, Formula, Or, conj, disj, fold, leaves, negate
 
 
 class Postconditions:
@@ -23,6 +26,13 @@ class Postconditions:
 
     def __init__(self, scope: Scope) -> None:
         self.scope = scope
+        self.spans: dict[Atom, Span] = {}
+        """Where each atom of the postcondition being read is first written."""
+
+    def read(self, e: ast.Expr) -> tuple[Formula, dict[Atom, Span]]:
+        """A property's postcondition, constants folded away, and where each atom is written."""
+        self.spans = {}
+        return fold(self.formula(e)), self.spans
 
     def formula(self, e: ast.Expr) -> Formula:
         match e:
@@ -31,12 +41,23 @@ class Postconditions:
             case ast.Or():
                 return Or(tuple(self.formula(part) for part in e.parts))
             case ast.Not():
-                return negate(self.formula(e.operand))
+                f = self.formula(e.operand)
+                for atom in leaves(f):  # the negation's atoms are written where these are
+                    if atom in self.spans:
+                        self.spans.setdefault(atom.negate(), self.spans[atom])
+                return negate(f)
             case ast.Member():
-                return self.member(e)
+                return self.written(self.member(e), e)
             case ast.Compare():
-                return self.compare(e)
+                return self.written(self.compare(e), e)
         self.scope.fail("E319", "expected a condition on outputs, like 'y0 < y1'", e)
+
+    def written(self, f: Formula, e: ast.Expr) -> Formula:
+        """``f``, its atoms noted as written at ``e`` (unless written before)."""
+        if e.span is not None:
+            for atom in leaves(f):
+                self.spans.setdefault(atom, e.span)
+        return f
 
     def member(self, e: ast.Member) -> Formula:
         s = self.scope

@@ -21,7 +21,6 @@ from ivspec.lang.check.model import (
 from ivspec.lang.check.post import Postconditions
 from ivspec.lang.check.pre import Preconditions
 from ivspec.lang.check.values import Bail, Scope, num
-from ivspec.problem import fold
 
 
 class Checker:
@@ -249,11 +248,13 @@ class Checker:
             pass
         if boxes is not None:
             self.count(boxes, prop)
-        post = fold(self.post.formula(prop.post))
+        post, atom_spans = self.post.read(prop.post)
         if boxes is None:
             raise Bail
         judged = self.pre.judge(name, boxes, prop)
-        self.properties.append(CheckedProperty(name, doc, judged, post, span=prop.span))
+        self.properties.append(
+            CheckedProperty(name, doc, judged, post, span=prop.span, atom_spans=atom_spans)
+        )
 
     def count(self, boxes: list, prop: ast.Property) -> None:
         """E321 once the file's properties make more boxes (or box bounds) than allowed."""
