@@ -41,8 +41,6 @@ _SUBNORMAL = 2.0**-1074
 """The smallest positive float64."""
 RELAXATION_INPUTS = 256
 """Most inputs for which :meth:`Bounder.relaxation_influence` is computed."""
-RELAXATION_VALUES = 2**22
-"""Most values in one of its (neurons, boxes, inputs) arrays (32 MB): boxes go in slices."""
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
 OVERFLOW_MARGIN = 2.0**-2
@@ -528,45 +526,39 @@ class Bounder:
         for the split choice (not a bound; no rounding care). Every neuron unstable under
         ``hidden`` (``AtomBounds.hidden``, ``l < 0 < u``) weighs the height of its triangle,
         ``u (-l) / (u - l)``, spread over the inputs in proportion to how much each widens
-        its range: ``|W_0| diag(w)`` for the first layer, then ``|W_k|`` through the neurons
-        before that pass anything (``u > 0``). None past ``RELAXATION_INPUTS`` inputs."""
+        its range: input d's reach on neuron i of layer k is ``width_d`` times
+        ``(|W_k| D_{k-1} |W_{k-1}| ... D_1 |W_1|)[i, d]``, ``D_j`` the neurons of layer j
+        that pass anything (``u > 0`` for ReLU). Computed without that (neurons, boxes,
+        inputs) array: each layer's reach totals go forward as ``total_k = (total_{k-1}
+        D_{k-1}) |W_k|^T`` and its weights ``height / total`` come back through the same
+        products, row vectors (B, n) times matrices, the whole batch at once. None past
+        ``RELAXATION_INPUTS`` inputs."""
         n_in = self.network.n_inputs
         if n_in > RELAXATION_INPUTS or self.method != "symbolic":
             return None
         with np.errstate(over="ignore", invalid="ignore"):  # a width past the float range
             width = np.asarray(hi, dtype=np.float64) - np.asarray(lo, dtype=np.float64)
         width = np.where(np.isfinite(width), width, np.finfo(np.float64).max)
-        widest = max((layer.n_out for layer in self.layers[:-1]), default=1)
-        step = max(1, RELAXATION_VALUES // (widest * n_in))  # boxes a (n_k, B, n_in) array
-        if width.shape[0] > step:
-            parts = []
-            for i in range(0, width.shape[0], step):
-                part = slice(i, i + step)
-                hid = (hidden[0][part], hidden[1][part])
-                parts.append(self.relaxation_influence(lo[part], hi[part], hid))
-            return np.concatenate(parts)
-        b = width.shape[0]
+        hidden_layers = self.layers[:-1]
         score = np.zeros(width.shape)
-        reach = None  # (n_k, B, n_in): how each input widens each neuron of layer k
+        passes: list[np.ndarray] = []  # D_k (B, n_k) as 0/1: neurons that pass anything
+        total = width
         start = 0
         with np.errstate(invalid="ignore", divide="ignore", over="ignore"), _single_threaded_blas():
-            for layer in self.layers[:-1]:
+            for k, layer in enumerate(hidden_layers):
                 stop = start + layer.n_out
-                low, up = hidden[0][:, start:stop].T, hidden[1][:, start:stop].T  # (n_k, B)
-                if reach is None:
-                    reach = layer.abs_weight[:, None, :] * width[None, :, :]
-                else:  # one GEMM for every box: (n_k, n_k-1) @ (n_k-1, B n_in)
-                    reach = (layer.abs_weight @ reach.reshape(reach.shape[0], -1)).reshape(
-                        layer.n_out, b, n_in
-                    )
+                low, up = hidden[0][:, start:stop], hidden[1][:, start:stop]  # (B, n_k)
+                total = (total * passes[-1] if k else total) @ layer.abs_weight.T
                 unstable = (low < 0.0) & (up > 0.0) & np.isfinite(low) & np.isfinite(up)
                 unstable &= layer.exact_activation  # other activations: their bound-gap share
                 height = np.where(unstable, up * -low / (up - low), 0.0)
-                total = reach.sum(axis=2)
-                weight = np.where(total > 0, height / np.where(total > 0, total, 1.0), 0.0)
-                score += np.einsum("ib,ibd->bd", weight, reach)
-                if layer.relu:  # a neuron that never passes anything widens nothing after it
-                    reach = reach * (up > 0.0)[:, :, None]
+                back = np.where(total > 0, height / np.where(total > 0, total, 1.0), 0.0)
+                for j in range(k, -1, -1):  # back to the inputs through |W_j| and D_{j-1}
+                    back = back @ hidden_layers[j].abs_weight
+                    if j:
+                        back = back * passes[j - 1]
+                score += back * width
+                passes.append((up > 0.0).astype(np.float64) if layer.relu else np.ones_like(up))
                 start = stop
         return np.where(np.isfinite(score), score, 0.0)
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ivspec.engine import bounds
 from ivspec.engine.bounds import Bounder
 from tests.engine import test_bounds as tb
 
@@ -26,12 +25,26 @@ def test_a_prior_tighter_than_the_childs_own_bounds_is_used():
     assert np.any(cut.hidden[0] > own.hidden[0])
 
 
-def test_relaxation_influence_in_slices_equals_one_pass(monkeypatch):
+def test_relaxation_influence_equals_the_reach_arrays():
+    # the bounder's row-vector form against the definition: for every box, each neuron's
+    # reach on each input as an explicit (neurons, inputs) matrix, layer after layer
     net, coeffs, consts, rng = tb._random_case(5, np.float64)
     lo, hi = tb._boxes(rng, net.n_inputs, 40, np.float64)
     bounder = Bounder(net, coeffs, consts)
     res = bounder.bound(lo, hi)
-    whole = bounder.relaxation_influence(lo, hi, res.hidden)
-    monkeypatch.setattr(bounds, "RELAXATION_VALUES", 1)  # one box a slice
-    sliced = bounder.relaxation_influence(lo, hi, res.hidden)
-    assert whole.shape == (40, net.n_inputs) and np.allclose(sliced, whole, rtol=1e-12, atol=0)
+    score = bounder.relaxation_influence(lo, hi, res.hidden)
+    expected = np.zeros_like(score)
+    for b in range(lo.shape[0]):
+        reach, start = np.diag(hi[b] - lo[b]), 0
+        for layer in bounder.layers[:-1]:
+            stop = start + layer.n_out
+            low, up = res.hidden[0][b, start:stop], res.hidden[1][b, start:stop]
+            reach = np.abs(layer.weight) @ reach  # (n_k, n_in)
+            height = np.where((low < 0) & (up > 0), up * -low / (up - low), 0.0)
+            total = reach.sum(axis=1)
+            weight = np.where(total > 0, height / np.where(total > 0, total, 1.0), 0.0)
+            expected[b] += weight @ reach
+            reach = reach * (up > 0)[:, None]
+            start = stop
+    assert score.shape == (40, net.n_inputs) and np.any(expected > 0)
+    assert np.allclose(score, expected, rtol=1e-12, atol=0)
