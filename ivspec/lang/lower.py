@@ -238,7 +238,8 @@ def lower(
 ) -> list:
     """One Problem per property of a checked ``.ivs`` spec, in order; sizes default to the
     declared ones; ``head`` as in :func:`lower_stated`."""
-    stated = (
-        Stated(p.name, ((p.boxes, p.post),), p.doc, p.span, p.atom_spans) for p in spec.properties
+    stated = (  # where the atoms are written matters only to a head's refusals
+        Stated(p.name, ((p.boxes, p.post),), p.doc, p.span, p.atom_spans() if head else {})
+        for p in spec.properties
     )
     return lower_stated(stated, interface(spec), n_inputs, n_outputs, head)

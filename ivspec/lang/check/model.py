@@ -3,12 +3,11 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 from ivspec.errors import Diagnostic, Span
 from ivspec.lang import ast
-from ivspec.problem import Atom, Formula
+from ivspec.problem import Atom, Formula, leaves
 
 MAX_BOXES = 4096
 """A precondition whose ``or``s distribute into more boxes than this is an error (E314)."""
@@ -69,8 +68,21 @@ class CheckedProperty:
     """The postcondition in negation normal form over :class:`~ivspec.problem.Atom` (raw
     output units), constant atoms folded away."""
     span: Span | None = field(default=None, compare=False)
-    atom_spans: Mapping[Atom, Span] = field(default_factory=dict, compare=False)
-    """Where each atom of ``post`` is written: the comparison it comes from."""
+    written: tuple[tuple[Formula, Span], ...] = field(default=(), compare=False)
+    """Each comparison of the postcondition, in order: its formula (before ``not`` flips
+    it) and where it is written."""
+
+    def atom_spans(self) -> dict[Atom, Span]:
+        """Where each atom of ``post`` is written: the first comparison that makes it, or
+        else the first whose negation (a ``not`` around it) does."""
+        spans: dict[Atom, Span] = {}
+        for f, span in self.written:
+            for atom in leaves(f):
+                spans.setdefault(atom, span)
+        for f, span in self.written:
+            for atom in leaves(f):
+                spans.setdefault(atom.negate(), span)
+        return spans
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from ivspec.lang.check.values import (
     as_lin,
     sub,
 )
-from ivspec.problem import TRUE, And, Atom, Formula, Or, conj, disj, fold, leaves, negate
+from ivspec.problem import TRUE, And, Atom, Formula, Or, conj, disj, fold, negate
 
 
 class Postconditions:
@@ -26,13 +26,14 @@ class Postconditions:
 
     def __init__(self, scope: Scope) -> None:
         self.scope = scope
-        self.spans: dict[Atom, Span] = {}
-        """Where each atom of the postcondition being read is first written."""
+        self.written: list[tuple[Formula, Span]] = []
+        """Each comparison of the postcondition being read: its formula and its place."""
 
-    def read(self, e: ast.Expr) -> tuple[Formula, dict[Atom, Span]]:
-        """A property's postcondition, constants folded away, and where each atom is written."""
-        self.spans = {}
-        return fold(self.formula(e)), self.spans
+    def read(self, e: ast.Expr) -> tuple[Formula, tuple[tuple[Formula, Span], ...]]:
+        """A property's postcondition, constants folded away, and each comparison's formula
+        with its place (:meth:`~ivspec.lang.check.CheckedProperty.atom_spans`)."""
+        self.written = []
+        return fold(self.formula(e)), tuple(self.written)
 
     def formula(self, e: ast.Expr) -> Formula:
         match e:
@@ -41,22 +42,17 @@ class Postconditions:
             case ast.Or():
                 return Or(tuple(self.formula(part) for part in e.parts))
             case ast.Not():
-                f = self.formula(e.operand)
-                for atom in leaves(f):  # the negation's atoms are written where these are
-                    if atom in self.spans:
-                        self.spans.setdefault(atom.negate(), self.spans[atom])
-                return negate(f)
+                return negate(self.formula(e.operand))
             case ast.Member():
-                return self.written(self.member(e), e)
+                return self.note(self.member(e), e)
             case ast.Compare():
-                return self.written(self.compare(e), e)
+                return self.note(self.compare(e), e)
         self.scope.fail("E319", "expected a condition on outputs, like 'y0 < y1'", e)
 
-    def written(self, f: Formula, e: ast.Expr) -> Formula:
-        """``f``, its atoms noted as written at ``e`` (unless written before)."""
+    def note(self, f: Formula, e: ast.Expr) -> Formula:
+        """``f``, noted as written at ``e``."""
         if e.span is not None:
-            for atom in leaves(f):
-                self.spans.setdefault(atom, e.span)
+            self.written.append((f, e.span))
         return f
 
     def member(self, e: ast.Member) -> Formula:

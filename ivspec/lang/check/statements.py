@@ -248,12 +248,12 @@ class Checker:
             pass
         if boxes is not None:
             self.count(boxes, prop)
-        post, atom_spans = self.post.read(prop.post)
+        post, written = self.post.read(prop.post)
         if boxes is None:
             raise Bail
         judged = self.pre.judge(name, boxes, prop)
         self.properties.append(
-            CheckedProperty(name, doc, judged, post, span=prop.span, atom_spans=atom_spans)
+            CheckedProperty(name, doc, judged, post, span=prop.span, written=written)
         )
 
     def count(self, boxes: list, prop: ast.Property) -> None:
