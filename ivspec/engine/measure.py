@@ -204,9 +204,11 @@ def best_halfspace(coef, const, ok, lo, hi) -> tuple[np.ndarray, np.ndarray, np.
     order = np.argsort(-score, axis=1, kind="stable")
     for rank in range(min(2, coef.shape[1])):
         pick = order[:, rank]
-        valid = np.isfinite(score[rows, pick])
+        valid = np.flatnonzero(np.isfinite(score[rows, pick]))  # boxes with a candidate
         c, k = coef[rows, pick], const[rows, pick]
-        s = np.where(valid, positive_share(c, k, lo, hi), 0.0)
+        s = np.zeros(lo.shape[0])
+        if valid.size:
+            s[valid] = positive_share(c[valid], k[valid], lo[valid], hi[valid])
         better = s > share
         share = np.where(better, s, share)
         best_c[better], best_k[better] = c[better], k[better]
