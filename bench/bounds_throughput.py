@@ -145,11 +145,11 @@ def gemm_flops(sizes: list[int], n_atoms: int) -> int:
 
 def gemm_peak() -> float:
     """Single-thread float64 GEMM FLOP/s of this machine (best of 5, 512 x 512)."""
-    from ivspec.engine.bounds import _single_threaded_blas
+    from ivspec.engine.blas import single_threaded
 
     a = np.random.default_rng(0).random((512, 512))
     best = np.inf
-    with _single_threaded_blas():
+    with single_threaded():
         for _ in range(5):
             t = time.perf_counter()
             a @ a

@@ -12,16 +12,14 @@ bounded directly, keeping the correlation between the outputs it compares.
 
 from __future__ import annotations
 
-import ctypes
 import time
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from ivspec.engine import activations, heads, kernels
+from ivspec.engine import activations, blas, heads, kernels
 from ivspec.engine import reference as ref
 from ivspec.engine.bisect import DeadlinePassed
 from ivspec.floats import (
@@ -297,41 +295,6 @@ def _max_abs_rows(
     return rows.astype(np.float64)
 
 
-@lru_cache(maxsize=1)
-def _openblas():
-    """numpy's OpenBLAS, if it offers a per-thread thread count (OpenBLAS >= 0.3.27)."""
-    import glob
-    import os
-
-    libs = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs")
-    for path in sorted(glob.glob(os.path.join(libs, "libscipy_openblas*"))):
-        try:
-            lib = ctypes.CDLL(path)
-            fn = lib.openblas_set_num_threads_local
-        except (OSError, AttributeError):
-            continue
-        fn.restype = ctypes.c_int
-        fn.argtypes = [ctypes.c_int]
-        return fn
-    return None
-
-
-def _blas_threads(n: int) -> int | None:
-    """Set this thread's BLAS thread count; returns the previous one (None if unknown)."""
-    fn = _openblas()
-    return None if fn is None else int(fn(n))
-
-
-@contextmanager
-def _single_threaded_blas():
-    previous = _blas_threads(1)
-    try:
-        yield
-    finally:
-        if previous is not None and previous > 0:
-            _blas_threads(previous)
-
-
 def atom_exponents(coeffs: np.ndarray, consts: np.ndarray) -> np.ndarray:
     """(m,) int: atom i is bounded as ``2**-e_i`` times itself, which is exact; e_i != 0 only
     where the atom's largest coefficient is outside ``[1/_ATOM_RANGE, _ATOM_RANGE]`` and the
@@ -544,7 +507,7 @@ class Bounder:
         passes: list[np.ndarray] = []  # D_k (B, n_k) as 0/1: neurons that pass anything
         total = width
         start = 0
-        with np.errstate(invalid="ignore", divide="ignore", over="ignore"), _single_threaded_blas():
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"), blas.single_threaded():
             for k, layer in enumerate(hidden_layers):
                 stop = start + layer.n_out
                 low, up = hidden[0][:, start:stop], hidden[1][:, start:stop]  # (B, n_k)
@@ -619,7 +582,7 @@ class Bounder:
                 fn.upper_coef[rows], fn.upper_const[rows] = part.upper_coef, part.upper_const
 
         if self.jobs == 1 or n <= chunk:
-            with _single_threaded_blas():
+            with blas.single_threaded():
                 for start in starts:
                     work(start)
         else:
@@ -628,7 +591,7 @@ class Bounder:
 
     def _executor(self) -> ThreadPoolExecutor:
         if self._pool is None:
-            self._pool = ThreadPoolExecutor(self.jobs, initializer=_blas_threads, initargs=(1,))
+            self._pool = ThreadPoolExecutor(self.jobs, initializer=blas.set_threads, initargs=(1,))
         return self._pool
 
     def close(self) -> None:

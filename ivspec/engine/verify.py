@@ -28,6 +28,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ivspec.engine import bisect as bs
+from ivspec.engine import blas
 from ivspec.engine.estimate import estimate_for
 from ivspec.engine.falsify import Falsifier
 from ivspec.engine.measure import measure
@@ -175,6 +176,11 @@ def verify(
     total: int = 1,
 ) -> PropertyResult:
     """Check one property on one network under ``options``."""
+    with blas.single_threaded():  # the engine's threads are its own (ivspec/engine/blas.py)
+        return _verify(problem, network, options, progress, index, total)
+
+
+def _verify(problem, network, options, progress, index, total) -> PropertyResult:
     problem.check_fits(network.n_inputs, network.n_outputs)  # E311
     from ivspec.engine.bounds import warm_kernels
 
