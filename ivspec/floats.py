@@ -52,11 +52,25 @@ def widen_float32(lo: np.ndarray, hi: np.ndarray, ulps: int = 0) -> tuple[np.nda
 
 
 def fed_box(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> tuple[np.ndarray, np.ndarray]:
-    """The smallest box of ``dtype`` values holding ``[lo, hi]``: what the model may be fed
-    when a point of the box is rounded to the model's precision (docs/soundness.md §1)."""
+    """The smallest box of ``dtype`` values holding ``[lo, hi]``, and 0 where the box
+    reaches into ``(-tiny, tiny)``: what the model may be fed when a point of the box is
+    rounded to the model's precision, a subnormal result flushed to zero (FTZ) or a
+    subnormal input read as zero (DAZ) included (docs/soundness.md §1)."""
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
     if np.dtype(dtype) == np.float64:
-        return lo, hi
-    return widen_float32(lo, hi)
+        tiny, flo, fhi = FLOAT64_TINY, lo, hi
+    else:  # a float32 corner is in (0, tiny) only where the float64 one is (or is 0)
+        tiny, (flo, fhi) = FLOAT32_TINY, widen_float32(lo, hi)
+    # a point of magnitude below tiny may be fed as 0 (tininess before or after rounding):
+    # where the box holds one and not 0, its corner nearest 0 moves to 0; most boxes have
+    # none, and keep their arrays
+    to_zero = (flo > 0.0) & (flo < tiny)
+    if to_zero.any():
+        flo = np.where(to_zero, 0.0, flo)
+    to_zero = (fhi < 0.0) & (fhi > -tiny)
+    if to_zero.any():
+        fhi = np.where(to_zero, 0.0, fhi)
+    return flo, fhi
 
 
 def holds_a_value(lo: np.ndarray, hi: np.ndarray, dtype: np.dtype) -> np.ndarray:
