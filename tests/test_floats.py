@@ -140,19 +140,27 @@ def test_what_onnxruntimes_cast_feeds_is_in_the_box(tmp_path):
     assert not np.any((before[0][:, 0] <= 0.0) & (0.0 <= before[1][:, 0]))
 
 
+@pytest.mark.parametrize("act", ["Relu", "Tanh"])
 @pytest.mark.parametrize("method", ["interval", "symbolic"])
-def test_bounds_hold_for_a_flushing_session(method, tmp_path):
-    """A float32 Tanh model behind the Cast (its bounds go through ``fed_box``): the bounds
-    of each point box hold what a flushing onnxruntime computes, and what the default one
-    does."""
+def test_bounds_hold_for_a_flushing_session(method, act, tmp_path):
+    """A float32 model behind the Cast (ReLU: the float32 interval kernels' own rounding of
+    the box; Tanh: ``fed_box``): the bounds of each point box, and their linear functions
+    at the point, with and without the whole-network interval pass, hold what a flushing
+    onnxruntime computes, and what the default one does."""
     from ivspec.engine.bounds import Bounder
     from ivspec.network import load_network
 
-    data = _cast_model("Tanh")
+    data = _cast_model(act)
     net = load_network(data)
     assert net.dtype == np.float32
     x = _subnormal_rows(512)
-    res = Bounder(net, np.eye(4), np.zeros(4), method).bound(x, x)
-    for y in (net.run_onnx(x), _flushing_run(data, x, tmp_path)):
-        assert np.all((res.lower <= y) & (y <= res.upper))
-    assert np.all(res.lower[:, 0] <= 0.0) and np.all(res.upper[:, 0] > 0.0)
+    bounder = Bounder(net, np.eye(4), np.zeros(4), method)
+    outputs = (net.run_onnx(x), _flushing_run(data, x, tmp_path))
+    for whole in (True, False):
+        res = bounder.bound(x, x, linear=True, whole_interval=whole)
+        fn = res.linear
+        low = np.einsum("bmn,bn->bm", fn.lower_coef, x) + fn.lower_const
+        up = np.einsum("bmn,bn->bm", fn.upper_coef, x) + fn.upper_const
+        for y in outputs:
+            assert np.all((res.lower <= y) & (y <= res.upper))
+            assert np.all((low <= y) & (y <= up))

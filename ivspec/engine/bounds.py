@@ -658,10 +658,10 @@ class Bounder:
         """Functions of the fed input x' (the model-precision rounding of x, in the fed box
         ``[flo, fhi]``) -> functions of x itself: ``|x'_j - x_j| <= d_j`` on the box, so
         ``sum_j |coef_j| d_j`` (rounded up) moves each constant outward (§6)."""
-        if self.network.dtype == np.float32:
-            unit, sub = FLOAT32_UNIT, 2.0**-149
+        if self.network.dtype == np.float32:  # a value below tiny may be fed as 0 (FTZ, §1)
+            unit, sub = FLOAT32_UNIT, FLOAT32_TINY
         else:
-            unit, sub = FLOAT64_UNIT, 2.0**-1073
+            unit, sub = FLOAT64_UNIT, FLOAT64_TINY
         x_max = np.maximum(np.abs(lo), np.abs(hi))
         d = np.minimum(bump(fhi - flo, 1), bump(unit * x_max + sub, 2))
         n0 = lo.shape[1]

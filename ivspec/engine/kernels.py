@@ -25,7 +25,8 @@ def _enclose32(lo, hi, fed32, s1, s2, c_out, t_out):  # pragma: no cover - compi
     """float32 centre ``c`` and ``t = s1 r + s2 |c|`` with the fed box inside ``c -+ r``.
 
     With ``fed32`` a corner that is not a float32 value is first moved outward by more
-    than the float32 spacing there (docs/soundness.md §1); the radius is the float64
+    than the float32 spacing there, and one in (0, 2^-126) in magnitude to 0 (a subnormal
+    may be fed as 0: docs/soundness.md §1); the radius is the float64
     half-width after the centre's rounding, enlarged by a relative ``2^-23`` (more than
     one float32 ulp, so its rounding to float32 stays above it) plus ``2^-149``.
     """
@@ -38,6 +39,10 @@ def _enclose32(lo, hi, fed32, s1, s2, c_out, t_out):  # pragma: no cover - compi
                     lo_i = lo_i - abs(lo_i) * 2.0**-22 - 2.0**-148
                 if np.float64(np.float32(hi_i)) != hi_i:
                     hi_i = hi_i + abs(hi_i) * 2.0**-22 + 2.0**-148
+                if 0.0 < lo_i < 2.0**-126:  # may be fed as 0 (flush to zero, as fed_box)
+                    lo_i = 0.0
+                if -(2.0**-126) < hi_i < 0.0:
+                    hi_i = 0.0
             c32 = np.float32((lo_i + hi_i) * 0.5)
             c64 = np.float64(c32)
             d = max(hi_i - c64, c64 - lo_i)

@@ -58,6 +58,8 @@ def enclose32(lo, hi, s1, s2, fed32=False):
     if fed32:
         lo = np.where(lo.astype(np.float32) != lo, lo - np.abs(lo) * 2.0**-22 - 2.0**-148, lo)
         hi = np.where(hi.astype(np.float32) != hi, hi + np.abs(hi) * 2.0**-22 + 2.0**-148, hi)
+        lo = np.where((lo > 0.0) & (lo < 2.0**-126), 0.0, lo)  # may be fed as 0 (FTZ)
+        hi = np.where((hi < 0.0) & (hi > -(2.0**-126)), 0.0, hi)
     c32 = ((lo + hi) * 0.5).astype(np.float32)
     c = c32.astype(np.float64)
     d = np.maximum(hi - c, c - lo)
