@@ -358,7 +358,8 @@ def split_scores(bounder, bounds, atoms, rows, lo, hi) -> np.ndarray | None:
     credit does not mind (a halfspace credits a steep function as well as a flat one);
     the looseness is what a split's fresh bounds remove: on the Panda net at 80,000
     sub-areas the sum proved 23 / 47 / 10% of ``theta_0L`` / ``theta_4L`` / ``theta_2R``
-    safe, the gap alone 18 / 37 / 8% (2026-12-20)."""
+    safe, the gap alone 18 / 37 / 8% (2026-12-20; with the looseness weighted by each
+    neuron's reach on the atoms, 23.5 / 47.7 / 11.1%)."""
     gap = bs.split_influence(bounds, atoms, rows)
     hidden = getattr(bounds, "hidden", None)
     relaxation = getattr(bounder, "relaxation_influence", None)

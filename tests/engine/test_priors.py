@@ -27,7 +27,8 @@ def test_a_prior_tighter_than_the_childs_own_bounds_is_used():
 
 def test_relaxation_influence_equals_the_reach_arrays():
     # the bounder's row-vector form against the definition: for every box, each neuron's
-    # reach on each input as an explicit (neurons, inputs) matrix, layer after layer
+    # reach on each input as an explicit (neurons, inputs) matrix, layer after layer, its
+    # triangle's height weighted by its reach on the atoms
     net, coeffs, consts, rng = tb._random_case(5, np.float64)
     lo, hi = tb._boxes(rng, net.n_inputs, 40, np.float64)
     bounder = Bounder(net, coeffs, consts)
@@ -36,15 +37,21 @@ def test_relaxation_influence_equals_the_reach_arrays():
     expected = np.zeros_like(score)
     for b in range(lo.shape[0]):
         reach, start = np.diag(hi[b] - lo[b]), 0
-        for layer in bounder.layers[:-1]:
+        for k, layer in enumerate(bounder.layers[:-1]):
             stop = start + layer.n_out
             low, up = res.hidden[0][b, start:stop], res.hidden[1][b, start:stop]
             reach = np.abs(layer.weight) @ reach  # (n_k, n_in)
             height = np.where((low < 0) & (up > 0), up * -low / (up - low), 0.0)
+            after = np.abs(bounder.layers[-1].weight).sum(axis=0)  # the atoms' reach on it
+            for later in reversed(bounder.layers[k + 1 : -1]):
+                after = after @ np.abs(later.weight)
+            height = height * after
             total = reach.sum(axis=1)
             weight = np.where(total > 0, height / np.where(total > 0, total, 1.0), 0.0)
             expected[b] += weight @ reach
             reach = reach * (up > 0)[:, None]
             start = stop
     assert score.shape == (40, net.n_inputs) and np.any(expected > 0)
-    assert np.allclose(score, expected, rtol=1e-12, atol=0)
+    # one positive factor on every layer's weights is immaterial: each box's shares are used
+    shares, want = (a / np.maximum(a.sum(axis=1, keepdims=True), 1e-300) for a in (score, expected))
+    assert np.allclose(shares, want, rtol=1e-12, atol=1e-15)
