@@ -18,19 +18,40 @@ outward with ``nextafter``) at points where that minimum can lie, and ``ub`` lik
 upper bound of the maximum of ``g(z) - us z``. Where ``g`` is convex on a piece of
 ``[lo, hi]``, ``h = g - s z`` is convex there and lies above its tangent at any point ``t``:
 ``min h >= h(t) + min over z of h'(t) (z - t)``, with ``t`` near where ``h' = 0``; where it
-is concave, its minimum is at the piece's ends. Piecewise-linear functions take their
-minimum at the ends or at a kink. Numbers are float64 throughout.
+is concave (or linear), its minimum is at the piece's ends. The smooth kinds are split
+into such pieces at 0 (``_PIECES``: tanh and sigmoid convex then concave, softplus convex,
+elu convex then linear). Piecewise-linear functions take their minimum at the ends or at
+a kink. Numbers are float64 throughout.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ivspec.network.network import FUNCTION_ABS, FUNCTION_REL, Activation, sigmoid
+from ivspec.network.network import FUNCTION_ABS, FUNCTION_REL, Activation, sigmoid, softplus
 
 _BISECTIONS = 12
 """Steps of the search for the tangent point of an S-shaped function's line through an
 end of the interval (it only chooses a slope: any slope is sound)."""
+_ELU_BISECTIONS = 24
+"""Steps of the search for where Elu's lower hull (``alpha > 1``) leaves the function."""
+_VALUE_REL = {
+    "tanh": FUNCTION_REL,
+    "sigmoid": 4.0 * FUNCTION_REL,  # exp, +, /
+    "softplus": 4.0 * FUNCTION_REL,  # exp, log1p, + (network.softplus: at most 3)
+    "elu": 4.0 * FUNCTION_REL,  # expm1, * (network.elu: at most 2)
+}
+"""The relative radius of ``value``'s enclosure of each smooth kind (plus ``FUNCTION_ABS``)."""
+_INF = np.inf
+_PIECES = {
+    "tanh": ((-_INF, 0.0, 1), (0.0, _INF, -1)),
+    "sigmoid": ((-_INF, 0.0, 1), (0.0, _INF, -1)),
+    "softplus": ((-_INF, _INF, 1),),
+    "elu": ((-_INF, 0.0, 1), (0.0, _INF, 0)),
+}
+"""``(a, b, curvature)``: the pieces of each smooth kind where it is convex (1), concave
+(-1) or linear (0). Elu is convex below 0 for ``alpha > 0`` (``alpha e^z``) and ``z``
+above; its kink at 0 is convex for ``alpha <= 1`` and concave above."""
 
 
 def _dn(x):
@@ -90,19 +111,30 @@ def value(act: Activation, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         lo = np.maximum(np.minimum(_dn(_dn(p) + act.beta), 1.0), 0.0)
         hi = np.maximum(np.minimum(_up(_up(p) + act.beta), 1.0), 0.0)
         return lo, hi
-    v = np.tanh(t) if kind == "tanh" else sigmoid(t)
-    rel = FUNCTION_REL if kind == "tanh" else 4.0 * FUNCTION_REL  # sigmoid: exp, +, /
-    rad = rel * np.abs(v) + FUNCTION_ABS
+    if kind == "elu":  # exactly t at and above 0
+        v = act(t)
+        rad = _VALUE_REL[kind] * np.abs(v) + FUNCTION_ABS
+        neg = t < 0.0
+        return np.where(neg, _dn(v - rad), t), np.where(neg, _up(v + rad), t)
+    v = np.tanh(t) if kind == "tanh" else softplus(t) if kind == "softplus" else sigmoid(t)
+    rad = _VALUE_REL[kind] * np.abs(v) + FUNCTION_ABS
     return _dn(v - rad), _up(v + rad)
 
 
 def _slope_bounds(act: Activation, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(lo, hi)`` enclosing ``g'(t)`` (tanh, sigmoid)."""
-    v_lo, v_hi = value(act, t)
+    """``(lo, hi)`` enclosing ``g'(t)`` (the smooth kinds; elu's left derivative for
+    ``t <= 0``, its convex piece: ``alpha e^t``)."""
+    if act.kind == "elu":
+        e = np.exp(np.minimum(t, 0.0))
+        rad = FUNCTION_REL * e + FUNCTION_ABS
+        return np.maximum(_dn(act.alpha * _dn(e - rad)), 0.0), _up(act.alpha * _up(e + rad))
+    v_lo, v_hi = value(_SIGMOID if act.kind == "softplus" else act, t)  # softplus' = sigmoid
     if act.kind == "tanh":  # 1 - tanh^2
         sq_lo = np.where((v_lo <= 0.0) & (v_hi >= 0.0), 0.0, np.minimum(v_lo * v_lo, v_hi * v_hi))
         sq_hi = np.maximum(v_lo * v_lo, v_hi * v_hi)
         lo, hi = _dn(1.0 - _up(sq_hi)), _up(1.0 - _dn(sq_lo))
+    elif act.kind == "softplus":  # the logistic, in [0, 1]
+        lo, hi = np.maximum(v_lo, 0.0), np.minimum(v_hi, 1.0)
     else:  # s (1 - s), s in [0, 1]
         v_lo, v_hi = np.maximum(v_lo, 0.0), np.minimum(v_hi, 1.0)
         lo = _dn(v_lo * np.maximum(_dn(1.0 - v_hi), 0.0))
@@ -110,9 +142,25 @@ def _slope_bounds(act: Activation, t: np.ndarray) -> tuple[np.ndarray, np.ndarra
     return np.clip(lo, 0.0, None), hi
 
 
+_SIGMOID = Activation("sigmoid")
+
+
 def _slope(act: Activation, t: np.ndarray) -> np.ndarray:
     """``g'(t)``, plainly (for choosing slopes only)."""
     return act.derivative(t)
+
+
+def _tangent_point(act: Activation, s: np.ndarray, curvature: int) -> np.ndarray:
+    """Where ``g'(t) = s`` on the piece of that curvature (for choosing ``t`` only): tanh
+    and sigmoid by ``_tangent_at``; softplus ``log(s / (1 - s))``; elu ``log(s / alpha)``;
+    +-inf where no ``t`` solves it (it is then clipped to the piece)."""
+    if act.kind in ("tanh", "sigmoid"):
+        return -curvature * _tangent_at(act, s)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if act.kind == "softplus":
+            t = np.log(s) - np.log1p(-s)
+            return np.where(s <= 0.0, -np.inf, np.where(s >= 1.0, np.inf, t))
+        return np.where(s <= 0.0, -np.inf, np.log(s / act.alpha))
 
 
 def _tangent_at(act: Activation, s: np.ndarray) -> np.ndarray:
@@ -154,25 +202,26 @@ def _tangent_term(act, s, t, a, b, lower: bool):
 
 
 def _smooth_extreme(act, s, lo, hi, lower: bool):
-    """Rigorous ``min`` (``lower``) or ``max`` of ``g(z) - s z`` over ``[lo, hi]`` for tanh and
-    sigmoid: convex on ``z <= 0``, concave on ``z >= 0``."""
+    """Rigorous ``min`` (``lower``) or ``max`` of ``g(z) - s z`` over ``[lo, hi]`` for the
+    smooth kinds, piece by piece (``_PIECES``): the tangent bound where ``h`` is convex
+    (``min``) or concave (``max``), the piece's ends otherwise."""
     inf = np.inf if lower else -np.inf
     pick = np.minimum if lower else np.maximum
     best = np.full(np.broadcast(s, lo, hi).shape, inf)
-    left = lo <= 0.0  # the convex piece [lo, min(hi, 0)]
-    right = hi >= 0.0  # the concave piece [max(lo, 0), hi]
-    a_c, b_c = lo, np.minimum(hi, 0.0)
-    a_v, b_v = np.maximum(lo, 0.0), hi
-    if lower:  # convex piece: tangent bound; concave piece: its ends
-        t = np.clip(-_tangent_at(act, s), a_c, b_c)
-        conv = _dn(_h_lo(act, s, t) + _tangent_term(act, s, t, a_c, b_c, True))
-        conc = np.minimum(_h_lo(act, s, a_v), _h_lo(act, s, b_v))
-    else:  # concave piece: tangent bound; convex piece: its ends
-        t = np.clip(_tangent_at(act, s), a_v, b_v)
-        conc = _up(_h_hi(act, s, t) + _tangent_term(act, s, t, a_v, b_v, False))
-        conv = np.maximum(_h_hi(act, s, a_c), _h_hi(act, s, b_c))
-    best = pick(best, np.where(left, conv, inf))
-    best = pick(best, np.where(right, conc, inf))
+    for a, b, curvature in _PIECES[act.kind]:
+        present = (lo <= b) & (hi >= a)
+        pa, pb = np.maximum(lo, a), np.minimum(hi, b)
+        if curvature == (1 if lower else -1):
+            t = np.clip(_tangent_point(act, s, curvature), pa, pb)
+            if lower:
+                v = _dn(_h_lo(act, s, t) + _tangent_term(act, s, t, pa, pb, True))
+            else:
+                v = _up(_h_hi(act, s, t) + _tangent_term(act, s, t, pa, pb, False))
+        elif lower:
+            v = np.minimum(_h_lo(act, s, pa), _h_lo(act, s, pb))
+        else:
+            v = np.maximum(_h_hi(act, s, pa), _h_hi(act, s, pb))
+        best = pick(best, np.where(present, v, inf))
     return best
 
 
@@ -216,9 +265,9 @@ def _op_error(act: Activation, lo, hi, dtype, ends=None) -> np.ndarray:
         return act.output_error(lo, hi, dtype)
     if ends is None:
         ends = (*value(act, lo), *value(act, hi))
-    top = np.maximum(
-        np.maximum(np.abs(ends[0]), np.abs(ends[1])), np.maximum(np.abs(ends[2]), np.abs(ends[3]))
-    )
+    top = np.maximum(np.abs(ends[0]), np.abs(ends[1]))
+    if act.kind != "elu":  # elu: |g| below 0 is largest at lo (and there is no error above)
+        top = np.maximum(top, np.maximum(np.abs(ends[2]), np.abs(ends[3])))
     return act.output_error(lo, hi, dtype, top=top)
 
 
@@ -231,7 +280,10 @@ def intercept(act: Activation, s, lo, hi, lower: bool, dtype, err=None) -> np.nd
         b = extreme(act, s, lo, hi, lower)
         if err is None:
             err = _op_error(act, lo, hi, dtype)
-        return np.where(err > 0.0, _dn(b - err) if lower else _up(b + err), b)
+        b = np.where(err > 0.0, _dn(b - err) if lower else _up(b + err), b)
+        if act.kind == "elu":  # z itself, exactly (err is 0 there): the line z + 0
+            b = np.where((lo >= 0.0) & (s == 1.0), 0.0, b)
+        return np.where(np.isnan(b), -np.inf if lower else np.inf, b)  # (inf - inf)
 
 
 # -- images ---------------------------------------------------------------------------------
@@ -239,8 +291,9 @@ def intercept(act: Activation, s, lo, hi, lower: bool, dtype, err=None) -> np.nd
 
 def image(act: Activation, lo: np.ndarray, hi: np.ndarray, dtype) -> tuple[np.ndarray, np.ndarray]:
     """``(a_lo, a_hi)`` bounding onnxruntime's ``act(z)`` for every model-precision ``z`` in
-    ``[lo, hi]``: the monotone image (tanh, sigmoid), or the extremes over the ends and the
-    kinks (piecewise linear, which need not be monotone), widened by the op's error."""
+    ``[lo, hi]``: the monotone image (tanh, sigmoid, softplus, elu), or the extremes over the
+    ends and the kinks (piecewise linear, which need not be monotone), widened by the op's
+    error."""
     return _image(act, lo, hi, dtype)[:2]
 
 
@@ -269,15 +322,17 @@ def interval_image(act: Activation, cz, rad, dtype) -> tuple[np.ndarray, np.ndar
 
 
 def interval_image_fused(act: Activation, cz, rz, widen, dtype):
-    """:func:`interval_image` of ``cz -+ rz widen`` for tanh and sigmoid: the ends by a
-    kernel, the function by numpy's vector loops, the rest by ``kernels.smooth_enclose``
-    (the same operations, one pass)."""
+    """:func:`interval_image` of ``cz -+ rz widen`` for tanh, sigmoid and softplus: the ends
+    by a kernel, the function by numpy's vector loops, the rest by
+    ``kernels.smooth_enclose`` (the same operations, one pass). Elu (whose error is 0 above
+    0 and sized by its lower end) takes :func:`interval_image` itself."""
     from ivspec.engine import kernels
-    from ivspec.network.ort_error import error_bound
 
-    ulps, absolute = error_bound(act.ort_op, dtype)
+    if act.kind == "elu":
+        return interval_image(act, cz, rz * widen, dtype)
+    ulps, absolute = act.ort_bound(dtype)
     info = np.finfo(dtype)
-    rel = FUNCTION_REL if act.kind == "tanh" else 4.0 * FUNCTION_REL
+    rel = _VALUE_REL[act.kind]
     lo, hi = kernels.outward_ends(cz, rz, widen)
     with np.errstate(over="ignore", invalid="ignore"):
         v, w = act(lo), act(hi)
@@ -346,11 +401,56 @@ def _upper_smooth_slope(act, lo, hi):
     return s
 
 
+def _chord(act, lo, hi):
+    """The chord's slope on ``[lo, hi]`` (``g'`` at the midpoint where the width is 0)."""
+    width = hi - lo
+    at_m = _slope(act, 0.5 * (lo + hi))
+    return np.where(width > 0.0, (act(hi) - act(lo)) / np.where(width > 0.0, width, 1.0), at_m)
+
+
+def _elu_slopes(act, lo, hi):
+    """Elu's slopes: the tangents at the midpoint ``m`` of its lower convex hull on
+    ``[lo, hi]`` and of its upper concave one. Without a concave kink (``alpha <= 1``, or
+    0 not inside) the function is its own lower hull (slope ``g'(m)``) and the chord its
+    upper one. With one, the upper hull is that of ``(lo, g(lo))``, ``(0, 0)``, ``(hi, hi)``
+    (the convex piece lies below its chords); the lower hull follows ``g`` up to the point
+    ``t`` whose tangent passes through ``(hi, hi)``, then that tangent."""
+    m = 0.5 * (lo + hi)
+    chord = _chord(act, lo, hi)
+    ls, us = _slope(act, m), chord.copy()
+    kink = (lo < 0.0) & (hi > 0.0) & (act.alpha > 1.0)
+    if not kink.any():
+        return ls, us
+    lo_k, hi_k, m_k = lo[kink], hi[kink], m[kink]
+    left = act(lo_k) / lo_k  # the slope from (lo, g(lo)) to (0, 0)
+    us[kink] = np.where(left >= 1.0, np.where(m_k < 0.0, left, 1.0), chord[kink])
+
+    def reach(t):  # the tangent at t, at hi, minus hi: increasing in t, > 0 at t = 0
+        return act(t) + _slope(act, t) * (hi_k - t) - hi_k
+
+    a = act.alpha  # reach(t) <= a e^t (1 + hi - lo) - a - hi < 0 below this t
+    a_t = np.maximum(lo_k, np.log((a + hi_k) / (a * (1.0 + hi_k - lo_k))))
+    b_t = np.zeros_like(lo_k)
+    for _ in range(_ELU_BISECTIONS):
+        t = 0.5 * (a_t + b_t)
+        below = reach(t) < 0.0
+        a_t, b_t = np.where(below, t, a_t), np.where(below, b_t, t)
+    t = b_t
+    through = (hi_k - act(t)) / (hi_k - t)  # the tangent from t to (hi, hi)
+    whole = reach(lo_k) >= 0.0  # the tangent at lo passes above (hi, hi): the chord
+    ls[kink] = np.where(whole, chord[kink], np.where(m_k <= t, _slope(act, m_k), through))
+    return ls, us
+
+
 def slopes(act: Activation, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(ls, us)``: the lower and upper lines' slopes on ``[lo, hi]``."""
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
         if act.piecewise_linear:
             ls, us = _pwl_slopes(act, lo, hi, True), _pwl_slopes(act, lo, hi, False)
+        elif act.kind == "softplus":  # convex: the tangent at the midpoint, the chord
+            ls, us = _slope(act, 0.5 * (lo + hi)), _chord(act, lo, hi)
+        elif act.kind == "elu":
+            ls, us = _elu_slopes(act, lo, hi)
         else:  # S-shaped and point-symmetric: the lower line mirrors the upper one of -g(-z)
             us = _upper_smooth_slope(act, lo, hi)
             ls = _upper_smooth_slope(act, -hi, -lo)
@@ -374,7 +474,10 @@ def relax_and_image(act: Activation, lo: np.ndarray, hi: np.ndarray, dtype):
 
 def unstable(act: Activation, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """Neurons whose lines are not exact on ``[lo, hi]``, for which a tighter ``[lo, hi]``
-    pays: an interval with a kink inside (piecewise linear), or of positive width."""
+    pays: an interval with a kink inside (piecewise linear), or of positive width (elu:
+    reaching below 0)."""
+    if act.kind == "elu":
+        return (hi > lo) & (lo < 0.0)
     if not act.piecewise_linear:
         return hi > lo
     out = np.zeros(np.broadcast(lo, hi).shape, dtype=bool)

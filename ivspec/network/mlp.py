@@ -17,6 +17,8 @@ _OPS = {
     "hard_sigmoid": "HardSigmoid",
     "tanh": "Tanh",
     "sigmoid": "Sigmoid",
+    "softplus": "Softplus",
+    "elu": "Elu",
 }
 
 
@@ -25,7 +27,7 @@ def _activation_node(act: Activation, src: str, dst: str, k: int, dtype, inits: 
     from onnx import helper, numpy_helper
 
     op = _OPS[act.kind]
-    if act.kind == "leaky_relu":
+    if act.kind in ("leaky_relu", "elu"):
         return helper.make_node(op, [src], [dst], alpha=act.alpha)
     if act.kind == "hard_sigmoid":
         return helper.make_node(op, [src], [dst], alpha=act.alpha, beta=act.beta)

@@ -17,12 +17,22 @@ import numpy as np
 
 from ivspec.floats import FLOAT32_TINY, FLOAT32_UNIT, FLOAT64_TINY, FLOAT64_UNIT, gamma
 
-ACTIVATIONS = ("identity", "relu", "leaky_relu", "clip", "hard_sigmoid", "tanh", "sigmoid")
+ACTIVATIONS = (
+    "identity",
+    "relu",
+    "leaky_relu",
+    "clip",
+    "hard_sigmoid",
+    "tanh",
+    "sigmoid",
+    "softplus",
+    "elu",
+)
 """The activation kinds a layer may end with (``Activation.kind``)."""
 FUNCTION_REL = 2.0**-44
-"""What this module assumes of numpy's float64 ``tanh`` and ``exp``: each result within
-``FUNCTION_REL`` times its magnitude (plus ``FUNCTION_ABS``) of the exact value. glibc's
-and numpy's own loops document 4 ulps or better (``2^-50``);
+"""What this module assumes of numpy's float64 ``tanh``, ``exp``, ``expm1`` and ``log1p``:
+each result within ``FUNCTION_REL`` times its magnitude (plus ``FUNCTION_ABS``) of the
+exact value. glibc's and numpy's own loops document 4 ulps or better (``2^-50``);
 tests/network/test_activations.py checks the functions against mpmath."""
 FUNCTION_ABS = 2.0**-1060
 """Absolute slack beside ``FUNCTION_REL``: results that underflow to subnormals or 0."""
@@ -42,7 +52,7 @@ def softmax_error(n: int) -> float:
 
 SOFTMAX_ABS = 2.0**-100
 """Absolute slack beside ``SOFTMAX_REL``: outputs that underflow or are flushed."""
-_APPROXIMATED = {"tanh": "Tanh", "sigmoid": "Sigmoid"}
+_APPROXIMATED = {"tanh": "Tanh", "sigmoid": "Sigmoid", "softplus": "Softplus", "elu": "Elu"}
 """Kinds onnxruntime computes with approximations (``ivspec.network.ort_error``)."""
 
 
@@ -52,13 +62,15 @@ class Activation:
 
     ``identity``; ``relu``; ``leaky_relu`` (``z`` for ``z >= 0``, else ``alpha z``; any
     ``alpha``); ``clip`` (``min(max(z, low), high)``, ``low <= high``); ``hard_sigmoid``
-    (``max(0, min(1, alpha z + beta))``, ``alpha > 0``); ``tanh``; ``sigmoid``. The
-    parameters are the model's own (float32 attributes, so exact in both precisions).
+    (``max(0, min(1, alpha z + beta))``, ``alpha > 0``); ``tanh``; ``sigmoid``;
+    ``softplus`` (``log(1 + e^z)``); ``elu`` (``z`` for ``z >= 0``, else
+    ``alpha (e^z - 1)``, ``alpha > 0``). The parameters are the model's own (float32
+    attributes, so exact in both precisions).
     """
 
     kind: str = "identity"
     alpha: float = 0.0
-    """LeakyRelu's slope below 0; HardSigmoid's slope."""
+    """LeakyRelu's slope below 0; HardSigmoid's slope; Elu's scale below 0."""
     beta: float = 0.0
     """HardSigmoid's offset."""
     low: float = -np.inf
@@ -75,8 +87,8 @@ class Activation:
             raise ValueError("activation parameters must be finite")
         if self.kind == "clip" and not self.low <= self.high:
             raise ValueError("clip needs low <= high")
-        if self.kind == "hard_sigmoid" and not self.alpha > 0:
-            raise ValueError("hard_sigmoid needs alpha > 0")
+        if self.kind in ("hard_sigmoid", "elu") and not self.alpha > 0:
+            raise ValueError(f"{self.kind} needs alpha > 0")
 
     @property
     def is_relu(self) -> bool:
@@ -98,8 +110,8 @@ class Activation:
 
     def describe(self) -> str:
         """A short name with the parameters: ``leaky_relu(alpha=0.01)``, ``clip[0, 6]``."""
-        if self.kind == "leaky_relu":
-            return f"leaky_relu(alpha={self.alpha:g})"
+        if self.kind in ("leaky_relu", "elu"):
+            return f"{self.kind}(alpha={self.alpha:g})"
         if self.kind == "hard_sigmoid":
             return f"hard_sigmoid(alpha={self.alpha:g}, beta={self.beta:g})"
         if self.kind == "clip":
@@ -109,7 +121,7 @@ class Activation:
     @property
     def lipschitz(self) -> float:
         """A Lipschitz constant of ``g``."""
-        if self.kind in ("leaky_relu",):
+        if self.kind in ("leaky_relu", "elu"):
             return max(1.0, abs(self.alpha))
         if self.kind == "hard_sigmoid":
             return self.alpha
@@ -133,6 +145,10 @@ class Activation:
             return np.maximum(np.minimum(self.alpha * z + self.beta, 1.0), 0.0)
         if kind == "tanh":
             return np.tanh(z)
+        if kind == "softplus":
+            return softplus(z)
+        if kind == "elu":
+            return elu(z, self.alpha)
         return sigmoid(z)
 
     def derivative(self, z: np.ndarray) -> np.ndarray:
@@ -152,6 +168,11 @@ class Activation:
             return np.where((v > 0.0) & (v < 1.0), self.alpha, 0.0)
         if kind == "tanh":
             return 1.0 - np.tanh(z) ** 2
+        if kind == "softplus":
+            return sigmoid(z)
+        if kind == "elu":
+            with np.errstate(over="ignore"):
+                return np.where(z >= 0.0, 1.0, self.alpha * np.exp(np.minimum(z, 0.0)))
         s = sigmoid(z)
         return s * (1.0 - s)
 
@@ -173,7 +194,8 @@ class Activation:
         """A bound of ``|onnx(z) - g(z)|`` for every value ``z`` of ``dtype`` in ``[lo, hi]``
         (elementwise), ``onnx`` being onnxruntime's evaluation of this activation op
         (docs/soundness.md §9); rounded up. ``top``: a known upper bound of ``|g|`` on the
-        interval (Tanh, Sigmoid; else it is evaluated)."""
+        interval (the approximated kinds; else it is evaluated), for ``elu`` of ``|g|`` on
+        its part below 0 (onnxruntime returns ``z`` itself above)."""
         lo = np.asarray(lo, dtype=np.float64)
         hi = np.asarray(hi, dtype=np.float64)
         unit, tiny = _unit(dtype)
@@ -192,22 +214,50 @@ class Activation:
                 top = np.maximum(np.abs(lo), np.abs(hi))
                 err = gamma(2, unit) * (self.alpha * top + abs(self.beta))
                 return (err + (2.0 + self.alpha) * tiny) * (1.0 + 8.0 * FLOAT64_UNIT)
-            from ivspec.network.ort_error import error_bound
-
-            ulps, absolute = error_bound(self.ort_op, dtype)
+            ulps, absolute = self.ort_bound(dtype)
             if top is None:  # |g| on [lo, hi] is at most its larger end (g monotone)
-                top = np.maximum(np.abs(self(lo)), np.abs(self(hi)))
+                ends = (np.minimum(lo, 0.0),) if kind == "elu" else (lo, hi)  # elu: below 0
+                top = np.max([np.abs(self(end)) for end in ends], axis=0)
                 top = top * (1.0 + 8.0 * FUNCTION_REL) + FUNCTION_ABS
             # ulp_at(v) = 2^(e - nmant) for 2^e <= |v|, so at most |v| 2^-nmant, or the
             # subnormal spacing: an upper bound (within 2x) of ulp_at on the interval
             info = np.finfo(dtype)
             spacing = np.maximum(top * 2.0**-info.nmant, 2.0 ** (info.minexp - info.nmant))
             err = np.minimum(ulps * spacing, absolute)
-            return np.where(np.isnan(err), np.inf, err * (1.0 + 4.0 * FLOAT64_UNIT))
+            err = np.where(np.isnan(err), np.inf, err * (1.0 + 4.0 * FLOAT64_UNIT))
+            if kind == "elu":  # onnxruntime's Elu returns z itself for z >= 0
+                err = np.where(lo >= 0.0, 0.0, err)
+            return err
+
+    def ort_bound(self, dtype: np.dtype) -> tuple[float, float]:
+        """``(U, A)`` for the approximated kinds: onnxruntime's op is within
+        ``min(U s, A)`` of ``g`` for every input, ``s`` any upper bound of
+        ``max(|g| 2^-nmant, 2^(emin - nmant))`` (at least the ulp): ``error_bound(ort_op)``,
+        for ``elu`` scaled to its ``alpha`` by ``elu_bound``."""
+        from ivspec.network.ort_error import elu_bound, error_bound
+
+        ulps, absolute = error_bound(self.ort_op, dtype)
+        if self.kind == "elu":
+            ulps, absolute = elu_bound(ulps, absolute, self.alpha)
+        return ulps, absolute
 
 
 IDENTITY = Activation("identity")
 RELU = Activation("relu")
+
+
+def softplus(z: np.ndarray) -> np.ndarray:
+    """``log(1 + e^z)`` in float64, without overflow: ``max(z, 0) + log1p(e^-|z|)``
+    (relative error at most ``3 FUNCTION_REL``: exp's, log1p's and the sum's)."""
+    z = np.asarray(z, dtype=np.float64)
+    return np.maximum(z, 0.0) + np.log1p(np.exp(-np.abs(z)))
+
+
+def elu(z: np.ndarray, alpha: float) -> np.ndarray:
+    """``z`` for ``z >= 0``, else ``alpha (e^z - 1)`` by ``expm1``, in float64 (relative
+    error below 0 at most ``2 FUNCTION_REL``: expm1's and the product's)."""
+    z = np.asarray(z, dtype=np.float64)
+    return np.where(z >= 0.0, z, alpha * np.expm1(np.minimum(z, 0.0)))
 
 
 def sigmoid(z: np.ndarray) -> np.ndarray:

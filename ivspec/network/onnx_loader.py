@@ -4,9 +4,9 @@ The graph is traced op by op (``ivspec.network.ops``): every tensor is an
 affine function of the current layer input, so consecutive affine ops
 (Sub, Div, MatMul, Add, Gemm, BatchNormalization, ...) fuse into one
 :class:`AffineLayer`, and each activation (``Relu``, ``LeakyRelu``, ``Clip``,
-``HardSigmoid``, ``Tanh``, ``Sigmoid``) closes a layer. The glue exporters put
-around an MLP (``Cast``, constant ``Shape``/``Gather``/``Concat`` chains that
-compute a reshape target) is folded. Whatever cannot be
+``HardSigmoid``, ``Tanh``, ``Sigmoid``, ``Softplus``, ``Elu``) closes a layer. The
+glue exporters put around an MLP (``Cast``, constant ``Shape``/``Gather``/``Concat``
+chains that compute a reshape target) is folded. Whatever cannot be
 represented exactly is refused with :class:`UnsupportedModelError`; the
 network built is then checked against onnxruntime (``ivspec.network.check``).
 The rounding argument behind ``AffineLayer.err_*`` is in docs/network.md.
@@ -37,6 +37,7 @@ SUPPORTED_OPS = (
     "ConstantOfShape",
     "Div",
     "Dropout",
+    "Elu",
     "Flatten",
     "Gather",
     "Gemm",
@@ -52,20 +53,23 @@ SUPPORTED_OPS = (
     "Sigmoid",
     "Slice",
     "Softmax",
+    "Softplus",
     "Squeeze",
     "Sub",
     "Tanh",
     "Unsqueeze",
 )
 """ONNX op types (default domain) the loader understands."""
-ACTIVATION_OPS = frozenset(("Clip", "HardSigmoid", "LeakyRelu", "Relu", "Sigmoid", "Tanh"))
+ACTIVATION_OPS = frozenset(
+    ("Clip", "Elu", "HardSigmoid", "LeakyRelu", "Relu", "Sigmoid", "Softplus", "Tanh")
+)
 """The ops that close a layer with an activation."""
 HEAD_OPS = frozenset(("Softmax", "LogSoftmax"))
 """Ops accepted as the model's last op only (``Network.head``): the layers end at the logits."""
 _UNBOUNDED = {
-    op: f"onnxruntime computes {op} with Eigen's vectorised exp/log, whose error is not "
-    "established for ivspec's bounds (docs/soundness.md §9)"
-    for op in ("Celu", "Elu", "Selu", "Softplus")
+    op: f"onnxruntime computes {op} with Eigen's vectorised exp, whose error is not "
+    "established for ivspec's bounds (docs/soundness.md §9: Softplus and Elu are)"
+    for op in ("Celu", "Selu")
 }
 _UNBOUNDED["HardSwish"] = (
     "how onnxruntime rounds HardSwish (x * hard_sigmoid(x), 1/6 in float32) is not modelled"
@@ -207,10 +211,10 @@ def load_network(
     from ivspec.network.check import check_against_onnxruntime
 
     check_against_onnxruntime(network, label, tuple(builder.boundaries))
-    if any(layer.activation.ort_op for layer in network.layers):
+    if approximated := {layer.activation.ort_op for layer in network.layers} - {None}:
         from ivspec.network.ort_error import check_runtime
 
-        message = check_runtime()
+        message = check_runtime(ops=approximated)
         if message is not None:
             warnings.warn(f"{label}: {message}", RuntimeWarning, stacklevel=2)
     object.__setattr__(network, "load_seconds", time.perf_counter() - start)
@@ -685,6 +689,18 @@ class _Builder:
             return Activation("tanh")
         if op == "Sigmoid":
             return Activation("sigmoid")
+        if op in ("Softplus", "Elu") and self.dtype != np.float32:
+            raise refuse("onnxruntime has no float64 kernel for it")
+        if op == "Softplus":
+            return Activation("softplus")
+        if op == "Elu":
+            alpha = float(attrs.get("alpha", 1.0))
+            if not np.isfinite(alpha) or alpha < 0.0:
+                raise refuse(
+                    f"its alpha {alpha:g} is negative or not finite (Elu is then not monotone)"
+                )
+            # alpha 0 computes 0 * (e^z - 1) = -0 below 0: ReLU's values exactly
+            return RELU if alpha == 0.0 else Activation("elu", alpha=alpha)
         if op == "LeakyRelu":
             alpha = float(attrs.get("alpha", _F32_DEFAULTS["leaky"]))
             if not np.isfinite(alpha):

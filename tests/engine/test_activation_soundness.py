@@ -3,7 +3,7 @@
 Against what shares no code with the engine: onnxruntime on dense samples and the corners
 of random boxes of random networks, each activation at a few widths and both precisions
 (float32 only where onnxruntime has no float64 kernel); zero-width boxes with large
-weights, where onnxruntime's rounding and its approximate Tanh/Sigmoid are visible; the
+weights, where onnxruntime's rounding and its approximate functions are visible; the
 linear functions at the samples; and whole checks: a VERIFIED property is never violated
 by 10^6 points through onnxruntime, a VIOLATED one's counterexample replays.
 """
@@ -28,14 +28,21 @@ ACTIVATIONS = {
     "relu6": Activation("clip", low=0.0, high=6.0),
     "hardtanh": Activation("clip", low=-1.0, high=1.0),
     "hard_sigmoid": Activation("hard_sigmoid", alpha=0.2, beta=0.5),
+    "softplus": Activation("softplus"),
+    "elu": Activation("elu", alpha=1.0),
+    "selu_alpha": Activation("elu", alpha=float(np.float32(1.6732632))),  # a concave kink
 }
-WIDTHS = {"narrow": [4], "two": [8, 8], "wide": [32, 16]}
+WIDTHS = {"narrow": [4], "two": [8, 8], "wide": [32, 16], "odd": [7, 5]}
+"""Hidden widths; "odd" (for Softplus and Elu) leaves onnxruntime calls whose last elements
+are not a packet of 4, which Eigen computes with libm's functions instead."""
+EIGEN = ("softplus", "elu", "selu_alpha")
 METHODS = ("interval", "symbolic")
 
 
 def _dtypes(name):
-    # onnxruntime has no float64 HardSigmoid
-    return [np.float32] if name == "hard_sigmoid" else [np.float32, np.float64]
+    # onnxruntime has no float64 HardSigmoid, Softplus or Elu
+    float32_only = ACTIVATIONS[name].kind in ("hard_sigmoid", "softplus", "elu")
+    return [np.float32] if float32_only else [np.float32, np.float64]
 
 
 def _net(name, hidden, dtype, seed, weight_scale=1.0):
@@ -52,7 +59,9 @@ def _net(name, hidden, dtype, seed, weight_scale=1.0):
     return net, coeffs, rng.normal(0, 0.5, 3), rng
 
 
-CASES = [(a, w, d) for a in ACTIVATIONS for w in WIDTHS for d in _dtypes(a)]
+CASES = [
+    (a, w, d) for a in ACTIVATIONS for w in WIDTHS for d in _dtypes(a) if w != "odd" or a in EIGEN
+]
 
 
 @pytest.mark.parametrize(
@@ -72,6 +81,11 @@ def test_onnx_samples_lie_inside_both_bounds(name, width, dtype):
         assert np.all(values >= res.lower[:, None, :]), method
         assert np.all(values <= res.upper[:, None, :]), method
         results[method] = res
+    if width == "odd":  # one row per call: each layer's last elements take libm's path
+        rows = x[:1].reshape(-1, net.n_inputs).astype(net.dtype)
+        alone = np.stack([net.run_onnx(row[None])[0] for row in rows]) @ coeffs.T + consts
+        for res in results.values():
+            assert np.all(alone >= res.lower[0]) and np.all(alone <= res.upper[0])
     sym, itv = results["symbolic"], results["interval"]
     assert np.all(sym.lower >= itv.lower) and np.all(sym.upper <= itv.upper)
     # the linear functions hold at the samples (float64, with a margin for their evaluation)
@@ -106,7 +120,7 @@ def test_zero_width_boxes_hold_onnxruntimes_value(name):
             assert np.all(res.upper - res.lower <= tol * scale), method
 
 
-@pytest.mark.parametrize("name", ["tanh", "relu6"])
+@pytest.mark.parametrize("name", ["tanh", "relu6", "softplus", "selu_alpha"])
 def test_fused_and_reference_paths_agree(name):
     net, coeffs, _, rng = _net(name, [24, 24], np.float32, seed=9)
     layers = bounds.engine_layers(net, coeffs, np.zeros(3))

@@ -12,7 +12,7 @@ import pytest
 
 from ivspec.network import UnsupportedModelError, load_network
 from ivspec.network.check import error_bound
-from ivspec.network.network import FUNCTION_REL, Activation, sigmoid
+from ivspec.network.network import FUNCTION_REL, Activation, elu, sigmoid, softplus
 from tests.network.graphs import model_bytes, node
 
 RNG = np.random.default_rng(11)
@@ -63,6 +63,11 @@ CASES = [
         13,
         Activation("hard_sigmoid", alpha=np.float32(0.2), beta=0.5),
     ),
+    ([node("Softplus", ["z"], ["a"])], {}, 13, Activation("softplus")),
+    ([node("Elu", ["z"], ["a"])], {}, 13, Activation("elu", alpha=1.0)),
+    ([node("Elu", ["z"], ["a"], alpha=0.3)], {}, 13, Activation("elu", alpha=np.float32(0.3))),
+    ([node("Elu", ["z"], ["a"], alpha=2.5)], {}, 13, Activation("elu", alpha=2.5)),
+    ([node("Elu", ["z"], ["a"], alpha=0.0)], {}, 13, Activation("relu")),
 ]
 
 
@@ -120,12 +125,32 @@ def test_activation_chains_on_the_input_and_at_the_output():
         ([node("Clip", ["z", "lo"], ["a"])], {"lo": np.zeros(2)}, "not a scalar"),
         ([node("HardSigmoid", ["z"], ["a"], alpha=-0.2)], {}, "not positive"),
         ([node("LeakyRelu", ["z"], ["a"], alpha=float("inf"))], {}, "not finite"),
+        ([node("Elu", ["z"], ["a"], alpha=-0.5)], {}, "negative"),
+        ([node("Elu", ["z"], ["a"], alpha=float("inf"))], {}, "not finite"),
     ],
 )
 def test_activation_parameters_that_cannot_be_bounded_are_refused(nodes, extra, why):
     with pytest.raises(UnsupportedModelError) as info:
         load_network(_dense(nodes, extra))
     assert why in str(info.value) and info.value.op == nodes[0].op_type
+
+
+@pytest.mark.parametrize("op", ["Softplus", "Elu"])
+def test_softplus_and_elu_in_float64_are_refused(op):
+    """onnxruntime has no float64 kernel for them (it would refuse the model itself)."""
+    with pytest.raises(UnsupportedModelError, match="no float64 kernel") as info:
+        load_network(_dense([node(op, ["z"], ["a"])], opset=17, dtype=np.float64))
+    assert info.value.op == op
+
+
+def test_softplus_and_elu_rows_one_at_a_time():
+    """A batch of one row of 5 neurons: the last of each call takes Eigen's libm path."""
+    for op in ("Softplus", "Elu"):
+        net = load_network(_dense([node(op, ["z"], ["a"])]))
+        x = np.random.default_rng(4).uniform(-3, 3, (40, 4)).astype(np.float32)
+        rows = np.concatenate([net.run_onnx(row[None].astype(np.float64)) for row in x])
+        diff = np.abs(rows - net.forward(x.astype(np.float64)))
+        assert np.all(diff <= error_bound(net, x.astype(np.float64)) * (1 + 2**-10))
 
 
 def test_an_activation_of_a_constant_is_refused():
@@ -137,18 +162,25 @@ def test_an_activation_of_a_constant_is_refused():
 def test_an_unmeasured_onnxruntime_is_warned_about(monkeypatch):
     import ivspec.network.ort_error as ort_error
 
-    monkeypatch.setattr(ort_error, "check_runtime", lambda: "not measured here")
+    asked = []
+    monkeypatch.setattr(
+        ort_error, "check_runtime", lambda ops: asked.append(ops) or "not measured here"
+    )
     with pytest.warns(RuntimeWarning, match="not measured here"):
         load_network(_dense([node("Tanh", ["z"], ["a"])]))
+    with pytest.warns(RuntimeWarning, match="not measured here"):
+        load_network(_dense([node("Softplus", ["z"], ["a"])]))
+    assert asked == [{"Tanh"}, {"Softplus"}]  # the C library matters for Softplus only
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # ReLU models need no measurement
         load_network(_dense([node("Relu", ["z"], ["a"])]))
 
 
 def test_the_float64_functions_are_as_accurate_as_assumed():
-    """``FUNCTION_REL`` (2^-44) is what the bounds assume of numpy's float64 tanh and exp
-    (and of ``sigmoid`` through them): measured here against mpmath, with room to spare,
-    on arrays (numpy's vector loops) and scalars (libm)."""
+    """``FUNCTION_REL`` (2^-44) is what the bounds assume of numpy's float64 tanh, exp,
+    expm1 and log1p (and of ``sigmoid``, ``softplus`` and ``elu`` through them): measured
+    here against mpmath, with room to spare, on arrays (numpy's vector loops) and scalars
+    (libm)."""
     mpmath.mp.prec = 120
     rng = np.random.default_rng(0)
     z = np.concatenate(
@@ -162,6 +194,10 @@ def test_the_float64_functions_are_as_accurate_as_assumed():
         ("tanh", np.tanh, mpmath.tanh),
         ("exp", np.exp, mpmath.exp),
         ("sigmoid", sigmoid, lambda x: 1 / (1 + mpmath.exp(-x))),
+        ("expm1", np.expm1, mpmath.expm1),
+        ("log1p", lambda v: np.log1p(np.abs(v)), lambda x: mpmath.log1p(abs(x))),
+        ("softplus", softplus, lambda x: mpmath.log1p(mpmath.exp(x))),
+        ("elu", lambda v: elu(v, 1.75), lambda x: x if x >= 0 else 1.75 * mpmath.expm1(x)),
     ):
         values = f(z)
         scalars = np.array([f(np.float64(v)) for v in z[::50]])
@@ -171,5 +207,5 @@ def test_the_float64_functions_are_as_accurate_as_assumed():
                 e = exact(mpmath.mpf(float(zi)))
                 if abs(e) > 1e-290:  # the absolute slack covers the rest
                     worst = max(worst, float(abs((mpmath.mpf(float(vi)) - e) / e)))
-            limit = FUNCTION_REL * (4 if name == "sigmoid" else 1) / 16
+            limit = FUNCTION_REL * {"sigmoid": 4, "softplus": 3, "elu": 2}.get(name, 1) / 16
             assert worst <= limit, (name, worst)

@@ -45,13 +45,13 @@ def test_info_json(tmp_path, capsys):
 
 
 def test_info_refused_model_exits_3(tmp_path, capsys):
-    nodes = [node("Softplus", ["x"], ["y"], name="t")]
-    path = tmp_path / "softplus.onnx"
+    nodes = [node("Selu", ["x"], ["y"], name="t")]
+    path = tmp_path / "selu.onnx"
     path.write_bytes(model_bytes(nodes, {}, ["batch", 4], ["batch", 4]))
     assert main(["info", str(path)]) == ExitCode.BAD_INPUT
     out, err = capsys.readouterr()
     assert out == ""
-    assert "error[M002]" in err and "'Softplus'" in err and "node 't'" in err
+    assert "error[M002]" in err and "'Selu'" in err and "node 't'" in err
     assert "help: supported ops: Add," in err
 
 

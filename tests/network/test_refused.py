@@ -28,7 +28,7 @@ def test_unsupported_op_names_op_node_and_supported_list():
     assert all(op in text for op in SUPPORTED_OPS)
 
 
-@pytest.mark.parametrize("op", ["Softplus", "Elu", "Selu", "Celu", "HardSwish"])
+@pytest.mark.parametrize("op", ["Selu", "Celu", "HardSwish"])
 def test_activations_without_an_error_bound_are_refused_saying_why(op):
     nodes = [node("MatMul", ["x", "W"], ["h"]), node(op, ["h"], ["y"], name="act")]
     err = refused(model_bytes(nodes, {"W": W}, ["batch", 4], ["batch", 3], opset=14))
