@@ -727,7 +727,7 @@ def interval_reference(
                 return _void(*ref.outward(cz, rz * widen), bad)
             if layer.exact_activation:
                 c, r = ref.relu_centre_radius(cz, rz, widen, layer.relu)
-            elif fused and layer.activation.ort_op is not None:  # tanh, sigmoid (§9)
+            elif fused and layer.activation.ort_op is not None:  # the approximated ops (§9)
                 act = layer.activation
                 c, r = activations.interval_image_fused(act, cz, rz, widen, layer.dtype)
             else:  # the activation's image of the outward bounds, enclosed again (§9)
