@@ -539,3 +539,38 @@ class Measure:
 
     def _sum(self, boxes: Sequence[tuple[np.ndarray, np.ndarray]]) -> float:
         return float(sum(self.volumes(lo, hi).sum() for lo, hi in boxes))
+
+
+# --- what a Softmax or LogSoftmax head decides ----------------------------------------------
+
+
+def head_compares(row: np.ndarray, const: float) -> tuple[int, int] | None:
+    """``(j, k)`` when the atom ``row . p + const`` is ``lam (p_j - p_k)`` with ``lam > 0`` and
+    no constant (its sign is that of ``y_j - y_k``), else None: the atoms a final Softmax or
+    LogSoftmax decides (ivspec/engine/heads.py bounds them; lowering refuses the others)."""
+    nonzero = np.flatnonzero(row)
+    if const != 0.0 or nonzero.size != 2:
+        return None
+    a, b = (int(i) for i in nonzero)
+    if row[a] != -row[b]:
+        return None
+    return (a, b) if row[a] > 0 else (b, a)
+
+
+def head_refusal(
+    head: str, row: np.ndarray, const: float, span: Span | None = None, name: str | None = None
+) -> Diagnostic:
+    """M008 for an atom ``row . p + const`` the head does not decide (``name``: its
+    property's, when known; ``span``: where the atom is written)."""
+    terms = " ".join(f"{c:+g}*y{j}" for j, c in enumerate(row) if c)
+    constant = f" {const:+g}" if const else ""
+    whose = f"property '{name}': the atom" if name is not None else "the property's atom"
+    return Diagnostic(
+        "M008",
+        f"{whose} {terms or '0'}{constant} (compared with 0, in network units) is not a "
+        f"comparison of two outputs, and the model ends in {head}",
+        span,
+        help=f"ivspec checks the decision of a {head} head on the logits it ranks: atoms "
+        "y_j - y_k with no constant, on outputs scaled alike (y_j < y_k, y0 < [y1, y2], "
+        "argmax forms); the probabilities themselves (p0 >= 0.9) are not bounded",
+    )

@@ -10,7 +10,7 @@ import pytest
 import ivspec
 from ivspec.engine import heads
 from ivspec.errors import ModelError
-from ivspec.problem import AtomRef, Case, Or, Problem
+from ivspec.problem import AtomRef, Case, Or, Problem, head_compares
 from tests.engine.test_head_soundness import _model
 
 HEADER = "inputs x[3] in [-1, 1]\noutputs y[4]\n"
@@ -123,8 +123,8 @@ def test_decisions_on_a_head_model_still_run():
 
 def test_the_rule_is_the_bounders():
     """``compared`` is what ``HeadAtoms.of`` accepts: lam (y_j - y_k), lam > 0, no constant."""
-    assert heads.compared(np.array([0.0, 2.0, -2.0]), 0.0) == (1, 2)
-    assert heads.compared(np.array([-0.5, 0.0, 0.5]), 0.0) == (2, 0)
+    assert head_compares(np.array([0.0, 2.0, -2.0]), 0.0) == (1, 2)
+    assert head_compares(np.array([-0.5, 0.0, 0.5]), 0.0) == (2, 0)
     for row, const in [
         ([1.0, -1.0, 0.0], 0.1),  # a constant
         ([1.0, -0.5, 0.0], 0.0),  # outputs scaled differently
@@ -132,7 +132,7 @@ def test_the_rule_is_the_bounders():
         ([1.0, 1.0, -2.0], 0.0),  # a sum
         ([0.0, 0.0, 0.0], 1.0),  # a constant atom
     ]:
-        assert heads.compared(np.array(row), const) is None
+        assert head_compares(np.array(row), const) is None
         with pytest.raises(ModelError):
             heads.HeadAtoms.of("Softmax", 3, np.array([row]), np.array([const]))
     atoms = heads.HeadAtoms.of("Softmax", 3, np.array([[0.0, 2.0, -2.0]]), np.zeros(1))

@@ -34,10 +34,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ivspec.engine.activations import down, up
-from ivspec.errors import Diagnostic, ModelError, Span
+from ivspec.errors import Diagnostic, ModelError
 from ivspec.floats import FLOAT32_UNIT
 from ivspec.network.network import SOFTMAX_ABS, softmax_error
-from ivspec.problem import Problem
+from ivspec.problem import Problem, head_compares, head_refusal
 
 MAX_OUTPUTS = 256
 """Most outputs of a network with a head (the pairs of outputs are bounded)."""
@@ -55,37 +55,6 @@ def margin_constant(n: int) -> float:
     ):
         raise AssertionError("the head's margins do not hold")  # pragma: no cover
     return c
-
-
-def compared(row: np.ndarray, const: float) -> tuple[int, int] | None:
-    """``(j, k)`` when the atom ``row . p + const`` is ``lam (p_j - p_k)`` with ``lam > 0`` and
-    no constant (its sign is that of ``y_j - y_k``), else None: the atoms a head decides."""
-    nonzero = np.flatnonzero(row)
-    if const != 0.0 or nonzero.size != 2:
-        return None
-    a, b = (int(i) for i in nonzero)
-    if row[a] != -row[b]:
-        return None
-    return (a, b) if row[a] > 0 else (b, a)
-
-
-def refusal(
-    head: str, row: np.ndarray, const: float, span: Span | None = None, name: str | None = None
-) -> Diagnostic:
-    """M008 for an atom ``row . p + const`` the head does not decide (``name``: its
-    property's, when known; ``span``: where the atom is written)."""
-    terms = " ".join(f"{c:+g}*y{j}" for j, c in enumerate(row) if c)
-    constant = f" {const:+g}" if const else ""
-    whose = f"property '{name}': the atom" if name is not None else "the property's atom"
-    return Diagnostic(
-        "M008",
-        f"{whose} {terms or '0'}{constant} (compared with 0, in network units) is not a "
-        f"comparison of two outputs, and the model ends in {head}",
-        span,
-        help=f"ivspec checks the decision of a {head} head on the logits it ranks: atoms "
-        "y_j - y_k with no constant, on outputs scaled alike (y_j < y_k, y0 < [y1, y2], "
-        "argmax forms); the probabilities themselves (p0 >= 0.9) are not bounded",
-    )
 
 
 def too_many_outputs(head: str, n: int) -> Diagnostic | None:
@@ -116,12 +85,12 @@ def check_problems(head: str | None, n: int, problems: Iterable[Problem]) -> Non
             bad = [
                 i
                 for i in range(case.coeffs.shape[0])
-                if compared(case.coeffs[i], case.consts[i]) is None
+                if head_compares(case.coeffs[i], case.consts[i]) is None
             ]
             if bad:
                 i = bad[0]
                 found.append(
-                    refusal(head, case.coeffs[i], case.consts[i], problem.source, problem.name)
+                    head_refusal(head, case.coeffs[i], case.consts[i], problem.source, problem.name)
                 )
                 break
     if found:
@@ -148,9 +117,9 @@ class HeadAtoms:
             raise ModelError(size)
         atoms = []
         for i in range(coeffs.shape[0]):
-            pair = compared(coeffs[i], consts[i])
+            pair = head_compares(coeffs[i], consts[i])
             if pair is None:
-                raise ModelError(refusal(head, coeffs[i], consts[i]))
+                raise ModelError(head_refusal(head, coeffs[i], consts[i]))
             atoms.append(pair)
         atoms = np.array(atoms, dtype=np.int64).reshape(-1, 2)
         involved = sorted({int(v) for v in atoms.reshape(-1)})

@@ -102,15 +102,6 @@ def lower_stated(
     return problems
 
 
-def lower_property(prop: Stated, interface: Interface, head: str | None = None) -> pb.Problem:
-    """One stated property -> its Problem (network units); ``head`` as in
-    :func:`lower_stated`."""
-    problem, found = _lower(prop, interface, head)
-    if found:
-        raise ModelError(found, interface.sources)
-    return problem
-
-
 def _lower(
     prop: Stated, interface: Interface, head: str | None
 ) -> tuple[pb.Problem, list[Diagnostic]]:
@@ -159,14 +150,14 @@ def _head_refusals(
     case: pb.Case, atoms: dict[pb.Atom, int], prop: Stated, head: str
 ) -> list[Diagnostic]:
     """M008 for each atom of ``case`` (its row in ``atoms``) that ``head`` does not decide,
-    at the atom's place (:func:`ivspec.engine.heads.compared`: the rule is the engine's)."""
-    from ivspec.engine.heads import compared, refusal
-
+    at the atom's place (:func:`ivspec.problem.head_compares`: the engine's rule too)."""
     refused = []
     for atom, row in atoms.items():
-        if compared(case.coeffs[row], case.consts[row]) is None:
+        if pb.head_compares(case.coeffs[row], case.consts[row]) is None:
             span = prop.atom_spans.get(atom, prop.span)
-            refused.append(refusal(head, case.coeffs[row], case.consts[row], span, prop.name))
+            refused.append(
+                pb.head_refusal(head, case.coeffs[row], case.consts[row], span, prop.name)
+            )
     return refused
 
 

@@ -170,7 +170,7 @@ def test_an_unmeasured_onnxruntime_is_warned_about(monkeypatch):
         load_network(_dense([node("Tanh", ["z"], ["a"])]))
     with pytest.warns(RuntimeWarning, match="not measured here"):
         load_network(_dense([node("Softplus", ["z"], ["a"])]))
-    assert asked == [{"Tanh"}, {"Softplus"}]  # the C library matters for Softplus only
+    assert asked == [{"Tanh"}, {"Softplus"}]  # the ops asked about; libc for Softplus/Elu
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # ReLU models need no measurement
         load_network(_dense([node("Relu", ["z"], ["a"])]))

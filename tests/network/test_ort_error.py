@@ -219,8 +219,8 @@ def test_same_bits_however_onnxruntime_is_reached(op):
 @pytest.mark.parametrize("op", EIGEN)
 def test_every_softplus_and_elu_result_is_one_of_the_two_paths(op):
     """However a result is reached (calls of every length, two threads, the fused Gemm),
-    it is the packet path's or the scalar path's: in a call, all but the last ``len % 4``
-    inputs in packets (the sweep measures both). The scalar path is the C library's
+    it is the packet path's or the scalar path's: in a call, the aligned fours in packets,
+    the tail and an unaligned block's head on the scalar path (the sweep measures both). The scalar path is the C library's
     functions as bench/ort_activation_error.py calls them (``libm_path``), bit for bit."""
     x = _sample(op)[::29].copy()
     paths = _paths(op, x)
