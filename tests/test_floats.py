@@ -5,6 +5,7 @@ onnxruntime's own Cast with ``session.set_denormal_as_zero``, and through the bo
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -113,7 +114,10 @@ def _flushing_run(data: bytes, x: np.ndarray, tmp_path) -> np.ndarray:
     subprocess.run([sys.executable, "-c", _FLUSHING, *files], check=True, timeout=120)
     y = np.load(tmp_path / "y.npy").astype(np.float64)
     if not np.any(y == 0.0):
-        pytest.skip("this onnxruntime flushed nothing: the FTZ/DAZ case does not arise here")
+        why = "this onnxruntime flushed nothing: the FTZ/DAZ case does not arise here"
+        if os.environ.get("CI"):
+            pytest.fail(why)  # CI runs the pinned onnxruntime, which does flush
+        pytest.skip(why)
     return y
 
 

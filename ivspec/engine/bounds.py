@@ -330,12 +330,12 @@ def _downstream(layers: list[EngineLayer]) -> list[np.ndarray]:
     """Each hidden layer's (n_k,) reach on the atoms: ``|W_L| |W_{L-1}| ... |W_{k+1}|``
     (the folded last layer's rows: the atoms) summed over the atoms, all layers scaled by
     one factor (their mean: only ratios matter); ones where that is not finite."""
-    reach = np.abs(layers[-1].weight).sum(axis=0)
+    reach = layers[-1].abs_weight.sum(axis=0)
     out = []
     with np.errstate(over="ignore", invalid="ignore"):
         for layer in reversed(layers[:-1]):
             out.append(reach)
-            reach = reach @ np.abs(layer.weight)
+            reach = reach @ layer.abs_weight
         mean = np.concatenate(out).mean() if out else 0.0
     if not (np.isfinite(mean) and mean > 0):
         return [np.ones_like(r) for r in out[::-1]]
@@ -505,17 +505,17 @@ class Bounder:
         """(B, n_in) >= 0: each input's share of the ReLU relaxations' looseness on each box,
         for the split choice (not a bound; no rounding care). Every neuron unstable under
         ``hidden`` (``AtomBounds.hidden``, ``l < 0 < u``) weighs the height of its triangle,
-        ``u (-l) / (u - l)``, times its reach on the atoms (``_downstream``: on the Panda
-        net at 80,000 sub-areas +0.3 / +0.5 / +0.9 points proven safe of ``theta_0L`` /
-        ``theta_4L`` / ``theta_2R``, +0.3 / +1.2 at 200,000), spread over the inputs in
-        proportion to how much each widens
-        its range: input d's reach on neuron i of layer k is ``width_d`` times
+        ``u (-l) / (u - l)``, times its reach on the atoms (``_downstream``), spread over the
+        inputs in proportion to how much each widens its range: input d's reach on neuron i
+        of layer k is ``width_d`` times
         ``(|W_k| D_{k-1} |W_{k-1}| ... D_1 |W_1|)[i, d]``, ``D_j`` the neurons of layer j
         that pass anything (``u > 0`` for ReLU). Computed without that (neurons, boxes,
         inputs) array: each layer's reach totals go forward as ``total_k = (total_{k-1}
         D_{k-1}) |W_k|^T`` and its weights ``height / total`` come back through the same
         products, row vectors (B, n) times matrices, the whole batch at once. None past
-        ``RELAXATION_INPUTS`` inputs."""
+        ``RELAXATION_INPUTS`` inputs. (The reach on the atoms: on the Panda net at 80,000
+        sub-areas +0.3 / +0.5 / +0.9 points proven safe of ``theta_0L`` / ``theta_4L`` /
+        ``theta_2R``; research/measure-notes.md.)"""
         n_in = self.network.n_inputs
         if n_in > RELAXATION_INPUTS or self.method != "symbolic":
             return None

@@ -695,10 +695,10 @@ class _Builder:
             return Activation("softplus")
         if op == "Elu":
             alpha = float(attrs.get("alpha", 1.0))
-            if not np.isfinite(alpha) or alpha < 0.0:
-                raise refuse(
-                    f"its alpha {alpha:g} is negative or not finite (Elu is then not monotone)"
-                )
+            if not np.isfinite(alpha):
+                raise refuse(f"its alpha {alpha:g} is not finite")
+            if alpha < 0.0:
+                raise refuse(f"its alpha {alpha:g} is negative (Elu is then not monotone)")
             # alpha 0 computes 0 * (e^z - 1) = -0 below 0: ReLU's values exactly
             return RELU if alpha == 0.0 else Activation("elu", alpha=alpha)
         if op == "LeakyRelu":
