@@ -707,8 +707,8 @@ def interval_reference(
     fused: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Sound interval bounds of the last engine layer (float64 numpy, docs/soundness.md §4;
-    with ``fused``, tanh and sigmoid layers through ``activations.interval_image_fused``,
-    §9).
+    with ``fused``, the layers of ops onnxruntime approximates through
+    ``activations.interval_image_fused``, §9).
 
     A box where a value overflows, or where onnxruntime's may reach ``limit``, gets
     ``(-inf, +inf)`` (§7)."""

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 FEATURES = ("avx", "avx2", "fma", "avx512f")
+_ORDER = ("Tanh", "Sigmoid", "Exp", "Softplus", "Elu")
+"""The approximated ops, in the order messages name them."""
 """The CPU flags (as /proc/cpuinfo spells them) that choose onnxruntime's kernels for
 these ops: MLAS takes its FMA3 Tanh/Logistic kernels with AVX2 and FMA, its AVX-512
 exp kernel with AVX512F, and plain SSE code otherwise."""
@@ -245,9 +247,6 @@ def check_runtime(
         "error is no larger: run `python -m pytest tests/network/test_ort_error.py` to "
         "test it, `python bench/ort_activation_error.py --write` to measure it"
     )
-
-
-_ORDER = ("Tanh", "Sigmoid", "Exp", "Softplus", "Elu")
 
 
 def _features(features: frozenset[str]) -> str:
