@@ -3,7 +3,8 @@
 onnxruntime computes Tanh, Sigmoid and Exp with vectorised approximations (MLAS
 kernels it picks at start-up from the CPU's features), Softplus and Elu as Eigen
 expressions (Eigen's own SSE ``exp``/``log1p`` for each call's elements in aligned fours,
-the C library's ``expf``/``log1pf`` for the rest: a call's tail, an unaligned block's head); none is correctly rounded. The bounders
+the C library's ``expf``/``log1pf`` for the rest: a call's tail, an unaligned block's
+head); none is correctly rounded. The bounders
 widen their images by ``error_bound(op, dtype)``: the error measured by
 ``bench/ort_activation_error.py`` (every float32 input; a sample in float64) times
 ``ACTIVATION_MARGIN``; Elu's for an ``alpha`` other than 1 follows from it
