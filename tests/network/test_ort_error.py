@@ -220,8 +220,9 @@ def test_same_bits_however_onnxruntime_is_reached(op):
 def test_every_softplus_and_elu_result_is_one_of_the_two_paths(op):
     """However a result is reached (calls of every length, two threads, the fused Gemm),
     it is the packet path's or the scalar path's: in a call, the aligned fours in packets,
-    the tail and an unaligned block's head on the scalar path (the sweep measures both). The scalar path is the C library's
-    functions as bench/ort_activation_error.py calls them (``libm_path``), bit for bit."""
+    the tail and an unaligned block's head on the scalar path (the sweep measures both).
+    The scalar path is the C library's functions as bench/ort_activation_error.py calls
+    them (``libm_path``), bit for bit."""
     x = _sample(op)[::29].copy()
     paths = _paths(op, x)
     packed, tail = paths["packets"], paths["libm tail"]
