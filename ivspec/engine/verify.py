@@ -21,6 +21,7 @@ the process's start-up, done once before the first property's clock starts):
 
 from __future__ import annotations
 
+import gc
 import time
 import zlib
 from collections.abc import Callable
@@ -166,6 +167,26 @@ the estimate is labelled cut short with the points it drew."""
 """Proven-unsafe sub-areas replayed per step of the last try (the budget is checked between)."""
 
 
+_started = False
+
+
+def start_up() -> None:
+    """The process's start-up, before a property's clock starts: load the numba kernels
+    (every call: a few ms once loaded), and the first time, collect and freeze what the
+    imports and the kernels left (numba's, onnx's: hundreds of thousands of objects) so
+    that the collector never scans them again. A full collection over them took 100-150
+    ms and fell inside a property's time at random (ACAS Xu in a fresh process: inside
+    the first bound of one run in two, 0.12 s of a 0.13 s check)."""
+    global _started
+    from ivspec.engine.bounds import warm_kernels
+
+    warm_kernels()
+    if not _started:
+        gc.collect()
+        gc.freeze()
+        _started = True
+
+
 def verify(
     problem: Problem,
     network: Network,
@@ -182,9 +203,7 @@ def verify(
 
 def _verify(problem, network, options, progress, index, total) -> PropertyResult:
     problem.check_fits(network.n_inputs, network.n_outputs)  # E311
-    from ivspec.engine.bounds import warm_kernels
-
-    warm_kernels()  # once per process: start-up, not this property's work
+    start_up()  # once per process: not this property's work
     start = time.perf_counter()
     deadline = start + options.timeout
     tasks = make_tasks(problem, network, options, deadline)
