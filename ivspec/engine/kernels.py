@@ -307,7 +307,7 @@ def _smooth_enclose(
     v, w, rel, slack, ulps, absolute, spacing, subnormal, c_out, r_out
 ):  # pragma: no cover - compiled
     """From a monotone function's float64 values ``v``, ``w`` at an interval's ends (tanh,
-    the logistic): each enclosed (``rel |v| + slack``), onnxruntime's error
+    the logistic, softplus): each enclosed (``rel |v| + slack``), onnxruntime's error
     ``min(ulps max(top spacing, subnormal), absolute)`` for ``top`` the larger magnitude,
     the image as a centre and radius (``c = (lo + hi) / 2``, ``r`` above both differences):
     the operations of ``activations.interval_image`` in one pass (docs/soundness.md §9)."""
