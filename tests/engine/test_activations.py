@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from ivspec.engine import activations as act_mod
-from ivspec.engine import bounds, kernels
+from ivspec.engine import kernels
 from ivspec.engine import reference as ref
 from ivspec.network.mlp import _activation_node, float32_parameters
 from ivspec.network.network import Activation
@@ -371,36 +371,6 @@ def test_relax_rows_two_sided_matches_its_twin(n):
     terms = m * np.where(pos, low[:, None, :], off[:, None, :])
     np.testing.assert_allclose(got[1], terms.sum(axis=2) + got[0] @ bias, rtol=1e-12, atol=1e-12)
     assert np.all(got[3] >= 1e-14 * np.abs(terms).sum(axis=2) * (1 - 1e-12))
-
-
-@pytest.mark.parametrize("n_prev", [1, 9])
-def test_two_sided_shared_step_matches_the_per_row_step(n_prev):
-    rng = np.random.default_rng(4)
-    b, n = 13, 20
-    rows = rng.normal(0, 1, (2 * n, n))
-    rows[rng.random(rows.shape) < 0.2] = 0.0
-    rel = bounds._Relaxed(
-        lo=None,
-        hi=None,
-        a_max=None,
-        lower_slope=rng.uniform(-0.2, 1, (b, n)),
-        upper_slope=rng.uniform(-0.2, 1, (b, n)),
-        offset=rng.normal(0, 1, (b, n)),
-        eta=rng.uniform(0, 1e-6, (b, n)),
-        lower_offset=rng.normal(0, 1, (b, n)),
-    )
-    rel.live = np.arange(n)
-    rel.compact_arrays = rel.compact()
-    rel.weight = rng.normal(0, 1, (n, n_prev))
-    bias = rng.normal(0, 1, n)
-    m_t, d_kappa, d_abs, d_err = bounds._shared_step(rows, rel, bias, 1e-14)
-    arrays = rel.compact_arrays
-    lam, *want = ref.relax_rows(
-        np.broadcast_to(rows, (b, *rows.shape)), *arrays[:4], bias, 1e-14, *arrays[4:]
-    )
-    np.testing.assert_allclose(m_t.transpose(0, 2, 1), lam @ rel.weight, rtol=1e-12, atol=1e-12)
-    for g, w in zip((d_kappa, d_abs, d_err), want, strict=True):
-        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13)
 
 
 @pytest.mark.parametrize(

@@ -132,30 +132,42 @@ def test_linear_bounds_agree_with_the_reference_path(margin):
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-10)
 
 
+@pytest.mark.parametrize("two_sided", [False, True])
 @pytest.mark.parametrize("n_prev", [1, 9])
-def test_shared_step_matches_the_per_row_step(n_prev):
+def test_shared_step_matches_the_per_row_step(n_prev, two_sided):
     """The one-GEMM step for rows every box shares computes what the per-row step does
-    (relax_rows, then the GEMM with the weight), up to rounding."""
+    (relax_rows, then the GEMM with the weight), up to rounding: one-sided lines (ReLU) and
+    lines with an offset on both sides (the other activations, §9)."""
     rng = _rng(11)
     b, n = 13, 20
     rows = rng.normal(0, 1, (2 * n, n))
     rows[rng.random(rows.shape) < 0.2] = 0.0
+    if two_sided:
+        slopes = {
+            "lower_slope": rng.uniform(-0.2, 1, (b, n)),
+            "upper_slope": rng.uniform(-0.2, 1, (b, n)),
+        }
+        extra = {"lower_offset": rng.normal(0, 1, (b, n))}
+        offset = rng.normal(0, 1, (b, n))
+    else:
+        slopes = {
+            "lower_slope": (rng.random((b, n)) < 0.5).astype(np.float64),
+            "upper_slope": rng.uniform(0, 1, (b, n)),
+        }
+        extra = {}
+        offset = rng.uniform(0, 1, (b, n))
     rel = bounds._Relaxed(
-        lo=None,
-        hi=None,
-        a_max=None,
-        lower_slope=(rng.random((b, n)) < 0.5).astype(np.float64),
-        upper_slope=rng.uniform(0, 1, (b, n)),
-        offset=rng.uniform(0, 1, (b, n)),
-        eta=rng.uniform(0, 1e-6, (b, n)),
-    )
+        lo=None, hi=None, a_max=None, offset=offset, eta=rng.uniform(0, 1e-6, (b, n)),
+        **slopes, **extra,
+    )  # fmt: skip
     rel.live = np.arange(n)
     rel.compact_arrays = rel.compact()
     rel.weight = rng.normal(0, 1, (n, n_prev))
     bias = rng.normal(0, 1, n)
     m_t, d_kappa, d_abs, d_err = bounds._shared_step(rows, rel, bias, 1e-14)
+    arrays = rel.compact_arrays
     lam, *want = ref.relax_rows(
-        np.broadcast_to(rows, (b, *rows.shape)), *rel.compact_arrays, bias, 1e-14
+        np.broadcast_to(rows, (b, *rows.shape)), *arrays[:4], bias, 1e-14, *arrays[4:]
     )
     np.testing.assert_allclose(m_t.transpose(0, 2, 1), lam @ rel.weight, rtol=1e-12, atol=1e-12)
     for g, w in zip((d_kappa, d_abs, d_err), want, strict=True):

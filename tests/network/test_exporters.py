@@ -482,38 +482,24 @@ def test_cleanrl_q_network(cartpole, opset):
     _check_runs(net)
 
 
-def test_keras_dense_tanh_loads():
-    nodes, inits = keras_dense([4, 16, 16, 2], "Tanh", src="input_1", dst="dense_2")
+@pytest.mark.parametrize(
+    "op, kind, act",
+    [("Tanh", "tanh", np.tanh), ("Relu", "relu", lambda h: np.maximum(h, 0.0))],
+)
+def test_keras_dense_chain_loads(op, kind, act):
+    nodes, inits = keras_dense([4, 16, 16, 2], op, src="input_1", dst="dense_2")
     data = model_bytes(
         nodes, inits, ["unk__6", 4], ["unk__6", 2], in_name="input_1", out_name="dense_2"
     )
     net = load_network(data)
-    assert [layer.activation.kind for layer in net.layers] == ["tanh", "tanh", "identity"]
+    assert [layer.activation.kind for layer in net.layers] == [kind, kind, "identity"]
     x = assert_matches(net, 4)
     h = x
     for i in range(3):
         kernel = inits[f"sequential/dense_{i}/kernel"].astype(np.float32).astype(np.float64)
         bias = inits[f"sequential/dense_{i}/bias"].astype(np.float32).astype(np.float64)
         h = h @ kernel + bias
-        h = np.tanh(h) if i < 2 else h
-    np.testing.assert_allclose(net.forward(x), h, rtol=1e-12, atol=1e-12)
-    _check_runs(net)
-
-
-def test_keras_dense_relu_loads():
-    nodes, inits = keras_dense([4, 16, 16, 2], "Relu", src="input_1", dst="dense_2")
-    data = model_bytes(
-        nodes, inits, ["unk__6", 4], ["unk__6", 2], in_name="input_1", out_name="dense_2"
-    )
-    net = load_network(data)
-    assert [layer.relu for layer in net.layers] == [True, True, False]
-    x = assert_matches(net, 4)
-    h = x
-    for i in range(3):
-        kernel = inits[f"sequential/dense_{i}/kernel"].astype(np.float32).astype(np.float64)
-        bias = inits[f"sequential/dense_{i}/bias"].astype(np.float32).astype(np.float64)
-        h = h @ kernel + bias
-        h = np.maximum(h, 0) if i < 2 else h
+        h = act(h) if i < 2 else h
     np.testing.assert_allclose(net.forward(x), h, rtol=1e-12, atol=1e-12)
     _check_runs(net)
 
