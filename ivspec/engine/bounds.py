@@ -19,7 +19,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from ivspec.engine import activations, blas, heads, kernels
+from ivspec.engine import activations, blas, fused, heads, kernels
 from ivspec.engine import reference as ref
 from ivspec.engine.bisect import DeadlinePassed
 from ivspec.floats import (
@@ -41,6 +41,9 @@ RELAXATION_INPUTS = 256
 """Most inputs for which :meth:`Bounder.relaxation_influence` is computed."""
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
+FUSED_CHUNK = 256
+"""Boxes a call of the fused kernel bounds (one box at a time inside): enough to make the
+call's own cost small, few enough that ``jobs`` threads share a batch."""
 OVERFLOW_MARGIN = 2.0**-2
 """A box where onnxruntime's values (bounded exactly, before rounding) may pass this share
 of the largest float of the model's precision is left unbounded (docs/soundness.md §7): the
@@ -396,8 +399,16 @@ class Bounder:
         # the other activations take the float64 path (docs/soundness.md §9)
         exact = all(layer.exact_activation for layer in self.layers)
         self._layers32 = prepare32(self.layers) if network.dtype == np.float32 and exact else None
+        # a ReLU network's symbolic bound in one compiled pass per box (ivspec/engine/fused.py)
+        self._fused = (
+            fused.plan(self.layers)
+            if method == "symbolic" and fused.supports(self.layers)
+            else None
+        )
         if method == "interval":
             self._chunk = CHUNK
+        elif self._fused is not None:
+            self._chunk = FUSED_CHUNK
         else:  # the backward pass holds (chunk, 2 width, width) coefficient arrays, and
             # (chunk, 2 width, n_in) at the input: a wide input gets fewer boxes a chunk
             width = max(layer.n_out for layer in self.layers)
@@ -642,9 +653,15 @@ class Bounder:
             if self.method == "interval":
                 return self._constant(lower, upper, width * self._sensitivity, linear)
         with np.errstate(over="ignore", invalid="ignore"):
-            sym_lo, sym_hi, lam, fn, hidden = _symbolic(
-                self.layers, flo, fhi, True, deadline, limit, linear, prior=prior
-            )
+            if self._fused is not None:
+                sym_lo, sym_hi, lam, parts, hidden = fused.symbolic_relu(
+                    self._fused, flo, fhi, limit, prior, linear
+                )
+                fn = LinearBounds(*parts) if linear else None
+            else:
+                sym_lo, sym_hi, lam, fn, hidden = _symbolic(
+                    self.layers, flo, fhi, True, deadline, limit, linear, prior=prior
+                )
         if whole:
             sym_lo, sym_hi = np.maximum(lower, sym_lo), np.minimum(upper, sym_hi)
         lower, upper = self._unscale(sym_lo, sym_hi)
@@ -1312,9 +1329,9 @@ def warm_kernels() -> None:
     This is the process's start-up, not any property's work: ``verify`` calls it before
     a property's clock starts. Everything per problem (the bounder, its first bound)
     counts against the property's timeout. The tiny float32 networks here take every
-    kernel's path: scale-form and general-form hidden steps, the final step, and the
-    symbolic pass's ReLU step on unstable neurons, its two-sided step (a leaky ReLU) and
-    tanh's interval image.
+    kernel's path: scale-form and general-form hidden steps, the final step, the fused
+    ReLU pass (with and without linear functions) and the numpy one's ReLU step on
+    unstable neurons, its two-sided step (a leaky ReLU) and tanh's interval image.
     """
     from ivspec.network.network import AffineLayer
 
@@ -1345,6 +1362,14 @@ def warm_kernels() -> None:
         Bounder(net, np.ones((1, 1)), np.zeros(1), method=method).bound(
             np.zeros((2, 2)), np.ones((2, 2))
         )
+    # the ReLU network through the numpy symbolic path too (the fused kernel's networks
+    # take it past fused.MAX_WIDTH), with and without the linear functions
+    engine = engine_layers(net, np.ones((1, 1)), np.zeros(1))
+    symbolic_bounds(engine, np.zeros((2, 2)), np.ones((2, 2)))
+    symbolic_linear(engine, np.zeros((2, 2)), np.ones((2, 2)))
+    box = (np.zeros((2, 2)), np.ones((2, 2)))
+    with np.errstate(over="ignore", invalid="ignore"):
+        fused.symbolic_relu(fused.plan(engine), *box, 1e30, None, False)
     for method in METHODS:
         Bounder(other, np.ones((1, 1)), np.zeros(1), method=method).bound(
             np.zeros((2, 2)), np.ones((2, 2))

@@ -148,7 +148,7 @@ def test_load_seconds_in_the_text_footer_and_the_json():
 def test_kernels_are_loaded_before_the_clock_starts():
     # loading the numba kernels is the process's start-up: warm_kernels (called by verify
     # before a property's clock starts) takes every kernel's path, so no property compiles
-    from ivspec.engine import kernels
+    from ivspec.engine import fused, kernels
     from ivspec.engine.bounds import warm_kernels
 
     dispatchers = {
@@ -157,6 +157,8 @@ def test_kernels_are_loaded_before_the_clock_starts():
         if hasattr(d := getattr(kernels, name), "signatures")
         and d.targetoptions.get("inline") != "always"
     }  # inlined into the others
+    if hasattr(fused._bound, "signatures"):  # the fused pass's entry (its helpers: inside)
+        dispatchers["fused._bound"] = fused._bound
     if not dispatchers:
         pytest.skip("numba JIT disabled")
     warm_kernels()

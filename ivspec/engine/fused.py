@@ -1,0 +1,766 @@
+"""The whole symbolic bound of a ReLU network in one compiled pass per box.
+
+``bounds._symbolic`` bounds a chunk of boxes layer by layer in numpy: BLAS GEMMs over
+the chunk with numba steps between them, some 650 numpy calls per 128 boxes, which hold
+the GIL between them. For a network whose hidden activations are all ReLU (the last
+layer being the folded atoms), :func:`symbolic_relu` computes the same bound one box at a
+time inside one numba function that releases the GIL: the same operations
+(docs/soundness.md §5), each term rounded exactly as there, the sums in another order,
+which every bound of §5 allows (``gamma_n`` covers any order of an ``n``-term sum). Three
+things differ, none of which can loosen a bound:
+
+- every neuron of a hidden layer gets its backward rows on every box (numpy: the neurons
+  loose under the interval bounds on some box of the chunk); the intersection with the
+  interval step then only tightens;
+- products with a zero factor (an inactive neuron's slope) are skipped, which is exact;
+- the first step of a pass, whose rows are ``+w`` and ``-w`` for each start row ``w``,
+  computes the terms of the stable neurons once: there ``Lambda'`` of the ``-w`` row is
+  exactly minus that of the ``+w`` row (one slope), so are its products, and the sum of
+  the negated terms is the negated sum. The unstable neurons' terms are added after, per
+  row: one more summation order.
+
+The tests compare it with the numpy path (equal to about 1e-12, or tighter) and sample it
+against onnxruntime like every bound.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from ivspec.floats import FLOAT64_TINY, FLOAT64_UNIT, gamma
+
+_OPTS = {"cache": True, "nogil": True, "fastmath": False}
+_SUBNORMAL = 2.0**-1074
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """An engine network's arrays and rounding constants, packed flat for the kernel.
+
+    Layer k maps ``sizes[k]`` inputs to ``sizes[k + 1]`` outputs; its weight is
+    ``weight[w_at[k]:w_at[k + 1]]`` read as (out, in), and ``weight_t`` the same
+    transposed; the vectors (bias, error, interval constant) start at ``v_at[k]``.
+    """
+
+    sizes: np.ndarray  # (L + 1,) int64
+    w_at: np.ndarray  # (L + 1,) int64
+    v_at: np.ndarray  # (L + 1,) int64
+    weight: np.ndarray
+    weight_t: np.ndarray
+    err_t: np.ndarray  # general-form layers' error per unit |a|, transposed (else zeros)
+    bias: np.ndarray
+    err_b: np.ndarray
+    const: np.ndarray  # the interval step's constant error per output
+    scalars: np.ndarray  # (L, N_SCALARS) float64, see _S_* below
+    walk: np.ndarray  # (L, 2) float64: a pass from layer k: final bump factor, gamma
+    glob: np.ndarray  # (7,) float64: limit, gamma_{n0+3}, (2 n0 + 4) tiny, bump factors
+    # for 1, 3, 4 and 8 roundings
+
+
+# per-layer scalars
+_S_SCALE = 0  # err_rel of a scale-form layer, NaN for the general form
+_S_S1 = 1  # the interval step's factors of r and |c| (the general form: -, s2)
+_S_S2 = 2
+_S_WIDEN = 3
+_S_PEAK = 4
+_S_PEAK_BIAS = 5
+_S_BUMP_IN = 6  # bump factor for n_in roundings
+_S_G_STEP = 7  # gamma_{n_in + n_out + 2}
+_S_G_BIAS = 8  # gamma_{n_out + 2}
+_S_TINY_STEP = 9  # (2 n_in + 4) tiny
+_S_TINY_ROW = 10  # (n_in + n_out + 4) tiny
+_S_G_OFF = 11  # 2 gamma_{n_out + 3}
+_S_BUMP_SPREAD = 12  # bump factor for a sum of n_in + n_out + 1 terms
+N_SCALARS = 13
+
+
+MAX_WIDTH = 512
+"""Widest layer :func:`supports` accepts: past it the numpy path's BLAS GEMMs are the faster."""
+
+
+def supports(layers) -> bool:
+    """Whether :func:`symbolic_relu` handles these engine layers: every hidden activation
+    ReLU, the last one none, two layers at least, none wider than ``MAX_WIDTH``."""
+    return (
+        len(layers) >= 2
+        and all(layer.relu for layer in layers[:-1])
+        and layers[-1].activation.is_identity
+        and max(max(layer.n_in, layer.n_out) for layer in layers) <= MAX_WIDTH
+    )
+
+
+def plan(layers) -> Plan:
+    """Pack engine layers (``bounds.EngineLayer``) for the kernel, with the constants
+    ``bounds`` computes for them (the same expressions)."""
+    from ivspec.engine.bounds import _bump_factor  # the one bump of the engine
+
+    n_layers = len(layers)
+    sizes = np.array([layers[0].n_in] + [layer.n_out for layer in layers], dtype=np.int64)
+    w_at = np.concatenate([[0], np.cumsum([layer.weight.size for layer in layers])])
+    v_at = np.concatenate([[0], np.cumsum([layer.n_out for layer in layers])])
+    scalars = np.zeros((n_layers, N_SCALARS))
+    consts, err_ws = [], []
+    max_in = max(layer.n_in for layer in layers)
+    walk = np.zeros((n_layers, 2))
+    for k, layer in enumerate(layers):
+        n, m = layer.n_in, layer.n_out
+        gc = gamma(n + 1, FLOAT64_UNIT)
+        consts.append(
+            _bump_factor(4) * (layer.err_b + gc * np.abs(layer.bias) + (2 * n + 4) * FLOAT64_TINY)
+            + _SUBNORMAL
+        )
+        s = scalars[k]
+        if layer.scale is not None:
+            chain = n + 6
+            s[_S_SCALE] = layer.scale
+            s[_S_S1] = float(np.nextafter(1.0 + layer.scale, np.inf))
+            s[_S_S2] = float(np.nextafter(layer.scale + gc, np.inf))
+            err_ws.append(np.zeros(layer.weight.size))
+        else:
+            chain = 2 * n + 6
+            s[_S_SCALE] = np.nan
+            s[_S_S2] = float(np.nextafter(gc, np.inf))
+            err_ws.append(np.asarray(layer.err_w, dtype=np.float64).T.ravel())
+        s[_S_WIDEN] = float(np.nextafter(1.0 + 2.0 * gamma(chain, FLOAT64_UNIT), np.inf))
+        s[_S_PEAK], s[_S_PEAK_BIAS] = layer.peak, layer.peak_bias
+        s[_S_BUMP_IN] = _bump_factor(n)
+        s[_S_G_STEP] = gamma(n + m + 2, FLOAT64_UNIT)
+        s[_S_G_BIAS] = gamma(m + 2, FLOAT64_UNIT)
+        s[_S_TINY_STEP] = (2 * n + 4) * FLOAT64_TINY
+        s[_S_TINY_ROW] = (n + m + 4) * FLOAT64_TINY
+        s[_S_G_OFF] = 2.0 * gamma(m + 3, FLOAT64_UNIT)
+        s[_S_BUMP_SPREAD] = _bump_factor(n + m + 1)
+        steps = 1 + 2 * k  # a pass from layer k: the unit rows, two per step back
+        walk[k] = _bump_factor(4 * steps + max_in), gamma(2 * steps + 4, FLOAT64_UNIT)
+    n0 = layers[0].n_in
+    f64 = np.float64
+    return Plan(
+        sizes=sizes,
+        w_at=w_at.astype(np.int64),
+        v_at=v_at.astype(np.int64),
+        weight=np.concatenate([np.asarray(x.weight, f64).ravel() for x in layers]),
+        weight_t=np.concatenate([np.asarray(x.weight, f64).T.ravel() for x in layers]),
+        err_t=np.concatenate(err_ws),
+        bias=np.concatenate([np.asarray(x.bias, f64) for x in layers]),
+        err_b=np.concatenate([np.asarray(x.err_b, f64) for x in layers]),
+        const=np.concatenate(consts),
+        scalars=scalars,
+        walk=walk,
+        glob=np.array(
+            [0.0, gamma(n0 + 3, FLOAT64_UNIT), (2 * n0 + 4) * FLOAT64_TINY]
+            + [_bump_factor(ops) for ops in (1, 3, 4, 8)]
+        ),
+    )
+
+
+def symbolic_relu(p: Plan, lo, hi, limit: float, prior=None, linear: bool = True):
+    """(lower, upper, |Lambda| at the input, (lower coef, lower const, upper coef, upper
+    const), hidden (lower, upper)) on the fed boxes ``[lo, hi]``: ``bounds._symbolic``'s
+    results, ``prior`` as there, with ``linear`` the linear functions of the fed input (void
+    rows: coefficients 0 and the constant bound), else None."""
+    lo = np.ascontiguousarray(lo, dtype=np.float64)
+    hi = np.ascontiguousarray(hi, dtype=np.float64)
+    b, n0 = lo.shape
+    m = int(p.sizes[-1])
+    h = int(p.v_at[-2])
+    fn = (b, m, n0) if linear else (0, m, n0)
+    out = (
+        np.empty((b, m)),
+        np.empty((b, m)),
+        np.empty((b, n0)),
+        np.empty(fn),
+        np.empty(fn[:2]),
+        np.empty(fn),
+        np.empty(fn[:2]),
+        np.empty((b, h)),
+        np.empty((b, h)),
+    )
+    has_prior = prior is not None
+    if has_prior:
+        plo = np.ascontiguousarray(prior[0], dtype=np.float64)
+        phi = np.ascontiguousarray(prior[1], dtype=np.float64)
+    else:
+        plo = phi = np.empty((b, 0))
+    glob = p.glob.copy()
+    glob[0] = limit
+    _bound(
+        lo, hi, has_prior, plo, phi, p.sizes, p.w_at, p.v_at, p.weight, p.weight_t,
+        p.err_t, p.bias, p.err_b, p.const, p.scalars, p.walk, glob, *out,
+    )  # fmt: skip
+    lower, upper, lam_in, lc, lk, uc, uk, hid_lo, hid_hi = out
+    return lower, upper, lam_in, (lc, lk, uc, uk) if linear else None, (hid_lo, hid_hi)
+
+
+@numba.njit(inline="always", **_OPTS)
+def _bumped(x, factor):  # pragma: no cover - compiled
+    """``bounds.bump``: ``x * factor + 2^-1074``."""
+    return x * factor + _SUBNORMAL
+
+
+@numba.njit(inline="always", **_OPTS)
+def _fmax(a, b):  # pragma: no cover - compiled
+    """``np.fmax``: a NaN is no information."""
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a >= b else b
+
+
+@numba.njit(inline="always", **_OPTS)
+def _fmin(a, b):  # pragma: no cover - compiled
+    if a != a:
+        return b
+    if b != b:
+        return a
+    return a if a <= b else b
+
+
+@numba.njit(inline="always", **_OPTS)
+def _nmax(a, b):  # pragma: no cover - compiled
+    """``np.maximum``: NaN propagates."""
+    if a != a or b != b:
+        return a + b
+    return a if a >= b else b
+
+
+@numba.njit(inline="always", **_OPTS)
+def _nmin(a, b):  # pragma: no cover - compiled
+    if a != a or b != b:
+        return a + b
+    return a if a <= b else b
+
+
+@numba.njit(**_OPTS)
+def _bound(
+    lo, hi, has_prior, plo, phi, sizes, w_at, v_at, weight, weight_t, err_t, bias, err_b,
+    const, scalars, walk, glob,
+    lower, upper, lam_in, lc, lk, uc, uk, hid_lo, hid_hi,
+):  # fmt: skip  # pragma: no cover - compiled
+    """``bounds._symbolic`` box by box (module docstring); the arguments are a
+    :class:`Plan`'s, the outputs :func:`symbolic_relu`'s."""
+    n_box, n0 = lo.shape
+    n_layers = sizes.shape[0] - 1
+    last = n_layers - 1
+    width = 0
+    for k in range(n_layers + 1):
+        width = max(width, sizes[k])
+    n_hidden = v_at[last]
+    limit, g_in, tiny_in = glob[0], glob[1], glob[2]
+    bump1, bump3, bump4, bump8 = glob[3], glob[4], glob[5], glob[6]
+    # per box: every neuron's bounds, hidden ones' relaxation (flat, at v_at offsets)
+    zlo = np.empty(v_at[-1])
+    zhi = np.empty(v_at[-1])
+    ls = np.empty(n_hidden)
+    us = np.empty(n_hidden)
+    off = np.empty(n_hidden)
+    eta = np.empty(n_hidden)
+    tiny = np.empty(n_layers)
+    a_lo = np.empty(width)
+    a_hi = np.empty(width)
+    a_max = np.empty(width)
+    c = np.empty(width)
+    t = np.empty(width)
+    eps = np.empty(width)
+    wa = np.empty(width)
+    c0 = np.empty(n0)
+    r0 = np.empty(n0)
+    acc = np.empty((5, width))
+    rows = 2 * width
+    work = _Work(
+        np.empty((rows, rows)), np.empty((rows, rows)), np.empty((width, width)),
+        np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows),
+        np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows),
+        np.empty(rows), np.empty(rows), np.empty(n0),
+    )  # fmt: skip
+    m_res = work.m_cur
+    cols = False
+    for b in range(n_box):
+        bad = False
+        for d in range(n0):
+            x_lo = lo[b, d]
+            x_hi = hi[b, d]
+            a_lo[d] = x_lo
+            a_hi[d] = x_hi
+            a_max[d] = _nmax(abs(x_lo), abs(x_hi))
+            cc = (x_lo + x_hi) * 0.5
+            dd = _nmax(x_hi - cc, cc - x_lo)
+            c0[d] = cc
+            r0[d] = np.nextafter(dd, np.inf) if dd > 0.0 else 0.0
+        for k in range(n_layers):
+            n_in = sizes[k]
+            n_out = sizes[k + 1]
+            vk = v_at[k]
+            sc = scalars[k]
+            top = 0.0
+            for d in range(n_in):
+                top = _nmax(top, a_max[d])
+            if not top * sc[_S_PEAK] + sc[_S_PEAK_BIAS] <= limit:  # bounds.may_overflow
+                bad = True
+                break
+            _interval_step(k, sizes, w_at, v_at, weight_t, err_t, bias, err_b, const, sc,
+                           bump1, bump3, a_lo, a_hi, a_max, c, t, eps, wa, zlo, zhi,
+                           acc)  # fmt: skip
+            if has_prior and k < last:
+                for i in range(n_out):
+                    zlo[vk + i] = _fmax(zlo[vk + i], plo[b, vk + i])
+                    zhi[vk + i] = _fmin(zhi[vk + i], phi[b, vk + i])
+            if k > 0:  # a backward pass from every output of layer k to the input
+                m_res, cols = _walk(k, sizes, w_at, v_at, weight, weight_t, bias, scalars,
+                                    walk, ls, us, off, eta, tiny, eps, c0, r0, g_in,
+                                    tiny_in, bump4, work)  # fmt: skip
+                for i in range(n_out):
+                    zlo[vk + i] = _nmax(zlo[vk + i], work.low[i])
+                    zhi[vk + i] = _nmin(zhi[vk + i], -work.low[n_out + i])
+            for i in range(n_out):
+                if not np.isfinite(zhi[vk + i] - zlo[vk + i]):
+                    bad = True
+            if bad or k == last:
+                break
+            # the relaxation (kernels._relax_relu), the step error (bounds._step_error),
+            # the rows' underflow allowance, and the next layer's input
+            grow = 1.0 + 4.0 * FLOAT64_UNIT
+            spread = 1.0
+            for d in range(n_in):
+                spread += a_max[d]
+            for i in range(n_out):
+                j = vk + i
+                l_i = zlo[j]
+                h_i = zhi[j]
+                if l_i >= 0.0:
+                    ls[j] = 1.0
+                    us[j] = 1.0
+                    off[j] = 0.0
+                elif l_i < 0.0 and h_i > 0.0:
+                    s = np.nextafter(np.nextafter(h_i / (h_i - l_i) * grow, np.inf), np.inf)
+                    ls[j] = 1.0 if h_i > -l_i else 0.0
+                    us[j] = s
+                    off[j] = s * -l_i
+                else:
+                    ls[j] = 0.0
+                    us[j] = 0.0
+                    off[j] = 0.0
+                z_max = _nmax(abs(l_i), abs(h_i))
+                spread += z_max
+                eta[j] = _bumped(
+                    eps[i]
+                    + sc[_S_G_STEP] * wa[i]
+                    + sc[_S_G_BIAS] * abs(bias[j])
+                    + 2.0 * FLOAT64_UNIT * z_max
+                    + sc[_S_TINY_STEP],
+                    bump8,
+                )
+            tiny[k] = _bumped(sc[_S_TINY_ROW] * _bumped(spread, sc[_S_BUMP_SPREAD]), bump4)
+            for i in range(n_out):
+                a_lo[i] = max(zlo[vk + i], 0.0)
+                a_hi[i] = max(zhi[vk + i], 0.0)
+                a_max[i] = a_hi[i]
+        _write_box(b, bad, sizes, v_at, n_hidden, zlo, zhi, m_res, cols, work,
+                   lower, upper, lam_in, lc, lk, uc, uk, hid_lo, hid_hi)  # fmt: skip
+
+
+_Work = namedtuple(
+    "_Work",
+    "m_cur m_new shared lam kappa k_abs err low konst d_o d_lb d_e o_row lb_row e_row abs_sum",
+)
+"""A box's scratch arrays for :func:`_walk`."""
+
+
+@numba.njit(inline="always", **_OPTS)
+def _interval_step(
+    k, sizes, w_at, v_at, weight_t, err_t, bias, err_b, const, sc, bump1, bump3,
+    a_lo, a_hi, a_max, c, t, eps, wa, zlo, zhi, acc,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Layer k's interval step (``bounds._interval_step``: the scale form fused as
+    ``kernels._enclose64``/``_outward64``, or the general form) into ``zlo``/``zhi``, and
+    its network error ``eps`` with ``wa = |W| a_max`` (``bounds._network_error``)."""
+    n_in = sizes[k]
+    n_out = sizes[k + 1]
+    wk = w_at[k]
+    vk = v_at[k]
+    scale = sc[_S_SCALE]
+    general = scale != scale
+    s1, s2 = sc[_S_S1], sc[_S_S2]
+    for d in range(n_in):
+        x_lo = a_lo[d]
+        x_hi = a_hi[d]
+        cc = (x_lo + x_hi) * 0.5
+        d1 = x_hi - cc
+        d2 = cc - x_lo
+        c[d] = cc
+        if general:  # reference.enclose_box; t holds r
+            dd = _nmax(d1, d2)
+            t[d] = np.nextafter(dd, np.inf) if dd > 0.0 else 0.0
+        else:  # kernels._enclose64
+            dd = d1 if d1 >= d2 else d2
+            r = np.nextafter(dd, np.inf) if dd > 0.0 and d1 == d1 and d2 == d2 else 0.0
+            t[d] = s1 * r + s2 * abs(cc)
+    widen = sc[_S_WIDEN]
+    bump_in = sc[_S_BUMP_IN]
+    # sums along the inputs, every output at once (inner loops along the outputs, on row
+    # views: a computed flat index keeps LLVM from vectorising them)
+    wt = weight_t[wk : wk + n_in * n_out].reshape((n_in, n_out))
+    et = err_t[wk : wk + n_in * n_out].reshape((n_in, n_out))
+    s_c, s_t, s_a, s_u, s_e = acc[0], acc[1], acc[2], acc[3], acc[4]
+    for i in range(n_out):
+        s_c[i] = 0.0
+        s_t[i] = 0.0
+        s_a[i] = 0.0
+        s_u[i] = 0.0
+        s_e[i] = 0.0
+    for d in range(n_in):
+        cd = c[d]
+        td = t[d]
+        ad = a_max[d]
+        w_row = wt[d]
+        if general:
+            e_row = et[d]
+            rd = td + s2 * abs(cd)
+            ud = abs(cd) + td
+            for i in range(n_out):
+                w = w_row[i]
+                aw = abs(w)
+                ew = e_row[i]
+                s_c[i] += cd * w
+                s_t[i] += rd * aw
+                s_u[i] += ud * ew
+                s_a[i] += ad * aw
+                s_e[i] += ad * ew
+        else:
+            for i in range(n_out):
+                w = w_row[i]
+                aw = abs(w)
+                s_c[i] += cd * w
+                s_t[i] += td * aw
+                s_a[i] += ad * aw
+    for i in range(n_out):
+        cz = s_c[i] + bias[vk + i]
+        wa[i] = _bumped(s_a[i], bump_in)
+        if general:
+            rad = ((s_t[i] + s_u[i]) + const[vk + i]) * widen
+            eps[i] = _bumped(_bumped(s_e[i], bump_in) + err_b[vk + i], bump1)
+        else:
+            rad = (s_t[i] + const[vk + i]) * widen
+            eps[i] = _bumped(scale * wa[i] + err_b[vk + i], bump3)
+        zlo[vk + i] = np.nextafter(cz - rad, -np.inf)
+        zhi[vk + i] = np.nextafter(cz + rad, np.inf)
+
+
+@numba.njit(**_OPTS)
+def _walk(
+    k, sizes, w_at, v_at, weight, weight_t, bias, scalars, walk, ls, us, off, eta, tiny,
+    eps, c0, r0, g_in, tiny_in, bump4, work,
+):  # fmt: skip  # pragma: no cover - compiled
+    """``bounds._walk`` of the rows ``+-`` every output of layer k back to the input.
+
+    ``work.low`` gets the lower bounds of the ``+`` rows then of the ``-`` rows,
+    ``work.konst`` their constants, ``work.abs_sum`` the sum of ``|M|`` over the rows.
+    Returns (the array holding the rows' coefficients at the input, whether it holds them
+    as columns). With many rows against the width behind (``2 n_out >= n_{k-1}``) every
+    step keeps the rows as columns, so the inner loops run along the rows; else along
+    the neurons."""
+    n_out = sizes[k + 1]
+    big = 2 * n_out
+    vk = v_at[k]
+    cols = big >= sizes[k - 1]
+    for i in range(n_out):
+        work.kappa[i] = bias[vk + i]
+        work.kappa[n_out + i] = -bias[vk + i]
+        work.k_abs[i] = abs(bias[vk + i])
+        work.k_abs[n_out + i] = work.k_abs[i]
+        work.err[i] = eps[i]
+        work.err[n_out + i] = eps[i]
+    m_cur, m_new = work.m_cur, work.m_new
+    _first_step(k, cols, sizes, w_at, v_at, weight, weight_t, bias, ls, us, off, eta, work,
+                m_new)  # fmt: skip
+    _add_step(k - 1, big, scalars, tiny, work)
+    m_cur, m_new = m_new, m_cur
+    if k > 1 and not cols:  # the other steps run along the rows
+        n_j = sizes[k - 1]
+        for q in range(big):
+            for d in range(n_j):
+                m_new[d, q] = m_cur[q, d]
+        m_cur, m_new = m_new, m_cur
+        cols = True
+    for j in range(k - 2, -1, -1):
+        _step(j, big, sizes, w_at, v_at, weight, bias, ls, us, off, eta, work, m_cur, m_new)
+        _add_step(j, big, scalars, tiny, work)
+        m_cur, m_new = m_new, m_cur
+    # at the input (kernels._input_rows, then the total error of bounds._walk)
+    n0 = c0.shape[0]
+    spread = 1.0
+    for d in range(n0):
+        spread += abs(c0[d]) + r0[d]
+        work.abs_sum[d] = 0.0
+    s_c, s_r, s_m = work.o_row, work.lb_row, work.e_row
+    for q in range(big):
+        s_c[q] = 0.0
+        s_r[q] = 0.0
+        s_m[q] = 0.0
+    if cols:
+        for d in range(n0):
+            cd = c0[d]
+            rd = r0[d]
+            gd = abs(cd) + rd
+            src = m_cur[d]
+            for q in range(big):
+                v = src[q]
+                a = abs(v)
+                s_c[q] += v * cd
+                s_r[q] += a * rd
+                s_m[q] += a * gd
+            total_d = 0.0
+            for q in range(big):
+                total_d += abs(src[q])
+            work.abs_sum[d] = total_d
+    else:
+        for q in range(big):
+            src = m_cur[q]
+            for d in range(n0):
+                v = src[d]
+                a = abs(v)
+                s_c[q] += v * c0[d]
+                s_r[q] += a * r0[d]
+                s_m[q] += a * (abs(c0[d]) + r0[d])
+                work.abs_sum[d] += a
+    fin_bump, g_steps = walk[k, 0], walk[k, 1]
+    for q in range(big):
+        lin = s_c[q] - s_r[q]
+        kq = work.kappa[q]
+        total = _bumped(
+            _bumped(work.err[q], fin_bump)
+            + g_in * s_m[q]
+            + tiny_in * spread
+            + g_steps * (work.k_abs[q] + abs(lin) + abs(kq)),
+            bump4,
+        )
+        work.low[q] = np.nextafter(kq + lin - total, -np.inf)
+        work.konst[q] = np.nextafter(kq - total, -np.inf)
+    return m_cur, cols
+
+
+@numba.njit(inline="always", **_OPTS)
+def _add_step(j, big, scalars, tiny, work):  # pragma: no cover - compiled
+    """After a step across layer j (its sums in ``work.o``/``d_lb``/``d_e`` per row): the
+    constants, their magnitudes and the error, as ``bounds._walk`` adds them."""
+    g_off = scalars[j][_S_G_OFF]
+    for q in range(big):
+        o = work.d_o[q]
+        lb = work.d_lb[q]
+        work.kappa[q] += o + lb
+        work.k_abs[q] += abs(o) + abs(lb)
+        work.err[q] = (work.err[q] + (work.d_e[q] + g_off * abs(o))) + tiny[j]
+
+
+@numba.njit(**_OPTS)
+def _first_step(
+    k, cols, sizes, w_at, v_at, weight, weight_t, bias, ls, us, off, eta, work, m_new
+):  # fmt: skip  # pragma: no cover - compiled
+    """The step across layer ``k - 1`` of the start rows ``+w``/``-w`` (``w`` the rows of
+    layer k's weight): ``kernels._relax_rows`` then ``lam @ W``, into ``m_new`` (rows as
+    columns with ``cols``) and the per-row sums ``work.d_o``/``d_lb``/``d_e``. A stable
+    neuron (one slope, no offset) has the ``-w`` row's terms exactly minus the ``+w``
+    row's: they are summed once (``work.shared``, ``work.lb_row``, ``work.e_row``)."""
+    n_out = sizes[k + 1]
+    big = 2 * n_out
+    j = k - 1
+    n_k = sizes[k]
+    n_j = sizes[j]
+    vj = v_at[j]
+    w_j = weight[w_at[j] : w_at[j + 1]].reshape((n_k, n_j))
+    wt_k = weight_t[w_at[k] : w_at[k + 1]].reshape((n_k, n_out))  # row p: W_k[:, p]
+    shared = work.shared
+    lam = work.lam
+    lb_row, e_row = work.lb_row, work.e_row
+    d_o, d_lb, d_e = work.d_o, work.d_lb, work.d_e
+    if cols:  # zero only the parts used
+        shared[:n_j, :n_out] = 0.0
+        m_new[:n_j, :big] = 0.0
+    else:
+        shared[:n_out, :n_j] = 0.0
+        m_new[:big, :n_j] = 0.0
+    lb_row[:] = 0.0
+    e_row[:] = 0.0
+    d_o[:] = 0.0
+    d_lb[:] = 0.0
+    d_e[:] = 0.0
+    for p in range(n_k):
+        jp = vj + p
+        slo = ls[jp]
+        sup = us[jp]
+        bp = bias[jp]
+        ep = eta[jp]
+        col = wt_k[p]
+        w_row = w_j[p]
+        if slo == sup and off[jp] == 0.0:  # stable: one slope, no offset
+            if slo == 0.0:
+                continue  # inactive: every term is 0 (the weights are finite)
+            for i in range(n_out):
+                lp = col[i] * slo
+                lam[i] = lp
+                lb_row[i] += lp * bp
+                e_row[i] += abs(lp) * ep
+            if cols:
+                for d in range(n_j):
+                    wd = w_row[d]
+                    target = shared[d]
+                    for i in range(n_out):
+                        target[i] += lam[i] * wd
+            else:
+                for i in range(n_out):
+                    lp = lam[i]
+                    target = shared[i]
+                    for d in range(n_j):
+                        target[d] += lp * w_row[d]
+        else:
+            op = off[jp]
+            for i in range(n_out):
+                w = col[i]
+                mw = -w
+                lp = w * slo if w >= 0.0 else w * sup
+                lm = mw * slo if mw >= 0.0 else mw * sup
+                lam[i] = lp
+                lam[n_out + i] = lm
+                d_o[i] += min(w, 0.0) * op
+                d_o[n_out + i] += min(mw, 0.0) * op
+                d_lb[i] += lp * bp
+                d_lb[n_out + i] += lm * bp
+                d_e[i] += abs(lp) * ep
+                d_e[n_out + i] += abs(lm) * ep
+            if cols:
+                for d in range(n_j):
+                    wd = w_row[d]
+                    target = m_new[d]
+                    for q in range(big):
+                        target[q] += lam[q] * wd
+            else:
+                for q in range(big):
+                    lq = lam[q]
+                    target = m_new[q]
+                    for d in range(n_j):
+                        target[d] += lq * w_row[d]
+    # the stable terms, once for each sign
+    if cols:
+        for d in range(n_j):
+            src = shared[d]
+            target = m_new[d]
+            for i in range(n_out):
+                target[i] = src[i] + target[i]
+                target[n_out + i] = -src[i] + target[n_out + i]
+    else:
+        for i in range(n_out):
+            src = shared[i]
+            plus = m_new[i]
+            minus = m_new[n_out + i]
+            for d in range(n_j):
+                plus[d] = src[d] + plus[d]
+                minus[d] = -src[d] + minus[d]
+    for i in range(n_out):
+        d_lb[i] = lb_row[i] + d_lb[i]
+        d_lb[n_out + i] = -lb_row[i] + d_lb[n_out + i]
+        d_e[i] = e_row[i] + d_e[i]
+        d_e[n_out + i] = e_row[i] + d_e[n_out + i]
+
+
+@numba.njit(**_OPTS)
+def _step(j, big, sizes, w_at, v_at, weight, bias, ls, us, off, eta, work, m_cur, m_new):
+    # pragma: no cover - compiled
+    """A step across layer j of the ``big`` rows ``m_cur`` (held as columns):
+    ``kernels._relax_rows`` then ``lam @ W_j``, into ``m_new`` and the per-row sums
+    ``work.d_o``/``d_lb``/``d_e``. A neuron whose ``lam`` is 0 on every row adds nothing
+    (skipped; a NaN is not 0)."""
+    n_j = sizes[j]
+    n_p = sizes[j + 1]
+    vj = v_at[j]
+    w_j = weight[w_at[j] : w_at[j + 1]].reshape((n_p, n_j))
+    lam = work.lam
+    d_o, d_lb, d_e = work.d_o, work.d_lb, work.d_e
+    m_new[:n_j, :big] = 0.0
+    d_o[:] = 0.0
+    d_lb[:] = 0.0
+    d_e[:] = 0.0
+    for p in range(n_p):
+        jp = vj + p
+        slo = ls[jp]
+        sup = us[jp]
+        op = off[jp]
+        bp = bias[jp]
+        ep = eta[jp]
+        src = m_cur[p]
+        live = False
+        for q in range(big):
+            v = src[q]
+            lp = v * slo if v >= 0.0 else v * sup
+            lam[q] = lp
+            d_o[q] += min(v, 0.0) * op
+            d_lb[q] += lp * bp
+            d_e[q] += abs(lp) * ep
+        for q in range(big):
+            if lam[q] != 0.0:
+                live = True
+                break
+        if live:
+            w_row = w_j[p]
+            for d in range(n_j):
+                wd = w_row[d]
+                target = m_new[d]
+                for q in range(big):
+                    target[q] += lam[q] * wd
+
+
+@numba.njit(inline="always", **_OPTS)
+def _write_box(
+    b, bad, sizes, v_at, n_hidden, zlo, zhi, m_res, cols, work,
+    lower, upper, lam_in, lc, lk, uc, uk, hid_lo, hid_hi,
+):  # fmt: skip  # pragma: no cover - compiled
+    """Box b's results: a void box (``bad``) has bounds ``-inf``/``+inf``, influence 1 and
+    no linear function (coefficients 0, constant its bound), as in ``bounds._symbolic``;
+    a row whose function is not finite falls back to (0, its bound), as
+    ``bounds._or_constant``."""
+    m = sizes[-1]
+    n0 = lam_in.shape[1]
+    linear = lc.shape[0] > 0
+    if bad:
+        for i in range(m):
+            lower[b, i] = -np.inf
+            upper[b, i] = np.inf
+            if linear:
+                lk[b, i] = -np.inf
+                uk[b, i] = np.inf
+                for d in range(n0):
+                    lc[b, i, d] = 0.0
+                    uc[b, i, d] = 0.0
+        for d in range(n0):
+            lam_in[b, d] = 1.0
+        for j in range(n_hidden):
+            hid_lo[b, j] = -np.inf
+            hid_hi[b, j] = np.inf
+        return
+    for j in range(n_hidden):
+        hid_lo[b, j] = zlo[j]
+        hid_hi[b, j] = zhi[j]
+    for d in range(n0):
+        lam_in[b, d] = work.abs_sum[d]
+    vl = v_at[sizes.shape[0] - 2]
+    for i in range(m):
+        lower[b, i] = zlo[vl + i]
+        upper[b, i] = zhi[vl + i]
+        if not linear:
+            continue
+        for half in range(2):
+            q = i + half * m
+            sign = 1.0 if half == 0 else -1.0
+            bound = zlo[vl + i] if half == 0 else zhi[vl + i]
+            ok = np.isfinite(work.konst[q]) and np.isfinite(bound)
+            for d in range(n0):
+                ok = ok and np.isfinite(m_res[d, q] if cols else m_res[q, d])
+            coef = lc if half == 0 else uc
+            konst = lk if half == 0 else uk
+            for d in range(n0):
+                v = m_res[d, q] if cols else m_res[q, d]
+                coef[b, i, d] = sign * v if ok else 0.0
+            konst[b, i] = sign * work.konst[q] if ok else bound

@@ -1,0 +1,122 @@
+"""The fused ReLU pass (ivspec/engine/fused.py) against the numpy symbolic pass.
+
+With every hidden neuron given backward rows (the fused pass does; numpy gives them to the
+neurons loose on some box of the chunk), the two compute the same terms in other orders:
+every result agrees to about 1e-12. Soundness against onnxruntime is sampled for both paths
+in test_bounds.py and the MILP tests, which run through the Bounder (the fused pass for
+ReLU networks).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ivspec.engine import bounds as bd
+from ivspec.engine import fused
+from ivspec.engine.bounds import Bounder
+from ivspec.floats import fed_box
+from ivspec.network import random_mlp
+from tests.engine import test_bounds as tb
+
+
+@pytest.fixture
+def every_neuron_tightened(monkeypatch):
+    """numpy's pass with backward rows for every neuron of every hidden layer."""
+
+    def tighten(layers, relaxed, k, ilo, ihi, eps, c0, r0, fused_steps):
+        every = np.arange(layers[k].n_out)
+        clo, chi, _ = bd._backward(layers, relaxed, k, eps, c0, r0, fused_steps, every)
+        return np.maximum(ilo, clo), np.minimum(ihi, chi)
+
+    monkeypatch.setattr(bd, "_tighten", tighten)
+
+
+def _close(a, b, rtol=1e-11):
+    """Equal where both are finite (to rtol, relative to 1 + |b|), infinite at the same
+    places."""
+    a, b = np.asarray(a), np.asarray(b)
+    assert np.array_equal(np.isfinite(a), np.isfinite(b))
+    both = np.isfinite(a)
+    assert np.all(np.abs(a[both] - b[both]) <= rtol * (1.0 + np.abs(b[both])))
+    assert np.array_equal(a[~both], b[~both])
+
+
+def _close_linear(parts, fn):
+    want = (fn.lower_coef, fn.lower_const, fn.upper_coef, fn.upper_const)
+    for g, w in zip(parts, want, strict=True):
+        _close(g, w)
+
+
+def _numpy(layers, flo, fhi, limit, prior=None):
+    with np.errstate(over="ignore", invalid="ignore"):
+        return bd._symbolic(layers, flo, fhi, True, None, limit, True, prior=prior)
+
+
+@pytest.mark.parametrize("seed", range(12))
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_fused_equals_numpy_with_every_neuron_tightened(every_neuron_tightened, seed, dtype):
+    net, coeffs, consts, rng = tb._random_case(seed, dtype)
+    if len(net.layers) < 2:
+        pytest.skip("one layer: the numpy pass alone")
+    lo, hi = tb._boxes(rng, net.n_inputs, 48, dtype)
+    bounder = Bounder(net, coeffs, consts)
+    assert bounder._fused is not None
+    flo, fhi = fed_box(lo, hi, net.dtype)
+    want = _numpy(bounder.layers, flo, fhi, bounder._limit)
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = fused.symbolic_relu(bounder._fused, flo, fhi, bounder._limit)
+    for g, w in zip(got[:3], want[:3], strict=True):  # bounds, |Lambda| at the input
+        _close(g, w)
+    _close_linear(got[3], want[3])
+    for g, w in zip(got[4], want[4], strict=True):  # hidden bounds
+        _close(g, w)
+
+
+def test_fused_with_a_prior_and_wide_deep_layers(every_neuron_tightened):
+    # three hidden layers of 40 (rows as columns in the steps), a prior cut to the middle of
+    # each neuron's range (not sound: only to see it is read the same way)
+    net = random_mlp([5, 40, 40, 40, 3], seed=4, dtype=np.float32)
+    rng = np.random.default_rng(4)
+    lo, hi = tb._boxes(rng, 5, 32, np.float32)
+    bounder = Bounder(net, np.eye(3), np.zeros(3))
+    flo, fhi = fed_box(lo, hi, net.dtype)
+    own = _numpy(bounder.layers, flo, fhi, bounder._limit)[4]
+    mid, half = (own[0] + own[1]) / 2, (own[1] - own[0]) / 4
+    prior = (mid - half, mid + half)
+    prior[0][:, ::7] = np.nan  # no information
+    prior[1][:, ::5] = np.inf
+    want = _numpy(bounder.layers, flo, fhi, bounder._limit, prior)
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = fused.symbolic_relu(bounder._fused, flo, fhi, bounder._limit, prior, linear=False)
+    for g, w in zip(got[:3], want[:3], strict=True):
+        _close(g, w)
+    assert got[3] is None
+    for g, w in zip(got[4], want[4], strict=True):
+        _close(g, w)
+
+
+def test_fused_void_boxes_are_the_numpy_ones():
+    # huge boxes overflow (bounds past the limit): void, as numpy makes them
+    net = random_mlp([3, 6, 6, 2], seed=1, dtype=np.float32)
+    bounder = Bounder(net, np.array([[1.0, -1.0]]), np.zeros(1))
+    lo = np.array([[-1.0, -1.0, -1.0], [-3e38, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    hi = np.array([[1.0, 1.0, 1.0], [3e38, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    flo, fhi = fed_box(lo, hi, net.dtype)
+    want = _numpy(bounder.layers, flo, fhi, bounder._limit)
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = fused.symbolic_relu(bounder._fused, flo, fhi, bounder._limit)
+    assert np.isneginf(got[0][1]).all() and np.isposinf(got[1][1]).all()
+    for g, w in zip(got[:3], want[:3], strict=True):
+        _close(g, w)
+    _close_linear(got[3], want[3])
+
+
+def test_fused_is_used_for_relu_networks_only():
+    relu = random_mlp([3, 4, 2], seed=0)
+    wide = random_mlp([3, fused.MAX_WIDTH + 1, 2], seed=0)
+    one = random_mlp([3, 2], seed=0)
+    assert fused.supports(Bounder(relu, np.eye(2), np.zeros(2)).layers)
+    assert not fused.supports(Bounder(wide, np.eye(2), np.zeros(2)).layers)
+    assert not fused.supports(Bounder(one, np.eye(2), np.zeros(2)).layers)
+    assert Bounder(relu, np.eye(2), np.zeros(2), method="interval")._fused is None
