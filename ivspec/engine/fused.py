@@ -35,6 +35,7 @@ from ivspec.floats import FLOAT64_TINY, FLOAT64_UNIT, gamma
 
 _OPTS = {"cache": True, "nogil": True, "fastmath": False}
 _SUBNORMAL = 2.0**-1074
+_NEXT = 2.0**-53 + 2.0**-105
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,6 +203,27 @@ def _bumped(x, factor):  # pragma: no cover - compiled
 
 
 @numba.njit(inline="always", **_OPTS)
+def _next_up(x):  # pragma: no cover - compiled
+    """``np.nextafter(x, inf)``, exactly: for ``2^-969 <= |x| <= 1.7e308`` the sum
+    ``x + fl(|x| (2^-53 + 2^-105))``, whose increment lies strictly between half and one
+    and a half of the spacing at ``x`` (so it rounds to the next float); else the library
+    call (the test compares them on every binade's edges)."""
+    a = abs(x)
+    if a >= 2.0**-969 and a <= 1.7e308:
+        return x + a * _NEXT
+    return np.nextafter(x, np.inf)
+
+
+@numba.njit(inline="always", **_OPTS)
+def _next_down(x):  # pragma: no cover - compiled
+    """``np.nextafter(x, -inf)``, exactly (as :func:`_next_up`)."""
+    a = abs(x)
+    if a >= 2.0**-969 and a <= 1.7e308:
+        return x - a * _NEXT
+    return np.nextafter(x, -np.inf)
+
+
+@numba.njit(inline="always", **_OPTS)
 def _fmax(a, b):  # pragma: no cover - compiled
     """``np.fmax``: a NaN is no information."""
     if a != a:
@@ -273,7 +295,9 @@ def _bound(
     rows = 2 * width
     work = _Work(
         np.empty((rows, rows)), np.empty((rows, rows)), np.empty((width, width)),
-        np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows),
+        np.empty((width, rows)), np.empty((width, rows)), np.empty(width, dtype=np.int64),
+        np.empty(width, dtype=np.int64),
+        np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows),
         np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows), np.empty(rows),
         np.empty(rows), np.empty(rows), np.empty(n0),
     )  # fmt: skip
@@ -290,7 +314,7 @@ def _bound(
             cc = (x_lo + x_hi) * 0.5
             dd = _nmax(x_hi - cc, cc - x_lo)
             c0[d] = cc
-            r0[d] = np.nextafter(dd, np.inf) if dd > 0.0 else 0.0
+            r0[d] = _next_up(dd) if dd > 0.0 else 0.0
         for k in range(n_layers):
             n_in = sizes[k]
             n_out = sizes[k + 1]
@@ -336,7 +360,7 @@ def _bound(
                     us[j] = 1.0
                     off[j] = 0.0
                 elif l_i < 0.0 and h_i > 0.0:
-                    s = np.nextafter(np.nextafter(h_i / (h_i - l_i) * grow, np.inf), np.inf)
+                    s = _next_up(_next_up(h_i / (h_i - l_i) * grow))
                     ls[j] = 1.0 if h_i > -l_i else 0.0
                     us[j] = s
                     off[j] = s * -l_i
@@ -365,12 +389,13 @@ def _bound(
 
 _Work = namedtuple(
     "_Work",
-    "m_cur m_new shared lam kappa k_abs err low konst d_o d_lb d_e o_row lb_row e_row abs_sum",
+    "m_cur m_new shared lam_s lam_u idx_s idx_u kappa k_abs err low konst d_o d_lb d_e o_row"
+    " lb_row e_row abs_sum",
 )
 """A box's scratch arrays for :func:`_walk`."""
 
 
-@numba.njit(inline="always", **_OPTS)
+@numba.njit(**_OPTS)
 def _interval_step(
     k, sizes, w_at, v_at, weight_t, err_t, bias, err_b, const, sc, bump1, bump3,
     a_lo, a_hi, a_max, c, t, eps, wa, zlo, zhi, acc,
@@ -394,10 +419,10 @@ def _interval_step(
         c[d] = cc
         if general:  # reference.enclose_box; t holds r
             dd = _nmax(d1, d2)
-            t[d] = np.nextafter(dd, np.inf) if dd > 0.0 else 0.0
+            t[d] = _next_up(dd) if dd > 0.0 else 0.0
         else:  # kernels._enclose64
             dd = d1 if d1 >= d2 else d2
-            r = np.nextafter(dd, np.inf) if dd > 0.0 and d1 == d1 and d2 == d2 else 0.0
+            r = _next_up(dd) if dd > 0.0 and d1 == d1 and d2 == d2 else 0.0
             t[d] = s1 * r + s2 * abs(cc)
     widen = sc[_S_WIDEN]
     bump_in = sc[_S_BUMP_IN]
@@ -412,31 +437,50 @@ def _interval_step(
         s_a[i] = 0.0
         s_u[i] = 0.0
         s_e[i] = 0.0
-    for d in range(n_in):
-        cd = c[d]
-        td = t[d]
-        ad = a_max[d]
-        w_row = wt[d]
+    d = 0
+    while d < n_in:  # four inputs at a time (an order of the sums like any other)
+        step = 4 if d + 4 <= n_in else 1
         if general:
-            e_row = et[d]
-            rd = td + s2 * abs(cd)
-            ud = abs(cd) + td
+            for e in range(d, d + step):
+                cd = c[e]
+                td = t[e]
+                ad = a_max[e]
+                rd = td + s2 * abs(cd)
+                ud = abs(cd) + td
+                w_row = wt[e]
+                e_row = et[e]
+                for i in range(n_out):
+                    w = w_row[i]
+                    aw = abs(w)
+                    ew = e_row[i]
+                    s_c[i] += cd * w
+                    s_t[i] += rd * aw
+                    s_u[i] += ud * ew
+                    s_a[i] += ad * aw
+                    s_e[i] += ad * ew
+        elif step == 4:
+            c0, c1, c2, c3 = c[d], c[d + 1], c[d + 2], c[d + 3]
+            t0, t1, t2, t3 = t[d], t[d + 1], t[d + 2], t[d + 3]
+            a0, a1, a2, a3 = a_max[d], a_max[d + 1], a_max[d + 2], a_max[d + 3]
+            w0, w1, w2, w3 = wt[d], wt[d + 1], wt[d + 2], wt[d + 3]
             for i in range(n_out):
-                w = w_row[i]
-                aw = abs(w)
-                ew = e_row[i]
-                s_c[i] += cd * w
-                s_t[i] += rd * aw
-                s_u[i] += ud * ew
-                s_a[i] += ad * aw
-                s_e[i] += ad * ew
+                x0, x1, x2, x3 = w0[i], w1[i], w2[i], w3[i]
+                y0, y1, y2, y3 = abs(x0), abs(x1), abs(x2), abs(x3)
+                s_c[i] += (c0 * x0 + c1 * x1) + (c2 * x2 + c3 * x3)
+                s_t[i] += (t0 * y0 + t1 * y1) + (t2 * y2 + t3 * y3)
+                s_a[i] += (a0 * y0 + a1 * y1) + (a2 * y2 + a3 * y3)
         else:
+            cd = c[d]
+            td = t[d]
+            ad = a_max[d]
+            w_row = wt[d]
             for i in range(n_out):
                 w = w_row[i]
                 aw = abs(w)
                 s_c[i] += cd * w
                 s_t[i] += td * aw
                 s_a[i] += ad * aw
+        d += step
     for i in range(n_out):
         cz = s_c[i] + bias[vk + i]
         wa[i] = _bumped(s_a[i], bump_in)
@@ -446,8 +490,8 @@ def _interval_step(
         else:
             rad = (s_t[i] + const[vk + i]) * widen
             eps[i] = _bumped(scale * wa[i] + err_b[vk + i], bump3)
-        zlo[vk + i] = np.nextafter(cz - rad, -np.inf)
-        zhi[vk + i] = np.nextafter(cz + rad, np.inf)
+        zlo[vk + i] = _next_down(cz - rad)
+        zhi[vk + i] = _next_up(cz + rad)
 
 
 @numba.njit(**_OPTS)
@@ -538,8 +582,8 @@ def _walk(
             + g_steps * (work.k_abs[q] + abs(lin) + abs(kq)),
             bump4,
         )
-        work.low[q] = np.nextafter(kq + lin - total, -np.inf)
-        work.konst[q] = np.nextafter(kq - total, -np.inf)
+        work.low[q] = _next_down(kq + lin - total)
+        work.konst[q] = _next_down(kq - total)
     return m_cur, cols
 
 
@@ -574,49 +618,38 @@ def _first_step(
     w_j = weight[w_at[j] : w_at[j + 1]].reshape((n_k, n_j))
     wt_k = weight_t[w_at[k] : w_at[k + 1]].reshape((n_k, n_out))  # row p: W_k[:, p]
     shared = work.shared
-    lam = work.lam
     lb_row, e_row = work.lb_row, work.e_row
     d_o, d_lb, d_e = work.d_o, work.d_lb, work.d_e
-    if cols:  # zero only the parts used
-        shared[:n_j, :n_out] = 0.0
-        m_new[:n_j, :big] = 0.0
-    else:
-        shared[:n_out, :n_j] = 0.0
-        m_new[:big, :n_j] = 0.0
+    lam_s, lam_u, idx_s, idx_u = work.lam_s, work.lam_u, work.idx_s, work.idx_u
     lb_row[:] = 0.0
     e_row[:] = 0.0
     d_o[:] = 0.0
     d_lb[:] = 0.0
     d_e[:] = 0.0
-    for p in range(n_k):
+    n_s = 0
+    n_u = 0
+    for p in range(n_k):  # each live neuron's lam on every row, and the per-row sums
         jp = vj + p
         slo = ls[jp]
         sup = us[jp]
         bp = bias[jp]
         ep = eta[jp]
         col = wt_k[p]
-        w_row = w_j[p]
         if slo == sup and off[jp] == 0.0:  # stable: one slope, no offset
             if slo == 0.0:
                 continue  # inactive: every term is 0 (the weights are finite)
+            lam = lam_s[n_s]
+            idx_s[n_s] = p
+            n_s += 1
             for i in range(n_out):
                 lp = col[i] * slo
                 lam[i] = lp
                 lb_row[i] += lp * bp
                 e_row[i] += abs(lp) * ep
-            if cols:
-                for d in range(n_j):
-                    wd = w_row[d]
-                    target = shared[d]
-                    for i in range(n_out):
-                        target[i] += lam[i] * wd
-            else:
-                for i in range(n_out):
-                    lp = lam[i]
-                    target = shared[i]
-                    for d in range(n_j):
-                        target[d] += lp * w_row[d]
         else:
+            lam = lam_u[n_u]
+            idx_u[n_u] = p
+            n_u += 1
             op = off[jp]
             for i in range(n_out):
                 w = col[i]
@@ -631,27 +664,18 @@ def _first_step(
                 d_lb[n_out + i] += lm * bp
                 d_e[i] += abs(lp) * ep
                 d_e[n_out + i] += abs(lm) * ep
-            if cols:
-                for d in range(n_j):
-                    wd = w_row[d]
-                    target = m_new[d]
-                    for q in range(big):
-                        target[q] += lam[q] * wd
-            else:
-                for q in range(big):
-                    lq = lam[q]
-                    target = m_new[q]
-                    for d in range(n_j):
-                        target[d] += lq * w_row[d]
-    # the stable terms, once for each sign
     if cols:
-        for d in range(n_j):
+        _accumulate_cols(shared, lam_s, idx_s, n_s, n_out, w_j, n_j)
+        _accumulate_cols(m_new, lam_u, idx_u, n_u, big, w_j, n_j)
+        for d in range(n_j):  # the stable terms, once for each sign
             src = shared[d]
             target = m_new[d]
             for i in range(n_out):
                 target[i] = src[i] + target[i]
                 target[n_out + i] = -src[i] + target[n_out + i]
     else:
+        _accumulate_rows(shared, lam_s, idx_s, n_s, n_out, w_j, n_j)
+        _accumulate_rows(m_new, lam_u, idx_u, n_u, big, w_j, n_j)
         for i in range(n_out):
             src = shared[i]
             plus = m_new[i]
@@ -677,12 +701,12 @@ def _step(j, big, sizes, w_at, v_at, weight, bias, ls, us, off, eta, work, m_cur
     n_p = sizes[j + 1]
     vj = v_at[j]
     w_j = weight[w_at[j] : w_at[j + 1]].reshape((n_p, n_j))
-    lam = work.lam
+    lam_u, idx_u = work.lam_u, work.idx_u
     d_o, d_lb, d_e = work.d_o, work.d_lb, work.d_e
-    m_new[:n_j, :big] = 0.0
     d_o[:] = 0.0
     d_lb[:] = 0.0
     d_e[:] = 0.0
+    n_u = 0
     for p in range(n_p):
         jp = vj + p
         slo = ls[jp]
@@ -691,6 +715,7 @@ def _step(j, big, sizes, w_at, v_at, weight, bias, ls, us, off, eta, work, m_cur
         bp = bias[jp]
         ep = eta[jp]
         src = m_cur[p]
+        lam = lam_u[n_u]
         live = False
         for q in range(big):
             v = src[q]
@@ -699,17 +724,61 @@ def _step(j, big, sizes, w_at, v_at, weight, bias, ls, us, off, eta, work, m_cur
             d_o[q] += min(v, 0.0) * op
             d_lb[q] += lp * bp
             d_e[q] += abs(lp) * ep
-        for q in range(big):
-            if lam[q] != 0.0:
-                live = True
-                break
+            live |= lp != 0.0
         if live:
-            w_row = w_j[p]
-            for d in range(n_j):
-                wd = w_row[d]
-                target = m_new[d]
-                for q in range(big):
-                    target[q] += lam[q] * wd
+            idx_u[n_u] = p
+            n_u += 1
+    _accumulate_cols(m_new, lam_u, idx_u, n_u, big, w_j, n_j)
+
+
+@numba.njit(inline="always", **_OPTS)
+def _accumulate_rows(out, lam, idx, count, n_rows, w, n_d):  # pragma: no cover - compiled
+    """``out[r, d] = sum_t lam[t, r] w[idx[t], d]`` for r < n_rows, d < n_d: each product
+    rounded once, summed four neurons at a time (an order of the sum like any other)."""
+    out[:n_rows, :n_d] = 0.0
+    t = 0
+    while t + 4 <= count:
+        w0, w1, w2, w3 = w[idx[t]], w[idx[t + 1]], w[idx[t + 2]], w[idx[t + 3]]
+        for r in range(n_rows):
+            l0, l1, l2, l3 = lam[t, r], lam[t + 1, r], lam[t + 2, r], lam[t + 3, r]
+            o = out[r]
+            for d in range(n_d):
+                o[d] += (l0 * w0[d] + l1 * w1[d]) + (l2 * w2[d] + l3 * w3[d])
+        t += 4
+    while t < count:
+        w0 = w[idx[t]]
+        for r in range(n_rows):
+            l0 = lam[t, r]
+            o = out[r]
+            for d in range(n_d):
+                o[d] += l0 * w0[d]
+        t += 1
+
+
+@numba.njit(inline="always", **_OPTS)
+def _accumulate_cols(out, lam, idx, count, n_rows, w, n_d):  # pragma: no cover - compiled
+    """``out[d, r] = sum_t lam[t, r] w[idx[t], d]``: :func:`_accumulate_rows` with the rows
+    as columns (the inner loops along the rows)."""
+    out[:n_d, :n_rows] = 0.0
+    t = 0
+    while t + 4 <= count:
+        a0, a1, a2, a3 = lam[t], lam[t + 1], lam[t + 2], lam[t + 3]
+        i0, i1, i2, i3 = idx[t], idx[t + 1], idx[t + 2], idx[t + 3]
+        for d in range(n_d):
+            w0, w1, w2, w3 = w[i0, d], w[i1, d], w[i2, d], w[i3, d]
+            o = out[d]
+            for r in range(n_rows):
+                o[r] += (a0[r] * w0 + a1[r] * w1) + (a2[r] * w2 + a3[r] * w3)
+        t += 4
+    while t < count:
+        a0 = lam[t]
+        i0 = idx[t]
+        for d in range(n_d):
+            w0 = w[i0, d]
+            o = out[d]
+            for r in range(n_rows):
+                o[r] += a0[r] * w0
+        t += 1
 
 
 @numba.njit(inline="always", **_OPTS)

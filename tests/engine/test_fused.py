@@ -9,6 +9,7 @@ ReLU networks).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -120,3 +121,36 @@ def test_fused_is_used_for_relu_networks_only():
     assert not fused.supports(Bounder(wide, np.eye(2), np.zeros(2)).layers)
     assert not fused.supports(Bounder(one, np.eye(2), np.zeros(2)).layers)
     assert Bounder(relu, np.eye(2), np.zeros(2), method="interval")._fused is None
+
+
+def test_next_up_and_down_are_nextafter():
+    # the kernel's fast nextafter against numpy's on random magnitudes and on both sides of
+    # every binade's edge, the subnormals, the largest float and the infinities
+    rng = np.random.default_rng(0)
+    edges = np.ldexp(1.0, np.arange(-1074, 1024))
+    with np.errstate(over="ignore"):
+        _compare_nextafter(rng, edges)
+
+
+def _compare_nextafter(rng, edges):
+    values = [
+        rng.standard_normal(200_000) * 10.0 ** rng.uniform(-308, 308, 200_000),
+        np.ldexp(rng.uniform(1, 2, 200_000), rng.integers(-1074, 1024, 200_000)),
+        *(f(edges) for f in (lambda e: e, lambda e: np.nextafter(e, 0), lambda e: -e)),
+        np.nextafter(edges, np.inf),
+        -np.nextafter(edges, 0),
+        np.array([0.0, -0.0, 5e-324, np.finfo(np.float64).max, np.inf, -np.inf, 1.0, 3.0]),
+    ]
+    x = np.concatenate(values)
+    x = np.concatenate([x, -x])
+    up, down = np.empty_like(x), np.empty_like(x)
+    _both_ways(x, up, down)
+    assert np.array_equal(up, np.nextafter(x, np.inf))
+    assert np.array_equal(down, np.nextafter(x, -np.inf))
+
+
+@numba.njit
+def _both_ways(x, up, down):  # pragma: no cover - compiled
+    for i in range(x.size):
+        up[i] = fused._next_up(x[i])
+        down[i] = fused._next_down(x[i])
