@@ -10,13 +10,16 @@ bisection, the loop measure mode used before issue 20) and ``measure`` (best-fir
 partial credit, measure mode now). Both loops are anytime, so one run records the volume
 not proven safe (1 - proven safe) at every checkpoint. No counterexample search runs:
 the curve is the bracket's upper end, which only the bounds move. The default (12
-properties, 2 models, 2 loops, 120 s) takes about 96 minutes.
+properties, 2 models, 2 loops, 120 s) takes about 96 minutes; ``--workers 2 --jobs 1``
+runs the two loops of each property side by side, one process and one core each, in half
+that.
 """
 
 from __future__ import annotations
 
 import argparse
 import fnmatch
+import multiprocessing as mp
 import sys
 import time
 from pathlib import Path
@@ -84,40 +87,72 @@ def curve(problem, network, loop: str, checkpoints: list[float], jobs: int) -> l
     return hooks.finish(out)
 
 
+def _problems(model: str, spec: str, pattern: str):
+    network = load_network(str(REPO / model))
+    problems = [
+        p
+        for p in open_problems(REPO / spec, network.n_inputs, network.n_outputs)
+        if fnmatch.fnmatchcase(p.name, pattern)
+    ]
+    return network, problems
+
+
+def _one(job: tuple) -> list[float]:
+    """A worker process's curve: (model, spec, glob, property index, loop, checkpoints,
+    jobs)."""
+    model, spec, pattern, index, loop, checkpoints, jobs = job
+    network, problems = _problems(model, spec, pattern)
+    return curve(problems[index], network, loop, checkpoints, jobs)
+
+
 def run(args: argparse.Namespace) -> dict[tuple[str, str], np.ndarray]:
-    """(model, loop) -> (properties, checkpoints) volumes not proven safe."""
-    table: dict[tuple[str, str], np.ndarray] = {}
+    """(model, loop) -> (properties, checkpoints) volumes not proven safe. With ``workers``
+    above 1, that many curves run at once, each in a process of its own, the two loops of a
+    property side by side."""
+    jobs = []
     for model in args.models:
-        network = load_network(str(REPO / model))
-        problems = [
-            p
-            for p in open_problems(REPO / args.spec, network.n_inputs, network.n_outputs)
-            if fnmatch.fnmatchcase(p.name, args.properties)
-        ]
-        for loop in LOOPS:
-            rows = []
-            for problem in problems:
-                values = curve(problem, network, loop, args.checkpoints, args.jobs)
-                rows.append(values)
-                shown = "  ".join(f"{100 * v:5.1f}%" for v in values)
-                print(f"{Path(model).stem:8} {loop:8} {problem.name:10} {shown}", flush=True)
-            table[(model, loop)] = np.array(rows)
-    return table
+        _, problems = _problems(model, args.spec, args.properties)
+        for index, problem in enumerate(problems):
+            for loop in LOOPS:
+                jobs.append((model, args.spec, args.properties, index, loop, problem.name))
+    rows: dict[tuple[str, str], list] = {(m, loop): [] for m in args.models for loop in LOOPS}
+
+    def record(job, values):
+        model, _, _, _, loop, name = job
+        rows[(model, loop)].append(values)
+        shown = "  ".join(f"{100 * v:5.1f}%" for v in values)
+        print(f"{Path(model).stem:8} {loop:8} {name:10} {shown}", flush=True)
+
+    work = [(*job[:5], args.checkpoints, args.jobs) for job in jobs]
+    if args.workers > 1:
+        with mp.get_context("spawn").Pool(args.workers) as pool:
+            for job, values in zip(jobs, pool.imap(_one, work), strict=True):
+                record(job, values)
+    else:
+        for job, one in zip(jobs, work, strict=True):
+            record(job, _one(one))
+    return {key: np.array(values) for key, values in rows.items()}
 
 
 def section(args: argparse.Namespace, table: dict, seconds: float) -> str:
     heads = " | ".join(f"{c:g} s" for c in args.checkpoints)
     models = "" if list(args.models) == list(MODELS) else " --models " + " ".join(args.models)
+    workers = f" --workers {args.workers}" if args.workers > 1 else ""
+    order = (
+        f"side by side ({args.workers} processes at once, {args.jobs} bounder thread(s) each)"
+        if args.workers > 1
+        else "one after the other"
+    )
     lines = [
         "## Engine: measure mode's bracket against the budget",
         "",
         f"Machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}; "
         f"{seconds:,.0f} s in all. Command: `python bench/measure_curve.py{models} --properties "
         f"'{args.properties}' --checkpoints {','.join(f'{c:g}' for c in args.checkpoints)} "
-        f"--jobs {args.jobs} --write`. Mean over the selected properties of "
+        f"--jobs {args.jobs}{workers} --write`. Mean over the selected properties of "
         f"`{args.spec}` of the volume not proven safe, at each budget, for the old loop "
         "(`bisect`, depth-first) and the new (`measure`, best-first with partial credit), "
-        "both in this run, one after the other; no counterexample search.",
+        f"both in this run, {order}; no counterexample search.",
         "",
         f"| model | loop | properties | {heads} |",
         "|---|---|---:|" + "---:|" * len(args.checkpoints),
@@ -139,7 +174,10 @@ def main(argv: list[str] | None = None) -> int:
         default=[5.0, 15.0, 30.0, 60.0, 120.0],
         help="budgets in seconds, comma-separated (the longest is each run's timeout)",
     )
-    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--jobs", type=int, default=2, help="bounder threads per curve")
+    ap.add_argument(
+        "--workers", type=int, default=1, help="curves at once, each in its own process"
+    )
     ap.add_argument("--write", action="store_true", help="update bench/RESULTS.md")
     args = ap.parse_args(argv)
     start = time.perf_counter()

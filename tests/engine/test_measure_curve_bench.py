@@ -5,17 +5,21 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+import pytest
 
 from bench import measure_curve
 
 
-def test_both_loops_give_a_curve():
+@pytest.mark.parametrize("workers", [1, 2])
+def test_both_loops_give_a_curve(workers):
+    # with two workers, the two loops run side by side in processes of their own
     args = argparse.Namespace(
         models=["examples/panda/model_b.onnx"],
         spec=measure_curve.SPEC,
         properties="theta_4L",
         checkpoints=[0.3, 0.6],
         jobs=1,
+        workers=workers,
     )
     table = measure_curve.run(args)
     assert set(table) == {(args.models[0], loop) for loop in measure_curve.LOOPS}
