@@ -9,9 +9,9 @@ time inside one numba function that releases the GIL: the same operations
 which every bound of §5 allows (``gamma_n`` covers any order of an ``n``-term sum). Three
 things differ, none of which can loosen a bound:
 
-- every neuron of a hidden layer gets its backward rows on every box (numpy: the neurons
-  loose under the interval bounds on some box of the chunk); the intersection with the
-  interval step then only tightens;
+- the hidden neurons that get backward rows: without a prior every one, on every box;
+  with a prior every one except those it knows and that are stable on the box (numpy: the
+  neurons loose on some box of the chunk);
 - products with a zero factor (an inactive neuron's slope) are skipped, which is exact;
 - the first step of a pass, whose rows are ``+w`` and ``-w`` for each start row ``w``,
   computes the terms of the stable neurons once: there ``Lambda'`` of the ``-w`` row is
@@ -162,7 +162,14 @@ def symbolic_relu(p: Plan, lo, hi, limit: float, prior=None, linear: bool = True
     """(lower, upper, |Lambda| at the input, (lower coef, lower const, upper coef, upper
     const), hidden (lower, upper)) on the fed boxes ``[lo, hi]``: ``bounds._symbolic``'s
     results, ``prior`` as there, with ``linear`` the linear functions of the fed input (void
-    rows: coefficients 0 and the constant bound), else None."""
+    rows: coefficients 0 and the constant bound), else None.
+
+    Every hidden neuron gets backward rows on every box, except, with a ``prior``, a neuron
+    the prior knows (finite bounds) and that is stable on the box after the intersection
+    (``l >= 0`` or ``u <= 0``): a child's parent already holds it tight, and the rows
+    would only tighten the next interval step (ACAS Xu 3_3 prop 2 in decide mode: 4.6 s
+    against 7.9 s with rows for every neuron). A prior that knows nothing changes
+    nothing."""
     lo = np.ascontiguousarray(lo, dtype=np.float64)
     hi = np.ascontiguousarray(hi, dtype=np.float64)
     b, n0 = lo.shape
@@ -189,8 +196,8 @@ def symbolic_relu(p: Plan, lo, hi, limit: float, prior=None, linear: bool = True
     glob = p.glob.copy()
     glob[0] = limit
     _bound(
-        lo, hi, has_prior, plo, phi, p.sizes, p.w_at, p.v_at, p.weight, p.weight_t,
-        p.err_t, p.bias, p.err_b, p.const, p.scalars, p.walk, glob, *out,
+        lo, hi, has_prior, plo, phi, p.sizes, p.w_at, p.v_at, p.weight,
+        p.weight_t, p.err_t, p.bias, p.err_b, p.const, p.scalars, p.walk, glob, *out,
     )  # fmt: skip
     lower, upper, lam_in, lc, lk, uc, uk, hid_lo, hid_hi = out
     return lower, upper, lam_in, (lc, lk, uc, uk) if linear else None, (hid_lo, hid_hi)
@@ -259,8 +266,8 @@ def _nmin(a, b):  # pragma: no cover - compiled
 
 @numba.njit(**_OPTS)
 def _bound(
-    lo, hi, has_prior, plo, phi, sizes, w_at, v_at, weight, weight_t, err_t, bias, err_b,
-    const, scalars, walk, glob,
+    lo, hi, has_prior, plo, phi, sizes, w_at, v_at, weight, weight_t, err_t,
+    bias, err_b, const, scalars, walk, glob,
     lower, upper, lam_in, lc, lk, uc, uk, hid_lo, hid_hi,
 ):  # fmt: skip  # pragma: no cover - compiled
     """``bounds._symbolic`` box by box (module docstring); the arguments are a
@@ -303,6 +310,8 @@ def _bound(
     )  # fmt: skip
     m_res = work.m_cur
     cols = False
+    sel = np.empty(width, dtype=np.int64)
+    every = np.arange(width)
     for b in range(n_box):
         bad = False
         for d in range(n0):
@@ -333,13 +342,27 @@ def _bound(
                 for i in range(n_out):
                     zlo[vk + i] = _fmax(zlo[vk + i], plo[b, vk + i])
                     zhi[vk + i] = _fmin(zhi[vk + i], phi[b, vk + i])
-            if k > 0:  # a backward pass from every output of layer k to the input
-                m_res, cols = _walk(k, sizes, w_at, v_at, weight, weight_t, bias, scalars,
-                                    walk, ls, us, off, eta, tiny, eps, c0, r0, g_in,
-                                    tiny_in, bump4, work)  # fmt: skip
+            # the outputs that get backward rows: every atom; a hidden neuron unless the
+            # prior knows it and it is stable on the box
+            n_sel = n_out
+            if has_prior and k < last:
+                n_sel = 0
                 for i in range(n_out):
-                    zlo[vk + i] = _nmax(zlo[vk + i], work.low[i])
-                    zhi[vk + i] = _nmin(zhi[vk + i], -work.low[n_out + i])
+                    j = vk + i
+                    known = plo[b, j] > -np.inf and phi[b, j] < np.inf  # NaN: unknown
+                    if not known or (zlo[j] < 0.0 and zhi[j] > 0.0):
+                        sel[n_sel] = i
+                        n_sel += 1
+            else:
+                sel[:n_out] = every[:n_out]
+            if k > 0 and n_sel > 0:  # a backward pass from those outputs to the input
+                m_res, cols = _walk(k, sel, n_sel, sizes, w_at, v_at, weight, weight_t, bias,
+                                    scalars, walk, ls, us, off, eta, tiny, eps, c0, r0, g_in,
+                                    tiny_in, bump4, work)  # fmt: skip
+                for r in range(n_sel):
+                    i = sel[r]
+                    zlo[vk + i] = _nmax(zlo[vk + i], work.low[r])
+                    zhi[vk + i] = _nmin(zhi[vk + i], -work.low[n_sel + r])
             for i in range(n_out):
                 if not np.isfinite(zhi[vk + i] - zlo[vk + i]):
                     bad = True
@@ -496,10 +519,11 @@ def _interval_step(
 
 @numba.njit(**_OPTS)
 def _walk(
-    k, sizes, w_at, v_at, weight, weight_t, bias, scalars, walk, ls, us, off, eta, tiny,
-    eps, c0, r0, g_in, tiny_in, bump4, work,
+    k, sel, n_sel, sizes, w_at, v_at, weight, weight_t, bias, scalars, walk, ls, us, off,
+    eta, tiny, eps, c0, r0, g_in, tiny_in, bump4, work,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """``bounds._walk`` of the rows ``+-`` every output of layer k back to the input.
+    """``bounds._walk`` of the rows ``+-`` the outputs ``sel[:n_sel]`` of layer k back to the
+    input.
 
     ``work.low`` gets the lower bounds of the ``+`` rows then of the ``-`` rows,
     ``work.konst`` their constants, ``work.abs_sum`` the sum of ``|M|`` over the rows.
@@ -507,20 +531,20 @@ def _walk(
     as columns). With many rows against the width behind (``2 n_out >= n_{k-1}``) every
     step keeps the rows as columns, so the inner loops run along the rows; else along
     the neurons."""
-    n_out = sizes[k + 1]
-    big = 2 * n_out
+    big = 2 * n_sel
     vk = v_at[k]
     cols = big >= sizes[k - 1]
-    for i in range(n_out):
-        work.kappa[i] = bias[vk + i]
-        work.kappa[n_out + i] = -bias[vk + i]
-        work.k_abs[i] = abs(bias[vk + i])
-        work.k_abs[n_out + i] = work.k_abs[i]
-        work.err[i] = eps[i]
-        work.err[n_out + i] = eps[i]
+    for r in range(n_sel):
+        i = sel[r]
+        work.kappa[r] = bias[vk + i]
+        work.kappa[n_sel + r] = -bias[vk + i]
+        work.k_abs[r] = abs(bias[vk + i])
+        work.k_abs[n_sel + r] = work.k_abs[r]
+        work.err[r] = eps[i]
+        work.err[n_sel + r] = eps[i]
     m_cur, m_new = work.m_cur, work.m_new
-    _first_step(k, cols, sizes, w_at, v_at, weight, weight_t, bias, ls, us, off, eta, work,
-                m_new)  # fmt: skip
+    _first_step(k, sel, n_sel, cols, sizes, w_at, v_at, weight, weight_t, bias, ls, us, off,
+                eta, work, m_new)  # fmt: skip
     _add_step(k - 1, big, scalars, tiny, work)
     m_cur, m_new = m_new, m_cur
     if k > 1 and not cols:  # the other steps run along the rows
@@ -602,21 +626,23 @@ def _add_step(j, big, scalars, tiny, work):  # pragma: no cover - compiled
 
 @numba.njit(**_OPTS)
 def _first_step(
-    k, cols, sizes, w_at, v_at, weight, weight_t, bias, ls, us, off, eta, work, m_new
+    k, sel, n_sel, cols, sizes, w_at, v_at, weight, weight_t, bias, ls, us, off, eta, work,
+    m_new,
 ):  # fmt: skip  # pragma: no cover - compiled
-    """The step across layer ``k - 1`` of the start rows ``+w``/``-w`` (``w`` the rows of
-    layer k's weight): ``kernels._relax_rows`` then ``lam @ W``, into ``m_new`` (rows as
-    columns with ``cols``) and the per-row sums ``work.d_o``/``d_lb``/``d_e``. A stable
-    neuron (one slope, no offset) has the ``-w`` row's terms exactly minus the ``+w``
-    row's: they are summed once (``work.shared``, ``work.lb_row``, ``work.e_row``)."""
-    n_out = sizes[k + 1]
+    """The step across layer ``k - 1`` of the start rows ``+w``/``-w`` (``w`` the rows
+    ``sel[:n_sel]`` of layer k's weight): ``kernels._relax_rows`` then ``lam @ W``, into
+    ``m_new`` (rows as columns with ``cols``) and the per-row sums
+    ``work.d_o``/``d_lb``/``d_e``. A stable neuron (one slope, no offset) has the ``-w``
+    row's terms exactly minus the ``+w`` row's: they are summed once (``work.shared``,
+    ``work.lb_row``, ``work.e_row``)."""
+    n_out = n_sel  # rows of each sign
     big = 2 * n_out
     j = k - 1
     n_k = sizes[k]
     n_j = sizes[j]
     vj = v_at[j]
     w_j = weight[w_at[j] : w_at[j + 1]].reshape((n_k, n_j))
-    wt_k = weight_t[w_at[k] : w_at[k + 1]].reshape((n_k, n_out))  # row p: W_k[:, p]
+    wt_k = weight_t[w_at[k] : w_at[k + 1]].reshape((n_k, sizes[k + 1]))  # row p: W_k[:, p]
     shared = work.shared
     lb_row, e_row = work.lb_row, work.e_row
     d_o, d_lb, d_e = work.d_o, work.d_lb, work.d_e
@@ -642,7 +668,7 @@ def _first_step(
             idx_s[n_s] = p
             n_s += 1
             for i in range(n_out):
-                lp = col[i] * slo
+                lp = col[sel[i]] * slo
                 lam[i] = lp
                 lb_row[i] += lp * bp
                 e_row[i] += abs(lp) * ep
@@ -652,7 +678,7 @@ def _first_step(
             n_u += 1
             op = off[jp]
             for i in range(n_out):
-                w = col[i]
+                w = col[sel[i]]
                 mw = -w
                 lp = w * slo if w >= 0.0 else w * sup
                 lm = mw * slo if mw >= 0.0 else mw * sup

@@ -74,29 +74,6 @@ def test_fused_equals_numpy_with_every_neuron_tightened(every_neuron_tightened, 
         _close(g, w)
 
 
-def test_fused_with_a_prior_and_wide_deep_layers(every_neuron_tightened):
-    # three hidden layers of 40 (rows as columns in the steps), a prior cut to the middle of
-    # each neuron's range (not sound: only to see it is read the same way)
-    net = random_mlp([5, 40, 40, 40, 3], seed=4, dtype=np.float32)
-    rng = np.random.default_rng(4)
-    lo, hi = tb._boxes(rng, 5, 32, np.float32)
-    bounder = Bounder(net, np.eye(3), np.zeros(3))
-    flo, fhi = fed_box(lo, hi, net.dtype)
-    own = _numpy(bounder.layers, flo, fhi, bounder._limit)[4]
-    mid, half = (own[0] + own[1]) / 2, (own[1] - own[0]) / 4
-    prior = (mid - half, mid + half)
-    prior[0][:, ::7] = np.nan  # no information
-    prior[1][:, ::5] = np.inf
-    want = _numpy(bounder.layers, flo, fhi, bounder._limit, prior)
-    with np.errstate(over="ignore", invalid="ignore"):
-        got = fused.symbolic_relu(bounder._fused, flo, fhi, bounder._limit, prior, linear=False)
-    for g, w in zip(got[:3], want[:3], strict=True):
-        _close(g, w)
-    assert got[3] is None
-    for g, w in zip(got[4], want[4], strict=True):
-        _close(g, w)
-
-
 def test_fused_void_boxes_are_the_numpy_ones():
     # huge boxes overflow (bounds past the limit): void, as numpy makes them
     net = random_mlp([3, 6, 6, 2], seed=1, dtype=np.float32)
@@ -154,3 +131,35 @@ def _both_ways(x, up, down):  # pragma: no cover - compiled
     for i in range(x.size):
         up[i] = fused._next_up(x[i])
         down[i] = fused._next_down(x[i])
+
+
+@pytest.mark.parametrize("sizes", [[4, 12, 12, 12, 3], [5, 40, 40, 40, 3]])
+def test_fused_with_a_prior_equals_numpy_box_by_box(sizes):
+    # a child with its parent's bounds: rows for the neurons loose on the box, and for those
+    # the prior does not know (-inf, +inf, NaN); box by box (a chunk of one) the numpy pass
+    # gives rows to the loose ones, so where the prior knows every neuron the two agree
+    # (three hidden layers of 40: the steps' rows as columns)
+    net = random_mlp(sizes, seed=7, dtype=np.float32)
+    rng = np.random.default_rng(7)
+    lo, hi = tb._boxes(rng, sizes[0], 12, np.float32)
+    bounder = Bounder(net, np.eye(3), np.zeros(3))
+    flo, fhi = fed_box(lo, hi, net.dtype)
+    parent = _numpy(bounder.layers, flo - 0.01, fhi + 0.01, bounder._limit)[4]
+    with np.errstate(over="ignore", invalid="ignore"):
+        got = fused.symbolic_relu(bounder._fused, flo, fhi, bounder._limit, parent, False)
+    assert got[3] is None
+    for b in range(lo.shape[0]):
+        one = slice(b, b + 1)
+        prior = tuple(p[one] for p in parent)
+        want = _numpy(bounder.layers, flo[one], fhi[one], bounder._limit, prior)
+        for g, w in zip(got[:3], want[:3], strict=True):
+            _close(g[one], w)
+        for g, w in zip(got[4], want[4], strict=True):
+            _close(g[one], w)
+    # a prior that knows nothing is no prior
+    nothing = (np.full_like(parent[0], -np.inf), np.full_like(parent[1], np.nan))
+    with np.errstate(over="ignore", invalid="ignore"):
+        blind = fused.symbolic_relu(bounder._fused, flo, fhi, bounder._limit, nothing)
+        plain = fused.symbolic_relu(bounder._fused, flo, fhi, bounder._limit)
+    for g, w in zip(blind[:3], plain[:3], strict=True):
+        assert np.array_equal(g, w)
