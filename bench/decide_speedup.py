@@ -1,12 +1,13 @@
 """Decide mode, old code against new, in one run: the 36 ACAS Xu instances of
 ``bench/engine_benchmarks.py`` (symbolic method), instance by instance.
 
-Each instance is checked twice in child processes, once with the ivspec of git commit REF
-(extracted to a scratch folder) and once with this tree, taking turns so both see the same
-load of a shared machine; the time is the report's engine ``time_s``. The verdicts must
-agree with the ground truth (a wrong one fails the run).
+Each instance is checked in child processes, with the ivspec of git commit REF (extracted
+to a scratch folder) and with this tree, taking turns so both see the same load of a shared
+machine (``--rounds R``: R turns each, the best time kept); the time is the report's engine
+``time_s``. The verdicts must agree with the ground truth (a wrong one fails the run).
 
     .venv/bin/python bench/decide_speedup.py --write            # REF = OLD_REF
+    .venv/bin/python bench/decide_speedup.py --jobs 2 --rounds 2 --write
     .venv/bin/python bench/decide_speedup.py --only '3_3 prop 2'  # one instance
 """
 
@@ -19,6 +20,7 @@ import re
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -31,7 +33,9 @@ from bench.results import machine, replace_section  # noqa: E402
 CHILD = """
 import json, sys
 from ivspec.api import check
-report = check(sys.argv[1], sys.argv[2], method="symbolic", timeout=float(sys.argv[3]))
+report = check(
+    sys.argv[1], sys.argv[2], method="symbolic", timeout=float(sys.argv[3]), jobs=int(sys.argv[4])
+)
 res = report.properties
 print(json.dumps({
     "time_s": sum(r.time_s for r in res),
@@ -47,10 +51,10 @@ def verdict(verdicts: list[str]) -> str:
     return "verified" if all(v == "verified" for v in verdicts) else "unknown"
 
 
-def child(tree: Path, onnx: Path, vnnlib: Path, budget: float) -> dict:
+def child(tree: Path, onnx: Path, vnnlib: Path, budget: float, jobs: int) -> dict:
     env = dict(os.environ, PYTHONPATH=str(tree))
     out = subprocess.run(
-        [sys.executable, "-c", CHILD, str(onnx), str(vnnlib), str(budget)],
+        [sys.executable, "-c", CHILD, str(onnx), str(vnnlib), str(budget), str(jobs)],
         env=env,
         cwd=tree,
         capture_output=True,
@@ -71,6 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--old", default=OLD_REF, help="git commit of the old code")
     ap.add_argument("--only", help="regex on instance names")
+    ap.add_argument("--jobs", type=int, default=1, help="bounder threads (both codes)")
+    ap.add_argument(
+        "--rounds", type=int, default=1, help="old and new this many times each, the best kept"
+    )
     ap.add_argument("--write", action="store_true", help="update bench/RESULTS.md")
     args = ap.parse_args(argv)
     budget = BUDGET["acasxu"]
@@ -81,8 +89,11 @@ def main(argv: list[str] | None = None) -> int:
         for name, onnx, vnnlib, expected in instances("acasxu"):
             if args.only and not re.search(args.only, name):
                 continue
-            old = child(old_tree, onnx, vnnlib, budget)
-            new = child(REPO, onnx, vnnlib, budget)
+            runs: dict[str, list[dict]] = {"old": [], "new": []}
+            for _ in range(args.rounds):  # taking turns
+                runs["old"].append(child(old_tree, onnx, vnnlib, budget, args.jobs))
+                runs["new"].append(child(REPO, onnx, vnnlib, budget, args.jobs))
+            old, new = (min(runs[k], key=lambda r: r["time_s"]) for k in ("old", "new"))
             want = "violated" if expected == "sat" else "verified"
             for run in (old, new):
                 run["verdict"] = verdict(run["verdicts"])
@@ -101,11 +112,13 @@ def main(argv: list[str] | None = None) -> int:
         lines = [
             "## Engine: decide mode, old against new (ACAS Xu)",
             "",
-            f"`python bench/decide_speedup.py --write`: the {len(rows)} ACAS Xu instances of "
+            f"`python bench/decide_speedup.py --jobs {args.jobs} --rounds {args.rounds} "
+            f"--write`: the {len(rows)} ACAS Xu instances of "
             "`bench/engine_benchmarks.py`, symbolic method, 60 s budget, each checked with the "
             f"code at `{args.old}` (before issue 20's throughput work) and with this tree, "
-            "taking turns in child processes. Time = the report's engine `time_s`. "
-            f"Machine: {machine()}.",
+            f"taking turns in child processes, {args.jobs} bounder thread(s), the best of "
+            f"{args.rounds} run(s) each. Time = the report's engine `time_s`. "
+            f"Machine: {machine()}; {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}.",
             "",
             "| total old (s) | total new (s) | new / old | slowest old | slowest new | wrong |",
             "|---:|---:|---:|---|---|---:|",

@@ -7,11 +7,14 @@ layer being the folded atoms), :func:`symbolic_relu` computes the same bound one
 time inside one numba function that releases the GIL: the same operations
 (docs/soundness.md §5), each term rounded exactly as there, the sums in another order,
 which every bound of §5 allows (``gamma_n`` covers any order of an ``n``-term sum). Three
-things differ, none of which can loosen a bound:
+things differ, none of which changes how a bound is computed:
 
 - the hidden neurons that get backward rows: without a prior every one, on every box;
   with a prior every one except those it knows and that are stable on the box (numpy: the
-  neurons loose on some box of the chunk);
+  neurons loose on some box of the chunk). More rows tighten the next layer's interval
+  step, which almost always tightens what follows; not always, since the adaptive lower
+  slope of a neuron can flip (ACAS Xu 3_3, no prior: atom bounds tighter on 58% of boxes,
+  looser on 0.17%);
 - products with a zero factor (an inactive neuron's slope) are skipped, which is exact;
 - the first step of a pass, whose rows are ``+w`` and ``-w`` for each start row ``w``,
   computes the terms of the stable neurons once: there ``Lambda'`` of the ``-w`` row is
@@ -19,8 +22,9 @@ things differ, none of which can loosen a bound:
   the negated terms is the negated sum. The unstable neurons' terms are added after, per
   row: one more summation order.
 
-The tests compare it with the numpy path (equal to about 1e-12, or tighter) and sample it
-against onnxruntime like every bound.
+:func:`plan` computes the numpy pass's rounding constants with the same expressions; the
+tests compare every result with the numpy pass (equal to 1e-11 relative, which a changed
+error term would break) and sample it against onnxruntime like every bound.
 """
 
 from __future__ import annotations
@@ -80,7 +84,8 @@ N_SCALARS = 13
 
 
 MAX_WIDTH = 512
-"""Widest layer :func:`supports` accepts: past it the numpy path's BLAS GEMMs are the faster."""
+"""Widest layer :func:`supports` accepts: the scratch matrices are (2 width)^2 a call, and
+wide layers are what the numpy pass's BLAS GEMMs run best."""
 
 
 def supports(layers) -> bool:
@@ -242,11 +247,8 @@ def _fmax(a, b):  # pragma: no cover - compiled
 
 @numba.njit(inline="always", **_OPTS)
 def _fmin(a, b):  # pragma: no cover - compiled
-    if a != a:
-        return b
-    if b != b:
-        return a
-    return a if a <= b else b
+    """``np.fmin`` (negation is exact)."""
+    return -_fmax(-a, -b)
 
 
 @numba.njit(inline="always", **_OPTS)
@@ -259,9 +261,8 @@ def _nmax(a, b):  # pragma: no cover - compiled
 
 @numba.njit(inline="always", **_OPTS)
 def _nmin(a, b):  # pragma: no cover - compiled
-    if a != a or b != b:
-        return a + b
-    return a if a <= b else b
+    """``np.minimum`` (negation is exact)."""
+    return -_nmax(-a, -b)
 
 
 @numba.njit(**_OPTS)
