@@ -42,8 +42,11 @@ RELAXATION_INPUTS = 256
 CHUNK = 4096
 """Boxes bounded together: big enough for GEMMs to run near peak, small enough for cache."""
 FUSED_CHUNK = 256
-"""Boxes a call of the fused kernel bounds (one box at a time inside): enough to make the
-call's own cost small, few enough that ``jobs`` threads share a batch."""
+"""Most boxes a call of the fused kernel bounds (one box at a time inside): enough to make
+the call's own cost small, few enough that ``jobs`` threads share a batch."""
+FUSED_WORK = 2**28
+"""Most backward-pass multiply-adds (every neuron unstable) a fused call is given: the
+deadline is checked between calls, so a deep or wide network gets fewer boxes a call."""
 OVERFLOW_MARGIN = 2.0**-2
 """A box where onnxruntime's values (bounded exactly, before rounding) may pass this share
 of the largest float of the model's precision is left unbounded (docs/soundness.md §7): the
@@ -374,7 +377,8 @@ class Bounder:
         self.jobs = jobs
         self.deadline: float | None = None
         """A ``time.perf_counter()`` value: a :meth:`bound` call still running then raises
-        :class:`DeadlinePassed` (checked between layers, so a deep network stops in time)."""
+        :class:`DeadlinePassed` (checked between layers, and between the fused pass's calls,
+        which ``FUSED_WORK`` keeps short, so a deep network stops in time)."""
         # a network ending in Softmax/LogSoftmax: the rows bounded are differences of pairs of
         # logits, turned into sign bounds of the atoms (docs/soundness.md §10)
         self._head = (
@@ -408,7 +412,7 @@ class Bounder:
         if method == "interval":
             self._chunk = CHUNK
         elif self._fused is not None:
-            self._chunk = FUSED_CHUNK
+            self._chunk = max(1, min(FUSED_CHUNK, FUSED_WORK // fused.work_per_box(self.layers)))
         else:  # the backward pass holds (chunk, 2 width, width) coefficient arrays, and
             # (chunk, 2 width, n_in) at the input: a wide input gets fewer boxes a chunk
             width = max(layer.n_out for layer in self.layers)
@@ -1365,9 +1369,9 @@ def warm_kernels() -> None:
     # the ReLU network through the numpy symbolic path too (the fused kernel's networks
     # take it past fused.MAX_WIDTH), with and without the linear functions
     engine = engine_layers(net, np.ones((1, 1)), np.zeros(1))
-    symbolic_bounds(engine, np.zeros((2, 2)), np.ones((2, 2)))
-    symbolic_linear(engine, np.zeros((2, 2)), np.ones((2, 2)))
     box = (np.zeros((2, 2)), np.ones((2, 2)))
+    symbolic_bounds(engine, *box)
+    symbolic_linear(engine, *box)
     with np.errstate(over="ignore", invalid="ignore"):
         fused.symbolic_relu(fused.plan(engine), *box, 1e30, None, False)
     for method in METHODS:

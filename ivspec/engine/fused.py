@@ -99,6 +99,16 @@ def supports(layers) -> bool:
     )
 
 
+def work_per_box(layers) -> int:
+    """Backward-pass multiply-adds of one box with every neuron unstable: the rows ``+-``
+    each output of layer k, walked through every layer before it."""
+    total = 1
+    for k in range(1, len(layers)):
+        behind = sum(layer.n_in * layer.n_out for layer in layers[:k])
+        total += 2 * layers[k].n_out * behind
+    return total
+
+
 def plan(layers) -> Plan:
     """Pack engine layers (``bounds.EngineLayer``) for the kernel, with the constants
     ``bounds`` computes for them (the same expressions)."""
@@ -529,9 +539,9 @@ def _walk(
     ``work.low`` gets the lower bounds of the ``+`` rows then of the ``-`` rows,
     ``work.konst`` their constants, ``work.abs_sum`` the sum of ``|M|`` over the rows.
     Returns (the array holding the rows' coefficients at the input, whether it holds them
-    as columns). With many rows against the width behind (``2 n_out >= n_{k-1}``) every
-    step keeps the rows as columns, so the inner loops run along the rows; else along
-    the neurons."""
+    as columns). The first step keeps the rows as columns when there are many against
+    the width behind (``2 n_sel >= n_{k-1}``), so its inner loops run along the rows, else
+    along the neurons; the steps after it always hold them as columns."""
     big = 2 * n_sel
     vk = v_at[k]
     cols = big >= sizes[k - 1]

@@ -163,3 +163,14 @@ def test_fused_with_a_prior_equals_numpy_box_by_box(sizes):
         plain = fused.symbolic_relu(bounder._fused, flo, fhi, bounder._limit)
     for g, w in zip(blind[:3], plain[:3], strict=True):
         assert np.array_equal(g, w)
+
+
+def test_a_deep_network_gets_fewer_boxes_a_call():
+    # the deadline is checked between calls: a call's work stays under FUSED_WORK
+    small = Bounder(random_mlp([9, 64, 64, 12], seed=0), np.eye(12), np.zeros(12))
+    deep = Bounder(random_mlp([5, *[100] * 5, 2], seed=0), np.eye(2), np.zeros(2))
+    huge = Bounder(random_mlp([5, *[200] * 6, 2], seed=0), np.eye(2), np.zeros(2))
+    assert small._chunk == bd.FUSED_CHUNK
+    assert 1 < deep._chunk < bd.FUSED_CHUNK
+    assert deep._chunk * fused.work_per_box(deep.layers) <= bd.FUSED_WORK
+    assert huge._chunk == 1  # one box is past the budget: one a call
