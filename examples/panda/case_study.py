@@ -134,7 +134,11 @@ class ModelRun:
     uniform: object = None
     """Report of the paper's uniform run."""
     measure: object = None
-    """Report of the measure run."""
+    """Report of the measure run; its sub-areas are dropped once the shield is built from
+    them (:func:`shield_and_lighten`)."""
+    map_dims: dict[str, tuple[int, int]] = field(default_factory=dict)
+    """Per property of the measure run: the two inputs its verdict map would show
+    (:func:`map_dims`), taken before the sub-areas were dropped."""
     snapshots: dict[str, list[tuple[float, float, float]]] = field(default_factory=dict)
     """Per property of the measure run: (seconds, proven safe, proven unsafe) as the run
     went, from its progress callback, ending with the result's own volumes."""
@@ -276,7 +280,8 @@ def check_all(
 
 def lighten(result):
     """The result without its list of sub-areas (up to N per property): the doc needs only
-    the rates, times and counterexamples of the uniform run."""
+    the rates, times and counterexamples (of the uniform run, and of the measure run once
+    its shield is built)."""
     import dataclasses
 
     return dataclasses.replace(
@@ -299,7 +304,13 @@ def summary(name: str, what: str, report, wall: float, t0: float) -> None:
     say(f"{name} {what}: done in {wall:.1f} s; " + ", ".join(parts), t0)
 
 
-def build_shield(run: ModelRun, cfg: Config, t0: float) -> None:
+def shield_and_lighten(run: ModelRun, cfg: Config, t0: float) -> None:
+    """Build the model's shield from its measure run, take what the maps need from the
+    sub-areas, then drop them: a property's sub-areas not proven safe (with their
+    halfspaces) take up to ~450 MB, and 48 of them outgrow a laptop."""
+    import dataclasses
+    import gc
+
     from ivspec.shield import Shield
 
     start = time.monotonic()
@@ -310,6 +321,10 @@ def build_shield(run: ModelRun, cfg: Config, t0: float) -> None:
         f"proven safe, built in {run.shield_build_s:.1f} s",
         t0,
     )
+    run.map_dims = {p.name: map_dims(p) for p in run.measure.properties}
+    light = tuple(lighten(p) for p in run.measure.properties)
+    run.measure = dataclasses.replace(run.measure, properties=light)
+    gc.collect()
 
 
 def wilson(failures: int, n: int, z: float = 1.96) -> tuple[float, float]:
@@ -506,8 +521,9 @@ def draw_maps(models: Sequence[ModelRun], nets, cfg: Config, t0: float) -> list[
         stale.unlink()
     drawn = []
     for *_, name, i in ranked[: cfg.maps]:
-        result = next(m for m in models if m.name == name).measure.properties[i]
-        dims = map_dims(result)
+        model = next(m for m in models if m.name == name)
+        result = model.measure.properties[i]
+        dims = model.map_dims[result.name]
         at = (
             np.asarray(result.counterexamples[0].input, dtype=np.float64)
             if result.counterexamples
@@ -1226,8 +1242,7 @@ def run(cfg: Config) -> CaseStudy:
         say(f"model {name}: {path}", t0)
     for m in models:
         verify(m, nets[m.name], cfg, t0)
-    for m in models:
-        build_shield(m, cfg, t0)
+        shield_and_lighten(m, cfg, t0)
     for m in models:
         sample_regions(m, nets[m.name], cfg, t0)
     for m in models:

@@ -238,8 +238,9 @@ def test_map_dims_prefers_the_most_bisected_inputs(study) -> None:
     cs = _module()
     _, result = study
     for m in result.models:
+        assert set(m.map_dims) == {p.name for p in m.measure.properties}
         for p in m.measure.properties:
-            d0, d1 = cs.map_dims(p)
+            d0, d1 = m.map_dims[p.name]
             free = cs.free_dims(p)
             assert d0 < d1 and d0 in free and d1 in free
             if p.name == "theta_0L":
@@ -259,3 +260,13 @@ def test_sample_bounds_round_inwards_to_float32() -> None:
     assert np.all(np.nextafter(lo32, np.float32(-np.inf)).astype(np.float64) < lo)
     assert np.all(np.nextafter(hi32, np.float32(np.inf)).astype(np.float64) > hi)
     assert lo32[2] == 0.0 and hi32[0] == 1.0 and hi32[2] == 0.5
+
+
+def test_measure_sub_areas_are_dropped_once_the_shield_holds_them(study) -> None:
+    """48 measure results with their sub-areas outgrew the machine's memory: the run keeps
+    them only until the model's shield is built."""
+    _, result = study
+    for m in result.models:
+        assert m.shield.unsafe_lo.shape[0] > 0
+        for p in m.measure.properties:
+            assert p.unsafe_lo.shape == (0, 9) and p.unsafe_safe_coef is None
