@@ -63,14 +63,17 @@ class Pool:
     A worklist of rows: ``lo``, ``hi`` (the box), ``weight``, ``safe`` and ``unsafe``
     (volume known safe and unsafe inside it, weight units), ``gain`` (what refining it is
     expected to decide, per unit of its undecided volume), ``depth``, and its best safe
-    and unsafe halfspaces ``sc . x + sk > 0`` and ``uc . x + uk > 0`` (zeros: none).
+    and unsafe halfspaces ``sc . x + sk > 0`` and ``uc . x + uk > 0`` (zeros: none), and
+    ``pair``: the split that made it (two siblings share it; -1 for a root box).
     Reading a field gives its live rows (a view, good until the next push or pop). The
     rows live in arrays whose capacity doubles, so a push writes only the new rows and a
     pop moves only as many rows as it removes (the last ones, into the holes); each row's
     priority is computed once, when it is pushed, and the highest one is kept at hand.
     """
 
-    FIELDS = ("lo", "hi", "weight", "safe", "unsafe", "gain", "depth", "sc", "sk", "uc", "uk")
+    FIELDS = (
+        "lo", "hi", "weight", "safe", "unsafe", "gain", "depth", "sc", "sk", "uc", "uk", "pair",
+    )  # fmt: skip
     WIDE = ("lo", "hi", "sc", "uc")
     """The fields with one column per input."""
 
@@ -78,7 +81,7 @@ class Pool:
         self._rows = {
             name: np.empty(
                 (0, n_inputs) if name in self.WIDE else 0,
-                dtype=np.int64 if name == "depth" else np.float64,
+                dtype=np.int64 if name in ("depth", "pair") else np.float64,
             )
             for name in self.FIELDS
         }
@@ -242,11 +245,12 @@ def measure(
         pool.push(
             lo=task.lo, hi=task.hi, weight=task.weight, safe=np.zeros(k), unsafe=np.zeros(k),
             gain=np.ones(k), depth=np.zeros(k, dtype=np.int64),
-            sc=zeros, sk=np.zeros(k), uc=zeros, uk=np.zeros(k),
+            sc=zeros, sk=np.zeros(k), uc=zeros, uk=np.zeros(k), pair=np.full(k, -1),
         )  # fmt: skip
         pools.append(pool)
     total = float(sum(t.weight.sum() for t in tasks))
     batch_no = 0
+    splits = 0  # the pair ids given so far
     inflight = None
     try:
         while any(len(p) for p in pools):
@@ -309,7 +313,8 @@ def measure(
             spent = weight - box["safe"] - box["unsafe"] <= 0
             stuck = open_ & ((box["depth"] >= max_depth) | (dims < 0) | spent)
             go = np.flatnonzero(open_ & ~stuck)
-            kids = children({n: a[go] for n, a in box.items()}, dims[go])
+            kids = children({n: a[go] for n, a in box.items()}, dims[go], splits)
+            splits += go.size
             kept = ~open_ | stuck  # boxes that end here, with their credit
             after = (
                 float(box["safe"][kept].sum() + kids["safe"].sum()),
@@ -331,15 +336,40 @@ def measure(
             out.peak_stack = max(out.peak_stack, sum(len(p) for p in pools))
     except KeyboardInterrupt:
         out.stop = Reason.INTERRUPTED
-    if inflight is not None:  # a batch cut short: its boxes stay whole and undecided
-        credited = recorded_halfspaces(inflight["safe"], inflight["sc"], inflight["sk"])
-        out.leaves.add(inflight["lo"], inflight["hi"], False, task.index, *credited)
-    for task, pool in zip(tasks, pools, strict=True):
-        credited = recorded_halfspaces(pool.safe, pool.sc, pool.sk)
-        out.leaves.add(pool.lo, pool.hi, False, task.index, *credited)
+    for t, pool in zip(tasks, pools, strict=True):  # the boxes left: undecided leaves
+        rows = {name: getattr(pool, name) for name in ("lo", "hi", "safe", "sc", "sk", "pair")}
+        if inflight is not None and t is task:  # a batch cut short: its boxes stay whole
+            rows = {name: np.concatenate([rows[name], inflight[name]]) for name in rows}
+        rows = unsplit(rows)
+        credited = recorded_halfspaces(rows["safe"], rows["sc"], rows["sk"])
+        out.leaves.add(rows["lo"], rows["hi"], False, t.index, *credited)
     out.safe, out.unsafe = bracket.safe, bracket.unsafe
     out.undecided = max(0.0, total - bracket.safe - bracket.unsafe)
     return out
+
+
+def unsplit(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Undecided boxes never bounded, with each pair of siblings both among them replaced by
+    their parent: the same union, half the rows. Unbounded children carry their parent's
+    halfspace (``sc``, ``sk``), proven on the whole parent; the parent records it where
+    either child had credit from it (``safe`` > 0)."""
+    order = np.argsort(rows["pair"], kind="stable")
+    pair = rows["pair"][order]
+    both = np.flatnonzero((pair[1:] == pair[:-1]) & (pair[1:] >= 0))
+    if both.size == 0:
+        return rows
+    a, b = order[both], order[both + 1]
+    single = np.ones(pair.size, dtype=bool)
+    single[a] = single[b] = False
+    merged = {
+        "lo": np.minimum(rows["lo"][a], rows["lo"][b]),
+        "hi": np.maximum(rows["hi"][a], rows["hi"][b]),
+        "safe": rows["safe"][a] + rows["safe"][b],
+        "sc": rows["sc"][a],
+        "sk": rows["sk"][a],
+        "pair": np.full(a.size, -1),
+    }
+    return {name: np.concatenate([rows[name][single], merged[name]]) for name in rows}
 
 
 def recorded_halfspaces(safe, coef, const) -> tuple[np.ndarray, np.ndarray]:
@@ -404,13 +434,14 @@ def credit(box, rows, formula, atoms, linear) -> None:
         box[coef][better], box[const][better] = cc[pick], ck[pick]
 
 
-def children(box: dict[str, np.ndarray], dims: np.ndarray) -> dict[str, np.ndarray]:
+def children(box: dict[str, np.ndarray], dims: np.ndarray, first_pair: int = 0):
     """Both halves of every box, each with half the weight and the share of its parent's
     best halfspaces that falls inside it (at most its parent's credit, all of it when the
-    halves' shares add up)."""
+    halves' shares add up); the halves of box i share the pair id ``first_pair + i``."""
     clo, chi = bs.split(box["lo"], box["hi"], dims)
     kids = {name: np.repeat(box[name], 2, axis=0) for name in box}
     kids["lo"], kids["hi"] = clo, chi
+    kids["pair"] = np.repeat(first_pair + np.arange(clo.shape[0] // 2), 2)
     kids["weight"] = kids["weight"] * 0.5
     kids["depth"] = kids["depth"] + 1
     for known, coef, const in (("safe", "sc", "sk"), ("unsafe", "uc", "uk")):

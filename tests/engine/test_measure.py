@@ -15,7 +15,7 @@ import pytest
 
 import ivspec
 from ivspec.engine import bisect as bs
-from ivspec.engine.measure import eligible, measure
+from ivspec.engine.measure import children, eligible, measure, unsplit
 from ivspec.engine.result import Reason
 from ivspec.network import random_mlp
 from ivspec.problem import And, AtomRef, Case, Measure, Or, Problem
@@ -321,3 +321,53 @@ def test_decide_and_uniform_leaves_carry_no_halfspace():
     for options in (dict(mode="decide", max_subareas=300), dict(uniform=64)):
         r = ivspec.check(net, problem, estimate=0, **options).properties[0]
         assert r.unsafe_safe_coef is None and r.unsafe_safe_const is None
+
+
+def test_unsplit_gives_back_the_parent_of_siblings_both_left():
+    rng = np.random.default_rng(5)
+    lo = rng.uniform(-1, 0, (6, 3))
+    hi = lo + rng.uniform(0.1, 1, (6, 3))
+    box = {
+        "lo": lo, "hi": hi, "weight": np.ones(6), "safe": np.full(6, 0.5), "unsafe": np.zeros(6),
+        "gain": np.ones(6), "depth": np.zeros(6, dtype=np.int64), "sc": rng.normal(size=(6, 3)),
+        "sk": rng.normal(size=6), "uc": np.zeros((6, 3)), "uk": np.zeros(6),
+        "pair": np.full(6, -1),
+    }  # fmt: skip
+    kids = children(box, rng.integers(0, 3, 6), first_pair=10)
+    assert np.array_equal(kids["pair"], np.repeat(np.arange(10, 16), 2))
+    kids["safe"][0::2] = 0.0  # the first child of each pair: no credit from the halfspace
+    keep = np.ones(12, dtype=bool)
+    keep[[3, 8]] = False  # pairs 11 and 14 lost a child (it was popped)
+    rows = {name: kids[name][keep] for name in ("lo", "hi", "safe", "sc", "sk", "pair")}
+    rows["pair"][:2] = -1  # pair 10's children as root boxes: a root never pairs
+    out = unsplit(rows)
+    assert out["lo"].shape == (2 + 2 + 3, 3)  # 2 roots, 2 lone children, 3 parents
+    parents = out["pair"] == -1
+    np.testing.assert_array_equal(out["lo"][-3:], lo[[2, 3, 5]])  # pairs 12, 13, 15
+    np.testing.assert_array_equal(out["hi"][-3:], hi[[2, 3, 5]])
+    np.testing.assert_array_equal(out["sc"][-3:], box["sc"][[2, 3, 5]])  # in pair order
+    assert (out["safe"][-3:] > 0).all()  # the second child's credit: the halfspace is kept
+    assert parents.sum() == 2 + 3
+    # the union kept: every point of a child left lies in some box of the output
+    x = rng.uniform(rows["lo"], rows["hi"], (50, *rows["lo"].shape)).reshape(-1, 3)
+    inside = ((out["lo"][None] <= x[:, None]) & (x[:, None] <= out["hi"][None])).all(axis=2)
+    assert inside.any(axis=1).all()
+    assert unsplit({k: v[:0] for k, v in rows.items()})["lo"].shape == (0, 3)
+
+
+def test_measure_records_the_unbounded_frontier_as_parents(monkeypatch):
+    """A run stopped on its budget leaves children never bounded; siblings both left are
+    recorded as their parent: the leaves cover the same volume with fewer boxes."""
+    import ivspec.engine.measure as measure_module
+
+    _, case, task = _setup(4, FORMULAS["or"])
+    merged = _run(task, max_subareas=300, batch=16)
+    monkeypatch.setattr(measure_module, "unsplit", lambda rows: rows)
+    _, _, task = _setup(4, FORMULAS["or"])
+    halves = _run(task, max_subareas=300, batch=16)
+    assert (merged.safe, merged.unsafe) == (halves.safe, halves.unsafe)
+    assert _covers(merged, case)
+    assert merged.leaves.count < 0.8 * halves.leaves.count
+    weight = Measure.of_region([(case.lo, case.hi)])
+    volume = [float(weight.volumes(*o.leaves.arrays(3)[:2]).sum()) for o in (merged, halves)]
+    assert volume[0] == pytest.approx(volume[1], rel=1e-12)

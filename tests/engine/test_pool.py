@@ -22,7 +22,7 @@ def _rows(rng, ids):
         "lo": rng.random((m, N_INPUTS)), "hi": rng.random((m, N_INPUTS)) + 1.0,
         "weight": weight, "safe": safe, "unsafe": unsafe, "gain": rng.choice([0.5, 1.0], m),
         "depth": ids, "sc": rng.normal(size=(m, N_INPUTS)), "sk": rng.normal(size=m),
-        "uc": rng.normal(size=(m, N_INPUTS)), "uk": rng.normal(size=m),
+        "uc": rng.normal(size=(m, N_INPUTS)), "uk": rng.normal(size=m), "pair": ids // 2,
     }  # fmt: skip
 
 
