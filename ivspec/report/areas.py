@@ -139,8 +139,9 @@ class UnsafeAreas:
     # ------------------------------------------------------------ building
 
     @classmethod
-    def from_report(cls, report: Report) -> UnsafeAreas:
-        """Every property's sub-areas not proven safe and region boxes, in report order."""
+    def from_report(cls, report: Report, *, raw: bool = True) -> UnsafeAreas:
+        """Every property's sub-areas not proven safe and region boxes, in report order;
+        ``raw``: with their corners in the spec's raw units too (a shield needs none)."""
         results = report.properties
         first = results[0].problem if results else None
         n = first.n_inputs if first else 0
@@ -155,11 +156,12 @@ class UnsafeAreas:
             problem = result.problem
             lo = np.asarray(result.unsafe_lo, dtype=np.float64).reshape(-1, n)
             hi = np.asarray(result.unsafe_hi, dtype=np.float64).reshape(-1, n)
-            raw_a, raw_b = problem.raw_inputs(lo), problem.raw_inputs(hi)
             los.append(lo)
             his.append(hi)
-            raw_los.append(np.minimum(raw_a, raw_b))
-            raw_his.append(np.maximum(raw_a, raw_b))
+            if raw:
+                raw_a, raw_b = problem.raw_inputs(lo), problem.raw_inputs(hi)
+                raw_los.append(np.minimum(raw_a, raw_b))
+                raw_his.append(np.maximum(raw_a, raw_b))
             proven.append(np.asarray(result.unsafe_proven, dtype=bool).reshape(-1))
             cases.append(np.asarray(result.unsafe_case, dtype=np.int64).reshape(-1))
             index.append(np.full(len(lo), k, dtype=np.int64))
@@ -178,8 +180,8 @@ class UnsafeAreas:
         return cls(
             lo=cat(los, n),
             hi=cat(his, n),
-            raw_lo=cat(raw_los, n),
-            raw_hi=cat(raw_his, n),
+            raw_lo=cat(raw_los, n) if raw else None,
+            raw_hi=cat(raw_his, n) if raw else None,
             proven=cat(proven),
             case=cat(cases),
             safe_coef=cat(coefs, n) if credited else None,
@@ -289,7 +291,7 @@ def check_halfspaces(coef: Any, const: Any, proven: Any, n: int) -> tuple[np.nda
     none = const == -np.inf
     if not np.all(np.isfinite(const) | none):
         raise ValueError("safe_const must hold finite numbers or -inf (no halfspace)")
-    if np.any(coef[none] != 0):
+    if np.any((coef != 0).any(axis=1) & none):  # no copy of the rows
         raise ValueError("a sub-area without a halfspace (safe_const -inf) needs safe_coef 0")
     if np.any(proven & ~none):
         raise ValueError("a sub-area proven unsafe cannot have a safe halfspace")

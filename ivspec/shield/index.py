@@ -75,16 +75,20 @@ class BoxIndex:
         max_items = int(max_duplication * lo.shape[0]) + 1024
         node_i, node_s, items = kernels._build(lo, hi, int(leaf_size), kernels.MAX_DEPTH, max_items)
         nodes = np.column_stack([node_i.astype(np.float64), node_s])
-        boxes = np.column_stack(
-            [lo[items], hi[items], labels[items].astype(np.float64), which[items].astype(float)]
-        )
+        d = lo.shape[1]
+        boxes = np.empty((items.size, 2 * d + 2))
+        for start in range(0, items.size, 1 << 16):  # in blocks: no full-size temporaries
+            rows = items[start : start + (1 << 16)]
+            block = boxes[start : start + rows.size]
+            block[:, :d], block[:, d : 2 * d] = lo[rows], hi[rows]
+            block[:, 2 * d], block[:, 2 * d + 1] = labels[rows], which[rows]
         return cls(
             lo,
             hi,
             labels,
             int(n_labels),
             np.ascontiguousarray(nodes),
-            np.ascontiguousarray(boxes),
+            boxes,
             halfspaces,
             which,
         )

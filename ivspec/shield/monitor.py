@@ -279,7 +279,7 @@ class Shield:
         than its failure rate (a run that did not list all it left unproven).
         ``widen_ulps``: see :meth:`from_arrays` (the check runs on the boxes as reported).
         """
-        areas = UnsafeAreas.from_report(report)
+        areas = UnsafeAreas.from_report(report, raw=False)
         if check_coverage:
             _check_coverage(areas)
         return cls._from_areas(areas, widen_ulps=widen_ulps)
@@ -322,6 +322,8 @@ class Shield:
         renumber[keep] = np.arange(keep.size)
         u_rows = renumber[areas.property] >= 0
         r_rows = renumber[areas.region_property] >= 0
+        if u_rows.all():  # every sub-area kept: no copies (a report's can take gigabytes)
+            u_rows = slice(None)
         return cls.from_arrays(
             n_actions=n_actions,
             property_names=areas.property_names[keep].tolist(),

@@ -75,6 +75,16 @@ def test_a_report_gives_the_file_format_columns(two_properties, tmp_path) -> Non
         np.testing.assert_array_equal(loaded.arrays()[key], value)
 
 
+def test_raw_corners_are_optional(two_properties) -> None:
+    """A shield needs no raw-unit corners (two more arrays the size of the sub-areas)."""
+    full = UnsafeAreas.from_report(two_properties)
+    bare = UnsafeAreas.from_report(two_properties, raw=False)
+    assert bare.raw_lo is None and bare.raw_hi is None
+    assert list(bare.arrays()) == [k for k in REPORT_KEYS if k not in ("raw_lo", "raw_hi")]
+    for key, value in bare.arrays().items():
+        np.testing.assert_array_equal(value, full.arrays()[key])
+
+
 def test_a_shield_saves_its_own_columns(two_properties, tmp_path) -> None:
     shield = Shield.from_report(two_properties)
     assert list(shield.areas().arrays()) == SHIELD_KEYS
