@@ -145,6 +145,10 @@ class ModelRun:
     uniform_s: float = 0.0
     measure_s: float = 0.0
     shield: object = None
+    """The model's shield while its sampling and episodes run (then dropped: one model's
+    shield over 24 measure runs takes gigabytes)."""
+    shield_boxes: int = 0
+    """Sub-areas the shield holds."""
     shield_build_s: float = 0.0
     sampled: list[Sampled] = field(default_factory=list)
     sample_s: float = 0.0
@@ -316,8 +320,9 @@ def shield_and_lighten(run: ModelRun, cfg: Config, t0: float) -> None:
     start = time.monotonic()
     run.shield = Shield.from_report(run.measure, widen_ulps=cfg.widen_ulps)
     run.shield_build_s = time.monotonic() - start
+    run.shield_boxes = int(run.shield.unsafe_lo.shape[0])
     say(
-        f"model {run.name}: shield over {run.shield.unsafe_lo.shape[0]:,} sub-areas not "
+        f"model {run.name}: shield over {run.shield_boxes:,} sub-areas not "
         f"proven safe, built in {run.shield_build_s:.1f} s",
         t0,
     )
@@ -1171,7 +1176,7 @@ def _shield_section(w, study: CaseStudy) -> None:
     w("| model | sub-areas not proven safe | build (s) |")
     w("|---|---:|---:|")
     for m in study.models:
-        w(f"| {m.name} | {m.shield.unsafe_lo.shape[0]:,} | {m.shield_build_s:.1f} |")
+        w(f"| {m.name} | {m.shield_boxes:,} | {m.shield_build_s:.1f} |")
     w("")
     w(
         f"{cfg.episodes:,} greedy episodes per row (batched env, base seed {cfg.seed}: the same "
@@ -1240,14 +1245,13 @@ def run(cfg: Config) -> CaseStudy:
         nets[name] = load_network(path)
         models.append(ModelRun(name, path, nets[name].sha256))
         say(f"model {name}: {path}", t0)
-    for m in models:
+    for m in models:  # a model at a time: its shield and sub-areas take gigabytes
         verify(m, nets[m.name], cfg, t0)
         shield_and_lighten(m, cfg, t0)
-    for m in models:
         sample_regions(m, nets[m.name], cfg, t0)
-    for m in models:
         for shield in (None, m.shield):
             m.runs.append(episodes(m, nets[m.name], shield, cfg, t0))
+        m.shield = None
     curve_png = plot_curve(models, cfg, t0)
     maps = draw_maps(models, nets, cfg, t0)
     study = CaseStudy(cfg, models, maps, started, time.monotonic() - t0, curve_png)

@@ -263,10 +263,11 @@ def test_sample_bounds_round_inwards_to_float32() -> None:
 
 
 def test_measure_sub_areas_are_dropped_once_the_shield_holds_them(study) -> None:
-    """48 measure results with their sub-areas outgrew the machine's memory: the run keeps
-    them only until the model's shield is built."""
+    """48 measure results with their sub-areas, then two shields over them, outgrew the
+    machine's memory: a model's sub-areas are kept until its shield is built, and the
+    shield until its episodes have run."""
     _, result = study
     for m in result.models:
-        assert m.shield.unsafe_lo.shape[0] > 0
+        assert m.shield is None and m.shield_boxes > 0
         for p in m.measure.properties:
             assert p.unsafe_lo.shape == (0, 9) and p.unsafe_safe_coef is None
