@@ -39,6 +39,12 @@ _TREE = sys.argv[sys.argv.index("--tree") + 1] if "--tree" in sys.argv else None
 sys.path.insert(0, str(REPO))
 if _TREE:
     sys.path.insert(0, _TREE)
+# ivspec first: bench.scaling puts REPO at the front of sys.path again when imported, and a
+# child measuring an old tree then measured this one
+import ivspec  # noqa: E402
+
+if _TREE and not Path(ivspec.__file__).resolve().is_relative_to(Path(_TREE).resolve()):
+    raise SystemExit(f"--tree {_TREE}: ivspec was imported from {ivspec.__file__}")
 
 from bench.results import machine, replace_section  # noqa: E402
 from bench.scaling import problem  # noqa: E402
