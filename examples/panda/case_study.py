@@ -309,16 +309,22 @@ def summary(name: str, what: str, report, wall: float, t0: float) -> None:
 
 
 def shield_and_lighten(run: ModelRun, cfg: Config, t0: float) -> None:
-    """Build the model's shield from its measure run, take what the maps need from the
-    sub-areas, then drop them: a property's sub-areas not proven safe (with their
-    halfspaces) take up to ~450 MB, and 48 of them outgrow a laptop."""
+    """Build the model's shield from its measure run's sub-areas, and drop them from the
+    run (after taking what the maps need): a property's sub-areas not proven safe, with
+    their halfspaces, take up to ~450 MB, and a shield over 24 of them gigabytes."""
     import dataclasses
     import gc
 
+    from ivspec.report.areas import UnsafeAreas
     from ivspec.shield import Shield
 
     start = time.monotonic()
-    run.shield = Shield.from_report(run.measure, widen_ulps=cfg.widen_ulps)
+    areas = UnsafeAreas.from_report(run.measure, raw=False)
+    run.map_dims = {p.name: map_dims(p) for p in run.measure.properties}
+    light = tuple(lighten(p) for p in run.measure.properties)
+    run.measure = dataclasses.replace(run.measure, properties=light)
+    gc.collect()  # the report's sub-areas are gone; the shield keeps the areas' arrays
+    run.shield = Shield.from_areas(areas, widen_ulps=cfg.widen_ulps)
     run.shield_build_s = time.monotonic() - start
     run.shield_boxes = int(run.shield.unsafe_lo.shape[0])
     say(
@@ -326,10 +332,6 @@ def shield_and_lighten(run: ModelRun, cfg: Config, t0: float) -> None:
         f"proven safe, built in {run.shield_build_s:.1f} s",
         t0,
     )
-    run.map_dims = {p.name: map_dims(p) for p in run.measure.properties}
-    light = tuple(lighten(p) for p in run.measure.properties)
-    run.measure = dataclasses.replace(run.measure, properties=light)
-    gc.collect()
 
 
 def wilson(failures: int, n: int, z: float = 1.96) -> tuple[float, float]:

@@ -51,12 +51,15 @@ class BoxIndex:
         max_duplication: float = 4.0,
         safe_coef: np.ndarray | None = None,
         safe_const: np.ndarray | None = None,
-    ) -> BoxIndex:
+        max_stored: int | None = None,
+    ) -> BoxIndex | None:
         """Index the boxes ``[lo[i], hi[i]]``; ``max_duplication`` caps stored boxes per box.
 
         ``safe_coef`` (n, d), ``safe_const`` (n,): box i does not count at the points x of
         its halfspace ``safe_coef[i] . x + safe_const[i] > 0`` that a query with credit
         proves there (``kernels._proven_safe``); a constant of -inf is no halfspace.
+        ``max_stored``: None instead of an index whose leaves would store more boxes
+        (straddling boxes counted once per leaf), before those copies are made.
         """
         lo = np.ascontiguousarray(lo, dtype=np.float64)
         hi = np.ascontiguousarray(hi, dtype=np.float64)
@@ -74,6 +77,8 @@ class BoxIndex:
         which, halfspaces = _halfspace_rows(safe_coef, safe_const, lo.shape)
         max_items = int(max_duplication * lo.shape[0]) + 1024
         node_i, node_s, items = kernels._build(lo, hi, int(leaf_size), kernels.MAX_DEPTH, max_items)
+        if max_stored is not None and items.size > max_stored:
+            return None
         nodes = np.column_stack([node_i.astype(np.float64), node_s])
         d = lo.shape[1]
         boxes = np.empty((items.size, 2 * d + 2))

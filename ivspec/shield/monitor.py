@@ -120,7 +120,8 @@ class Shield:
     _shell: tuple[np.ndarray, ...] | None = None
     """(wide_lo, wide_hi, lo, hi, action) of the region boxes, when ``widen_ulps`` is set."""
     _by_property: tuple | None = None
-    """One index per property, used instead of ``_unsafe`` when that one is degraded."""
+    """One index per property, used instead of a shared one (``_unsafe`` then holds no
+    boxes) where that one would have degraded."""
     unsafe_safe_coef: np.ndarray | None = None
     """(k, n_inputs) float64, with ``unsafe_safe_const`` (k,): inside sub-area i, action
     k stays allowed at the observations x that ``unsafe_safe_coef[i] . x +
@@ -207,7 +208,11 @@ class Shield:
         if missing:
             raise ValueError(f"properties without a region box: {[names[i] for i in missing]}")
         act = np.asarray(actions, dtype=np.int64)
-        unsafe = BoxIndex.build(u_lo, u_hi, act[u_prop], n_actions, **halfspaces)
+        # a shared tree, unless sub-areas of different properties overlap so much that it
+        # would keep large leaves and store boxes many times over: then one tree per
+        # property (whose sub-areas partition its region), and no shared one
+        limit = int(DEGRADED_DUPLICATION * max(u_lo.shape[0], 1)) if len(names) > 1 else None
+        unsafe = BoxIndex.build(u_lo, u_hi, act[u_prop], n_actions, max_stored=limit, **halfspaces)
         shell = None
         w_lo, w_hi = r_lo, r_hi
         if widen_ulps is None:
@@ -223,22 +228,21 @@ class Shield:
                 act[r_prop],
             )
         by_property = None
-        stats = unsafe.stats
-        if len(names) > 1 and stats["stored"] > DEGRADED_DUPLICATION * max(stats["boxes"], 1):
-            # sub-areas of different properties overlap so much that the shared tree keeps
-            # large leaves: one tree per property (whose sub-areas partition its region)
-            trees = [
-                BoxIndex.build(
-                    u_lo[u_prop == i],
-                    u_hi[u_prop == i],
-                    np.full(int((u_prop == i).sum()), act[i]),
-                    n_actions,
-                    **{key: value[u_prop == i] for key, value in halfspaces.items()},
+        if unsafe is None:
+            trees = []
+            for i in range(len(names)):
+                rows = _rows_of(u_prop, i)
+                trees.append(
+                    BoxIndex.build(
+                        u_lo[rows],
+                        u_hi[rows],
+                        np.full(u_lo[rows].shape[0], act[i]),
+                        n_actions,
+                        **{key: value[rows] for key, value in halfspaces.items()},
+                    )
+                    if u_lo[rows].shape[0]
+                    else None
                 )
-                if np.any(u_prop == i)
-                else None
-                for i in range(len(names))
-            ]
             by_property = (
                 trees,
                 np.array(w_lo, dtype=np.float64),
@@ -248,13 +252,14 @@ class Shield:
                 r_prop,
                 act[r_prop],
             )
+            unsafe = BoxIndex.build(u_lo[:0], u_hi[:0], act[u_prop[:0]], n_actions)  # points()
         return cls(
             n_in,
             int(n_actions),
             names,
             actions,
-            unsafe.lo,
-            unsafe.hi,
+            np.ascontiguousarray(u_lo),
+            np.ascontiguousarray(u_hi),
             u_prop,
             proven,
             np.array(r_lo, dtype=np.float64),
@@ -280,6 +285,15 @@ class Shield:
         ``widen_ulps``: see :meth:`from_arrays` (the check runs on the boxes as reported).
         """
         areas = UnsafeAreas.from_report(report, raw=False)
+        return cls.from_areas(areas, check_coverage=check_coverage, widen_ulps=widen_ulps)
+
+    @classmethod
+    def from_areas(
+        cls, areas: UnsafeAreas, *, check_coverage: bool = True, widen_ulps: int | None = None
+    ) -> Shield:
+        """:meth:`from_report` from the report's ``UnsafeAreas.from_report(report)``: the
+        shield keeps the areas' arrays (no copies), so a caller that drops the report
+        first never holds the sub-areas twice."""
         if check_coverage:
             _check_coverage(areas)
         return cls._from_areas(areas, widen_ulps=widen_ulps)
@@ -366,8 +380,12 @@ class Shield:
 
     @property
     def index_stats(self) -> dict[str, int]:
-        """Size of the spatial index over the unsafe sub-areas."""
-        return self._unsafe.stats
+        """Size of the spatial index over the unsafe sub-areas (the per-property trees
+        together, when there are those)."""
+        if self._by_property is None:
+            return self._unsafe.stats
+        trees = [tree.stats for tree in self._by_property[0] if tree is not None]
+        return {key: sum(t[key] for t in trees) for key in self._unsafe.stats}
 
     def allowed(self, obs: np.ndarray) -> np.ndarray:
         """(n_actions,) bool for one observation, (B, n_actions) for a batch.
@@ -507,6 +525,14 @@ class Shield:
 
 
 # ---------------------------------------------------------------- helpers
+
+
+def _rows_of(index: np.ndarray, i: int) -> slice | np.ndarray:
+    """The rows where ``index == i``: a slice (a view, no copy) when ``index`` is sorted, as
+    a report's sub-areas are (property after property), else a mask."""
+    if index.size < 2 or bool(np.all(index[1:] >= index[:-1])):
+        return slice(int(np.searchsorted(index, i)), int(np.searchsorted(index, i, "right")))
+    return index == i
 
 
 def _no_action_diagnostic(where: str | None = None) -> Diagnostic:

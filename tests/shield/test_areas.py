@@ -85,6 +85,18 @@ def test_raw_corners_are_optional(two_properties) -> None:
         np.testing.assert_array_equal(value, full.arrays()[key])
 
 
+def test_a_shield_from_areas_is_the_report_s_and_keeps_their_arrays(two_properties) -> None:
+    import dataclasses
+
+    shielded = dataclasses.replace(two_properties, properties=two_properties.properties[:1])
+    areas = UnsafeAreas.from_report(shielded, raw=False)
+    shield = Shield.from_areas(areas)
+    assert np.shares_memory(shield.unsafe_lo, areas.lo)  # every property has an action
+    same = Shield.from_report(shielded)
+    for key, value in same.areas().arrays().items():
+        np.testing.assert_array_equal(shield.areas().arrays()[key], value)
+
+
 def test_a_shield_saves_its_own_columns(two_properties, tmp_path) -> None:
     shield = Shield.from_report(two_properties)
     assert list(shield.areas().arrays()) == SHIELD_KEYS

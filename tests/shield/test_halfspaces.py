@@ -228,6 +228,11 @@ def test_per_property_trees_use_the_halfspaces_as_the_shared_tree(run, monkeypat
     monkeypatch.setattr(monitor, "DEGRADED_DUPLICATION", 0.0)
     split = Shield.from_report(report, widen_ulps=widen)
     assert split._by_property is not None
+    # no shared tree beside them, and no copies of the sub-areas (a report's can be GBs)
+    trees = [t for t in split._by_property[0] if t is not None]
+    assert split._unsafe.stats["boxes"] == 0
+    assert all(np.shares_memory(t.lo, split.unsafe_lo) for t in trees)
+    assert split.index_stats["boxes"] == split.unsafe_lo.shape[0] == shared.index_stats["boxes"]
     shell = xs[:2000].copy()
     shell[:, 0] = np.float32(0.5) + np.float32(2**-24)  # just beyond never_1_left's face
     for points in (xs, shell):
