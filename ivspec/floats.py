@@ -8,6 +8,8 @@ falsifier (whether an interval holds a float32 value at all) and the shield
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 FLOAT32_UNIT = 2.0**-24
@@ -18,6 +20,8 @@ FLOAT32_TINY = 2.0**-126
 """Smallest normal float32: the most a flush-to-zero of one product or sum can lose."""
 FLOAT64_TINY = 2.0**-1022
 """Smallest normal float64."""
+FLOAT64_SUBNORMAL = 2.0**-1074
+"""Smallest subnormal float64."""
 
 
 def gamma(n: int, unit: float) -> float:
@@ -26,6 +30,23 @@ def gamma(n: int, unit: float) -> float:
     if nu >= 1.0:
         raise ValueError("too many roundings for a meaningful error bound")
     return nu / (1.0 - nu)
+
+
+@lru_cache(maxsize=256)
+def bump_factor(ops: int) -> float:
+    """``(1 + 2 gamma_{ops+2}) (1 + 2u)`` in float64, rounded up: :func:`bump`'s factor."""
+    grown = np.nextafter(1.0 + 2.0 * gamma(ops + 2, FLOAT64_UNIT), np.inf)
+    return float(np.nextafter(grown * (1.0 + 2.0 * FLOAT64_UNIT), np.inf))
+
+
+def bump(x: np.ndarray | float, ops: int) -> np.ndarray:
+    """An upper bound of the exact value of a nonnegative quantity computed with ``ops``
+    chained roundings in float64: ``x * (1 + 2 gamma)``, computed as ``fl(x f) + 2^-1074``
+    with ``f = (1 + 2 gamma)(1 + 2u)`` rounded up. A normal product rounds down by at most
+    ``u``, and ``(1 + 2u)(1 - u) > 1`` covers it; a subnormal one by at most half the
+    smallest subnormal, which the (then exact) add covers; adding a positive number never
+    rounds below the sum's larger term."""
+    return np.asarray(x, dtype=np.float64) * bump_factor(ops) + FLOAT64_SUBNORMAL
 
 
 def up32(x) -> np.ndarray:

@@ -27,6 +27,7 @@ from ivspec.floats import (
     FLOAT32_UNIT,
     FLOAT64_TINY,
     FLOAT64_UNIT,
+    bump,
     fed_box,
     gamma,
     up32,
@@ -35,8 +36,6 @@ from ivspec.network.network import IDENTITY, Activation, Network
 from ivspec.problem import AtomRef, Case, Or, flatten
 
 METHODS = ("symbolic", "interval")
-_SUBNORMAL = 2.0**-1074
-"""The smallest positive float64."""
 RELAXATION_INPUTS = 256
 """Most inputs for which :meth:`Bounder.relaxation_influence` is computed."""
 CHUNK = 4096
@@ -152,23 +151,6 @@ class EngineLayer:
         """ReLU or none: the activations with the exact fast path (the others go through
         ``activations``)."""
         return self.activation.kind in ("relu", "identity")
-
-
-@lru_cache(maxsize=256)
-def _bump_factor(ops: int) -> float:
-    """``(1 + 2 gamma_{ops+2}) (1 + 2u)``, rounded up."""
-    grown = np.nextafter(1.0 + 2.0 * gamma(ops + 2, FLOAT64_UNIT), np.inf)
-    return float(np.nextafter(grown * (1.0 + 2.0 * FLOAT64_UNIT), np.inf))
-
-
-def bump(x: np.ndarray | float, ops: int) -> np.ndarray:
-    """An upper bound of the exact value of a nonnegative quantity computed with ``ops``
-    chained roundings in float64: ``x * (1 + 2 gamma)``, computed as ``fl(x f) + 2^-1074``
-    with ``f = (1 + 2 gamma)(1 + 2u)`` rounded up. A normal product rounds down by at most
-    ``u``, and ``(1 + 2u)(1 - u) > 1`` covers it; a subnormal one by at most half the
-    smallest subnormal, which the (then exact) add covers; adding a positive number never
-    rounds below the sum's larger term."""
-    return np.asarray(x, dtype=np.float64) * _bump_factor(ops) + _SUBNORMAL
 
 
 def engine_layers(network: Network, coeffs: np.ndarray, consts: np.ndarray) -> list[EngineLayer]:

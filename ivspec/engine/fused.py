@@ -35,10 +35,9 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from ivspec.floats import FLOAT64_TINY, FLOAT64_UNIT, gamma
+from ivspec.floats import FLOAT64_SUBNORMAL, FLOAT64_TINY, FLOAT64_UNIT, bump_factor, gamma
 
 _OPTS = {"cache": True, "nogil": True, "fastmath": False}
-_SUBNORMAL = 2.0**-1074
 _NEXT = 2.0**-53 + 2.0**-105
 
 
@@ -112,8 +111,6 @@ def work_per_box(layers) -> int:
 def plan(layers) -> Plan:
     """Pack engine layers (``bounds.EngineLayer``) for the kernel, with the constants
     ``bounds`` computes for them (the same expressions)."""
-    from ivspec.engine.bounds import _bump_factor  # the one bump of the engine
-
     n_layers = len(layers)
     sizes = np.array([layers[0].n_in] + [layer.n_out for layer in layers], dtype=np.int64)
     w_at = np.concatenate([[0], np.cumsum([layer.weight.size for layer in layers])])
@@ -126,8 +123,8 @@ def plan(layers) -> Plan:
         n, m = layer.n_in, layer.n_out
         gc = gamma(n + 1, FLOAT64_UNIT)
         consts.append(
-            _bump_factor(4) * (layer.err_b + gc * np.abs(layer.bias) + (2 * n + 4) * FLOAT64_TINY)
-            + _SUBNORMAL
+            bump_factor(4) * (layer.err_b + gc * np.abs(layer.bias) + (2 * n + 4) * FLOAT64_TINY)
+            + FLOAT64_SUBNORMAL
         )
         s = scalars[k]
         if layer.scale is not None:
@@ -143,15 +140,15 @@ def plan(layers) -> Plan:
             err_ws.append(np.asarray(layer.err_w, dtype=np.float64).T.ravel())
         s[_S_WIDEN] = float(np.nextafter(1.0 + 2.0 * gamma(chain, FLOAT64_UNIT), np.inf))
         s[_S_PEAK], s[_S_PEAK_BIAS] = layer.peak, layer.peak_bias
-        s[_S_BUMP_IN] = _bump_factor(n)
+        s[_S_BUMP_IN] = bump_factor(n)
         s[_S_G_STEP] = gamma(n + m + 2, FLOAT64_UNIT)
         s[_S_G_BIAS] = gamma(m + 2, FLOAT64_UNIT)
         s[_S_TINY_STEP] = (2 * n + 4) * FLOAT64_TINY
         s[_S_TINY_ROW] = (n + m + 4) * FLOAT64_TINY
         s[_S_G_OFF] = 2.0 * gamma(m + 3, FLOAT64_UNIT)
-        s[_S_BUMP_SPREAD] = _bump_factor(n + m + 1)
+        s[_S_BUMP_SPREAD] = bump_factor(n + m + 1)
         steps = 1 + 2 * k  # a pass from layer k: the unit rows, two per step back
-        walk[k] = _bump_factor(4 * steps + max_in), gamma(2 * steps + 4, FLOAT64_UNIT)
+        walk[k] = bump_factor(4 * steps + max_in), gamma(2 * steps + 4, FLOAT64_UNIT)
     n0 = layers[0].n_in
     f64 = np.float64
     return Plan(
@@ -168,7 +165,7 @@ def plan(layers) -> Plan:
         walk=walk,
         glob=np.array(
             [0.0, gamma(n0 + 3, FLOAT64_UNIT), (2 * n0 + 4) * FLOAT64_TINY]
-            + [_bump_factor(ops) for ops in (1, 3, 4, 8)]
+            + [bump_factor(ops) for ops in (1, 3, 4, 8)]
         ),
     )
 
@@ -220,8 +217,8 @@ def symbolic_relu(p: Plan, lo, hi, limit: float, prior=None, linear: bool = True
 
 @numba.njit(inline="always", **_OPTS)
 def _bumped(x, factor):  # pragma: no cover - compiled
-    """``bounds.bump``: ``x * factor + 2^-1074``."""
-    return x * factor + _SUBNORMAL
+    """``floats.bump``: ``x * factor + 2^-1074``."""
+    return x * factor + FLOAT64_SUBNORMAL
 
 
 @numba.njit(inline="always", **_OPTS)
@@ -732,8 +729,8 @@ def _step(j, big, sizes, w_at, v_at, weight, bias, ls, us, off, eta, work, m_cur
     # pragma: no cover - compiled
     """A step across layer j of the ``big`` rows ``m_cur`` (held as columns):
     ``kernels._relax_rows`` then ``lam @ W_j``, into ``m_new`` and the per-row sums
-    ``work.d_o``/``d_lb``/``d_e``. A neuron whose ``lam`` is 0 on every row adds nothing
-    (skipped; a NaN is not 0)."""
+    ``work.d_o``/``d_lb``/``d_e``. An inactive neuron (slopes and offset 0) and one whose
+    ``lam`` is 0 on every row add nothing (skipped; a NaN is not 0)."""
     n_j = sizes[j]
     n_p = sizes[j + 1]
     vj = v_at[j]
@@ -749,6 +746,8 @@ def _step(j, big, sizes, w_at, v_at, weight, bias, ls, us, off, eta, work, m_cur
         slo = ls[jp]
         sup = us[jp]
         op = off[jp]
+        if slo == 0.0 and sup == 0.0 and op == 0.0:
+            continue  # inactive: its output is 0 on the box, so are its terms, whatever the rows
         bp = bias[jp]
         ep = eta[jp]
         src = m_cur[p]

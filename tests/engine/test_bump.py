@@ -1,4 +1,4 @@
-"""``bounds.bump``: an upper bound of ``x (1 + 2 gamma_{ops+2})`` (hence of the exact value
+"""``floats.bump``: an upper bound of ``x (1 + 2 gamma_{ops+2})`` (hence of the exact value
 of a quantity computed with ``ops`` roundings), checked in exact rationals."""
 
 from __future__ import annotations
@@ -8,8 +8,7 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from ivspec.engine.bounds import bump
-from ivspec.floats import FLOAT64_UNIT, gamma
+from ivspec.floats import FLOAT64_UNIT, bump, gamma
 
 SPECIAL = [0.0, 2.0**-1074, 3 * 2.0**-1074, 2.0**-1022, np.nextafter(2.0**-1022, 0), 1.0, 3.0]
 
