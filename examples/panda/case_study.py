@@ -1251,8 +1251,8 @@ def run(cfg: Config) -> CaseStudy:
         verify(m, nets[m.name], cfg, t0)
         shield_and_lighten(m, cfg, t0)
         sample_regions(m, nets[m.name], cfg, t0)
-        for shield in (None, m.shield):
-            m.runs.append(episodes(m, nets[m.name], shield, cfg, t0))
+        m.runs.append(episodes(m, nets[m.name], None, cfg, t0))
+        m.runs.append(episodes(m, nets[m.name], m.shield, cfg, t0))
         m.shield = None
     curve_png = plot_curve(models, cfg, t0)
     maps = draw_maps(models, nets, cfg, t0)
