@@ -1309,8 +1309,8 @@ def _interval32(layers, lo, hi, fed32, k, deadline):
 
 @lru_cache(maxsize=1)
 def warm_kernels() -> None:
-    """Load the numba kernels (the bounders' and measure mode's volume kernel; compiling them
-    if their disk cache is cold) once per process.
+    """Load the numba kernels (the bounders' and measure mode's volume and sibling-merging
+    kernels; compiling them if their disk cache is cold) once per process.
 
     This is the process's start-up, not any property's work: ``verify`` calls it before
     a property's clock starts. Everything per problem (the bounder, its first bound)
@@ -1360,9 +1360,12 @@ def warm_kernels() -> None:
         Bounder(other, np.ones((1, 1)), np.zeros(1), method=method).bound(
             np.zeros((2, 2)), np.ones((2, 2))
         )
+    from ivspec.engine.measure import unsplit  # measure mode's last step
     from ivspec.engine.volume import positive_share  # measure mode's crediting kernel
 
     positive_share(np.ones((1, 2)), np.full(1, -0.5), np.zeros((1, 2)), np.ones((1, 2)))
+    names = ("lo", "hi", "safe", "sc", "sk")
+    unsplit({**{name: np.zeros((2, 2)) for name in names}, "pair": np.zeros(2, np.int64)})
 
 
 def make_bounder(

@@ -39,6 +39,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from ivspec.engine import bisect as bs
@@ -350,26 +351,44 @@ def measure(
 
 def unsplit(rows: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Undecided boxes never bounded, with each pair of siblings both among them replaced by
-    their parent: the same union, half the rows. Unbounded children carry their parent's
-    halfspace (``sc``, ``sk``), proven on the whole parent; the parent records it where
-    either child had credit from it (``safe`` > 0)."""
-    order = np.argsort(rows["pair"], kind="stable")
-    pair = rows["pair"][order]
-    both = np.flatnonzero((pair[1:] == pair[:-1]) & (pair[1:] >= 0))
-    if both.size == 0:
+    their parent (in the first sibling's row): the same union, fewer rows. Unbounded
+    children carry their parent's halfspace (``sc``, ``sk``), proven on the whole parent;
+    the parent records it where either child had credit from it (``safe`` > 0). A run's
+    pool holds up to a million rows and this runs after its deadline: one compiled pass
+    (numpy's row gathers took a second)."""
+    pair = rows["pair"]
+    if not np.any(pair >= 0):
         return rows
-    a, b = order[both], order[both + 1]
-    single = np.ones(pair.size, dtype=bool)
-    single[a] = single[b] = False
-    merged = {
-        "lo": np.minimum(rows["lo"][a], rows["lo"][b]),
-        "hi": np.maximum(rows["hi"][a], rows["hi"][b]),
-        "safe": rows["safe"][a] + rows["safe"][b],
-        "sc": rows["sc"][a],
-        "sk": rows["sk"][a],
-        "pair": np.full(a.size, -1),
-    }
-    return {name: np.concatenate([rows[name][single], merged[name]]) for name in rows}
+    out = dict(rows)
+    for name in ("pair", "lo", "hi", "safe"):  # the columns it writes
+        out[name] = np.ascontiguousarray(rows[name]).copy()
+    keep = _merge_siblings(out["pair"], out["lo"], out["hi"], out["safe"])
+    return {name: column[keep] for name, column in out.items()}
+
+
+@numba.njit(cache=True, nogil=True)
+def _merge_siblings(pair, lo, hi, safe):  # pragma: no cover - compiled
+    """In place: the second row of each pair id into the first (corners' min and max, credit
+    summed, id -1); the returned mask drops it."""
+    keep = np.ones(pair.size, dtype=np.bool_)
+    first = np.full(pair.max() + 1, -1, dtype=np.int64)
+    for i in range(pair.size):
+        p = pair[i]
+        if p < 0:
+            continue
+        j = first[p]
+        if j < 0:
+            first[p] = i
+            continue
+        for d in range(lo.shape[1]):
+            if lo[i, d] < lo[j, d]:
+                lo[j, d] = lo[i, d]
+            if hi[i, d] > hi[j, d]:
+                hi[j, d] = hi[i, d]
+        safe[j] += safe[i]
+        pair[j] = -1
+        keep[i] = False
+    return keep
 
 
 def recorded_halfspaces(safe, coef, const) -> tuple[np.ndarray, np.ndarray]:

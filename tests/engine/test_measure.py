@@ -343,11 +343,13 @@ def test_unsplit_gives_back_the_parent_of_siblings_both_left():
     out = unsplit(rows)
     assert out["lo"].shape == (2 + 2 + 3, 3)  # 2 roots, 2 lone children, 3 parents
     parents = out["pair"] == -1
-    np.testing.assert_array_equal(out["lo"][-3:], lo[[2, 3, 5]])  # pairs 12, 13, 15
-    np.testing.assert_array_equal(out["hi"][-3:], hi[[2, 3, 5]])
-    np.testing.assert_array_equal(out["sc"][-3:], box["sc"][[2, 3, 5]])  # in pair order
-    assert (out["safe"][-3:] > 0).all()  # the second child's credit: the halfspace is kept
+    at = [3, 4, 6]  # rows k0 k1 k2 (P12) (P13) k9 (P15): a parent in its first child's row
+    np.testing.assert_array_equal(out["lo"][at], lo[[2, 3, 5]])  # pairs 12, 13, 15
+    np.testing.assert_array_equal(out["hi"][at], hi[[2, 3, 5]])
+    np.testing.assert_array_equal(out["sc"][at], box["sc"][[2, 3, 5]])
+    assert (out["safe"][at] > 0).all()  # the second child's credit: the halfspace is kept
     assert parents.sum() == 2 + 3
+    np.testing.assert_array_equal(out["pair"][[2, 5]], [11, 14])  # lone children stay
     # the union kept: every point of a child left lies in some box of the output
     x = rng.uniform(rows["lo"], rows["hi"], (50, *rows["lo"].shape)).reshape(-1, 3)
     inside = ((out["lo"][None] <= x[:, None]) & (x[:, None] <= out["hi"][None])).all(axis=2)
