@@ -675,8 +675,10 @@ def _first_step(
             lam = lam_s[n_s]
             idx_s[n_s] = p
             n_s += 1
+            for i in range(n_out):  # the gather apart, so that the loop below vectorises
+                lam[i] = col[sel[i]]
             for i in range(n_out):
-                lp = col[sel[i]] * slo
+                lp = lam[i] * slo
                 lam[i] = lp
                 lb_row[i] += lp * bp
                 e_row[i] += abs(lp) * ep
@@ -686,7 +688,9 @@ def _first_step(
             n_u += 1
             op = off[jp]
             for i in range(n_out):
-                w = col[sel[i]]
+                lam[i] = col[sel[i]]
+            for i in range(n_out):
+                w = lam[i]
                 mw = -w
                 lp = w * slo if w >= 0.0 else w * sup
                 lm = mw * slo if mw >= 0.0 else mw * sup
