@@ -235,10 +235,11 @@ def symbolic_section(args) -> str | None:
             f"in the same run: {args.repeat} rounds of a child process each, old and new "
             "alternating, best of 2 runs a child, the best round. Ceiling: the backward "
             f"GEMMs' FLOPs per box (every neuron unstable) against {peak / 1e9:.1f} GFLOP/s, "
-            "this machine's single-thread float64 GEMM, times the threads. The old code's "
-            "rate depended on the harness when measured (Panda, jobs=1: 12-14k boxes/s in a "
-            "script that builds a bounder per run and warms it on the whole batch, against "
-            "20-22k here; the new code 18-22k in both), so compare within one table.",
+            "this machine's single-thread float64 GEMM, times the threads; the fused ReLU "
+            "pass skips inactive neurons, so it does less than that count. Issue 20's "
+            "target: 100,000 boxes/s for the Panda net at jobs=2, linear=True. (Before "
+            "1285621 the old code's child imported this tree: those tables compared it "
+            "with itself.)",
             "",
             "| network | run | old boxes/s | boxes/s | gain | share of the ceiling |",
             "|---|---|---:|---:|---:|---:|",
