@@ -259,7 +259,7 @@ def check_all(
         if snapshots is not None:
             trace.append((result.time_s, result.volume.safe, result.volume.unsafe))
         if light:
-            result = lighten(result)
+            result = result.without_areas()  # the doc needs none of the uniform run's
         results.append(result)
         e = result.estimate
         sampled = f", estimate {pct(e.rate)}" if e is not None else ""
@@ -280,23 +280,6 @@ def check_all(
     )
     summary(run.name, what, out, wall, t0)
     return out, wall
-
-
-def lighten(result):
-    """The result without its list of sub-areas (up to N per property): the doc needs only
-    the rates, times and counterexamples (of the uniform run, and of the measure run once
-    its shield is built)."""
-    import dataclasses
-
-    return dataclasses.replace(
-        result,
-        unsafe_lo=np.zeros((0, result.problem.n_inputs)),
-        unsafe_hi=np.zeros((0, result.problem.n_inputs)),
-        unsafe_proven=np.zeros(0, dtype=bool),
-        unsafe_case=np.zeros(0, dtype=np.int64),
-        unsafe_safe_coef=None,
-        unsafe_safe_const=None,
-    )
 
 
 def summary(name: str, what: str, report, wall: float, t0: float) -> None:
@@ -321,7 +304,7 @@ def shield_and_lighten(run: ModelRun, cfg: Config, t0: float) -> None:
     start = time.monotonic()
     areas = UnsafeAreas.from_report(run.measure, raw=False)
     run.map_dims = {p.name: map_dims(p) for p in run.measure.properties}
-    light = tuple(lighten(p) for p in run.measure.properties)
+    light = tuple(p.without_areas() for p in run.measure.properties)
     run.measure = dataclasses.replace(run.measure, properties=light)
     gc.collect()  # the report's sub-areas are gone; the shield keeps the areas' arrays
     run.shield = Shield.from_areas(areas, widen_ulps=cfg.widen_ulps)

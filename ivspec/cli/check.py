@@ -162,6 +162,8 @@ def run(args: argparse.Namespace) -> ExitCode:
                 progress=renderer,
                 stop=lambda: interrupt.is_set,
             )
+            if not args.unsafe_areas:  # the only output that lists them: keep none
+                results = (result.without_areas() for result in results)
             report = api.collect(
                 rendered(results, renderer, total), network, options, model_path=args.model
             )

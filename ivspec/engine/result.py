@@ -7,6 +7,7 @@ without a confirmed point, leave a property UNKNOWN (reason ``UNCONFIRMED``).
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from dataclasses import dataclass, field
 
@@ -129,10 +130,33 @@ class PropertyResult:
     without one has coefficients 0 and constant -inf. None when no sub-area has one (decide
     mode, uniform subdivision, no partial credit)."""
     unsafe_safe_const: np.ndarray | None = None
+    dropped_subareas: int = 0
+    """Sub-areas not proven safe whose arrays :meth:`without_areas` dropped."""
 
     @property
     def passed(self) -> bool:
         return self.verdict is Verdict.VERIFIED or self.tolerated
+
+    @property
+    def unsafe_subareas(self) -> int:
+        """How many sub-areas were not proven safe: those listed, and any dropped."""
+        return len(self.unsafe_lo) + self.dropped_subareas
+
+    def without_areas(self) -> PropertyResult:
+        """This result without the arrays of its sub-areas not proven safe (their number
+        kept, ``unsafe_subareas``): what a caller that needs neither a shield nor the
+        areas keeps, since a measure run's take hundreds of MB a property."""
+        n = self.problem.n_inputs
+        return dataclasses.replace(
+            self,
+            unsafe_lo=np.zeros((0, n)),
+            unsafe_hi=np.zeros((0, n)),
+            unsafe_proven=np.zeros(0, dtype=bool),
+            unsafe_case=np.zeros(0, dtype=np.int64),
+            unsafe_safe_coef=None,
+            unsafe_safe_const=None,
+            dropped_subareas=self.unsafe_subareas,
+        )
 
 
 @dataclass(frozen=True, eq=False)

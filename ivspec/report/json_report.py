@@ -65,7 +65,7 @@ def _property(result: PropertyResult, spec: str | None) -> dict:
             "undecided": float(result.volume.undecided),
         },
         "failure_rate": float(result.failure_rate),
-        "unsafe_subareas": int(len(result.unsafe_lo)),
+        "unsafe_subareas": result.unsafe_subareas,
         "estimate": _estimate(result.estimate),
         "input_names": list(problem.input_names),
         "output_names": list(problem.output_names),

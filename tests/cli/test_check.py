@@ -192,6 +192,31 @@ def test_uniform_is_a_measure_run(cli, model, props, tmp_path):
     assert len(np.load(tmp_path / "a.npz")["lo"]) == prop["unsafe_subareas"]
 
 
+def test_a_run_that_writes_no_areas_keeps_none_and_still_counts_them(
+    cli, model, props, tmp_path, monkeypatch
+):
+    """Without --unsafe-areas the CLI drops each result's sub-areas as it comes (a measure
+    run's take hundreds of MB a property); the JSON still counts them."""
+    import ivspec.cli.check as check_cli
+
+    kept = []
+    real = check_cli.write_outputs
+
+    def spy(args, report, *rest):
+        kept.extend(len(r.unsafe_lo) for r in report.properties)
+        return real(args, report, *rest)
+
+    monkeypatch.setattr(check_cli, "write_outputs", spy)
+    for areas in (True, False):
+        out = tmp_path / f"{areas}.json"
+        extra = ["--unsafe-areas", tmp_path / "a.npz"] if areas else []
+        cli("check", model, props, "-p", "centred_stays", "--uniform", "16", "--quiet",
+            "--json", out, *extra)  # fmt: skip
+        (prop,) = json.loads(out.read_text())["properties"]
+        assert prop["unsafe_subareas"] == len(np.load(tmp_path / "a.npz")["lo"]) > 0
+    assert kept[0] > 0 and kept[1] == 0
+
+
 def test_quiet_prints_only_the_summary(cli, snapshot, model, props):
     call = cli("check", model, props, "--quiet")
     assert call.code == ExitCode.VIOLATED
