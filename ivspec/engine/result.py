@@ -103,7 +103,8 @@ class PropertyResult:
     subareas: int
     """Sub-areas whose bounds were computed."""
     time_s: float
-    """Engine time for this property, all of it within the timeout: preparing the network
+    """Engine time for this property, within the timeout but for the step running at the
+    deadline and the recording of what is left (docs/engine.md): preparing the network
     for the engine, falsification, bounding, splitting and the last replay; loading the
     model (``Report.load_seconds``) and the numba kernels (once per process) are not in it."""
     unsafe_lo: np.ndarray
