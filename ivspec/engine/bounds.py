@@ -1364,8 +1364,8 @@ def warm_kernels() -> None:
     from ivspec.engine.volume import positive_share  # measure mode's crediting kernel
 
     positive_share(np.ones((1, 2)), np.full(1, -0.5), np.zeros((1, 2)), np.ones((1, 2)))
-    names = ("lo", "hi", "safe", "sc", "sk")
-    unsplit({**{name: np.zeros((2, 2)) for name in names}, "pair": np.zeros(2, np.int64)})
+    box_rows = {name: np.zeros((2, 2)) for name in ("lo", "hi", "sc")}  # the pool's dtypes
+    unsplit({**box_rows, "safe": np.zeros(2), "sk": np.zeros(2), "pair": np.zeros(2, np.int64)})
 
 
 def make_bounder(

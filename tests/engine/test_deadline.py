@@ -148,7 +148,7 @@ def test_load_seconds_in_the_text_footer_and_the_json():
 def test_kernels_are_loaded_before_the_clock_starts():
     # loading the numba kernels is the process's start-up: warm_kernels (called by verify
     # before a property's clock starts) takes every kernel's path, so no property compiles
-    from ivspec.engine import fused, kernels
+    from ivspec.engine import fused, kernels, measure
     from ivspec.engine.bounds import warm_kernels
 
     dispatchers = {
@@ -159,13 +159,18 @@ def test_kernels_are_loaded_before_the_clock_starts():
     }  # inlined into the others
     if hasattr(fused._bound, "signatures"):  # the fused pass's entry (its helpers: inside)
         dispatchers["fused._bound"] = fused._bound
+    if hasattr(measure._merge_siblings, "signatures"):  # measure mode's last step
+        dispatchers["measure._merge_siblings"] = measure._merge_siblings
     if not dispatchers:
         pytest.skip("numba JIT disabled")
     warm_kernels()
     before = {name: len(d.signatures) for name, d in dispatchers.items()}
     assert all(before.values()), before
+    net = random_mlp([3, 8, 8, 2], seed=3)
     for method in ("symbolic", "interval"):
-        ivspec.check(random_mlp([3, 8, 8, 2], seed=3), _problem_2(), timeout=10, method=method)
+        ivspec.check(net, _problem_2(), timeout=10, method=method)
+    # a measure run stopped with halves never bounded: the siblings' merge runs
+    ivspec.check(net, _problem_2(), mode="measure", max_subareas=64, batch=16, estimate=0)
     assert {name: len(d.signatures) for name, d in dispatchers.items()} == before
 
 
