@@ -302,13 +302,15 @@ def shield_and_lighten(run: ModelRun, cfg: Config, t0: float) -> None:
     from ivspec.shield import Shield
 
     start = time.monotonic()
-    areas = UnsafeAreas.from_report(run.measure, raw=False)
+    areas = UnsafeAreas.from_report(run.measure, raw=False)  # what Shield.from_report does
+    gathered = time.monotonic() - start
     run.map_dims = {p.name: map_dims(p) for p in run.measure.properties}
     light = tuple(p.without_areas() for p in run.measure.properties)
     run.measure = dataclasses.replace(run.measure, properties=light)
     gc.collect()  # the report's sub-areas are gone; the shield keeps the areas' arrays
+    start = time.monotonic()
     run.shield = Shield.from_areas(areas, widen_ulps=cfg.widen_ulps)
-    run.shield_build_s = time.monotonic() - start
+    run.shield_build_s = gathered + time.monotonic() - start
     run.shield_boxes = int(run.shield.unsafe_lo.shape[0])
     say(
         f"model {run.name}: shield over {run.shield_boxes:,} sub-areas not "

@@ -230,17 +230,17 @@ class Shield:
         by_property = None
         if unsafe is None:
             trees = []
-            for i in range(len(names)):
-                rows = _rows_of(u_prop, i)
+            for i, rows in enumerate(_rows_by_property(u_prop, len(names))):
+                lo_i = u_lo[rows]
                 trees.append(
                     BoxIndex.build(
-                        u_lo[rows],
+                        lo_i,
                         u_hi[rows],
-                        np.full(u_lo[rows].shape[0], act[i]),
+                        np.full(lo_i.shape[0], act[i]),
                         n_actions,
                         **{key: value[rows] for key, value in halfspaces.items()},
                     )
-                    if u_lo[rows].shape[0]
+                    if lo_i.shape[0]
                     else None
                 )
             by_property = (
@@ -527,12 +527,13 @@ class Shield:
 # ---------------------------------------------------------------- helpers
 
 
-def _rows_of(index: np.ndarray, i: int) -> slice | np.ndarray:
-    """The rows where ``index == i``: a slice (a view, no copy) when ``index`` is sorted, as
-    a report's sub-areas are (property after property), else a mask."""
+def _rows_by_property(index: np.ndarray, n: int) -> list[slice | np.ndarray]:
+    """For each i < n the rows where ``index == i``: slices (views, no copies) when
+    ``index`` is sorted, as a report's sub-areas are (property after property), else masks."""
     if index.size < 2 or bool(np.all(index[1:] >= index[:-1])):
-        return slice(int(np.searchsorted(index, i)), int(np.searchsorted(index, i, "right")))
-    return index == i
+        ends = np.searchsorted(index, np.arange(n + 1))
+        return [slice(int(ends[i]), int(ends[i + 1])) for i in range(n)]
+    return [index == i for i in range(n)]
 
 
 def _no_action_diagnostic(where: str | None = None) -> Diagnostic:

@@ -237,6 +237,19 @@ def test_per_property_trees_use_the_halfspaces_as_the_shared_tree(run, monkeypat
     shell[:, 0] = np.float32(0.5) + np.float32(2**-24)  # just beyond never_1_left's face
     for points in (xs, shell):
         np.testing.assert_array_equal(split.allowed(points), shared.allowed(points))
+    # sub-areas not in property order: the per-property trees take masks, same answers
+    a = split.areas()
+    order = np.random.default_rng(3).permutation(a.lo.shape[0])
+    shuffled = Shield.from_arrays(
+        n_actions=split.n_actions, property_names=split.property_names,
+        property_actions=split.property_actions, unsafe_lo=a.lo[order], unsafe_hi=a.hi[order],
+        unsafe_property=a.property[order], unsafe_proven=a.proven[order],
+        region_lo=a.region_lo, region_hi=a.region_hi, region_property=a.region_property,
+        widen_ulps=widen, unsafe_safe_coef=a.safe_coef[order],
+        unsafe_safe_const=a.safe_const[order],
+    )  # fmt: skip
+    assert shuffled._by_property is not None
+    np.testing.assert_array_equal(shuffled.allowed(xs), shared.allowed(xs))
 
 
 def test_a_halfspace_does_not_count_outside_its_sub_area() -> None:
